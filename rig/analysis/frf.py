@@ -1,0 +1,414 @@
+"""FRF estimation by Welch averaging: H1, H2 and coherence (seed 002 eqs 11-12).
+
+Conventions
+-----------
+* scipy's ``csd(x, y)`` is ``conj(X) * Y`` averaged over blocks, so with the input first
+  ``H1 = G_xy / G_xx = csd(x, y) / welch(x)`` and ``H2 = G_yy / G_yx = welch(y) / csd(y, x)``
+  (``G_yx = conj(G_xy)``, computed once). ``coherence = |G_xy|^2 / (G_xx G_yy)``. H1 is the
+  estimator of seed 002 eq 12 (noise on the output only, right for a rig whose input is the
+  controller's command); ``H1 <= H2`` in magnitude, with equality where coherence is 1.
+* Arrays: FRFs are ``(outputs, inputs, freq)``, spectra ``(channels, freq)``, time signals
+  ``(channels, time)``: frequency or time is always the LAST axis and nothing is squeezed.
+* Quantity kinds are derivative orders: displacement 0, velocity 1, acceleration 2 (forces are
+  order 0 of their own unit). An FRF measured with output order ``p`` and input order ``q`` is
+  converted in the frequency domain, ``H[p', q'] = H[p, q] (j w)^((p' - p) - (q' - q))``, exact
+  for steady-state spectra; lines where ``w = 0`` and the exponent is negative become NaN.
+
+Derived channels (seed 002 eqs 13-16, signs per TEAM.md: z up, pitch nose up, roll left up):
+``heave = (b front + a rear) / (a + b)``, ``pitch = (front - rear) / (a + b)`` from the
+centre-line accelerometers on the axle lines (or from the mean of each axle's corners when the
+centre-line sensors are absent), ``roll = mean((fl - fr) / t_f, (rl - rr) / t_r)``; contact-patch
+load = wheelpan load cell minus its mean (the dynamic load); contact-patch load magnification
+(eq 16) = dynamic load / input acceleration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal
+
+from rig.errors import ConfigError
+
+CORNERS = ("fl", "fr", "rl", "rr")
+KIND_ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrfOptions:
+    """Welch/H1 settings (all keyword-only).
+
+    ``nperseg``: block length in samples (None: the power of two nearest ``block_s * fs``);
+    ``overlap``: fraction of a block shared with the next (0.75 by default: with a Hann window it
+    halves the variance of 0.5 for the same record, measured in tests/test_analysis_session.py);
+    ``window``: scipy window name (Hann per seed 002); ``f_min_hz``/``f_max_hz``: the analysis
+    band (peaks, modal fits, gap metric; seed 002's sweep is 0.5-20 Hz); ``coherence_min``: lines
+    below it are not trusted (peaks, modal fits, gap metric); ``differentiate_input``: derivative
+    order the input is raised by before averaging (see :func:`estimate_frf`).
+    """
+
+    nperseg: int | None = None
+    block_s: float = 8.0
+    overlap: float = 0.75
+    window: str = "hann"
+    detrend: str = "constant"
+    f_min_hz: float = 0.5
+    f_max_hz: float = 20.0
+    coherence_min: float = 0.8
+    differentiate_input: int = 2
+
+    def __post_init__(self) -> None:
+        if self.differentiate_input not in (0, 1, 2):
+            raise ConfigError(
+                f"FrfOptions.differentiate_input must be 0, 1 or 2, got {self.differentiate_input}"
+            )
+        if not 0.0 <= self.overlap < 1.0:
+            raise ConfigError(f"FrfOptions.overlap must be in [0, 1), got {self.overlap}")
+        if self.nperseg is not None and self.nperseg < 8:
+            raise ConfigError(f"FrfOptions.nperseg must be >= 8, got {self.nperseg}")
+        if self.block_s <= 0:
+            raise ConfigError(f"FrfOptions.block_s must be > 0, got {self.block_s}")
+        if not 0.0 <= self.f_min_hz < self.f_max_hz:
+            raise ConfigError(
+                f"FrfOptions band must satisfy 0 <= f_min_hz < f_max_hz, got {self.f_min_hz}..{self.f_max_hz}"
+            )
+
+    def block_length(self, fs_hz: float, n_samples: int) -> int:
+        """Block length in samples for a record of ``n_samples`` at ``fs_hz``."""
+        if self.nperseg is not None:
+            nperseg = self.nperseg
+        else:
+            nperseg = int(2 ** round(np.log2(max(self.block_s * fs_hz, 8.0))))
+        return int(min(nperseg, n_samples))
+
+
+@dataclass(frozen=True)
+class FrfSet:
+    """H1, H2 and coherence of every (output, input) pair on one frequency axis.
+
+    ``h1``, ``h2``, ``coherence``: ``(outputs, inputs, freq)``; ``g_xx``: ``(inputs, freq)``,
+    ``g_yy``: ``(outputs, freq)`` one-sided PSDs (unit^2/Hz). ``output_orders``/``input_orders``:
+    derivative order of each channel as measured (see module docstring).
+    """
+
+    f_hz: np.ndarray
+    h1: np.ndarray
+    h2: np.ndarray
+    coherence: np.ndarray
+    g_xx: np.ndarray
+    g_yy: np.ndarray
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_orders: tuple[int, ...]
+    output_orders: tuple[int, ...]
+    fs_hz: float
+    nperseg: int
+    n_averages: int
+    units: dict[str, str] = field(default_factory=dict)
+
+    def index(self, output: str, input_name: str) -> tuple[int, int]:
+        """Indices of one (output, input) pair; ConfigError names the valid ones."""
+        if output not in self.output_names:
+            raise ConfigError(f"FRF output {output!r} not estimated; have {list(self.output_names)}")
+        if input_name not in self.input_names:
+            raise ConfigError(f"FRF input {input_name!r} not estimated; have {list(self.input_names)}")
+        return self.output_names.index(output), self.input_names.index(input_name)
+
+
+def kind_order(kind: str) -> int:
+    """Derivative order of a quantity kind name; ConfigError lists the valid names."""
+    try:
+        return KIND_ORDER[kind]
+    except KeyError:
+        raise ConfigError(f"unknown quantity kind {kind!r}; expected one of {list(KIND_ORDER)}") from None
+
+
+def convert_order(
+    h: np.ndarray, f_hz: np.ndarray, *, output_shift: int = 0, input_shift: int = 0
+) -> np.ndarray:
+    """Change the kind of an FRF in the frequency domain (frequency on the last axis).
+
+    ``output_shift`` = new output order - old (e.g. -2: acceleration -> displacement);
+    ``input_shift`` = new input order - old. ``H' = H (j w)^(output_shift - input_shift)``.
+    """
+    exponent = output_shift - input_shift
+    jw = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    if exponent >= 0:
+        return h * jw**exponent
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factor = np.where(jw == 0, np.nan, 1.0 / np.where(jw == 0, 1.0, jw) ** (-exponent))
+    return h * factor
+
+
+SAVGOL_WINDOW = 11
+SAVGOL_ORDER = 8
+
+
+def differentiate(x: np.ndarray, fs_hz: float, order: int) -> np.ndarray:
+    """Time derivative of ``order`` (1 or 2) along the last axis by a zero-phase Savitzky-Golay filter
+    (11 points, polynomial order 8): magnitude error < 0.2 % below 0.125 fs; its exact response is
+    :func:`differentiator_response`."""
+    return signal.savgol_filter(x, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=1.0 / fs_hz, axis=-1)
+
+
+def differentiator_response(f_hz: np.ndarray, fs_hz: float, order: int) -> np.ndarray:
+    """Frequency response of :func:`differentiate` (about ``(j w)^order``), on ``f_hz``."""
+    c = signal.savgol_coeffs(SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=1.0 / fs_hz, use="conv")
+    k = np.arange(SAVGOL_WINDOW) - SAVGOL_WINDOW // 2
+    return np.exp(-2j * np.pi * np.outer(np.asarray(f_hz, dtype=float), k) / fs_hz) @ c
+
+
+def estimate_frf(
+    x: np.ndarray,
+    y: np.ndarray,
+    fs_hz: float,
+    *,
+    options: FrfOptions | None = None,
+    input_names: Sequence[str] | None = None,
+    output_names: Sequence[str] | None = None,
+    input_orders: Sequence[int] | None = None,
+    output_orders: Sequence[int] | None = None,
+    units: Mapping[str, str] | None = None,
+) -> FrfSet:
+    """H1/H2/coherence of each output against each input (SISO per pair, seed 002 eq 12).
+
+    ``x``: inputs ``(n_in, n)``; ``y``: outputs ``(n_out, n)``, sampled together at ``fs_hz``.
+    Each pair is the ordinary single-input estimate; with several correlated inputs (a heave
+    test drives four identical wheelpans) it is the FRF relative to that one input, which is what
+    seed 002 eqs 17-18 use.
+
+    Leakage: a rig displacement input has a steep spectrum (1/f^2 for a constant-velocity road,
+    seed 002) while accelerometer outputs rise as f^2, so Hann-window leakage biases H1 at low
+    frequency. With ``options.differentiate_input = q`` the input is differentiated q times in the
+    time domain (:func:`differentiate`) before averaging, and the FRF is converted back to the
+    original input by the differentiator's exact response ``D(f)``: ``H = H1[x^(q)] D(f)``; the
+    coherence is that of the differentiated pair. q = 0 gives the textbook estimate.
+    """
+    opts = options or FrfOptions()
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    if x.shape[-1] != y.shape[-1]:
+        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
+    n = x.shape[-1]
+    nperseg = opts.block_length(fs_hz, n)
+    if n < 8:
+        raise ConfigError(f"FRF needs at least 8 samples, got {n}")
+    noverlap = round(opts.overlap * nperseg)
+    kw = {
+        "fs": fs_hz,
+        "window": opts.window,
+        "nperseg": nperseg,
+        "noverlap": noverlap,
+        "detrend": opts.detrend,
+        "scaling": "density",
+    }
+    q = opts.differentiate_input
+    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
+    f_hz, g_xx = signal.welch(xq, **kw)
+    _, g_yy = signal.welch(y, **kw)
+    _, g_xy = signal.csd(xq[None, :, :], y[:, None, :], **kw)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h1 = g_xy / g_xx[None, :, :]
+        h2 = g_yy[:, None, :] / np.conj(g_xy)
+        coherence = np.abs(g_xy) ** 2 / (g_xx[None, :, :] * g_yy[:, None, :])
+        if xq is not x:
+            d = differentiator_response(f_hz, fs_hz, q)
+            h1, h2 = h1 * d, h2 * d
+            g_xx = g_xx / np.abs(d) ** 2
+    coherence = np.nan_to_num(np.clip(coherence, 0.0, 1.0), nan=0.0)
+    step = nperseg - noverlap
+    n_avg = 1 + (n - nperseg) // step
+    names_in = tuple(input_names) if input_names is not None else tuple(f"x{i}" for i in range(x.shape[0]))
+    names_out = tuple(output_names) if output_names is not None else tuple(f"y{i}" for i in range(y.shape[0]))
+    return FrfSet(
+        f_hz=f_hz,
+        h1=h1,
+        h2=h2,
+        coherence=coherence,
+        g_xx=g_xx,
+        g_yy=g_yy,
+        input_names=names_in,
+        output_names=names_out,
+        input_orders=tuple(input_orders) if input_orders is not None else (0,) * x.shape[0],
+        output_orders=tuple(output_orders) if output_orders is not None else (0,) * y.shape[0],
+        fs_hz=float(fs_hz),
+        nperseg=nperseg,
+        n_averages=int(n_avg),
+        units=dict(units or {}),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class BodyGeometry:
+    """Sensor geometry for the seed 002 transforms (m): CG to front/rear axle, track widths."""
+
+    a_m: float
+    b_m: float
+    track_front_m: float
+    track_rear_m: float
+
+
+def heave_pitch(front: np.ndarray, rear: np.ndarray, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Seed 002 eqs 13-14: heave = (b F + a R)/(a + b), pitch = (F - R)/(a + b) (nose up positive).
+
+    Exact for a rigid body with F at x = +a and R at x = -b on the centre line:
+    F = z + a theta, R = z - b theta.
+    """
+    a, b = geometry.a_m, geometry.b_m
+    return (b * front + a * rear) / (a + b), (front - rear) / (a + b)
+
+
+def roll(left: Sequence[np.ndarray], right: Sequence[np.ndarray], tracks_m: Sequence[float]) -> np.ndarray:
+    """Roll (left side up positive) from left/right pairs: mean over pairs of (L - R)/track."""
+    terms = [(lft - rgt) / t for lft, rgt, t in zip(left, right, tracks_m, strict=True)]
+    return np.mean(terms, axis=0)
+
+
+def derived_signals(
+    signals: Mapping[str, np.ndarray], geometry: BodyGeometry | None
+) -> dict[str, np.ndarray]:
+    """Body and corner channels for the FRFs, from role-keyed signals (SI units).
+
+    Without a geometry (no nominal car) the body channels are left out.
+
+    Returns (when their sources exist): ``heave_acc`` (m/s^2), ``pitch_acc`` and ``roll_acc``
+    (rad/s^2), ``acc_sprung_<c>``, ``acc_unsprung_<c>`` (m/s^2), ``cp_load_<c>`` (N, dynamic
+    wheelpan load), ``damper_<c>`` (m, compression positive, mean removed).
+    """
+    out: dict[str, np.ndarray] = {}
+    if geometry is None:
+        front = rear = None
+    elif "acc_sprung_front" in signals and "acc_sprung_rear" in signals:
+        front, rear = signals["acc_sprung_front"], signals["acc_sprung_rear"]
+    elif all(f"acc_sprung_{c}" in signals for c in CORNERS):
+        front = 0.5 * (signals["acc_sprung_fl"] + signals["acc_sprung_fr"])
+        rear = 0.5 * (signals["acc_sprung_rl"] + signals["acc_sprung_rr"])
+    else:
+        front = rear = None
+    if front is not None:
+        out["heave_acc"], out["pitch_acc"] = heave_pitch(front, rear, geometry)
+    pairs = (
+        [
+            (f"acc_sprung_{lft}", f"acc_sprung_{rgt}", t)
+            for lft, rgt, t in (("fl", "fr", geometry.track_front_m), ("rl", "rr", geometry.track_rear_m))
+            if f"acc_sprung_{lft}" in signals and f"acc_sprung_{rgt}" in signals
+        ]
+        if geometry is not None
+        else []
+    )
+    if pairs:
+        out["roll_acc"] = roll(
+            [signals[p[0]] for p in pairs], [signals[p[1]] for p in pairs], [p[2] for p in pairs]
+        )
+    for c in CORNERS:
+        for role in (f"acc_sprung_{c}", f"acc_unsprung_{c}"):
+            if role in signals:
+                out[role] = np.asarray(signals[role], dtype=float)
+        if f"load_{c}" in signals:
+            load = np.asarray(signals[f"load_{c}"], dtype=float)
+            out[f"cp_load_{c}"] = load - load.mean()
+        if f"damper_{c}" in signals:
+            pos = np.asarray(signals[f"damper_{c}"], dtype=float)
+            out[f"damper_{c}"] = pos - pos.mean()
+    return out
+
+
+@dataclass(frozen=True)
+class FrfSpec:
+    """One presented FRF: which derived channel, as measured and as shown, and its model twin.
+
+    Orders are derivative orders (module docstring). ``model_output``/``model_order`` name the
+    rig.model output (and its order) that gives the same FRF analytically.
+    """
+
+    name: str
+    channel: str
+    measured_order: int
+    shown_output_order: int
+    shown_input_order: int
+    unit: str
+    label: str
+    model_output: str
+    model_order: int
+
+
+def frf_specs(channels: Sequence[str], *, input_quantity: str = "displacement") -> list[FrfSpec]:
+    """The standard FRF list (seed 002) for the channels present.
+
+    For a wheelpan (displacement) input: heave and corner transmissibility (m/m, eq 17), pitch
+    and roll per input (rad/m, eq 18), contact-patch load magnification (N per m/s^2 of input,
+    eq 16), damper velocity per input velocity. For a force input (aero actuator) every
+    output is shown per newton.
+    """
+    disp = input_quantity == "displacement"
+    specs: list[FrfSpec] = []
+
+    def add(
+        name: str,
+        channel: str,
+        measured: int,
+        out_order: int,
+        in_order: int,
+        unit: str,
+        label: str,
+        model_output: str,
+        model_order: int,
+    ) -> None:
+        if channel in channels:
+            specs.append(
+                FrfSpec(
+                    name,
+                    channel,
+                    measured,
+                    out_order,
+                    in_order if disp else 0,
+                    unit if disp else unit.split("/")[0] + "/N",
+                    label,
+                    model_output,
+                    model_order,
+                )
+            )
+
+    add("heave", "heave_acc", 2, 0, 0, "m/m", "heave / input (eq 13, 17)", "z_s", 0)
+    add("pitch", "pitch_acc", 2, 0, 0, "rad/m", "pitch / input (eq 14, 18)", "theta_p", 0)
+    add("roll", "roll_acc", 2, 0, 0, "rad/m", "roll / input", "theta_r", 0)
+    for c in CORNERS:
+        add(f"sprung_{c}", f"acc_sprung_{c}", 2, 0, 0, "m/m", f"sprung {c} / input", f"acc_{c}", 2)
+        add(f"unsprung_{c}", f"acc_unsprung_{c}", 2, 0, 0, "m/m", f"unsprung {c} / input", f"acc_u_{c}", 2)
+        add(
+            f"cp_load_{c}",
+            f"cp_load_{c}",
+            0,
+            0,
+            2,
+            "N/(m/s^2)",
+            f"contact-patch load {c} / input acc (eq 16)",
+            f"f_cp_{c}",
+            0,
+        )
+        add(
+            f"damper_vel_{c}",
+            f"damper_{c}",
+            0,
+            1,
+            1,
+            "(m/s)/(m/s)",
+            f"damper velocity {c} / input velocity",
+            f"damper_v_{c}",
+            1,
+        )
+    return specs
+
+
+def shown_frf(frfs: FrfSet, spec: FrfSpec, input_name: str, *, estimator: str = "h1") -> np.ndarray:
+    """One FRF of ``spec`` converted to its shown kind, shape ``(freq,)``."""
+    i_out, i_in = frfs.index(spec.channel, input_name)
+    h = getattr(frfs, estimator)[i_out, i_in]
+    return convert_order(
+        h,
+        frfs.f_hz,
+        output_shift=spec.shown_output_order - spec.measured_order,
+        input_shift=spec.shown_input_order - frfs.input_orders[i_in],
+    )

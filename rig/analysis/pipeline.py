@@ -1,0 +1,386 @@
+"""Session analysis: read, derive the seed 002 channels, estimate FRFs, compare with the nominal car,
+identify modes (seed 000 table). :func:`analyse_session` computes, :func:`rig.analysis.report.process_session`
+also writes plots, exports and the report.
+
+Reference input: the most strongly driven wheelpan (position feedback ``wheelpan_<c>``, else the
+command ``cmd_wheelpan_<c>``), or the most strongly driven aero actuator when no wheelpan moves.
+Every FRF is relative to it (seed 002 eqs 17-18 use the front-left wheelpan of a heave test); the
+model overlay accounts for how the other inputs moved relative to it (rig.analysis.compare).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rig.analysis import compare
+from rig.analysis.frf import (
+    CORNERS,
+    BodyGeometry,
+    FrfOptions,
+    FrfSet,
+    FrfSpec,
+    derived_signals,
+    estimate_frf,
+    frf_specs,
+    shown_frf,
+)
+from rig.analysis.modal_id import CircleFit, DecayFit, PeakPick, circle_fit, fit_decays, half_power
+from rig.analysis.reader import Session
+from rig.daq.format import ATTACH_CAR
+from rig.errors import ConfigError, RigError
+from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
+from rig.model.modal import modes
+
+OUTPUT_PREFIXES = ("acc_sprung_", "acc_unsprung_", "load_", "damper_")
+MODAL_FRFS = ("heave", "pitch", "roll", *(f"unsprung_{c}" for c in CORNERS))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProcessOptions:
+    """Options of the session analysis (keyword-only). ``reference``: input role or ``auto``;
+    ``car_path``: nominal car file overriding the session's ``car.yaml`` attachment."""
+
+    frf: FrfOptions = field(default_factory=FrfOptions)
+    damping_form: str = "viscous"
+    reference: str = "auto"
+    car_path: str | None = None
+    allow_truncated: bool = False
+    plots: bool = True
+    exports: bool = True
+
+
+@dataclass
+class Analysis:
+    """Everything computed from one session (shapes: frequency last)."""
+
+    session: Session
+    car: CarConfig | None
+    model: Model | None
+    reference: str
+    input_quantity: str
+    frfs: FrfSet
+    specs: list[FrfSpec]
+    shown: dict[str, np.ndarray]
+    coherence: dict[str, np.ndarray]
+    model_shown: dict[str, np.ndarray]
+    circle_fits: dict[str, list[CircleFit]]
+    fit_frfs: dict[str, tuple[np.ndarray, int, int]]
+    peaks: dict[str, list[PeakPick]]
+    decays: dict[str, list[DecayFit]]
+    modal_table: list[dict[str, Any]]
+    notes: list[str]
+    summary: dict[str, Any]
+
+
+def nominal_car(session: Session, car_path: str | None = None) -> CarConfig | None:
+    """The session's nominal car: ``car_path`` if given, else its ``car.yaml`` attachment, else None."""
+    if car_path:
+        return load_car(car_path)
+    data = session.attachments.get(ATTACH_CAR)
+    if data is None:
+        return None
+    try:
+        parsed = yaml.safe_load(data.decode())
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise ConfigError(
+            f"{session.path}:{ATTACH_CAR}: not valid YAML ({str(err).splitlines()[0]})"
+        ) from err
+    return car_from_dict(parsed, path=f"{session.path}:{ATTACH_CAR}")
+
+
+def body_geometry(car: CarConfig) -> BodyGeometry | None:
+    """Sensor geometry for eqs 13-14 from the car's sensor points (front/rear x, left-right y)."""
+    s = car.sensors
+    if not s or car.a_m is None:
+        return None
+    front, rear = s.get("front"), s.get("rear")
+    a = front.x_m if front else car.a_m
+    b = -rear.x_m if rear else car.b_m
+    tf = (s["fl"].y_m - s["fr"].y_m) if "fl" in s and "fr" in s else (car.track_front_m or 0.0)
+    tr = (s["rl"].y_m - s["rr"].y_m) if "rl" in s and "rr" in s else (car.track_rear_m or 0.0)
+    return BodyGeometry(a_m=a, b_m=b, track_front_m=tf, track_rear_m=tr)
+
+
+def _inputs(session: Session) -> dict[str, str]:
+    """Input role -> model input name (FL..RR wheelpans, f_<actuator>)."""
+    out = {}
+    for c in CORNERS:
+        for role in (f"wheelpan_{c}", f"cmd_wheelpan_{c}"):
+            if role in session.channels:
+                out[role] = compare.CORNER_INPUTS[c]
+                break
+    for role in session.channels:
+        if role.startswith("cmd_aero_"):
+            out[role] = "f_" + role[len("cmd_aero_") :]
+    return out
+
+
+def _peak(f_hz: np.ndarray, h: np.ndarray, ok: np.ndarray) -> tuple[float, float]:
+    mag = np.where(ok, np.abs(h), -np.inf)
+    if not np.isfinite(mag).any():
+        return float("nan"), float("nan")
+    k = int(np.argmax(mag))
+    f, m = float(f_hz[k]), float(mag[k])
+    if 0 < k < f_hz.size - 1 and np.isfinite(mag[k - 1]) and np.isfinite(mag[k + 1]):
+        y0, y1, y2 = mag[k - 1], mag[k], mag[k + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            d = 0.5 * (y0 - y2) / den
+            f, m = float(f + d * (f_hz[1] - f_hz[0])), float(y1 - 0.25 * (y0 - y2) * d)
+    return f, m
+
+
+def analyse_session(session: Session, options: ProcessOptions | None = None) -> Analysis:
+    """FRFs, model comparison and modal identification of a read session (module docstring)."""
+    opts = options or ProcessOptions()
+    fo = opts.frf
+    notes: list[str] = []
+    car = nominal_car(session, opts.car_path)
+    if car is None:
+        notes.append(
+            "no nominal car (no car.yaml attachment): no body transforms from geometry, no model overlay"
+        )
+    model = None
+    if car is not None and "full7" in car.kinds:
+        model = build_model(car, "full7")
+    geometry = body_geometry(car) if car is not None else None
+    inputs = _inputs(session)
+    if not inputs:
+        raise ConfigError(
+            f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>); "
+            f"have {sorted(session.channels)}"
+        )
+    outputs = [r for r in sorted(session.channels) if r.startswith(OUTPUT_PREFIXES)]
+    roles = list(inputs) + outputs
+    t, values = session.aligned(roles)
+    fs_hz = 1.0 / float(t[1] - t[0])
+    sig = dict(zip(roles, values, strict=True))
+    spread = {r: float(np.std(sig[r])) for r in inputs}
+    wheel = {r: s for r, s in spread.items() if not r.startswith("cmd_aero_")}
+    if opts.reference != "auto":
+        if opts.reference not in inputs:
+            raise ConfigError(f"reference input {opts.reference!r} not in session; inputs: {sorted(inputs)}")
+        reference = opts.reference
+    else:
+        pool = wheel if wheel and max(wheel.values()) > 1e-6 else spread
+        reference = max(pool, key=lambda r: pool[r])
+    if spread[reference] <= 0:
+        raise ConfigError(f"{session.path}: reference input {reference} does not move (std 0)")
+    quantity = "force" if reference.startswith("cmd_aero_") else "displacement"
+    derived = derived_signals({r: sig[r] for r in outputs}, geometry)
+    names = list(derived)
+    frfs = estimate_frf(
+        sig[reference][None],
+        np.stack([derived[n] for n in names]),
+        fs_hz,
+        options=fo,
+        input_names=[reference],
+        output_names=names,
+        input_orders=[0],
+        output_orders=[2 if n.endswith("_acc") or n.startswith("acc_") else 0 for n in names],
+    )
+    excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
+    weights_set = estimate_frf(
+        sig[reference][None],
+        np.stack([sig[r] for r in excited]),
+        fs_hz,
+        options=fo,
+        input_names=[reference],
+        output_names=excited,
+    )
+    weights = {inputs[r]: weights_set.h1[i, 0] for i, r in enumerate(excited)}
+    specs = frf_specs(names, input_quantity=quantity)
+    f_hz = frfs.f_hz
+    band = (fo.f_min_hz, fo.f_max_hz)
+    shown = {s.name: shown_frf(frfs, s, reference) for s in specs}
+    coh = {s.name: frfs.coherence[frfs.index(s.channel, reference)] for s in specs}
+    model_shown = compare.model_frfs(model, f_hz, specs, weights) if model is not None else {}
+    in_band = (f_hz >= band[0]) & (f_hz <= band[1])
+    frf_summary = {}
+    for s in specs:
+        ok = in_band & (coh[s.name] >= fo.coherence_min) & np.isfinite(shown[s.name])
+        pf, pm = _peak(f_hz, shown[s.name], ok)
+        gap = (
+            compare.gap_db(
+                f_hz,
+                shown[s.name],
+                model_shown[s.name],
+                coh[s.name],
+                band_hz=band,
+                coherence_min=fo.coherence_min,
+            )
+            if s.name in model_shown
+            else float("nan")
+        )
+        frf_summary[s.name] = {
+            "label": s.label,
+            "unit": s.unit,
+            "peak_f_hz": pf,
+            "peak_magnitude": pm,
+            "gap_db": gap,
+            "coherence_mean_in_band": float(np.mean(coh[s.name][in_band])) if in_band.any() else float("nan"),
+            "lines_trusted": int(ok.sum()),
+        }
+    circles: dict[str, list[CircleFit]] = {}
+    peaks: dict[str, list[PeakPick]] = {}
+    fit_frfs: dict[str, tuple[np.ndarray, int, int]] = {}
+    for s in specs:
+        if s.name not in MODAL_FRFS:
+            continue
+        h_fit, out_order, in_order = fit_frfs[s.name] = modal_form(s, shown[s.name], f_hz, weights, quantity)
+        kw = {
+            "output_order": out_order,
+            "input_order": in_order,
+            "band_hz": band,
+            "valid": coh[s.name] >= fo.coherence_min,
+        }
+        circles[s.name] = circle_fit(f_hz, h_fit, damping_form=opts.damping_form, **kw)
+        peaks[s.name] = half_power(f_hz, h_fit, **kw)
+    decays = {}
+    for role in outputs:
+        if role.startswith(("acc_unsprung_", "acc_sprung_")):
+            fits = fit_decays(sig[role], fs_hz, t0_s=float(t[0]))
+            if fits:
+                decays[role] = fits
+    theory = []
+    if model is not None:
+        try:
+            theory = modes(model)
+        except RigError as err:
+            notes.append(f"model modes unavailable: {err}")
+    table = modal_table(theory, circles, decays)
+    summary = {
+        "session": session.summary(),
+        "car": car.name if car else None,
+        "reference_input": reference,
+        "input_quantity": quantity,
+        "fs_hz": fs_hz,
+        "frf": {
+            "nperseg": frfs.nperseg,
+            "n_averages": frfs.n_averages,
+            "df_hz": float(f_hz[1] - f_hz[0]),
+            "overlap": fo.overlap,
+            "window": fo.window,
+            "band_hz": list(band),
+            "coherence_min": fo.coherence_min,
+        },
+        "frfs": frf_summary,
+        "modal_table": table,
+        "circle_fits": {k: [_fit_dict(c) for c in v] for k, v in circles.items()},
+        "half_power": {k: [vars(p) for p in v] for k, v in peaks.items()},
+        "decay_fits": {k: [vars(d) for d in v] for k, v in decays.items()},
+        "theory_modes": [
+            {"name": m.name, "fn_hz": m.wn_hz, "fn_undamped_hz": m.fn_hz, "zeta": m.zeta} for m in theory
+        ],
+        "notes": notes,
+    }
+    return Analysis(
+        session=session,
+        car=car,
+        model=model,
+        reference=reference,
+        input_quantity=quantity,
+        frfs=frfs,
+        specs=specs,
+        shown=shown,
+        coherence=coh,
+        model_shown=model_shown,
+        circle_fits=circles,
+        fit_frfs=fit_frfs,
+        peaks=peaks,
+        decays=decays,
+        modal_table=table,
+        notes=notes,
+        summary=summary,
+    )
+
+
+def modal_form(
+    spec: FrfSpec, h: np.ndarray, f_hz: np.ndarray, weights: dict[str, np.ndarray], quantity: str
+) -> tuple[np.ndarray, int, int]:
+    """The FRF a mode is identified from, with its (output, input) orders for the circle fit.
+
+    Base excitation: under wheelpan motion ``z_r`` a body or wheel mode is a single-DoF system in the
+    motion *relative* to the input, driven by the inertial force ``-m z_r''``:
+    ``(z - z_r) / z_r'' = -1 / (wn^2 - w^2 + 2j zeta wn w)`` exactly for one DoF. So a heave or corner
+    transmissibility ``T = z / z_r`` (shown m/m) is fitted as ``(T - w_c) / (j w)^2`` with the input
+    acceleration treated as the force (orders 0, 0), ``w_c`` the corner's input relative to the
+    reference (1 for a heave test; the mean of the four for heave). Other FRFs (pitch and roll per
+    input, force inputs) are fitted as shown.
+    """
+    corner = spec.name.rsplit("_", 1)[-1]
+    if quantity != "displacement" or spec.shown_output_order != 0 or spec.shown_input_order != 0:
+        return h, spec.shown_output_order, spec.shown_input_order
+    if spec.name == "heave":
+        base = np.mean([weights.get(k, 0.0) for k in compare.CORNER_INPUTS.values()], axis=0)
+    elif spec.name.startswith(("sprung_", "unsprung_")) and corner in compare.CORNER_INPUTS:
+        base = weights.get(compare.CORNER_INPUTS[corner], 0.0)
+    else:
+        return h, spec.shown_output_order, spec.shown_input_order
+    jw = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(jw == 0, np.nan, (h - base) / np.where(jw == 0, 1.0, jw) ** 2)
+    return rel, 0, 0
+
+
+def _fit_dict(c: CircleFit) -> dict[str, Any]:
+    d = dict(vars(c))
+    d["center"] = [c.center.real, c.center.imag]
+    d["diameter"] = [c.diameter.real, c.diameter.imag]
+    return d
+
+
+def modal_table(
+    theory: list[Any],
+    circles: dict[str, list[CircleFit]],
+    decays: dict[str, list[DecayFit]],
+    *,
+    window: tuple[float, float] = (0.6, 1.6),
+) -> list[dict[str, Any]]:
+    """Seed 000's table: mode, theoretical fn, measured fn(s), damping ratio(s).
+
+    The theoretical fn is the model pole's natural frequency ``|lambda| / 2 pi`` (what a modal fit
+    of a measurement identifies); the undamped ``K phi = w^2 M phi`` frequency and the model's
+    damping ratio are listed too (they differ by 20 % for the Champcar's heave mode, zeta 0.38).
+    Body modes (heave, pitch, roll) take every circle-fit mode of their FRF whose fn lies within
+    ``window`` x the theoretical fn (so a split mode lists both, like seed 000's roll 10.48/11.90);
+    each wheel takes its unsprung FRF's circle fits and its hammer-blow decay fits (seed 000 Figs
+    5-6) near the wheel-hop mode in which that wheel carries the most energy.
+    """
+    rows = []
+
+    def row(mode: str, m: Any, method: str, source: str, sel: list[Any]) -> dict[str, Any]:
+        return {
+            "mode": mode,
+            "fn_theory_hz": m.wn_hz if m else None,
+            "fn_undamped_hz": m.fn_hz if m else None,
+            "zeta_theory": m.zeta if m else None,
+            "method": method,
+            "source": source,
+            "fn_measured_hz": [x.fn_hz for x in sel],
+            "zeta": [x.zeta for x in sel],
+            "zeta_std": [x.zeta_std for x in sel],
+        }
+
+    by_name = {m.name: m for m in theory}
+    for body in ("heave", "pitch", "roll"):
+        m = by_name.get(body)
+        lo_hz, hi_hz = (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
+        sel = [c for c in circles.get(body, []) if lo_hz <= c.fn_hz <= hi_hz]
+        rows.append(row(body, m, "circle fit", f"{body} FRF", sel))
+    hops = [m for m in theory if m.name.startswith("wheel_hop")]
+    for c in CORNERS:
+        m = max(hops, key=lambda mo: mo.energy.get(f"z_u_{c}", 0.0)) if hops else None
+        lo_hz, hi_hz = (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
+        for method, source, fits in (
+            ("circle fit", f"unsprung_{c} FRF", circles.get(f"unsprung_{c}", [])),
+            ("decay fit", f"acc_unsprung_{c}", decays.get(f"acc_unsprung_{c}", [])),
+        ):
+            if fits:
+                sel = [x for x in fits if lo_hz <= x.fn_hz <= hi_hz]
+                rows.append(row(f"wheel_{c}" + (f" ({m.name})" if m else ""), m, method, source, sel))
+    return rows

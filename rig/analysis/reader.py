@@ -1,0 +1,508 @@
+"""Read an MCAP session (rig/daq/format.py) into uniformly sampled, role-keyed SI signals.
+
+One streaming pass (records in file order, no seeking, no summary needed; see :class:`_Scanner`)
+collects the decoded ``/can/<Message>`` channels, the session metadata and the attachments;
+``/can/raw`` is skipped (the decoded channels carry the same frames). A file cut
+short (no footer, e.g. the logger was killed) is read up to the last complete record.
+
+Time base: sample ``i`` of a sensor message with cycle time ``T`` was taken at ``t = i T`` after
+the car daemon started (format.py). ``SampleIdx`` is 16-bit: each message's indices are unwrapped
+(``np.unwrap`` with period 65536); the number of wraps before the first logged frame is fixed
+from receive times, which are only needed to within half a wrap period (>= 0.65 s at 10 us
+cycles; 327 s at the default 5 ms), so the jitter of receive times never enters the time axis.
+The reference is the message with the longest wrap period (assumed unwrapped: the daemon started
+less than one of its wrap periods before the first frame, or all times shift together, which no
+analysis sees). Messages without ``SampleIdx`` (commands) are placed by receive time and linearly
+interpolated onto their cycle grid; that is the only use of receive times for values.
+
+Missing data: per message, frames lost = gaps in the unwrapped index, duplicates dropped; lost
+samples are filled by linear interpolation and counted. Roles follow rig/can/roles.py.
+"""
+
+from __future__ import annotations
+
+import json
+import operator
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
+
+from rig.can.roles import ROLES
+from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW
+from rig.errors import ConfigError, SessionReadError
+
+WRAP = 65536
+_HEAD = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQ")
+_IDX = struct.Struct("<HI")
+_LEN = struct.Struct("<Q")
+SAMPLE_IDX = "SampleIdx"
+
+try:
+    from orjson import loads as _json_loads
+except ImportError:
+    _json_loads = json.loads
+
+try:
+    from zstandard import ZstdError
+except ImportError:  # pragma: no cover - zstandard ships with mcap's extras here
+    ZstdError = McapError  # type: ignore[misc,assignment]
+
+_READ_ERRORS = (
+    McapError,
+    CRCValidationError,
+    struct.error,
+    ZstdError,
+    EOFError,
+    UnicodeDecodeError,
+    RuntimeError,
+    ValueError,
+)
+
+
+@dataclass(frozen=True)
+class MessageReport:
+    """What was read of one decoded message channel."""
+
+    name: str
+    cycle_time_s: float
+    frames: int
+    lost: int
+    duplicates: int
+    corrupt: int
+    t0_s: float
+    duration_s: float
+    timed_by: str
+
+
+@dataclass(frozen=True)
+class Channel1D:
+    """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples."""
+
+    role: str
+    message: str
+    t0_s: float
+    dt_s: float
+    values: np.ndarray
+    filled: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.values.shape[-1])
+
+
+@dataclass
+class Session:
+    """A session read from MCAP: role signals, per-message reports, metadata and attachments."""
+
+    path: str
+    channels: dict[str, Channel1D]
+    messages: dict[str, MessageReport]
+    metadata: dict[str, str]
+    logger_stats: dict[str, Any]
+    attachments: dict[str, bytes]
+    file_bytes: int
+    bytes_read: int
+    truncated: bool
+    read_error: str = ""
+    unused_topics: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-able account of what was read and what is missing."""
+        return {
+            "path": self.path,
+            "file_bytes": self.file_bytes,
+            "bytes_read": self.bytes_read,
+            "truncated": self.truncated,
+            "read_error": self.read_error,
+            "roles": sorted(self.channels),
+            "messages": {n: vars(m) for n, m in sorted(self.messages.items())},
+            "frames": sum(m.frames for m in self.messages.values()),
+            "lost": sum(m.lost for m in self.messages.values()),
+            "duration_s": max((m.t0_s + m.duration_s for m in self.messages.values()), default=0.0)
+            - min((m.t0_s for m in self.messages.values()), default=0.0),
+            "metadata": dict(self.metadata),
+            "attachments": sorted(self.attachments),
+        }
+
+    def describe(self) -> str:
+        """One line: how much was read and what is missing (used in error messages)."""
+        s = self.summary()
+        return (
+            f"read {s['bytes_read']} of {s['file_bytes']} bytes, {s['frames']} frames of "
+            f"{len(self.messages)} messages ({s['duration_s']:.2f} s), {s['lost']} frames lost"
+        )
+
+    def aligned(self, roles: Sequence[str], *, fs_hz: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Put roles on one time grid over their common span: ``(t (n,), values (roles, n))``.
+
+        Roles on the same cycle time and phase are cut to their common index range (exact); others
+        are linearly interpolated onto the grid of the first role (or ``fs_hz`` if given).
+        """
+        missing = [r for r in roles if r not in self.channels]
+        if missing:
+            raise ConfigError(f"{self.path}: roles {missing} not in session; have {sorted(self.channels)}")
+        chans = [self.channels[r] for r in roles]
+        dt = 1.0 / fs_hz if fs_hz else chans[0].dt_s
+        t_start = max(c.t0_s for c in chans)
+        t_end = min(c.t0_s + (c.n - 1) * c.dt_s for c in chans)
+        if t_end <= t_start:
+            raise SessionReadError(f"{self.path}: roles {list(roles)} do not overlap in time")
+        ref_t0 = chans[0].t0_s
+        k0 = int(np.ceil((t_start - ref_t0) / dt - 1e-6))
+        n = int(np.floor((t_end - ref_t0) / dt + 1e-6)) - k0 + 1
+        t = ref_t0 + (k0 + np.arange(n)) * dt
+        out = np.empty((len(chans), n))
+        for i, c in enumerate(chans):
+            offset = (t[0] - c.t0_s) / c.dt_s
+            if abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6:
+                j = round(offset)
+                out[i] = c.values[j : j + n]
+            else:
+                out[i] = np.interp(t, c.t0_s + np.arange(c.n) * c.dt_s, c.values)
+        return t, out
+
+
+@dataclass
+class _Raw:
+    name: str
+    cycle_time_s: float
+    payloads: list[bytes] = field(default_factory=list)
+    log_times: list[int] = field(default_factory=list)
+
+
+def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, str]:
+    return {sig: role for (msg, sig), role in roles.items() if msg == name}
+
+
+def read_session(
+    path: str | Path, *, allow_truncated: bool = False, roles: Mapping[tuple[str, str], str] | None = None
+) -> Session:
+    """Read a session file in one pass.
+
+    Raises :class:`SessionReadError` (one line, with what could be read) for a missing, empty or
+    non-MCAP file, a file with no decoded sensor data, and a truncated file unless
+    ``allow_truncated`` (then ``Session.truncated`` is True and the data read so far is returned).
+    The partial :class:`Session` is attached to the error as ``err.session`` when there is one.
+    """
+    path = Path(path)
+    role_map = dict(roles) if roles is not None else ROLES
+    try:
+        size = path.stat().st_size
+    except OSError as err:
+        raise SessionReadError(f"{path}: cannot open session: {err.strerror}") from err
+    if size == 0:
+        raise SessionReadError(f"{path}: empty file (0 bytes), not an MCAP session")
+    with path.open("rb") as fh:
+        scan = _Scanner(fh, size, role_map)
+        try:
+            scan.run()
+            scan.flush()
+        except _READ_ERRORS as err:
+            scan.error = f"{type(err).__name__}: {err}".rstrip(": ")
+            if isinstance(err, InvalidMagic) and scan.records == 0:
+                raise SessionReadError(f"{path}: not an MCAP file ({err})") from err
+        bytes_read = min(scan.stream.count, size)
+    raws, topics, metadata, stats = scan.raws, scan.topics, scan.metadata, scan.stats
+    attachments, unused, complete, error = scan.attachments, scan.unused, scan.complete, scan.error
+    channels: dict[str, Channel1D] = {}
+    reports: dict[str, MessageReport] = {}
+    ref_start_ns = _reference_start(raws.values())
+    for raw in raws.values():
+        chans, report = _build(raw, _signals_of(raw.name, role_map), ref_start_ns, stats)
+        channels.update(chans)
+        reports[raw.name] = report
+    session = Session(
+        path=str(path),
+        channels=channels,
+        messages=reports,
+        metadata=metadata,
+        logger_stats=stats,
+        attachments=attachments,
+        file_bytes=size,
+        bytes_read=bytes_read,
+        truncated=not complete,
+        read_error=error,
+        unused_topics=sorted(unused),
+    )
+    if not complete and not topics and not metadata and not attachments:
+        err = SessionReadError(
+            f"{path}: not a readable MCAP session ({error or 'no records'}); {session.describe()}"
+        )
+        err.session = session  # type: ignore[attr-defined]
+        raise err
+    if not channels:
+        err = SessionReadError(
+            f"{path}: no decoded sensor messages with known roles"
+            f"{' (file truncated)' if not complete else ''}; {session.describe()}"
+        )
+        err.session = session  # type: ignore[attr-defined]
+        raise err
+    if not complete and not allow_truncated:
+        err = SessionReadError(
+            f"{path}: truncated (no MCAP footer; {error or 'ended early'}); {session.describe()}; "
+            f"use --allow-truncated to analyse what was read"
+        )
+        err.session = session  # type: ignore[attr-defined]
+        raise err
+    return session
+
+
+class _Scanner:
+    """One pass over the file's records (mcap's ReadDataStream and record classes).
+
+    Chunks are decompressed by mcap (``get_chunk_data_stream``); the message indexes that follow
+    each chunk give the offsets of the wanted channels' messages (parsed with numpy), so ``/can/raw``
+    is never touched. A chunk without indexes (the last one of a killed logger) or with a channel
+    not yet known is scanned record by record with ``struct.unpack_from``. mcap's own StreamReader
+    builds a Python object per record and per index entry, about 9 us per record, which is most of
+    the run time for a 10-minute session (4 million records at the default rates).
+    """
+
+    def __init__(self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str]):
+        self.stream = ReadDataStream(fh)
+        self.size = size
+        self.role_map = role_map
+        self.topics: dict[int, str] = {}
+        self.raws: dict[int, _Raw] = {}
+        self.metadata: dict[str, str] = {}
+        self.stats: dict[str, Any] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.unused: set[str] = set()
+        self.complete = False
+        self.error = ""
+        self.records = 0
+        self.pending: tuple[bytes, dict[int, np.ndarray]] | None = None
+
+    def channel(self, rec: Channel) -> None:
+        if rec.id in self.topics:
+            return
+        self.topics[rec.id] = rec.topic
+        if rec.topic.startswith(TOPIC_PREFIX) and rec.topic != TOPIC_RAW:
+            name = rec.topic[len(TOPIC_PREFIX) :]
+            try:
+                cycle_ms = float(rec.metadata.get("cycle_time_ms", "0") or 0)
+            except ValueError:
+                cycle_ms = 0.0
+            if _signals_of(name, self.role_map) and cycle_ms > 0:
+                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0)
+                return
+        if rec.topic != TOPIC_RAW:
+            self.unused.add(rec.topic)
+
+    def chunk(self, chunk: Chunk) -> None:
+        """Hold a decompressed chunk until its message indexes (which follow it) have been read."""
+        self.flush()
+        data_stream, length = get_chunk_data_stream(chunk)
+        self.pending = (data_stream.read(length), {})
+
+    def message_index(self, stream: ReadDataStream, rec_len: int) -> None:
+        """Message index of the pending chunk: (log_time, offset) pairs, parsed with numpy."""
+        body = stream.read(rec_len)
+        if len(body) < rec_len:
+            raise EndOfFile()
+        if self.pending is None:
+            return
+        cid, n_bytes = _IDX.unpack_from(body, 0)
+        pairs = np.frombuffer(body, dtype="<u8", count=n_bytes // 8, offset=6).reshape(-1, 2)
+        self.pending[1][cid] = pairs
+
+    def flush(self) -> None:
+        """Extract the wanted messages of the pending chunk: by its indexes when they cover every
+        channel id seen in it and all are known, else by scanning its records."""
+        if self.pending is None:
+            return
+        buf, indexes = self.pending
+        self.pending = None
+        if indexes and all(cid in self.topics for cid in indexes):
+            unpack_len = _LEN.unpack_from
+            for cid, pairs in indexes.items():
+                raw = self.raws.get(cid)
+                if raw is None or pairs.size == 0:
+                    continue
+                raw.payloads.extend(
+                    [buf[o + 31 : o + 9 + unpack_len(buf, o + 1)[0]] for o in pairs[:, 1].tolist()]
+                )
+                raw.log_times.extend(pairs[:, 0].tolist())
+            return
+        self.scan(buf)
+
+    def scan(self, buf: bytes) -> None:
+        pos, end = 0, len(buf)
+        raws = self.raws
+        unpack_head, unpack_msg = _HEAD.unpack_from, _MSG.unpack_from
+        while pos + 9 <= end:
+            op, rec_len = unpack_head(buf, pos)
+            body = pos + 9
+            pos = body + rec_len
+            if pos > end:
+                raise EndOfFile()
+            if op == Opcode.MESSAGE:
+                cid, _seq, log_time = unpack_msg(buf, body)
+                raw = raws.get(cid)
+                if raw is not None:
+                    raw.payloads.append(buf[body + 22 : pos])
+                    raw.log_times.append(log_time)
+            elif op == Opcode.CHANNEL:
+                self.channel(Channel.read(ReadDataStream(BytesIO(buf[body:pos]))))
+
+    def run(self) -> None:
+        stream = self.stream
+        read_magic(stream)
+        while True:
+            op = stream.read1()
+            rec_len = stream.read8()
+            if rec_len > self.size:
+                raise RecordLengthLimitExceeded(op, rec_len, self.size)
+            start = stream.count
+            if op == Opcode.MESSAGE_INDEX:
+                self.message_index(stream, rec_len)
+                continue
+            if op == Opcode.CHUNK:
+                self.chunk(Chunk.read(stream))
+            elif op == Opcode.MESSAGE:
+                rec = Message.read(stream, rec_len)
+                raw = self.raws.get(rec.channel_id)
+                if raw is not None:
+                    raw.payloads.append(rec.data)
+                    raw.log_times.append(rec.log_time)
+            elif op == Opcode.CHANNEL:
+                self.channel(Channel.read(stream))
+            elif op == Opcode.METADATA:
+                rec = Metadata.read(stream)
+                if rec.name == META_SESSION:
+                    self.metadata.update(rec.metadata)
+                elif rec.name == META_STATS and "stats" in rec.metadata:
+                    try:
+                        self.stats = json.loads(rec.metadata["stats"])
+                    except json.JSONDecodeError:
+                        self.stats = {}
+            elif op == Opcode.ATTACHMENT:
+                rec = Attachment.read(stream)
+                self.attachments[rec.name] = bytes(rec.data)
+            elif op == Opcode.FOOTER:
+                self.flush()
+                Footer.read(stream)
+                read_magic(stream)
+                self.complete = True
+                return
+            else:
+                self.flush()
+                stream.read(rec_len)
+            self.records += 1
+            left = rec_len - (stream.count - start)
+            if left > 0:
+                stream.read(left)
+
+
+def _first_index(raw: _Raw) -> int | None:
+    if not raw.payloads:
+        return None
+    try:
+        value = json.loads(raw.payloads[0]).get(SAMPLE_IDX)
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    return None if value is None else int(value)
+
+
+def _reference_start(raws: Sequence[_Raw] | Any) -> int | None:
+    """Daemon start estimate (ns, receive clock) from the indexed message with the longest wrap period."""
+    best = None
+    for raw in raws:
+        i0 = _first_index(raw)
+        if i0 is None:
+            continue
+        if best is None or raw.cycle_time_s > best[0]:
+            best = (raw.cycle_time_s, raw.log_times[0] - round(i0 * raw.cycle_time_s * 1e9))
+    return None if best is None else best[1]
+
+
+def _decode_rows(raw: _Raw, names: Sequence[str]) -> tuple[np.ndarray, int]:
+    """Decode the JSON payloads; returns (values (len(names), n), corrupt count).
+
+    All payloads are parsed as one JSON array of objects (orjson when installed, else the standard
+    library; the result is the same) and each signal is gathered by ``np.fromiter``; on any malformed
+    payload, one payload at a time, counting the bad ones. (Measured: rewriting the objects as arrays
+    before parsing is slower.)
+    """
+    n = len(raw.payloads)
+    try:
+        rows = _json_loads(b"[" + b",".join(raw.payloads) + b"]")
+        table = np.empty((len(names), n))
+        for i, key in enumerate(names):
+            table[i] = np.fromiter(map(operator.itemgetter(key), rows), dtype=float, count=n)
+        return table, 0
+    except (ValueError, KeyError, TypeError):
+        good, bad = [], 0
+        for payload in raw.payloads:
+            try:
+                row = json.loads(payload)
+                good.append([float(row[k]) for k in names])
+            except (ValueError, KeyError, TypeError):
+                good.append([np.nan] * len(names))
+                bad += 1
+        return np.array(good, dtype=float).reshape(len(good), len(names)).T, bad
+
+
+def _build(
+    raw: _Raw, sig_roles: dict[str, str], ref_start_ns: int | None, stats: Mapping[str, Any]
+) -> tuple[dict[str, Channel1D], MessageReport]:
+    dt = raw.cycle_time_s
+    n_raw = len(raw.payloads)
+    first = json.loads(raw.payloads[0]) if n_raw else {}
+    indexed = SAMPLE_IDX in first and ref_start_ns is not None
+    sigs = [s for s in sig_roles if s in first]
+    names = [*sigs, SAMPLE_IDX] if indexed else sigs
+    table, corrupt = _decode_rows(raw, names) if n_raw else (np.empty((len(names), 0)), 0)
+    log_t = np.asarray(raw.log_times, dtype=np.int64)
+    good = np.all(np.isfinite(table), axis=0)
+    table, log_t = table[:, good], log_t[good]
+    per_message = stats.get("messages", {}) if isinstance(stats, Mapping) else {}
+    logged = per_message.get(raw.name, {}) if isinstance(per_message, Mapping) else {}
+    corrupt += int(logged.get("corrupt", 0)) if isinstance(logged, Mapping) else 0
+    if table.shape[1] == 0:
+        empty = np.empty(0)
+        report = MessageReport(raw.name, dt, 0, 0, 0, corrupt, 0.0, 0.0, "none")
+        return {
+            sig_roles[s]: Channel1D(sig_roles[s], raw.name, 0.0, dt, empty, empty.astype(bool)) for s in sigs
+        }, report
+    if indexed:
+        idx = np.unwrap(table[-1], period=WRAP)
+        wraps = round(((log_t[0] - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
+        idx = np.round(idx + wraps * WRAP).astype(np.int64)
+        values = table[:-1]
+        timed_by = "SampleIdx"
+    else:
+        ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
+        idx = np.round((log_t - ref) / 1e9 / dt).astype(np.int64)
+        values = table
+        timed_by = "receive time"
+    order = np.argsort(idx, kind="stable")
+    idx, values = idx[order], values[:, order]
+    uniq, first_pos = np.unique(idx, return_index=True)
+    duplicates = int(idx.size - uniq.size)
+    values = values[:, first_pos]
+    grid = np.arange(uniq[0], uniq[-1] + 1)
+    lost = int(grid.size - uniq.size)
+    filled = np.ones(grid.size, dtype=bool)
+    filled[uniq - uniq[0]] = False
+    if lost:
+        values = np.vstack([np.interp(grid, uniq, v) for v in values]) if values.size else values
+    t0 = float(uniq[0] * dt)
+    chans = {
+        sig_roles[s]: Channel1D(sig_roles[s], raw.name, t0, dt, values[i], filled) for i, s in enumerate(sigs)
+    }
+    report = MessageReport(
+        raw.name, dt, int(uniq.size), lost, duplicates, corrupt, t0, float((grid.size - 1) * dt), timed_by
+    )
+    return chans, report

@@ -1,0 +1,219 @@
+"""Outputs of ``rig process``: PNG plots, a Markdown report, ``summary.json``, FRF CSV and UFF58.
+
+Plots (matplotlib, Agg backend, no global state changed): per FRF group magnitude / phase /
+coherence with the nominal model's overlay; Nyquist plots of the modal FRFs (mobility or
+receptance form, as fitted) with the fitted circles and their natural frequencies.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from rig.analysis.export import ExportFrf, write_csv, write_uff58
+from rig.analysis.modal_id import to_form
+from rig.analysis.pipeline import Analysis, ProcessOptions, analyse_session
+from rig.analysis.reader import read_session
+
+GROUPS = {
+    "body": ("heave", "pitch", "roll"),
+    "sprung": ("sprung_fl", "sprung_fr", "sprung_rl", "sprung_rr"),
+    "unsprung": ("unsprung_fl", "unsprung_fr", "unsprung_rl", "unsprung_rr"),
+    "contact_patch_load": ("cp_load_fl", "cp_load_fr", "cp_load_rl", "cp_load_rr"),
+    "damper_velocity": ("damper_vel_fl", "damper_vel_fr", "damper_vel_rl", "damper_vel_rr"),
+}
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> Path | None:
+    """Magnitude, phase and coherence of the group's FRFs, with the model overlay (dashed)."""
+    trusted = {n for n, v in a.summary["frfs"].items() if v["lines_trusted"]}
+    present = [s for s in a.specs if s.name in names and s.name in trusted]
+    if not present:
+        return None
+    f = a.frfs.f_hz
+    lo, hi = a.summary["frf"]["band_hz"]
+    band = (f >= lo) & (f <= hi)
+    fig = Figure(figsize=(9, 8))
+    ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
+    for i, s in enumerate(present):
+        color = f"C{i}"
+        h = a.shown[s.name]
+        ax_m.semilogy(f[band], np.abs(h[band]), color=color, label=f"{s.name} [{s.unit}]")
+        ax_p.plot(f[band], np.degrees(np.angle(h[band])), color=color)
+        ax_c.plot(f[band], a.coherence[s.name][band], color=color)
+        if s.name in a.model_shown:
+            hm = a.model_shown[s.name]
+            ax_m.semilogy(f[band], np.abs(hm[band]), color=color, ls="--", lw=1)
+            ax_p.plot(f[band], np.degrees(np.angle(hm[band])), color=color, ls="--", lw=1)
+    ax_m.set_ylabel("|H|")
+    ax_m.legend(fontsize=8, title="solid: H1 measured, dashed: nominal model", title_fontsize=8)
+    ax_m.set_title(f"{group}: FRF vs {a.reference}")
+    ax_p.set_ylabel("phase (deg)")
+    ax_p.set_ylim(-190, 190)
+    ax_c.set_ylabel("coherence")
+    ax_c.set_ylim(0, 1.05)
+    ax_c.set_xlabel("frequency (Hz)")
+    for ax in (ax_m, ax_p, ax_c):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path | None:
+    """Nyquist plot of one modal FRF as fitted (pipeline.modal_form, then mobility or receptance),
+    with each fitted circle and its resonance point."""
+    spec = next((s for s in a.specs if s.name == name), None)
+    if spec is None:
+        return None
+    f = a.frfs.f_hz
+    lo, hi = a.summary["frf"]["band_hz"]
+    band = (f >= lo) & (f <= hi) & (a.coherence[name] >= a.summary["frf"]["coherence_min"])
+    h_fit, out_order, in_order = a.fit_frfs[name]
+    hf = to_form(h_fit, f, output_order=out_order, input_order=in_order, damping_form=damping_form)
+    fig = Figure(figsize=(6, 6))
+    ax = fig.subplots()
+    ax.plot(hf[band].real, hf[band].imag, ".-", ms=3, lw=0.5, label="measured")
+    th = np.linspace(0, 2 * np.pi, 200)
+    for i, c in enumerate(a.circle_fits.get(name, [])):
+        ax.plot(
+            c.center.real + c.radius * np.cos(th),
+            c.center.imag + c.radius * np.sin(th),
+            color=f"C{i + 1}",
+            label=f"{c.fn_hz:.2f} Hz, zeta {c.zeta:.3f}",
+        )
+        res = c.center + 0.5 * c.diameter
+        ax.plot([res.real], [res.imag], "o", color=f"C{i + 1}")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("Re")
+    ax.set_ylabel("Im")
+    ax.set_title(f"{name} ({'mobility' if damping_form == 'viscous' else 'receptance'} form), circle fit")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    if isinstance(x, list):
+        return " / ".join(_fmt(v, digits) for v in x) or "-"
+    return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
+
+
+def markdown(a: Analysis, images: list[str]) -> str:
+    """The Markdown report: read summary, FRF table (peaks, gaps), modal table, plots."""
+    s = a.summary
+    ses = s["session"]
+    lines = [
+        f"# Session report: {Path(ses['path']).name}",
+        "",
+        f"- car: {s['car'] or '-'}; reference input: `{s['reference_input']}` ({s['input_quantity']})",
+        f"- read {ses['bytes_read']} of {ses['file_bytes']} bytes; {ses['frames']} frames, "
+        f"{ses['lost']} lost; "
+        f"duration {ses['duration_s']:.1f} s; truncated: {ses['truncated']}",
+        f"- FRF: H1 (seed 002 eq 12), Hann, nperseg {s['frf']['nperseg']}, overlap {s['frf']['overlap']}, "
+        f"{s['frf']['n_averages']} averages, df {s['frf']['df_hz']:.4f} Hz, band {s['frf']['band_hz']} Hz",
+        *(f"- note: {n}" for n in s["notes"]),
+        "",
+        "## FRFs",
+        "",
+        "| FRF | unit | peak f (Hz) | peak | gap vs model (dB) | mean coherence |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, v in s["frfs"].items():
+        lines.append(
+            f"| {name} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | {_fmt(v['peak_magnitude'], 4)} | "
+            f"{_fmt(v['gap_db'], 2)} | {_fmt(v['coherence_mean_in_band'], 3)} |"
+        )
+    lines += [
+        "",
+        "## Modal table (seed 000 form)",
+        "",
+        "Theoretical fn: the nominal model's pole |lambda|/2pi (undamped K-M value in brackets).",
+        "",
+        "| mode | theoretical fn (Hz) | measured fn (Hz) | model damping ratio | measured damping ratio "
+        "| method |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in s["modal_table"]:
+        lines.append(
+            f"| {r['mode']} | {_fmt(r['fn_theory_hz'], 2)} ({_fmt(r['fn_undamped_hz'], 2)}) | "
+            f"{_fmt(r['fn_measured_hz'], 2)} | {_fmt(r['zeta_theory'], 3)} | {_fmt(r['zeta'], 3)} | "
+            f"{r['method']} ({r['source']}) |"
+        )
+    lines += ["", "## Plots", ""] + [f"![{Path(p).stem}]({p})" for p in images]
+    return "\n".join(lines) + "\n"
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with numpy scalars, complex numbers and non-finite floats made JSON-safe (NaN -> null)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> dict[str, Any]:
+    """Write summary.json, the report, plots and exports into ``outdir``; returns the summary."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    images: list[str] = []
+    if options.plots:
+        for group, names in GROUPS.items():
+            if plot_group(a, group, names, out / f"frf_{group}.png"):
+                images.append(f"frf_{group}.png")
+        for name, fits in a.circle_fits.items():
+            if fits and plot_nyquist(a, name, out / f"nyquist_{name}.png", options.damping_form):
+                images.append(f"nyquist_{name}.png")
+    files = {"summary": "summary.json", "report": "report.md"}
+    if options.exports:
+        exports = [
+            ExportFrf(
+                name=s.name,
+                h=a.shown[s.name],
+                coherence=a.coherence[s.name],
+                unit=s.unit,
+                reference=a.reference,
+                response_node=i + 1,
+            )
+            for i, s in enumerate(a.specs)
+        ]
+        write_csv(out / "frf.csv", a.frfs.f_hz, exports)
+        write_uff58(
+            out / "frf.uff", a.frfs.f_hz, exports, description=f"rig session {Path(a.session.path).name}"
+        )
+        files.update(csv="frf.csv", uff58="frf.uff")
+    summary = dict(a.summary)
+    summary["files"] = {**files, "plots": images}
+    (out / "report.md").write_text(markdown(a, images))
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    return jsonable(summary)
+
+
+def process_session(
+    path: str | Path, outdir: str | Path, options: ProcessOptions | None = None
+) -> dict[str, Any]:
+    """Read a session, analyse it and write every output into ``outdir``; returns the summary dict."""
+    opts = options or ProcessOptions()
+    session = read_session(path, allow_truncated=opts.allow_truncated)
+    return write_outputs(analyse_session(session, opts), outdir, opts)

@@ -1,0 +1,209 @@
+"""Opening a python-can bus from CLI flags or a mapping, and starting/stopping the loopback bridge.
+
+Transports (``-i/--interface``):
+
+* ``remote`` (default): the python-can-remote bridge, channel ``ws://127.0.0.1:54701/``
+  (start it with ``rig bus serve``); TCP, so reliable and ordered between processes.
+* ``socketcan``: Linux SocketCAN, default channel ``vcan0`` (``scripts/setup-vcan.sh``).
+* ``virtual``: python-can's in-process bus, default channel ``rig``.
+* any other python-can interface, with its own channel.
+
+``--bus-config FILE`` reads a python-can configuration file (``can.util.load_config``; section
+``[default]`` or ``--bus-context NAME``); flags given on the command line override it. Without
+``--bus-config`` python-can's environment variables and default files are not consulted, so an
+unrelated ``~/.canrc`` cannot redirect the rig.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import can
+import can.cli
+import can.util
+from can_remote.websocket import WebsocketClosed
+
+from rig.errors import BusError
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 54701
+DEFAULT_INTERFACE = "remote"
+DEFAULT_CHANNELS = {
+    "remote": f"ws://{DEFAULT_HOST}:{DEFAULT_PORT}/",
+    "socketcan": "vcan0",
+    "virtual": "rig",
+}
+BUS_LOST: tuple[type[BaseException], ...] = (can.CanError, OSError, WebsocketClosed)
+"""What ``send``/``recv`` raise when the transport goes away (bridge stopped, interface down): catch
+these in a loop and turn them into a :class:`~rig.errors.BusError` or a clean stop."""
+_KEYS = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing")
+
+
+def remote_channel(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST) -> str:
+    """The python-can-remote channel URL of a bridge."""
+    return f"ws://{host}:{port}/"
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add python-can's conventional bus flags (``-i -c -b --fd --data-bitrate --timing
+    --bus-kwargs``, via ``can.cli.add_bus_arguments``) plus ``--bus-config FILE`` and
+    ``--bus-context NAME`` for a python-can configuration file."""
+    can.cli.add_bus_arguments(parser, group_title="CAN bus (default: remote bridge ws://127.0.0.1:54701/)")
+    group = parser.add_argument_group("CAN bus configuration file")
+    group.add_argument("--bus-config", metavar="FILE", default=None,
+                       help="python-can configuration file (can.ini / .canrc format); flags override it")
+    group.add_argument("--bus-context", metavar="NAME", default=None,
+                       help="section of --bus-config to use (default: [default])")
+
+
+def bus_config(args_or_mapping: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments :func:`open_bus` passes to ``can.Bus`` (defaults filled in)."""
+    if isinstance(args_or_mapping, argparse.Namespace):
+        given = vars(args_or_mapping)
+    else:
+        given = dict(args_or_mapping)
+    explicit = {k: given[k] for k in _KEYS if given.get(k) is not None}
+    explicit.update(given.get("bus_kwargs") or {})
+    path = given.get("bus_config")
+    if path is not None:
+        if not os.path.isfile(path):
+            raise BusError(f"{path}: python-can configuration file not found")
+        try:
+            config = can.util.load_config(path=path, config=explicit, context=given.get("bus_context"))
+        except (can.CanInterfaceNotImplementedError, ValueError) as err:
+            raise BusError(f"{path}: {err}") from err
+    else:
+        config = dict(explicit)
+    config.setdefault("interface", DEFAULT_INTERFACE)
+    if config.get("channel") is None and config["interface"] in DEFAULT_CHANNELS:
+        config["channel"] = DEFAULT_CHANNELS[config["interface"]]
+    return config
+
+
+def open_bus(args_or_mapping: argparse.Namespace | Mapping[str, Any] | None = None) -> can.BusABC:
+    """Open a python-can bus from parsed :func:`add_bus_arguments` flags or a mapping with the same
+    keys (``interface``, ``channel``, ``bitrate``, ``fd``, ``data_bitrate``, ``bus_kwargs``,
+    ``bus_config``, ``bus_context``). Raises BusError with a one-line, actionable message."""
+    config = bus_config(args_or_mapping or {})
+    interface = config["interface"]
+    channel = config.get("channel")
+    if interface not in can.VALID_INTERFACES:
+        known = ", ".join(sorted(can.VALID_INTERFACES))
+        raise BusError(f"unknown CAN interface {interface!r}; python-can knows: {known}")
+    if interface == "socketcan":
+        missing = socketcan_missing(channel)
+        if missing:
+            raise BusError(f"socketcan channel {channel}: {missing}")
+    try:
+        return can.Bus(**config)
+    except OSError as err:
+        if interface == "remote":
+            raise BusError(_bridge_hint(channel, err)) from err
+        hint = " (create it with scripts/setup-vcan.sh)" if interface == "socketcan" else ""
+        raise BusError(f"cannot open {interface} channel {channel}: {err.strerror or err}{hint}") from err
+    except can.CanError as err:
+        if interface == "remote":
+            raise BusError(_bridge_hint(channel, err)) from err
+        raise BusError(f"cannot open {interface} channel {channel}: {err}") from err
+    except (TypeError, ValueError) as err:
+        raise BusError(f"cannot open {interface} channel {channel}: {err}") from err
+
+
+def close_bus(bus: can.BusABC) -> None:
+    """Shut a bus down, ignoring :data:`BUS_LOST` (a remote client whose bridge stopped first raises
+    ``OSError`` from ``shutdown()``)."""
+    try:
+        bus.shutdown()
+    except BUS_LOST:
+        can.BusABC.shutdown(bus)  # mark it shut down, so BusABC.__del__ does not try again
+
+
+def socketcan_missing(channel: str | None = "vcan0") -> str | None:
+    """Why SocketCAN ``channel`` cannot be used here (None when it can): no AF_CAN, or no such interface."""
+    if not hasattr(socket, "AF_CAN"):
+        return "this Python has no AF_CAN (SocketCAN is Linux-only); use -i remote with `rig bus serve`"
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError as err:
+        return (f"this system has no SocketCAN (AF_CAN: {err.strerror}); use -i remote with `rig bus serve`, "
+                "or -i virtual")
+    if channel and not os.path.exists(f"/sys/class/net/{channel}"):
+        return f"no network interface {channel}; create it with scripts/setup-vcan.sh"
+    return None
+
+
+def _bridge_hint(channel: str | None, err: BaseException) -> str:
+    port = DEFAULT_PORT
+    if channel and channel.rstrip("/").rsplit(":", 1)[-1].isdigit():
+        port = int(channel.rstrip("/").rsplit(":", 1)[-1])
+    reason = getattr(err, "strerror", None) or str(err) or type(err).__name__
+    return (f"no CAN bridge at {channel} ({reason}); start one with `rig bus serve --port {port}` "
+            "or choose another bus with -i/-c")
+
+
+def port_accepts(port: int, host: str = DEFAULT_HOST, timeout_s: float = 0.2) -> bool:
+    """True when something accepts TCP connections on host:port."""
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def free_port(host: str = DEFAULT_HOST) -> int:
+    """A TCP port that is free on ``host`` right now (for tests and sessions)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return int(sock.getsockname()[1])
+
+
+def start_bridge(
+    port: int = DEFAULT_PORT, *, host: str = DEFAULT_HOST, timeout_s: float = 15.0
+) -> subprocess.Popen:
+    """Start ``python -m rig bus serve --host HOST --port PORT`` and wait until it accepts connections.
+
+    Returns the process (stop it with :func:`stop_process`, after its clients). Raises BusError if
+    it exits early (its stderr line is quoted, e.g. port in use) or is not up within ``timeout_s``.
+    """
+    # stderr goes to a file, not a pipe: nobody drains a pipe during a long session
+    with tempfile.TemporaryFile(mode="w+") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "rig", "bus", "serve", "--host", host, "--port", str(port)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=log,
+        )
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                log.seek(0)
+                err = log.read().strip().splitlines()
+                raise BusError(f"CAN bridge on port {port} exited with code {proc.returncode}: "
+                               f"{err[-1] if err else 'no message'}")
+            if port_accepts(port, host):
+                return proc
+            time.sleep(0.05)
+    stop_process(proc)
+    raise BusError(f"CAN bridge on {host}:{port} did not accept connections within {timeout_s:g} s")
+
+
+def stop_process(proc: subprocess.Popen, *, timeout_s: float = 5.0) -> int:
+    """Stop a child process: SIGINT, then SIGTERM, then SIGKILL, each after ``timeout_s``; its exit code."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        if proc.poll() is not None:
+            break
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            continue
+    return proc.wait()

@@ -1,0 +1,407 @@
+"""SI values <-> CAN frames through cantools, with counters, checksums and receive checks.
+
+Frame conventions of the rig databases (``dbc/rig.dbc``; documented in its comments):
+
+* ``Checksum`` (byte 0): CRC-8 SAE J1850 over the frame id and the other data bytes
+  (:mod:`rig.can.checksum`).
+* ``Counter`` (4 bits): +1 per frame of a message, wrapping; ``SampleIdx`` (16 bits, sensor frames):
+  +1 per frame. Receivers measure frame loss with SampleIdx where a message has one, else Counter.
+
+Out-of-range rule (the only one): a value outside its signal's range (the DBC [min|max], narrowed
+to what the raw field can hold) is SATURATED to the nearest limit and FLAGGED: the names are in
+:attr:`Codec.last_saturated` after the call and counted per message in :attr:`Codec.saturations`.
+A value that is not a finite number, a missing or unknown signal, or an unknown message name is a
+caller bug and raises :class:`~rig.errors.CodecError`.
+
+Receiving never raises for a bad frame: :meth:`Codec.decode` returns a :class:`Decoded` whose
+``status`` says what was wrong, so a receive loop can count (:class:`FrameStats`) and drop.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import can
+import cantools
+from cantools.database.can import Database
+from cantools.database.can import Message as DbcMessage
+
+from rig.can.checksum import frame_checksum
+from rig.errors import CodecError, ConfigError
+
+DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
+DEFAULT_DBC = DBC_DIR / "rig.dbc"
+FD_DBC = DBC_DIR / "rig_fd.dbc"
+
+CHECKSUM = "Checksum"
+COUNTER = "Counter"
+SAMPLE_IDX = "SampleIdx"
+_AUTO = (CHECKSUM, COUNTER)
+
+
+class Status(StrEnum):
+    """Outcome of decoding one received frame."""
+
+    OK = "ok"
+    UNKNOWN_ID = "unknown_id"
+    BAD_DLC = "bad_dlc"
+    BAD_CHECKSUM = "bad_checksum"
+    COUNTER_GAP = "counter_gap"
+
+
+class Decoded(NamedTuple):
+    """One received frame: ``status``, the message ``name`` (None for an unknown id), the decoded SI
+    ``values`` (header signals included; empty unless the frame is valid) and ``gap``, the number of
+    frames lost just before this one (status ``counter_gap``). A NamedTuple: cheap to build per frame."""
+
+    status: Status
+    frame_id: int
+    name: str | None
+    values: dict[str, float]
+    timestamp: float
+    gap: int = 0
+
+    @property
+    def valid(self) -> bool:
+        """True when ``values`` can be used (status ok or counter_gap)."""
+        return self.status is Status.OK or self.status is Status.COUNTER_GAP
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def load_database(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None) -> Database:
+    """Load one or more DBC files (default ``dbc/rig.dbc``) into one cantools database.
+
+    Raises ConfigError (one line) for a missing or malformed file or a frame id defined twice.
+    """
+    if paths is None:
+        paths = [DEFAULT_DBC]
+    elif isinstance(paths, str | os.PathLike):
+        paths = [paths]
+    if not paths:
+        raise ConfigError("no DBC file given")
+    parts: list[tuple[Database, str]] = []
+    seen: dict[int, str] = {}
+    for path in paths:
+        try:
+            with open(path, encoding="cp1252") as stream:
+                text = stream.read()
+            part = cantools.database.load_string(text, database_format="dbc", strict=True)
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: DBC file not found") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"{path}: cannot read DBC file: {_first_line(err)}") from err
+        except (cantools.database.Error, ValueError, KeyError, IndexError, TypeError) as err:
+            raise ConfigError(f"{path}: not a valid DBC file: {_first_line(err)}") from err
+        if not part.messages:
+            raise ConfigError(f"{path}: DBC file defines no messages")
+        for message in part.messages:
+            if message.frame_id in seen:
+                raise ConfigError(
+                    f"{path}: frame id 0x{message.frame_id:X} ({message.name}) already defined by "
+                    f"{seen[message.frame_id]}"
+                )
+            seen[message.frame_id] = f"{message.name} in {path}"
+        parts.append((part, text))
+    if len(parts) == 1:
+        return parts[0][0]
+    db = Database(strict=True)
+    for _, text in parts:
+        db.add_dbc_string(text)
+    return db
+
+
+@dataclass(slots=True)
+class _Spec:
+    """Everything about one message the hot paths need, looked up once."""
+
+    message: DbcMessage
+    frame_id: int
+    extended: bool
+    fd: bool
+    brs: bool
+    length: int
+    checksum_byte: int | None
+    counter_mod: int | None
+    sample_mod: int | None
+    required: frozenset[str]
+    limits: dict[str, tuple[float, float]]
+    choices: dict[str, dict[str, int]]
+
+
+def _signal_limits(signal: Any) -> tuple[float, float]:
+    raw_lo = -(1 << (signal.length - 1)) if signal.is_signed else 0
+    raw_hi = (1 << (signal.length - 1)) - 1 if signal.is_signed else (1 << signal.length) - 1
+    a = raw_lo * signal.scale + signal.offset
+    b = raw_hi * signal.scale + signal.offset
+    lo, hi = min(a, b), max(a, b)
+    if signal.minimum is not None:
+        lo = max(lo, float(signal.minimum))
+    if signal.maximum is not None:
+        hi = min(hi, float(signal.maximum))
+    return lo, hi
+
+
+def fd_bitrate_switch(message: DbcMessage) -> bool:
+    """CAN FD bit-rate switch of a message: its ``CANFD_BRS`` attribute, default on."""
+    attributes = message.dbc.attributes if message.dbc is not None else {}
+    brs = attributes.get("CANFD_BRS")
+    return True if brs is None else str(brs.value) == "1"
+
+
+def _spec(message: DbcMessage) -> _Spec:
+    names = {s.name for s in message.signals}
+    checksum_byte = None
+    if CHECKSUM in names:
+        sig = message.get_signal_by_name(CHECKSUM)
+        if sig.length != 8 or sig.start % 8 or sig.byte_order != "little_endian":
+            raise ConfigError(
+                f"{message.name}.{CHECKSUM}: expected an 8-bit byte-aligned Intel signal, got start "
+                f"{sig.start} length {sig.length} {sig.byte_order}"
+            )
+        checksum_byte = sig.start // 8
+    counter_mod = 1 << message.get_signal_by_name(COUNTER).length if COUNTER in names else None
+    sample_mod = 1 << message.get_signal_by_name(SAMPLE_IDX).length if SAMPLE_IDX in names else None
+    return _Spec(
+        message=message,
+        frame_id=message.frame_id,
+        extended=message.is_extended_frame,
+        fd=message.is_fd,
+        brs=message.is_fd and fd_bitrate_switch(message),
+        length=message.length,
+        checksum_byte=checksum_byte,
+        counter_mod=counter_mod,
+        sample_mod=sample_mod,
+        required=frozenset(names - set(_AUTO) - {SAMPLE_IDX}),
+        limits={s.name: _signal_limits(s) for s in message.signals},
+        choices={
+            s.name: {str(label): int(value) for value, label in s.choices.items()}
+            for s in message.signals
+            if s.choices
+        },
+    )
+
+
+class Codec:
+    """Encode SI dicts to ``can.Message`` and decode received frames, for one database.
+
+    One instance per process side: it owns the transmit counters (per message) and the receive
+    continuity state (per frame id).
+    """
+
+    def __init__(self, db: Database | None = None) -> None:
+        self.db = load_database() if db is None else db
+        self._by_name = {m.name: _spec(m) for m in self.db.messages}
+        self._by_id = {(s.frame_id, s.extended): s for s in self._by_name.values()}
+        self._tx_counter = dict.fromkeys(self._by_name, 0)
+        self._tx_sample = dict.fromkeys(self._by_name, 0)
+        self._rx_last: dict[int, int] = {}
+        self.last_saturated: tuple[str, ...] = ()
+        self.saturations: dict[str, int] = dict.fromkeys(self._by_name, 0)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Message names, in database order."""
+        return tuple(self._by_name)
+
+    def message(self, name: str) -> DbcMessage:
+        """The cantools message called ``name`` (CodecError if unknown)."""
+        return self._lookup(name).message
+
+    def _lookup(self, name: str) -> _Spec:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise CodecError(
+                f"unknown message {name!r}; the database defines: {', '.join(self._by_name)}"
+            ) from None
+
+    def reset(self) -> None:
+        """Forget transmit counters and receive continuity (e.g. after a peer restarts)."""
+        self._tx_counter = dict.fromkeys(self._by_name, 0)
+        self._tx_sample = dict.fromkeys(self._by_name, 0)
+        self._rx_last.clear()
+
+    def encode(
+        self, name: str, values: Mapping[str, float | str], *, timestamp: float | None = None
+    ) -> can.Message:
+        """Build the frame of message ``name`` from SI ``values`` (every data signal, by name).
+
+        Counter and Checksum are added; SampleIdx is taken from ``values`` when given, else it counts
+        frames of this message. Enumerated signals also accept their label (``"estop"``).
+        Out-of-range values are saturated and flagged (module docstring).
+        """
+        spec = self._lookup(name)
+        if values.keys() != spec.required:
+            self._check_keys(spec, values)
+        data: dict[str, float] = {}
+        saturated: list[str] = []
+        for signal, value in values.items():
+            if isinstance(value, str):
+                value = self._choice(spec, signal, value)
+            elif not math.isfinite(value):
+                raise CodecError(f"{name}.{signal}: value {value!r} is not a finite number")
+            lo, hi = spec.limits[signal]
+            if value < lo:
+                value = lo
+                saturated.append(signal)
+            elif value > hi:
+                value = hi
+                saturated.append(signal)
+            data[signal] = value
+        if spec.counter_mod is not None:
+            data[COUNTER] = self._tx_counter[name]
+            self._tx_counter[name] = (data[COUNTER] + 1) % spec.counter_mod
+        if spec.sample_mod is not None:
+            if SAMPLE_IDX in values:
+                data[SAMPLE_IDX] = int(values[SAMPLE_IDX]) % spec.sample_mod
+            else:
+                data[SAMPLE_IDX] = self._tx_sample[name]
+            self._tx_sample[name] = (int(data[SAMPLE_IDX]) + 1) % spec.sample_mod
+        if spec.checksum_byte is not None:
+            data[CHECKSUM] = 0
+        payload = bytearray(spec.message.encode(data, scaling=True, padding=False, strict=False))
+        if spec.checksum_byte is not None:
+            payload[spec.checksum_byte] = frame_checksum(spec.frame_id, payload, spec.checksum_byte)
+        self.last_saturated = tuple(saturated)
+        if saturated:
+            self.saturations[name] += 1
+        return can.Message(
+            timestamp=time.time() if timestamp is None else timestamp,
+            arbitration_id=spec.frame_id,
+            is_extended_id=spec.extended,
+            is_fd=spec.fd,
+            bitrate_switch=spec.brs,
+            data=payload,
+        )
+
+    def _check_keys(self, spec: _Spec, values: Mapping[str, Any]) -> None:
+        given = set(values)
+        optional = {SAMPLE_IDX} if spec.sample_mod is not None else set()
+        missing = sorted(spec.required - given)
+        extra = sorted(given - spec.required - optional)
+        if missing or extra:
+            parts = []
+            if missing:
+                parts.append(f"missing signals {missing}")
+            if extra:
+                auto = [s for s in extra if s in _AUTO]
+                note = f" ({', '.join(auto)} are set by the codec)" if auto else ""
+                parts.append(f"unknown signals {extra}{note}")
+            raise CodecError(f"{spec.message.name}: {'; '.join(parts)}; expected {sorted(spec.required)}")
+
+    def _choice(self, spec: _Spec, signal: str, label: str) -> int:
+        table = spec.choices.get(signal, {})
+        if label not in table:
+            raise CodecError(
+                f"{spec.message.name}.{signal}: unknown value {label!r}; expected one of {sorted(table)}"
+            )
+        return table[label]
+
+    def decode(self, msg: can.Message) -> Decoded:
+        """Decode a received frame; never raises for a bad frame (see :class:`Status`)."""
+        frame_id = msg.arbitration_id
+        spec = self._by_id.get((frame_id, msg.is_extended_id))
+        if spec is None or msg.is_error_frame or msg.is_remote_frame:
+            return Decoded(Status.UNKNOWN_ID, frame_id, None if spec is None else spec.message.name, {},
+                           msg.timestamp)
+        data = msg.data
+        name = spec.message.name
+        if len(data) != spec.length:
+            return Decoded(Status.BAD_DLC, frame_id, name, {}, msg.timestamp)
+        if spec.checksum_byte is not None and data[spec.checksum_byte] != frame_checksum(
+            frame_id, data, spec.checksum_byte
+        ):
+            return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
+        values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
+        gap = 0
+        if spec.sample_mod is not None:
+            gap = self._continuity(frame_id, int(values[SAMPLE_IDX]), spec.sample_mod)
+        elif spec.counter_mod is not None:
+            gap = self._continuity(frame_id, int(values[COUNTER]), spec.counter_mod)
+        status = Status.COUNTER_GAP if gap else Status.OK
+        return Decoded(status, frame_id, name, values, msg.timestamp, gap)
+
+    def _continuity(self, frame_id: int, count: int, modulo: int) -> int:
+        last = self._rx_last.get(frame_id)
+        self._rx_last[frame_id] = count
+        if last is None:
+            return 0
+        return (count - last - 1) % modulo
+
+
+@dataclass(slots=True)
+class MessageStats:
+    """Receive counts of one message: valid ``frames``, ``lost`` (sum of counter gaps; a corrupt
+    frame also leaves a gap, so it is counted in both) and ``corrupt`` (bad DLC or checksum)."""
+
+    frames: int = 0
+    lost: int = 0
+    corrupt: int = 0
+
+
+@dataclass
+class FrameStats:
+    """Per-message frame statistics from :class:`Decoded` results (logger, daemon, controller)."""
+
+    messages: dict[str, MessageStats] = field(default_factory=dict)
+    unknown: dict[int, int] = field(default_factory=dict)
+
+    def add(self, result: Decoded) -> None:
+        """Count one decode result."""
+        if result.status is Status.UNKNOWN_ID:
+            self.unknown[result.frame_id] = self.unknown.get(result.frame_id, 0) + 1
+            return
+        stats = self.messages.get(result.name)  # type: ignore[arg-type]
+        if stats is None:
+            stats = self.messages[result.name] = MessageStats()  # type: ignore[index]
+        if result.status is Status.OK:
+            stats.frames += 1
+        elif result.status is Status.COUNTER_GAP:
+            stats.frames += 1
+            stats.lost += result.gap
+        else:
+            stats.corrupt += 1
+
+    @property
+    def total_frames(self) -> int:
+        return sum(s.frames for s in self.messages.values())
+
+    @property
+    def total_lost(self) -> int:
+        return sum(s.lost for s in self.messages.values())
+
+    @property
+    def total_corrupt(self) -> int:
+        return sum(s.corrupt for s in self.messages.values())
+
+    @property
+    def total_unknown(self) -> int:
+        return sum(self.unknown.values())
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``{"messages": {name: {frames, lost, corrupt}}, "unknown": {"0x123": n},
+        "totals": {...}}``."""
+        return {
+            "messages": {
+                name: {"frames": s.frames, "lost": s.lost, "corrupt": s.corrupt}
+                for name, s in sorted(self.messages.items())
+            },
+            "unknown": {f"0x{fid:X}": n for fid, n in sorted(self.unknown.items())},
+            "totals": {
+                "frames": self.total_frames,
+                "lost": self.total_lost,
+                "corrupt": self.total_corrupt,
+                "unknown": self.total_unknown,
+            },
+        }

@@ -1,0 +1,101 @@
+"""Signal roles: which (DBC message, signal) carries which physical quantity (TEAM.md "Signal roles").
+
+Roles are what the logger, the importers and the analysis key on; the DBC layout is free to change
+underneath. Signal names are unique across the shipped databases (``dbc/rig.dbc`` and the CAN FD
+variant ``dbc/rig_fd.dbc``) apart from the frame header signals in :data:`HEADER_SIGNALS`, so
+:data:`SIGNAL_ROLES` alone identifies a role; :data:`ROLES` spells the full mapping per message.
+
+The three aero command slots follow the car YAML's actuator order; with the default actuator names
+(:data:`DEFAULT_ACTUATORS`) their roles are ``cmd_aero_<actuator>``. :func:`aero_roles` gives the
+roles for other actuator names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rig.errors import ConfigError
+
+CORNERS = ("fl", "fr", "rl", "rr")
+SPRUNG_POINTS = ("fl", "fr", "rl", "rr", "front", "rear")
+DEFAULT_ACTUATORS = ("aero_front", "aero_rear_left", "aero_rear_right")
+AERO_SIGNALS = ("ForceFront", "ForceRearLeft", "ForceRearRight")
+HEADER_SIGNALS = ("Checksum", "Counter", "SampleIdx")
+
+
+def _tag(point: str) -> str:
+    return point.upper() if len(point) == 2 else point.capitalize()
+
+
+SIGNAL_ROLES: dict[str, str] = {
+    **{f"AccSprung{_tag(p)}": f"acc_sprung_{p}" for p in SPRUNG_POINTS},
+    **{f"Gyro{a.capitalize()}": f"gyro_{a}" for a in ("pitch", "roll", "yaw")},
+    **{f"AccUnsprung{c.upper()}": f"acc_unsprung_{c}" for c in CORNERS},
+    **{f"Load{c.upper()}": f"load_{c}" for c in CORNERS},
+    **{f"Damper{c.upper()}": f"damper_{c}" for c in CORNERS},
+    **{f"Wheelpan{c.upper()}": f"wheelpan_{c}" for c in CORNERS},
+}
+"""Sensor signal name -> role."""
+
+SENSOR_MESSAGES: dict[str, tuple[str, ...]] = {
+    # dbc/rig.dbc (classic CAN, 200 Hz)
+    "CarAccSprungF": ("AccSprungFL", "AccSprungFR"),
+    "CarAccSprungR": ("AccSprungRL", "AccSprungRR"),
+    "CarAccSprungC": ("AccSprungFront", "AccSprungRear"),
+    "CarGyro": ("GyroPitch", "GyroRoll"),
+    "CarGyroYaw": ("GyroYaw",),
+    "CarAccUnsprungF": ("AccUnsprungFL", "AccUnsprungFR"),
+    "CarAccUnsprungR": ("AccUnsprungRL", "AccUnsprungRR"),
+    "CarLoadF": ("LoadFL", "LoadFR"),
+    "CarLoadR": ("LoadRL", "LoadRR"),
+    "CarDamperF": ("DamperFL", "DamperFR"),
+    "CarDamperR": ("DamperRL", "DamperRR"),
+    "CarWheelpanF": ("WheelpanFL", "WheelpanFR"),
+    "CarWheelpanR": ("WheelpanRL", "WheelpanRR"),
+    # dbc/rig_fd.dbc (CAN FD, 1 kHz)
+    "CarChassisFd": (*(f"AccSprung{_tag(p)}" for p in SPRUNG_POINTS), "GyroPitch", "GyroRoll", "GyroYaw"),
+    "CarCornersFd": tuple(f"{kind}{c.upper()}" for kind in ("AccUnsprung", "Load", "Damper", "Wheelpan")
+                          for c in CORNERS),
+}
+"""Sensor message -> its data signals (header signals excluded), for both shipped databases."""
+
+COMMAND_MESSAGES: dict[str, tuple[str, ...]] = {
+    **{f"RigWheelpanCmd{c.upper()}": ("Position", "Velocity") for c in CORNERS},
+    "RigAeroCmd": AERO_SIGNALS,
+}
+"""Command message -> its data signals."""
+
+
+def aero_roles(actuators: Sequence[str] = DEFAULT_ACTUATORS) -> dict[tuple[str, str], str]:
+    """Roles of the three ``RigAeroCmd`` slots for the car's actuator names, in YAML order."""
+    if len(actuators) != len(AERO_SIGNALS):
+        raise ConfigError(
+            f"RigAeroCmd has {len(AERO_SIGNALS)} force slots, car defines {len(actuators)} actuators: "
+            f"{list(actuators)}"
+        )
+    pairs = zip(AERO_SIGNALS, actuators, strict=True)
+    return {("RigAeroCmd", sig): f"cmd_aero_{name}" for sig, name in pairs}
+
+
+ROLES: dict[tuple[str, str], str] = {
+    **{(msg, sig): SIGNAL_ROLES[sig] for msg, sigs in SENSOR_MESSAGES.items() for sig in sigs},
+    **{(f"RigWheelpanCmd{c.upper()}", "Position"): f"cmd_wheelpan_{c}" for c in CORNERS},
+    **aero_roles(),
+}
+"""(message, signal) -> role for every data signal of both shipped databases (default actuators)."""
+
+VELOCITY_FEEDFORWARD: dict[tuple[str, str], str] = {
+    (f"RigWheelpanCmd{c.upper()}", "Velocity"): f"vr_{c}" for c in CORNERS
+}
+"""Wheelpan velocity feed-forward signals -> the model input they feed (m/s)."""
+
+
+def role_of(message: str, signal: str) -> str | None:
+    """The role of one signal, or None for header, control and status signals."""
+    return ROLES.get((message, signal))
+
+
+def signals_by_role(message_names: Sequence[str]) -> dict[str, tuple[str, str]]:
+    """Role -> (message, signal) over the given messages (e.g. the messages of one loaded DBC)."""
+    wanted = set(message_names)
+    return {role: key for key, role in ROLES.items() if key[0] in wanted}

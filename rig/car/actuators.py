@@ -1,0 +1,222 @@
+"""Servo-hydraulic actuators of the seven-post rig (seed 002: four wheelpans, three aero/inertial actuators).
+
+Wheelpans: a position loop closed through a second-order servo,
+    x'' = wn^2 (x_c - x) + 2 zeta wn (k_ff v_c - x'),   wn = 2 pi f_bw,
+so with velocity feed-forward (k_ff = 1) X/X_c = (wn^2 + 2 zeta wn s) / (s^2 + 2 zeta wn s + wn^2).
+Aero actuators: a force loop, first order (F' = wc (F_c - F)) or second order like the wheelpans.
+Each bank is discretised exactly for a zero-order-hold command (matrix exponential of the block
+[[A, B], [0, 0]] dt, as ``scipy.signal.cont2discrete`` does), then the achieved rate and value are
+clamped to the velocity (or force-rate) limit and the stroke (or force) range, so feedback shows
+what the hardware achieved, not what was commanded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+from rig.controller.schema import Param, check_mapping
+from rig.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class WheelpanSpec:
+    """Wheelpan actuator: stroke +-``stroke_m`` about neutral, limits, servo bandwidth and damping."""
+
+    stroke_m: float = 0.05
+    velocity_m_per_s: float = 1.0
+    acceleration_m_per_s2: float = 150.0
+    bandwidth_hz: float = 40.0
+    damping: float = 0.7
+    feed_forward: bool = True
+
+
+@dataclass(frozen=True)
+class AeroSpec:
+    """Aero/inertial actuator force loop: range, rate limit and dynamics (order 1 or 2)."""
+
+    force_min_n: float = -10000.0
+    force_max_n: float = 10000.0
+    rate_n_per_s: float = 200000.0
+    order: int = 2
+    bandwidth_hz: float = 20.0
+    damping: float = 0.7
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """The rig hardware the car sits on: actuators and the safety timing.
+
+    ``watchdog_s``: no command frame for this long while running (or no RigHeartbeat for
+    ``heartbeat_timeout_s``) -> fault and ramp to neutral over ``neutral_ramp_s``; a stop ramps over
+    ``neutral_ramp_s`` too, an e-stop over ``estop_ramp_s``. ``command_buffer_s`` > 0 plays the
+    command frames back through a jitter buffer of that delay (exact waveform, fixed latency);
+    0 follows each frame at once with a second-order hold (lowest latency).
+    """
+
+    wheelpan: WheelpanSpec = field(default_factory=WheelpanSpec)
+    aero: AeroSpec = field(default_factory=AeroSpec)
+    watchdog_s: float = 0.25
+    heartbeat_timeout_s: float = 0.5
+    command_buffer_s: float = 0.0
+    neutral_ramp_s: float = 0.5
+    estop_ramp_s: float = 0.1
+
+
+_WHEELPAN_PARAMS = {
+    "stroke_m": Param(default=WheelpanSpec.stroke_m, positive=True),
+    "velocity_m_per_s": Param(default=WheelpanSpec.velocity_m_per_s, positive=True),
+    "acceleration_m_per_s2": Param(default=WheelpanSpec.acceleration_m_per_s2, positive=True),
+    "bandwidth_hz": Param(default=WheelpanSpec.bandwidth_hz, positive=True),
+    "damping": Param(default=WheelpanSpec.damping, positive=True),
+    "feed_forward": Param(bool, default=WheelpanSpec.feed_forward),
+}
+_AERO_PARAMS = {
+    "force_min_n": Param(default=AeroSpec.force_min_n),
+    "force_max_n": Param(default=AeroSpec.force_max_n),
+    "rate_n_per_s": Param(default=AeroSpec.rate_n_per_s, positive=True),
+    "order": Param(int, default=AeroSpec.order, min=1, max=2),
+    "bandwidth_hz": Param(default=AeroSpec.bandwidth_hz, positive=True),
+    "damping": Param(default=AeroSpec.damping, positive=True),
+}
+_RIG_PARAMS = {
+    "wheelpan": Param(dict, default=None),
+    "aero": Param(dict, default=None),
+    "watchdog_s": Param(default=RigSpec.watchdog_s, positive=True),
+    "heartbeat_timeout_s": Param(default=RigSpec.heartbeat_timeout_s, positive=True),
+    "command_buffer_s": Param(default=RigSpec.command_buffer_s, min=0.0),
+    "neutral_ramp_s": Param(default=RigSpec.neutral_ramp_s, positive=True),
+    "estop_ramp_s": Param(default=RigSpec.estop_ramp_s, positive=True),
+}
+
+
+def rig_spec_from_mapping(spec: Mapping[str, Any] | None, *, source: str) -> RigSpec:
+    """Build a :class:`RigSpec` from a ``rig:`` mapping (every key optional); ConfigError on bad keys."""
+    if spec is None:
+        return RigSpec()
+    top = check_mapping(spec, _RIG_PARAMS, source=source, where="rig", error=ConfigError)
+    wheelpan = check_mapping(
+        top.pop("wheelpan") or {}, _WHEELPAN_PARAMS, source=source, where="rig.wheelpan", error=ConfigError
+    )
+    aero = check_mapping(
+        top.pop("aero") or {}, _AERO_PARAMS, source=source, where="rig.aero", error=ConfigError
+    )
+    if aero["force_max_n"] <= aero["force_min_n"]:
+        raise ConfigError(f"{source}: rig.aero.force_max_n: must exceed force_min_n={aero['force_min_n']:g}")
+    return RigSpec(wheelpan=WheelpanSpec(**wheelpan), aero=AeroSpec(**aero), **top)
+
+
+def rig_spec_to_mapping(spec: RigSpec) -> dict[str, Any]:
+    """Inverse of :func:`rig_spec_from_mapping` (for metadata and child processes)."""
+    out: dict[str, Any] = {f.name: getattr(spec, f.name) for f in fields(spec)}
+    out["wheelpan"] = {f.name: getattr(spec.wheelpan, f.name) for f in fields(spec.wheelpan)}
+    out["aero"] = {f.name: getattr(spec.aero, f.name) for f in fields(spec.aero)}
+    return out
+
+
+def _discretise(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = a
+    block[:n, n:] = b
+    phi = expm(block * dt_s)
+    return phi[:n, :n], phi[:n, n:]
+
+
+class ServoBank:
+    """``count`` identical servo loops (order 1 or 2) stepped together at ``dt_s``.
+
+    State per channel: value and rate. Inputs per channel: command and rate command; the rate
+    command (feed-forward) is used only when ``feed_forward`` is true. ``value`` is clamped to
+    [lo, hi] and ``rate`` to +-``rate_limit`` after each step; at a clamp the rate is zeroed.
+    The update runs on Python floats: for a handful of channels that is several times faster
+    than small numpy operations, and it allocates nothing per step.
+    """
+
+    def __init__(
+        self,
+        *,
+        count: int,
+        dt_s: float,
+        order: int,
+        bandwidth_hz: float,
+        damping: float,
+        lo: float,
+        hi: float,
+        rate_limit: float,
+        feed_forward: bool = False,
+    ) -> None:
+        wn = 2 * np.pi * bandwidth_hz
+        if order == 1:
+            a = np.array([[-wn, 0.0], [0.0, 0.0]])
+            b = np.array([[wn, 0.0], [0.0, 0.0]])
+        else:
+            kff = 1.0 if feed_forward else 0.0
+            a = np.array([[0.0, 1.0], [-(wn**2), -2 * damping * wn]])
+            b = np.array([[0.0, 0.0], [wn**2, 2 * damping * wn * kff]])
+        self.order = order
+        self.wn = wn
+        self.ad, self.bd = _discretise(a, b, dt_s)
+        self._coef = [float(c) for c in (*self.ad.ravel(), *self.bd.ravel())]
+        self.dt_s = dt_s
+        self.lo, self.hi, self.rate_limit = lo, hi, rate_limit
+        self.count = count
+        self.value = [0.0] * count
+        self.rate = [0.0] * count
+
+    def reset(self, value: float = 0.0) -> None:
+        self.value = [float(value)] * self.count
+        self.rate = [0.0] * self.count
+
+    def step(self, command, rate_command) -> None:
+        """Advance one step with the commands (sequences of ``count`` floats) held over it (ZOH)."""
+        a00, a01, a10, a11, b00, b01, b10, b11 = self._coef
+        lo, hi, vmax, dt, first = self.lo, self.hi, self.rate_limit, self.dt_s, self.order == 1
+        value, rate = self.value, self.rate
+        for i in range(self.count):
+            x, v, c, rc = value[i], rate[i], float(command[i]), float(rate_command[i])
+            x_new = a00 * x + a01 * v + b00 * c + b01 * rc
+            v_new = (x_new - x) / dt if first else a10 * x + a11 * v + b10 * c + b11 * rc
+            if v_new > vmax or v_new < -vmax:
+                v_new = vmax if v_new > 0 else -vmax
+                if first:
+                    x_new = x + v_new * dt
+            if x_new > hi or x_new < lo:
+                x_new = hi if x_new > hi else lo
+                v_new = 0.0
+            value[i] = x_new
+            rate[i] = v_new
+
+
+def wheelpan_bank(spec: WheelpanSpec, *, dt_s: float) -> ServoBank:
+    """The four wheelpan position loops (fl fr rl rr)."""
+    return ServoBank(
+        count=4,
+        dt_s=dt_s,
+        order=2,
+        bandwidth_hz=spec.bandwidth_hz,
+        damping=spec.damping,
+        lo=-spec.stroke_m,
+        hi=spec.stroke_m,
+        rate_limit=spec.velocity_m_per_s,
+        feed_forward=spec.feed_forward,
+    )
+
+
+def aero_bank(spec: AeroSpec, *, count: int, dt_s: float) -> ServoBank:
+    """The aero/inertial force loops (front, rear left, rear right)."""
+    return ServoBank(
+        count=count,
+        dt_s=dt_s,
+        order=spec.order,
+        bandwidth_hz=spec.bandwidth_hz,
+        damping=spec.damping,
+        lo=spec.force_min_n,
+        hi=spec.force_max_n,
+        rate_limit=spec.rate_n_per_s,
+    )

@@ -1,0 +1,800 @@
+"""The real-time car daemon: the ride model on the rig's actuators, paced at 1 kHz, on a CAN bus.
+
+Per physics step k (t = k dt from the daemon's start):
+
+1. drain the bus (non-blocking): commands, RigControl, RigHeartbeat; malformed frames are counted
+   and dropped;
+2. :class:`Supervisor` turns the latest commands into actuator set-points (a second-order hold from
+   each frame's position and velocity and the acceleration between frames), evaluated at the middle
+   of the step (the servo's zero-order hold then has no half-step phase lead), or a cosine ramp
+   to neutral after a stop, an
+   e-stop or a watchdog trip (no command frame for ``watchdog_s`` or no RigHeartbeat for
+   ``heartbeat_timeout_s``);
+3. :class:`CarPhysics` steps the servo-hydraulic actuators (:mod:`rig.car.actuators`) and feeds what
+   they achieved (zr, vr, aero forces) into the SAME :class:`rig.model.simulate.Stepper` that
+   :func:`rig.model.simulate.simulate` uses offline;
+4. :class:`SensorBank` samples the sensor messages whose DBC cycle time is due, with sample index
+   ``k / decimation`` and the configured noise, offset, gain, quantisation and latency; their
+   frames go out over the following steps (a few per step, wheelpan feedback first) so that no
+   single step pays for encoding them all.
+
+The car file's ``truth`` section (extra elements, ``truth.sensors`` imperfections) is applied here
+and nowhere else: it is never sent on the bus nor recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+import numpy as np
+
+from rig.can import Codec, Status
+from rig.can.codec import SAMPLE_IDX
+from rig.can.roles import AERO_SIGNALS, SIGNAL_ROLES
+from rig.car.actuators import RigSpec, aero_bank, rig_spec_from_mapping, wheelpan_bank
+from rig.car.batch import FrameBatcher
+from rig.car.pacing import Pacer
+from rig.controller.schema import Param, check_mapping
+from rig.controller.signals import CORNERS
+from rig.controller.streamer import Command, State
+from rig.errors import ConfigError
+from rig.model import build_model
+from rig.model.config import CarConfig
+from rig.model.simulate import Stepper
+
+_IMPERFECTION = {
+    "noise_sd": Param(default=0.0, min=0.0, doc="white noise standard deviation, SI"),
+    "offset": Param(default=0.0, doc="added offset, SI"),
+    "gain": Param(default=1.0, doc="scale factor"),
+    "lsb": Param(default=0.0, min=0.0, doc="quantisation step (0: only the DBC scaling)"),
+    "latency_s": Param(default=0.0, min=0.0, doc="delay, rounded to physics steps"),
+}
+ROLE_FAMILIES = ("acc_sprung", "acc_unsprung", "gyro", "load", "damper", "wheelpan")
+
+
+@dataclass(frozen=True)
+class Imperfection:
+    """Sensor imperfection: measured = round((gain * true(t - latency) + offset + noise) / lsb) * lsb."""
+
+    noise_sd: float = 0.0
+    offset: float = 0.0
+    gain: float = 1.0
+    lsb: float = 0.0
+    latency_s: float = 0.0
+
+    def combine(self, other: Imperfection) -> Imperfection:
+        """Both in series (noise powers add, latencies add, the coarser quantisation wins)."""
+        return Imperfection(
+            noise_sd=float(np.hypot(self.noise_sd, other.noise_sd)),
+            offset=self.offset * other.gain + other.offset,
+            gain=self.gain * other.gain,
+            lsb=max(self.lsb, other.lsb),
+            latency_s=self.latency_s + other.latency_s,
+        )
+
+
+def parse_imperfections(raw: Any, *, source: str, where: str) -> dict[str, Imperfection]:
+    """``{role or family: {noise_sd, offset, gain, lsb, latency_s}}`` -> Imperfection per key."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{source}: {where}: expected a mapping of sensor roles, got {raw!r}")
+    valid = set(SIGNAL_ROLES.values()) | set(ROLE_FAMILIES)
+    out = {}
+    for key, spec in raw.items():
+        if key not in valid:
+            raise ConfigError(
+                f"{source}: {where}.{key}: unknown sensor role or family "
+                f"(families: {', '.join(ROLE_FAMILIES)}; or a role such as load_fl)"
+            )
+        out[key] = Imperfection(
+            **check_mapping(spec, _IMPERFECTION, source=source, where=f"{where}.{key}", error=ConfigError)
+        )
+    return out
+
+
+def role_family(role: str) -> str:
+    return next((f for f in ROLE_FAMILIES if role.startswith(f + "_")), role)
+
+
+def imperfection_for(role: str, table: Mapping[str, Imperfection]) -> Imperfection:
+    """The exact role's entry, else its family's, else none."""
+    return table.get(role) or table.get(role_family(role)) or Imperfection()
+
+
+class CarPhysics:
+    """Actuators + model: ``step(pos_cmd, vel_cmd, force_cmd)`` advances one ``dt_s`` and returns y.
+
+    ``u`` (model input order) holds what the actuators achieved; ``y`` the model outputs.
+    """
+
+    def __init__(
+        self, car: CarConfig, *, rig: RigSpec, dt_s: float, kind: str = "full7", include_truth: bool = True
+    ) -> None:
+        self.car = car
+        self.dt_s = dt_s
+        self.model = build_model(car, kind, include_truth=include_truth)
+        self.stepper = Stepper(self.model, dt_s)
+        self.actuator_names = tuple(car.actuators)
+        self.wheelpans = wheelpan_bank(rig.wheelpan, dt_s=dt_s)
+        self.aero = aero_bank(rig.aero, count=len(self.actuator_names), dt_s=dt_s)
+        names = self.model.input_names
+        self._zr = np.array([names.index(f"zr_{c}") for c in CORNERS])
+        self._vr = np.array([names.index(f"vr_{c}") for c in CORNERS])
+        self._f = np.array([names.index(f"f_{a}") for a in self.actuator_names], dtype=int)
+        self.u = np.zeros(len(names))
+        self.y = np.zeros(len(self.model.output_names))
+        self.static_loads_n = self.model.static_corner_loads_n()
+        self._zero_rates = [0.0] * len(self.actuator_names)
+        self.steps = 0
+
+    def step(self, pos_cmd: np.ndarray, vel_cmd: np.ndarray, force_cmd: np.ndarray) -> np.ndarray:
+        if self.steps:
+            self.wheelpans.step(pos_cmd, vel_cmd)
+            self.aero.step(force_cmd, self._zero_rates)
+        self.u[self._zr] = self.wheelpans.value
+        self.u[self._vr] = self.wheelpans.rate
+        self.u[self._f] = self.aero.value
+        self.stepper.step(self.u, out=self.y)
+        self.steps += 1
+        return self.y
+
+
+@dataclass
+class FaultEvent:
+    fault: str
+    t_s: float
+    detail: str = ""
+
+
+class CommandBuffer:
+    """Jitter buffer of one command message: samples played back on their own time base.
+
+    Sample n (numbered by the frame's 4-bit Counter, unwrapped in arrival order) belongs at
+    t0 + n T, where t0 is the arrival time of the first frame after the start (fixed: moving it would
+    stretch or squeeze the played waveform in time). Playback at t reads
+    the stream at s = (t - delay - t0) / T: a cubic Hermite between samples floor(s) and floor(s) + 1
+    from their values x and rates v (h00 x0 + h10 T v0 + h01 x1 + h11 T v1; linear without rates),
+    the last sample held when the stream has not reached s yet. Transport jitter below ``delay`` then
+    leaves the played waveform exactly the commanded one, ``delay`` later.
+    """
+
+    SIZE = 64
+
+    def __init__(self, *, width: int, period_s: float, delay_s: float, rates: bool) -> None:
+        self.period_s = period_s
+        self.delay_s = delay_s
+        self.has_rates = rates
+        self.values = np.zeros((self.SIZE, width))
+        self.rates = np.zeros((self.SIZE, width))
+        self.reset()
+
+    def reset(self) -> None:
+        self.seq = -1
+        self.counter: int | None = None
+        self.t0 = np.inf
+
+    def push(self, counter: int, values: list[float], rates: list[float] | None, t_s: float) -> None:
+        step = 0 if self.counter is None else ((counter - self.counter) % 16 or 16)
+        first = self.seq + 1
+        self.seq += step if self.counter is not None else 1
+        for n in range(max(first, self.seq - self.SIZE + 1), self.seq + 1):  # lost frames: repeat
+            self.values[n % self.SIZE] = values
+            self.rates[n % self.SIZE] = rates if rates is not None else 0.0
+        self.counter = counter
+        if self.seq == 0:
+            self.t0 = t_s
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(values, rates) at ``t_s``, or None before the first frame."""
+        if self.seq < 0:
+            return None
+        s = (t_s - self.delay_s - self.t0) / self.period_s
+        oldest = max(0, self.seq - self.SIZE + 2)
+        if s >= self.seq:
+            return self.values[self.seq % self.SIZE], np.zeros_like(self.values[0])
+        s = max(s, float(oldest))
+        i = int(s)
+        u = s - i
+        x0, x1 = self.values[i % self.SIZE], self.values[(i + 1) % self.SIZE]
+        T = self.period_s
+        if not self.has_rates:
+            return x0 + u * (x1 - x0), (x1 - x0) / T
+        v0, v1 = self.rates[i % self.SIZE], self.rates[(i + 1) % self.SIZE]
+        u2, u3 = u * u, u * u * u
+        x = (
+            (2 * u3 - 3 * u2 + 1) * x0
+            + (u3 - 2 * u2 + u) * T * v0
+            + (3 * u2 - 2 * u3) * x1
+            + (u3 - u2) * T * v1
+        )
+        v = (
+            (6 * u2 - 6 * u) * x0
+            + (3 * u2 - 4 * u + 1) * T * v0
+            + (6 * u - 6 * u2) * x1
+            + (3 * u2 - 2 * u) * T * v1
+        ) / T
+        return x, v
+
+
+class Supervisor:
+    """Rig state machine and watchdog: which set-points the actuators get at time ``t``.
+
+    States: idle (neutral, waiting for start), running (following commands), stopped (ramped to
+    neutral by a stop), fault (watchdog: ramped to neutral, cleared by start or reset), estop
+    (ramped to neutral over ``estop_ramp_s``, latched until reset). The heartbeat watchdog runs
+    from the start command, the command watchdog from the first command frame after it.
+    """
+
+    def __init__(self, rig: RigSpec, *, n_aero: int, cmd_cycle_s: float) -> None:
+        self.rig = rig
+        self.state = State.IDLE
+        self.faults: list[FaultEvent] = []
+        self.watchdog_latched = False
+        self.estop_latched = False
+        self.hold_s = 1.5 * cmd_cycle_s
+        self.pos = np.zeros(4)
+        self.vel = np.zeros(4)
+        self.acc = np.zeros(4)
+        self.t_cmd = np.zeros(4)
+        self.cmd_cycle_s = cmd_cycle_s
+        self.force = np.zeros(n_aero)
+        self.last_cmd_s = 0.0
+        self.last_heartbeat_s = 0.0
+        self.armed = False
+        self._ramp_from: tuple[np.ndarray, np.ndarray] | None = None
+        self._ramp_t0 = 0.0
+        self._ramp_s = rig.neutral_ramp_s
+        self.pos_cmd = np.zeros(4)
+        self.vel_cmd = np.zeros(4)
+        self.force_cmd = np.zeros(n_aero)
+        self.buffered = rig.command_buffer_s > 0
+        self._stop_at: float | None = None
+        self._wheelpan_buffers = [
+            CommandBuffer(width=1, period_s=cmd_cycle_s, delay_s=rig.command_buffer_s, rates=True)
+            for _ in range(4)
+        ]
+        self._aero_buffer = CommandBuffer(
+            width=n_aero, period_s=cmd_cycle_s, delay_s=rig.command_buffer_s, rates=False
+        )
+
+    def control(self, command: int, t_s: float) -> None:
+        if command == Command.START and not self.estop_latched:
+            self.state = State.RUNNING
+            self.armed = False
+            self.watchdog_latched = False
+            self.last_cmd_s = self.last_heartbeat_s = t_s
+            self.pos[:] = self.pos_cmd
+            self.vel[:] = 0.0
+            self.acc[:] = 0.0
+            self.t_cmd[:] = t_s
+            self.force[:] = self.force_cmd
+            self._ramp_from = None
+            self._stop_at = None
+            for buffer in (*self._wheelpan_buffers, self._aero_buffer):
+                buffer.reset()
+        elif command == Command.STOP and self.state == State.RUNNING:
+            if self.buffered:  # the buffer still holds the last command_buffer_s of the plan
+                self._stop_at = t_s + self.rig.command_buffer_s
+            else:
+                self._to_neutral(State.STOPPED, t_s, self.rig.neutral_ramp_s)
+        elif command == Command.ESTOP:
+            if not self.estop_latched:
+                self.faults.append(FaultEvent("estop", t_s))
+            self.estop_latched = True
+            if self.state != State.ESTOP:
+                self._to_neutral(State.ESTOP, t_s, self.rig.estop_ramp_s)
+        elif command == Command.RESET:
+            self.estop_latched = False
+            self.watchdog_latched = False
+            if self.state in (State.ESTOP, State.FAULT):
+                self.state = State.STOPPED
+
+    def _to_neutral(self, state: State, t_s: float, ramp_s: float) -> None:
+        self.state = state
+        self._ramp_from = (self.pos_cmd.copy(), self.force_cmd.copy())
+        self._ramp_t0 = t_s
+        self._ramp_s = ramp_s
+
+    def wheelpan(
+        self, corner: int, position_m: float, velocity_m_per_s: float, t_s: float, counter: int | None = None
+    ) -> None:
+        """A command frame: position and velocity of one instant. Buffered mode (``command_buffer_s``
+        > 0 and a ``counter``): into the jitter buffer. Hold mode: the acceleration is estimated
+        from the previous frame's velocity when it came about one cycle earlier."""
+        if self.state == State.RUNNING and self.buffered and counter is not None:
+            self._wheelpan_buffers[corner].push(counter, [position_m], [velocity_m_per_s], t_s)
+            self.last_cmd_s = t_s
+            self.armed = True
+        elif self.state == State.RUNNING:
+            gap = t_s - self.t_cmd[corner]
+            ok = 0.5 * self.cmd_cycle_s < gap < 2.5 * self.cmd_cycle_s
+            self.acc[corner] = (velocity_m_per_s - self.vel[corner]) / gap if ok else 0.0
+            self.pos[corner] = position_m
+            self.vel[corner] = velocity_m_per_s
+            self.t_cmd[corner] = t_s
+            self.last_cmd_s = t_s
+            self.armed = True
+
+    def aero(self, forces: list[float], t_s: float, counter: int | None = None) -> None:
+        if self.state == State.RUNNING and self.buffered and counter is not None:
+            self._aero_buffer.push(counter, forces, None, t_s)
+            self.last_cmd_s = t_s
+        elif self.state == State.RUNNING:
+            self.force[:] = forces
+            self.last_cmd_s = t_s
+
+    def heartbeat(self, t_s: float) -> None:
+        self.last_heartbeat_s = t_s
+
+    def update(self, t_s: float) -> None:
+        """Check the watchdog and compute ``pos_cmd``, ``vel_cmd``, ``force_cmd`` for time ``t_s``."""
+        if self.state == State.RUNNING and self._stop_at is not None and t_s >= self._stop_at:
+            self._stop_at = None
+            self._to_neutral(State.STOPPED, t_s, self.rig.neutral_ramp_s)
+        if self.state == State.RUNNING and self._stop_at is None:
+            silent_cmd = t_s - self.last_cmd_s if self.armed else 0.0
+            silent_hb = t_s - self.last_heartbeat_s
+            if silent_cmd > self.rig.watchdog_s or silent_hb > self.rig.heartbeat_timeout_s:
+                which = "commands" if silent_cmd > self.rig.watchdog_s else "RigHeartbeat"
+                self.faults.append(
+                    FaultEvent("watchdog", t_s, f"no {which} for {max(silent_cmd, silent_hb):.3f} s")
+                )
+                self.watchdog_latched = True
+                self._to_neutral(State.FAULT, t_s, self.rig.neutral_ramp_s)
+        if self.state == State.RUNNING and self.buffered:
+            for c, buffer in enumerate(self._wheelpan_buffers):
+                got = buffer.sample(t_s)
+                if got is not None:
+                    self.pos_cmd[c], self.vel_cmd[c] = got[0][0], got[1][0]
+            got = self._aero_buffer.sample(t_s)
+            if got is not None:
+                self.force_cmd[:] = got[0]
+        elif self.state == State.RUNNING:
+            # second-order hold: x + v age + a age^2 / 2 (and v + a age), frozen after hold_s
+            age = np.clip(t_s - self.t_cmd, 0.0, self.hold_s)
+            fresh = t_s - self.t_cmd < self.hold_s
+            self.pos_cmd[:] = self.pos + age * (self.vel + 0.5 * self.acc * age)
+            self.vel_cmd[:] = np.where(fresh, self.vel + self.acc * age, 0.0)
+            self.force_cmd[:] = self.force
+        elif self._ramp_from is not None:
+            pos0, force0 = self._ramp_from
+            u = min(max((t_s - self._ramp_t0) / self._ramp_s, 0.0), 1.0)
+            s = 0.5 * (1 - np.cos(np.pi * u))
+            ds = 0.5 * np.pi / self._ramp_s * np.sin(np.pi * u) if u < 1 else 0.0
+            self.pos_cmd[:] = pos0 * (1 - s)
+            self.vel_cmd[:] = -pos0 * ds
+            self.force_cmd[:] = force0 * (1 - s)
+        else:
+            self.pos_cmd[:] = 0.0
+            self.vel_cmd[:] = 0.0
+            self.force_cmd[:] = 0.0
+
+
+@dataclass
+class _Channel:
+    signal: str
+    source: int
+    gain: float
+    offset: float
+    noise_sd: float
+    lsb: float
+    delay: int
+
+
+@dataclass
+class _SensorMessage:
+    name: str
+    decimation: int
+    channels: list[_Channel] = field(default_factory=list)
+
+
+class SensorBank:
+    """Sensor frames from the physics state: the sources, imperfections, latency line and schedule.
+
+    Source vector per step: ``[y (model outputs), wheelpan positions (4), aero forces, 0]``; a load
+    cell adds the static corner load (gravity) to the dynamic ``f_cp``.
+    """
+
+    def __init__(
+        self, physics: CarPhysics, codec: Codec, *, imperfections: Mapping[str, Imperfection], seed: int
+    ) -> None:
+        model = physics.model
+        outputs = {name: i for i, name in enumerate(model.output_names)}
+        n_y = len(model.output_names)
+        self.physics = physics
+        self.codec = codec
+        self.rng = np.random.default_rng(seed)
+        self.source = np.zeros(n_y + 4 + len(physics.actuator_names) + 1)
+        self._zero = self.source.size - 1
+        self.unmodelled: list[str] = []
+        self.messages: list[_SensorMessage] = []
+        dt = physics.dt_s
+        max_delay = 0
+        for message in codec.db.messages:
+            names = {s.name for s in message.signals}
+            if SAMPLE_IDX not in names or not message.cycle_time:
+                continue
+            decimation = round(message.cycle_time * 1e-3 / dt)
+            if decimation < 1 or abs(decimation * dt - message.cycle_time * 1e-3) > 1e-9:
+                raise ConfigError(
+                    f"{message.name}: cycle time {message.cycle_time} ms is not a multiple of the "
+                    f"physics step {dt * 1e3:g} ms"
+                )
+            entry = _SensorMessage(message.name, decimation)
+            for sig in message.signals:
+                role = SIGNAL_ROLES.get(sig.name)
+                if role is None:
+                    continue
+                source, offset = self._source(role, outputs, n_y, physics)
+                imp = imperfection_for(role, imperfections)
+                delay = round(imp.latency_s / dt)
+                max_delay = max(max_delay, delay)
+                entry.channels.append(
+                    _Channel(
+                        sig.name,
+                        source,
+                        imp.gain,
+                        offset * imp.gain + imp.offset,
+                        imp.noise_sd,
+                        imp.lsb,
+                        delay,
+                    )
+                )
+            self.messages.append(entry)
+        self.depth = max_delay + 1
+        self.history = np.zeros((self.depth, self.source.size))
+
+    def _source(
+        self, role: str, outputs: Mapping[str, int], n_y: int, physics: CarPhysics
+    ) -> tuple[int, float]:
+        family = role_family(role)
+        name = role[len(family) + 1 :]
+        key = {
+            "acc_sprung": f"acc_{name}",
+            "acc_unsprung": f"acc_u_{name}",
+            "gyro": {"pitch": "theta_p_d", "roll": "theta_r_d"}.get(name, ""),
+            "load": f"f_cp_{name}",
+            "damper": f"damper_x_{name}",
+        }.get(family)
+        if family == "wheelpan":
+            return n_y + CORNERS.index(name), 0.0
+        if key in outputs:
+            offset = physics.static_loads_n.get(name, 0.0) if family == "load" else 0.0
+            return outputs[key], offset
+        self.unmodelled.append(role)
+        return self._zero, 0.0
+
+    def record(self, k: int) -> None:
+        """Store this step's sources in the latency line."""
+        physics = self.physics
+        n_y = physics.y.size
+        src = self.source
+        src[:n_y] = physics.y
+        src[n_y : n_y + 4] = physics.wheelpans.value
+        src[n_y + 4 : self._zero] = physics.aero.value
+        self.history[k % self.depth] = src
+
+    def frames(self, k: int) -> list[can.Message]:
+        """Every sensor frame sampled at step ``k`` (sample index k / decimation), encoded now."""
+        return [self.codec.encode(name, values) for name, values in self.sample(k)]
+
+    def sample(self, k: int) -> list[tuple[str, dict[str, float]]]:
+        """The (message, values) of every sensor message whose sample falls on step ``k``."""
+        out = []
+        for entry in self.messages:
+            if k % entry.decimation:
+                continue
+            values: dict[str, float] = {SAMPLE_IDX: (k // entry.decimation) & 0xFFFF}
+            for ch in entry.channels:
+                v = self.history[(k - ch.delay) % self.depth, ch.source] * ch.gain + ch.offset
+                if ch.noise_sd:
+                    v += ch.noise_sd * self.rng.standard_normal()
+                if ch.lsb:
+                    v = round(v / ch.lsb) * ch.lsb
+                values[ch.signal] = float(v)
+            out.append((entry.name, values))
+        return out
+
+
+@dataclass
+class DaemonSummary:
+    """What the daemon prints at exit (JSON)."""
+
+    steps: int
+    pacing: dict[str, float | int]
+    sim_minus_wall_min_s: float
+    frames_sent: int
+    frames_received: int
+    malformed_frames: int
+    state: str
+    faults: list[dict[str, Any]]
+    unmodelled_roles: list[str]
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+class CarDaemon:
+    """The paced loop: bus in, supervisor, physics, sensors, status out. :meth:`run` until told to stop."""
+
+    def __init__(
+        self,
+        car: CarConfig,
+        bus: can.BusABC,
+        codec: Codec,
+        *,
+        rig: RigSpec,
+        dt_s: float = 1e-3,
+        imperfections: Mapping[str, Imperfection] = {},
+        seed: int = 0,
+        kind: str = "full7",
+        record_inputs: bool = False,
+    ) -> None:
+        self.bus = bus
+        self.tx = FrameBatcher(bus, threaded=True)
+        self.codec = codec
+        self.dt_s = dt_s
+        self.physics = CarPhysics(car, rig=rig, dt_s=dt_s, kind=kind)
+        if len(self.physics.actuator_names) != len(AERO_SIGNALS):
+            raise ConfigError(
+                f"{car.path}: actuators: RigAeroCmd carries {len(AERO_SIGNALS)} forces, the car "
+                f"defines {len(self.physics.actuator_names)}"
+            )
+        cmd_cycle_s = (codec.message("RigWheelpanCmdFL").cycle_time or 5) * 1e-3
+        self.supervisor = Supervisor(rig, n_aero=len(self.physics.actuator_names), cmd_cycle_s=cmd_cycle_s)
+        self.sensors = SensorBank(self.physics, codec, imperfections=imperfections, seed=seed)
+        # Values are sampled at their instant; the frames of one sample are encoded and sent over the
+        # next steps (wheelpan feedback first), a few per step, so no step carries them all.
+        self.sensors.messages.sort(key=lambda m: not m.name.startswith("CarWheelpan"))
+        self._per_step = math.ceil(sum(1 / m.decimation for m in self.sensors.messages)) + 1
+        self._pending: deque[tuple[str, dict[str, float]]] = deque()
+        self.pacer = Pacer(dt_s)
+        self.status_every = round((codec.message("CarStatus").cycle_time or 100) * 1e-3 / dt_s)
+        self.heartbeat_every = round((codec.message("CarHeartbeat").cycle_time or 100) * 1e-3 / dt_s)
+        self._cmd_ids = {
+            codec.message(f"RigWheelpanCmd{c.upper()}").frame_id: i for i, c in enumerate(CORNERS)
+        }
+        self._aero_id = codec.message("RigAeroCmd").frame_id
+        self._control_id = codec.message("RigControl").frame_id
+        self._hb_id = codec.message("RigHeartbeat").frame_id
+        self.frames_sent = 0
+        self.frames_received = 0
+        self.malformed = 0
+        self._malformed_window = 0
+        self._saturations = 0
+        self.sim_minus_wall_min_s = 0.0
+        self.record_inputs = record_inputs
+        self._u_log: list[np.ndarray] = []
+        self._y_log: list[np.ndarray] = []
+
+    def _receive(self, t_s: float) -> None:
+        for _ in range(256):
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return
+            self.frames_received += 1
+            result = self.codec.decode(msg)
+            if result.status in (Status.BAD_DLC, Status.BAD_CHECKSUM, Status.UNKNOWN_ID):
+                self.malformed += 1
+                self._malformed_window += 1
+                continue
+            fid, values, sup = result.frame_id, result.values, self.supervisor
+            if fid in self._cmd_ids:
+                sup.wheelpan(
+                    self._cmd_ids[fid], values["Position"], values["Velocity"], t_s, int(values["Counter"])
+                )
+            elif fid == self._aero_id:
+                sup.aero([values[s] for s in AERO_SIGNALS], t_s, int(values["Counter"]))
+            elif fid == self._control_id:
+                sup.control(int(values["Command"]), t_s)
+            elif fid == self._hb_id:
+                sup.heartbeat(t_s)
+
+    def _send(self, msg: can.Message) -> None:
+        self.tx.send(msg)
+        self.frames_sent += 1
+
+    def _status(self) -> None:
+        window = self.pacer.take_window()
+        sup = self.supervisor
+        self._send(
+            self.codec.encode(
+                "CarStatus",
+                {
+                    "FaultWatchdog": int(sup.watchdog_latched),
+                    "FaultEstop": int(sup.estop_latched),
+                    "FaultActuatorLimit": int(self._limit_hit()),
+                    "FaultSensorSat": int(self._saturated()),
+                    "LatenessP50": window.p50_s,
+                    "LatenessP99": window.p99_s,
+                    "LatenessMax": window.max_s,
+                    "Overruns": window.overruns + window.skipped_steps,
+                    "MalformedFrames": self._malformed_window,
+                },
+            )
+        )
+        self._malformed_window = 0
+
+    def _saturated(self) -> bool:
+        """Any sensor value saturated by the codec since the last status frame."""
+        count = sum(self.codec.saturations[m.name] for m in self.sensors.messages)
+        changed = count != self._saturations
+        self._saturations = count
+        return changed
+
+    def _limit_hit(self) -> bool:
+        """An actuator sits at its stroke or force limit."""
+        phys = self.physics
+        wheelpans, aero = phys.wheelpans, phys.aero
+        return any(abs(x) >= wheelpans.hi for x in wheelpans.value) or any(
+            f <= aero.lo or f >= aero.hi for f in aero.value
+        )
+
+    def step(self, k: int, *, publish: bool = True) -> None:
+        """Physics step k: supervisor set-points -> actuators -> model -> sensor samples; with
+        ``publish``, send queued frames, the heartbeat and the status when due."""
+        t_s = k * self.dt_s
+        sup = self.supervisor
+        sup.update(t_s - 0.5 * self.dt_s)
+        y = self.physics.step(sup.pos_cmd, sup.vel_cmd, sup.force_cmd)
+        if self.record_inputs:
+            self._u_log.append(self.physics.u.copy())
+            self._y_log.append(y.copy())
+        self.sensors.record(k)
+        self._pending.extend(self.sensors.sample(k))
+        if publish:
+            # a backlog (after skipped deadlines) drains at twice the normal rate: late, never lost
+            quota = self._per_step if len(self._pending) <= 2 * self._per_step else 2 * self._per_step
+            for _ in range(min(quota, len(self._pending))):
+                name, values = self._pending.popleft()
+                self._send(self.codec.encode(name, values))
+            if k % self.heartbeat_every == 0:
+                self._send(self.codec.encode("CarHeartbeat", {"State": int(sup.state)}))
+            if k % self.status_every == 0 and k:
+                self._status()
+            self.tx.flush()
+
+    def run(self, should_stop: Callable[[], bool], *, duration_s: float | None = None) -> DaemonSummary:
+        """Paced loop until ``should_stop()`` or ``duration_s``.
+
+        After skipped deadlines the missed physics steps run at once (simulated time stays on the
+        wall clock); their sensor samples are queued and sent late rather than dropped."""
+        self.pacer.start()
+        k_done = -1
+        end = None if duration_s is None else round(duration_s / self.dt_s)
+        while not should_stop():
+            k = self.pacer.wait()
+            if end is not None and k > end:
+                break
+            for missed in range(k_done + 1, k):
+                self.step(missed, publish=False)
+            self._receive(k * self.dt_s)
+            self.step(k)
+            k_done = k
+            drift = self.pacer.sim_minus_wall_s()
+            if drift < self.sim_minus_wall_min_s:
+                self.sim_minus_wall_min_s = drift
+        while self._pending:
+            name, values = self._pending.popleft()
+            self._send(self.codec.encode(name, values))
+        self.tx.close()
+        return self.summary()
+
+    def summary(self) -> DaemonSummary:
+        sup = self.supervisor
+        return DaemonSummary(
+            steps=self.physics.steps,
+            pacing=self.pacer.stats().as_dict(),
+            sim_minus_wall_min_s=self.sim_minus_wall_min_s,
+            frames_sent=self.frames_sent,
+            frames_received=self.frames_received,
+            malformed_frames=self.malformed,
+            state=sup.state.name.lower(),
+            faults=[{"fault": f.fault, "t_s": f.t_s, "detail": f.detail} for f in sup.faults],
+            unmodelled_roles=list(self.sensors.unmodelled),
+        )
+
+    def recorded(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u, y) of every step when ``record_inputs``: (inputs, steps) and (outputs, steps)."""
+        n_u, n_y = self.physics.u.size, self.physics.y.size
+        u = np.array(self._u_log).T if self._u_log else np.zeros((n_u, 0))
+        y = np.array(self._y_log).T if self._y_log else np.zeros((n_y, 0))
+        return u, y
+
+
+@dataclass(frozen=True)
+class RigFile:
+    """A rig file: ``rig:`` (hardware, :class:`RigSpec`) and ``daq:`` (``seed`` and ``sensors``)."""
+
+    rig: RigSpec
+    imperfections: Mapping[str, Imperfection]
+    seed: int
+
+
+def load_rig_file(path: str | None) -> RigFile:
+    """Read a rig file (every key optional); ``None`` gives the built-in defaults."""
+    if path is None:
+        return RigFile(RigSpec(), {}, 0)
+    import yaml
+
+    try:
+        with open(path) as f:
+            raw = yaml.safe_load(f) or {}
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read rig file: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {str(err).splitlines()[0]}") from err
+    top = check_mapping(
+        raw,
+        {"rig": Param(dict, default=None), "daq": Param(dict, default=None)},
+        source=path,
+        where="file",
+        error=ConfigError,
+    )
+    daq = check_mapping(
+        top["daq"] or {},
+        {"seed": Param(int, default=0, min=0), "sensors": Param(dict, default=None)},
+        source=path,
+        where="daq",
+        error=ConfigError,
+    )
+    return RigFile(
+        rig_spec_from_mapping(top["rig"], source=path),
+        parse_imperfections(daq["sensors"], source=path, where="daq.sensors"),
+        daq["seed"],
+    )
+
+
+def car_imperfections(car: CarConfig, nominal: Mapping[str, Imperfection]) -> dict[str, Imperfection]:
+    """The nominal (rig file) imperfections followed in series by the car's ``truth.sensors``."""
+    truth = parse_imperfections((car.truth or {}).get("sensors"), source=car.path, where="truth.sensors")
+    out = dict(nominal)
+    for key, imp in truth.items():
+        out[key] = imperfection_for(key, nominal).combine(imp)
+    # a truth entry for a family also applies to roles that have their own nominal entry
+    for key, imp in truth.items():
+        if key in ROLE_FAMILIES:
+            for role in [r for r in nominal if role_family(r) == key and r not in truth]:
+                out[role] = nominal[role].combine(imp)
+    return out
+
+
+def replay_commands(
+    t_cmd_s: np.ndarray,
+    position_m: np.ndarray,
+    velocity_m_per_s: np.ndarray,
+    *,
+    rig: RigSpec,
+    dt_s: float = 1e-3,
+    cmd_cycle_s: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The daemon's wheelpan path offline: command samples (4, n) at times ``t_cmd_s`` -> the
+    supervisor's first-order hold -> the servo bank at ``dt_s``. Returns (t, position, velocity)
+    of what the actuators achieved, (4, steps) each."""
+    cycle = cmd_cycle_s or float(t_cmd_s[1] - t_cmd_s[0])
+    sup = Supervisor(rig, n_aero=0, cmd_cycle_s=cycle)
+    bank = wheelpan_bank(rig.wheelpan, dt_s=dt_s)
+    sup.control(Command.START, 0.0)
+    steps = round(t_cmd_s[-1] / dt_s) + 1
+    pos = np.empty((4, steps))
+    vel = np.empty((4, steps))
+    j = 0
+    for k in range(steps):
+        t = k * dt_s
+        while j < t_cmd_s.size and t_cmd_s[j] <= t + 1e-12:
+            for c in range(4):
+                sup.wheelpan(c, float(position_m[c, j]), float(velocity_m_per_s[c, j]), t, j % 16)
+            sup.heartbeat(t)
+            j += 1
+        sup.update(t - 0.5 * dt_s)
+        if k:
+            bank.step(sup.pos_cmd, sup.vel_cmd)
+        pos[:, k] = bank.value
+        vel[:, k] = bank.rate
+    return np.arange(steps) * dt_s, pos, vel

@@ -1,0 +1,152 @@
+"""``rig replay LOG`` (a CAN log onto a bus), ``rig import LOG --map MAP -o SESSION.mcap``: rig.io wrappers.
+
+Both print one JSON summary on stdout; progress, warnings and a one-line summary go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import sys
+from typing import Any
+
+
+def _warn(lines: list[str]) -> None:
+    for line in lines:
+        print(f"rig: warning: {line}", file=sys.stderr)
+
+
+def _ms(stats: dict[str, float]) -> str:
+    return f"p50 {stats['p50'] * 1e3:.3f} / p99 {stats['p99'] * 1e3:.3f} / max {stats['max'] * 1e3:.3f} ms"
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from rig.can import load_database
+    from rig.can.bus import close_bus, open_bus
+    from rig.cli.procs import ProgressBar, StopFlag, set_scheduling
+    from rig.io.frames import Warnings
+    from rig.io.replay import load_frames, parse_ids, replay, write_log
+
+    db = load_database(args.dbc) if args.dbc else None
+    ids = parse_ids(args.filter, db) if args.filter else None
+    warnings = Warnings()
+    frames = load_frames(args.log, ids=ids, start_s=args.start, stop_s=args.stop, warnings=warnings)
+    _warn(warnings.summary())
+    if args.write:
+        n = write_log(frames, args.write)
+        print(json.dumps({"output": args.write, "frames": n}), flush=True)
+        print(f"rig replay: wrote {n} frames to {args.write}", file=sys.stderr)
+        return 0
+    bar = ProgressBar(sys.stderr)
+
+    def progress(sent: int, t_s: float, total_s: float) -> None:
+        if not args.quiet:
+            bar.update(min(1.0, t_s / total_s) if total_s > 0 else 1.0, t_s, total_s)
+
+    scheduling = set_scheduling(args.sched)
+    stop = StopFlag()
+    bus = open_bus(args)
+    gc.collect()
+    gc.disable()
+    gc.freeze()
+    try:
+        stats = replay(bus, frames, speed=args.speed, loop=args.loop, should_stop=stop, progress=progress)
+    finally:
+        close_bus(bus)
+    bar.close()
+    summary = stats.as_dict()
+    summary["log"] = args.log
+    summary["scheduling"] = scheduling
+    print(json.dumps(summary), flush=True)
+    print(
+        f"rig replay: {summary['frames_sent']} frames in {summary['duration_s']:.3f} s "
+        f"(recorded {summary['recorded_s']:.3f} s, {summary['loops']} loop(s), {summary['stopped']}); "
+        f"spacing error {_ms(summary['spacing_error_s'])}; lateness {_ms(summary['lateness_s'])}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    from rig.io.session import import_log
+
+    result = import_log(
+        args.log,
+        map_path=args.map,
+        output=args.output,
+        dbc=args.dbc,
+        format_name=args.format,
+        car=args.car,
+        rate_hz=args.rate_hz,
+    )
+    _warn(result.warnings)
+    summary: dict[str, Any] = result.summary()
+    print(json.dumps(summary, default=float), flush=True)
+    methods = sorted({r["method"] for r in result.roles.values()})
+    print(
+        f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
+        f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "
+        f"({', '.join(methods)}); {len(result.warnings)} warning(s)",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from rig.can.bus import add_bus_arguments
+
+    p = subparsers.add_parser("replay", help="play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus")
+    p.add_argument(
+        "log", help="log file: .log (candump) .asc .blf .csv .trc (python-can) or .mcap (rig session)"
+    )
+    p.add_argument(
+        "--dbc",
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="DBC file(s), for message names in --filter",
+    )
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="playback speed factor (default 1: recorded pace)"
+    )
+    p.add_argument("--loop", action="store_true", help="start again after the last frame until interrupted")
+    p.add_argument(
+        "--filter",
+        default=None,
+        metavar="IDS",
+        help="only these frames: comma-separated ids (0x123, 291) or DBC message names",
+    )
+    p.add_argument(
+        "--start", type=float, default=None, metavar="S", help="skip frames before S s (from the first)"
+    )
+    p.add_argument("--stop", type=float, default=None, metavar="S", help="stop at S s (from the first frame)")
+    p.add_argument(
+        "--write",
+        default=None,
+        metavar="OUT",
+        help="write the (filtered) frames to a log file instead of a bus (suffix picks the format)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--sched",
+        choices=("auto", "fifo", "nice", "normal"),
+        default="auto",
+        help="scheduling of the paced send loop, as for rig car (default auto: SCHED_FIFO if allowed)",
+    )
+    add_bus_arguments(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = subparsers.add_parser("import", help="turn a car log (CAN + DBC, CSV, MoTeC CSV) into a session file")
+    p.add_argument("log", help="log file (.log .asc .blf .trc .csv)")
+    p.add_argument("--map", required=True, metavar="MAP.yaml", help="channel -> role map (configs/maps/...)")
+    p.add_argument("-o", "--output", required=True, metavar="SESSION.mcap", help="session file to write")
+    p.add_argument("--dbc", default=None, metavar="CAR.dbc", help="the car's DBC (CAN logs)")
+    p.add_argument(
+        "--format",
+        default=None,
+        help="import format (default: by suffix and content): candump, python-can, csv, motec",
+    )
+    p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
+    p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
+    p.set_defaults(func=cmd_import)

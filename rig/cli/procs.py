@@ -1,0 +1,480 @@
+"""The rig's processes: ``rig car``, ``controller``, ``logger``, ``session``, ``monitor``, ``estop``.
+
+Each long-running command stops cleanly on SIGINT or SIGTERM (a flag its loop polls) and prints a
+one-object JSON summary on stdout at exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig.can import Codec, load_database
+from rig.can.bus import add_bus_arguments, open_bus
+from rig.errors import BusError
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; loops poll it."""
+
+    def __init__(self) -> None:
+        self.stopped = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handler)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.stopped = True
+
+    def __call__(self) -> bool:
+        return self.stopped
+
+
+def _touch(path: str | None) -> None:
+    if path:
+        Path(path).write_text("ready\n")
+
+
+def _dbc_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--dbc",
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="DBC file(s) (default: dbc/rig.dbc); every process of a session must use the same",
+    )
+    parser.add_argument("--ready-file", default=None, help=argparse.SUPPRESS)
+
+
+def _codec(args: argparse.Namespace) -> Codec:
+    return Codec(load_database(args.dbc))
+
+
+def _print_json(obj: Any) -> None:
+    print(json.dumps(obj, default=float), flush=True)
+
+
+def set_scheduling(mode: str) -> str:
+    """Real-time scheduling for the physics loop where the OS allows it; what was obtained."""
+    import os
+
+    if mode in ("auto", "fifo"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+            return "fifo"
+        except (OSError, AttributeError):
+            if mode == "fifo":
+                raise BusError(
+                    "SCHED_FIFO not permitted here (needs CAP_SYS_NICE); use --sched auto"
+                ) from None
+    if mode in ("auto", "nice"):
+        try:
+            os.nice(-5)
+            return "nice-5"
+        except OSError:
+            pass
+    return "normal"
+
+
+# ---- rig car ---------------------------------------------------------------------------------
+
+
+def _cmd_car(args: argparse.Namespace) -> int:
+    from rig.car.daemon import CarDaemon, car_imperfections, load_rig_file
+    from rig.model import load_car
+
+    car = load_car(args.car)
+    rig_file = load_rig_file(args.rig)
+    scheduling = set_scheduling(args.sched)
+    codec = _codec(args)
+    stop = StopFlag()
+    bus = open_bus(args)
+    try:
+        daemon = CarDaemon(
+            car,
+            bus,
+            codec,
+            rig=rig_file.rig,
+            dt_s=1.0 / args.rate_hz,
+            imperfections=car_imperfections(car, rig_file.imperfections),
+            seed=rig_file.seed,
+            kind=args.kind,
+            record_inputs=args.dump is not None,
+        )
+        _touch(args.ready_file)
+        summary = {**daemon.run(stop, duration_s=args.duration).as_dict(), "scheduling": scheduling}
+    finally:
+        bus.shutdown()
+    if args.dump:
+        u, y = daemon.recorded()
+        np.savez(
+            args.dump,
+            u=u,
+            y=y,
+            dt_s=daemon.dt_s,
+            input_names=np.array(daemon.physics.model.input_names),
+            output_names=np.array(daemon.physics.model.output_names),
+        )
+    if args.summary:
+        Path(args.summary).write_text(json.dumps(summary, indent=1, default=float))
+    _print_json(summary)
+    p = summary["pacing"]
+    print(
+        f"rig car: {summary['steps']} steps, lateness p50 {p['lateness_p50_s'] * 1e6:.0f} us, "
+        f"p99 {p['lateness_p99_s'] * 1e6:.0f} us, max {p['lateness_max_s'] * 1e3:.2f} ms, "
+        f"overruns {p['overruns']}, faults {len(summary['faults'])}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+# ---- rig controller --------------------------------------------------------------------------
+
+
+def _geometry(car_path: str | None):
+    from rig.controller.signals import Geometry
+    from rig.model import load_car
+
+    if car_path is None:
+        return None
+    car = load_car(car_path)
+    names = tuple(car.actuators)
+    return Geometry(
+        wheelbase_m=car.wheelbase_m,
+        aero_names=names,
+        aero_x_m=tuple(car.actuators[n].x_m for n in names),
+        aero_y_m=tuple(car.actuators[n].y_m for n in names),
+    )
+
+
+def prepare_plan(
+    plan_path: str, *, car_path: str | None, rig_path: str | None, rate_hz: float | None, codec: Codec
+):
+    """Load, render and limit-check a plan (PlanError before anything starts). Returns (plan, traj)."""
+    from rig.car.daemon import load_rig_file
+    from rig.controller.plans import check_limits, load_plan
+
+    plan = load_plan(plan_path, geometry=_geometry(car_path))
+    cycle_ms = codec.message("RigWheelpanCmdFL").cycle_time or 5
+    rate = rate_hz or plan.rate_hz or 1000.0 / cycle_ms
+    traj = plan.render(rate)
+    limits = plan.effective_limits(load_rig_file(rig_path).rig)
+    check_limits(traj, limits, source=plan.source, aero_names=plan.aero_names)
+    return plan, traj, limits
+
+
+def _cmd_controller(args: argparse.Namespace) -> int:
+    from rig.controller.plans import peaks
+    from rig.controller.streamer import Streamer, wait_for_nodes
+
+    codec = _codec(args)
+    plan, traj, limits = prepare_plan(
+        args.plan, car_path=args.car, rig_path=args.rig, rate_hz=args.rate_hz, codec=codec
+    )
+    if args.check:
+        _print_json(
+            {
+                "plan": plan.name,
+                "duration_s": plan.duration_s,
+                "rate_hz": traj.rate_hz,
+                "samples": int(traj.t_s.size),
+                "peaks": peaks(traj),
+                "limits": limits.__dict__,
+            }
+        )
+        return 0
+
+    def progress(fraction: float, t_s: float) -> None:
+        if args.progress:
+            _print_json({"progress": round(fraction, 4), "t_s": round(t_s, 3), "duration_s": plan.duration_s})
+
+    set_scheduling(args.sched)
+    stop = StopFlag()
+    bus = open_bus(args)
+    try:
+        _touch(args.ready_file)
+        nodes = tuple(n for n in (args.wait_for or "").split(",") if n)
+        missing = wait_for_nodes(bus, codec, nodes, timeout_s=args.wait_timeout, should_stop=stop)
+        if missing:
+            raise BusError(
+                f"no heartbeat from {', '.join(missing)} within {args.wait_timeout:g} s on the bus"
+            )
+        result = Streamer(bus, codec, plan, traj, progress=progress).run(stop)
+    finally:
+        bus.shutdown()
+    _print_json(
+        {
+            "plan": plan.name,
+            "completed": result.completed,
+            "reason": result.reason,
+            "samples_sent": result.samples_sent,
+            "total_samples": result.total_samples,
+            "pacing": result.pacing.as_dict() if result.pacing else None,
+        }
+    )
+    if not result.completed:
+        print(
+            f"rig controller: plan {plan.name} stopped early: {result.reason} "
+            f"({result.samples_sent}/{result.total_samples} samples)",
+            file=sys.stderr,
+        )
+    return result.exit_code
+
+
+# ---- rig logger ------------------------------------------------------------------------------
+
+
+def _cmd_logger(args: argparse.Namespace) -> int:
+    from rig.can.codec import DEFAULT_DBC
+    from rig.daq.logger import SessionRecorder, run_logger, session_attachments, session_metadata
+
+    codec = _codec(args)
+    dbc_paths = [Path(p) for p in (args.dbc or [DEFAULT_DBC])]
+    car_name = plan_name = ""
+    if args.car:
+        from rig.model import load_car
+
+        car_name = load_car(args.car).name
+    if args.plan:
+        plan_name = Path(args.plan).stem
+    metadata = session_metadata(
+        car_name=car_name,
+        plan_name=plan_name,
+        dbc_name=",".join(p.name for p in dbc_paths),
+        physics_dt_s=args.physics_dt_s,
+        source=args.source,
+    )
+    attachments = session_attachments(car=args.car, plan=args.plan, dbc=dbc_paths)
+    stop = StopFlag()
+    bus = open_bus(args)
+    try:
+        with SessionRecorder(
+            args.output,
+            codec=codec,
+            metadata=metadata,
+            attachments=attachments,
+            flush_interval_s=args.flush_interval_s,
+        ) as recorder:
+            _touch(args.ready_file)
+            stats = run_logger(bus, recorder, should_stop=stop, duration_s=args.duration)
+    finally:
+        bus.shutdown()
+    _print_json({"output": str(args.output), **stats.as_dict()["totals"]})
+    return 0
+
+
+# ---- rig session -----------------------------------------------------------------------------
+
+
+def _cmd_session(args: argparse.Namespace) -> int:
+    from rig.session import SessionOptions, run_session
+
+    bus_args = None
+    if args.interface is not None or args.channel is not None or args.bus_config is not None:
+        bus_args = []
+        for flag, value in (
+            ("-i", args.interface),
+            ("-c", args.channel),
+            ("--bus-config", args.bus_config),
+            ("--bus-context", args.bus_context),
+        ):
+            if value is not None:
+                bus_args += [flag, str(value)]
+    options = SessionOptions(
+        plan=args.plan,
+        car=args.car,
+        outdir=Path(args.output),
+        rig=args.rig,
+        bus_args=bus_args,
+        rate_hz=args.rate_hz,
+        dbc=args.dbc,
+        dump=args.dump,
+        analysis=not args.no_analysis,
+    )
+    bar = ProgressBar(sys.stderr)
+    result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
+    bar.close()
+    _print_json(result.summary)
+    for problem in result.problems:
+        print(f"rig session: {problem}", file=sys.stderr)
+    return result.exit_code
+
+
+class ProgressBar:
+    """A one-line progress bar on a stream (a line per 10 % when the stream is not a terminal)."""
+
+    def __init__(self, stream: Any, width: int = 30) -> None:
+        self.stream = stream
+        self.width = width
+        self.tty = stream.isatty()
+        self._last_decile = -1
+        self._shown = False
+
+    def update(self, fraction: float, t_s: float, duration_s: float) -> None:
+        filled = round(fraction * self.width)
+        bar = f"[{'#' * filled}{'.' * (self.width - filled)}]"
+        text = f"{bar} {fraction * 100:5.1f} %  t = {t_s:7.2f} / {duration_s:.2f} s"
+        if self.tty:
+            self.stream.write("\r" + text)
+            self._shown = True
+        elif int(fraction * 10) > self._last_decile:
+            self._last_decile = int(fraction * 10)
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def message(self, line: str) -> None:
+        if self._shown:
+            self.stream.write("\n")
+            self._shown = False
+        self.stream.write(f"rig session: {line}\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# ---- rig monitor / estop ---------------------------------------------------------------------
+
+
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from rig.daq.logger import BusMonitor
+
+    codec = _codec(args)
+    stop = StopFlag()
+    bus = open_bus(args)
+    monitor = BusMonitor(codec)
+    if args.once:
+        args.duration = args.duration or 1.0
+    try:
+        start = time.monotonic()
+        next_print = start + args.interval
+        while not stop():
+            msg = bus.recv(timeout=0.05)
+            if msg is not None:
+                monitor.add(msg, time.time())
+            now = time.monotonic()
+            if args.duration is not None and now - start >= args.duration:
+                break
+            if args.duration is None and now >= next_print:
+                print(monitor.table(), flush=True)
+                next_print += args.interval
+    finally:
+        bus.shutdown()
+    if args.json:
+        _print_json(monitor.snapshot())
+    else:
+        print(monitor.table(), flush=True)
+    return 0
+
+
+def _cmd_estop(args: argparse.Namespace) -> int:
+    from rig.controller.streamer import Command, send_control
+
+    codec = _codec(args)
+    bus = open_bus(args)
+    try:
+        command = Command.RESET if args.reset else Command.ESTOP
+        for _ in range(3):
+            send_control(bus, codec, command)
+            time.sleep(0.02)
+    finally:
+        bus.shutdown()
+    print(f"rig estop: sent RigControl {command.name.lower()}", file=sys.stderr)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("car", help="run the real-time car daemon (ride model on the rig's actuators)")
+    p.add_argument("car", help="car YAML (configs/cars/...)")
+    p.add_argument("--rig", default=None, help="rig file: actuators, safety timing, sensor imperfections")
+    p.add_argument("--rate-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--kind", default="full7", help="model kind (default full7)")
+    p.add_argument(
+        "--sched",
+        choices=("auto", "fifo", "nice", "none"),
+        default="auto",
+        help="scheduling: auto tries SCHED_FIFO, then nice -5, then leaves it (default auto)",
+    )
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--summary", default=None, help="also write the exit summary JSON here")
+    p.add_argument("--dump", default=None, help="write every step's model inputs and outputs (.npz) at exit")
+    _dbc_args(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=_cmd_car)
+
+    p = subparsers.add_parser("controller", help="stream a test plan to the car (rig controller)")
+    p.add_argument("plan", help="test plan YAML (configs/tests/...)")
+    p.add_argument("--car", default=None, help="car YAML (geometry for road delays and aero moments)")
+    p.add_argument("--rig", default=None, help="rig file (actuator limits)")
+    p.add_argument("--rate-hz", type=float, default=None, help="command rate (default: the DBC cycle)")
+    p.add_argument("--check", action="store_true", help="validate and limit-check only; print peaks")
+    p.add_argument(
+        "--sched",
+        choices=("auto", "fifo", "nice", "none"),
+        default="auto",
+        help="scheduling of the paced stream, as for rig car (default auto)",
+    )
+    p.add_argument("--progress", action="store_true", help="print JSON progress lines on stdout")
+    p.add_argument(
+        "--wait-for",
+        default="",
+        metavar="NODES",
+        help="start only after heartbeats from these nodes, e.g. car,logger",
+    )
+    p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for --wait-for")
+    _dbc_args(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=_cmd_controller)
+
+    p = subparsers.add_parser("logger", help="record every bus frame to an MCAP session file")
+    p.add_argument("-o", "--output", required=True, help="session file (.mcap)")
+    p.add_argument("--car", default=None, help="car YAML to attach (nominal part only)")
+    p.add_argument("--plan", default=None, help="test plan YAML to attach")
+    p.add_argument("--physics-dt-s", type=float, default=1e-3, help="the car's physics step (metadata)")
+    p.add_argument("--source", default="rig logger", help="metadata 'source'")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--flush-interval-s", type=float, default=0.5, help="close a chunk at least this often")
+    _dbc_args(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=_cmd_logger)
+
+    p = subparsers.add_parser(
+        "session", help="run a plan end to end: bridge, car, logger, controller, analysis"
+    )
+    p.add_argument("plan", help="test plan YAML")
+    p.add_argument("--car", required=True, help="car YAML")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.add_argument("--rig", default=None, help="rig file")
+    p.add_argument("--rate-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--dump", action="store_true", help="car writes its model inputs/outputs (car_steps.npz)")
+    p.add_argument("--no-analysis", action="store_true", help="skip the FRF processing")
+    p.add_argument("--dbc", action="append", default=None, metavar="FILE", help="DBC file(s)")
+    g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
+    g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")
+    g.add_argument("-c", "--channel", default=None, help="channel, e.g. vcan0 or ws://127.0.0.1:54701/")
+    g.add_argument("--bus-config", default=None, help="python-can configuration file")
+    g.add_argument("--bus-context", default=None, help="section of --bus-config")
+    p.set_defaults(func=_cmd_session)
+
+    p = subparsers.add_parser("monitor", help="live view of the bus: frames/s, latest values, faults")
+    p.add_argument("--duration", type=float, default=None, help="collect this long, print once, exit")
+    p.add_argument("--once", action="store_true", help="collect 1 s (or --duration), print once, exit")
+    p.add_argument("--interval", type=float, default=1.0, help="refresh period (s) when running live")
+    p.add_argument("--json", action="store_true", help="print one JSON object at exit")
+    _dbc_args(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=_cmd_monitor)
+
+    p = subparsers.add_parser("estop", help="send a RigControl e-stop (or --reset) on the bus")
+    p.add_argument("--reset", action="store_true", help="send reset instead (clears a latched e-stop)")
+    _dbc_args(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=_cmd_estop)

@@ -1,0 +1,316 @@
+"""``rig sweep`` and ``rig optimise``: thin commands over :mod:`rig.study` (seed 002 damping study)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig.errors import ConfigError
+from rig.model import load_car
+from rig.study import metrics as mx
+from rig.study.params import ALIASES, UNIT_SYSTEMS, parse_vary
+from rig.study.sweep import SweepOptions, run_sweep
+
+# a sweep this large (or any time-domain sweep of this many setups) goes to Dask with --parallel auto
+_AUTO_DASK_FRF, _AUTO_DASK_TIME = 200_000, 50
+
+
+def _common(p: argparse.ArgumentParser, *, bounds: bool) -> None:
+    p.add_argument("car", metavar="CAR.yaml", help="car configuration file")
+    form = "NAME=LO:HI" if bounds else "NAME=LO:HI:N[:log] or NAME=V1,V2,..."
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        required=True,
+        metavar=form,
+        help=f"parameter to vary (repeat): an alias ({', '.join(ALIASES)}) or a dotted car path "
+        "such as corners.front.spring_n_per_m, elements.0.rebound_n_s_per_m",
+    )
+    p.add_argument(
+        "--input",
+        default="heave",
+        help="heave | pitch | roll (swept sine, seed 002) or ISO8608:CLASS:SPEED (e.g. ISO8608:B:20)",
+    )
+    p.add_argument(
+        "--metrics",
+        default="peak_heave,peak_pitch",
+        help=f"comma-separated, minimised: {', '.join(mx.METRICS)} (default peak_heave,peak_pitch)",
+    )
+    p.add_argument(
+        "--units", choices=UNIT_SYSTEMS, default="si", help="parameter units (imperial: lb/in/s ...)"
+    )
+    p.add_argument("--fmin", type=float, default=0.5, help="band low end, Hz (default 0.5)")
+    p.add_argument("--fmax", type=float, default=20.0, help="band high end, Hz (default 20)")
+    p.add_argument("--n-freq", type=int, default=500, help="log-spaced frequencies (default 500)")
+    p.add_argument("--v-peak", type=float, default=0.1, help="swept-sine peak wheelpan velocity, m/s (0.1)")
+    p.add_argument(
+        "--method", choices=("auto", "frf", "time"), default="auto", help="auto: time domain if non-linear"
+    )
+    p.add_argument("--duration-s", type=float, default=2.0, help="time-domain record length, s (default 2)")
+    p.add_argument("--dt-s", type=float, default=1e-3, help="time-domain step, s (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="ISO road realisation seed (time domain)")
+    p.add_argument("--weights", default=None, help="objective weights, e.g. peak_pitch=1,peak_heave=0.5")
+    p.add_argument("-o", "--outdir", default=None, help="output directory")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
+    p.add_argument("--check-on-rig", metavar="PLAN.yaml", default=None, help="run the best setup on the rig")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("sweep", help="setup sweep: contour maps, Pareto front, best setups (seed 002)")
+    _common(p, bounds=False)
+    p.add_argument("--parallel", choices=("auto", "serial", "dask"), default="auto", help="where to run")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler tcp://HOST:PORT (implies dask)")
+    p.add_argument("--workers", type=int, default=2, help="local Dask cluster workers (default 2)")
+    p.add_argument("--chunk", type=int, default=None, help="setups per task")
+    p.add_argument("--top", type=int, default=5, help="rows of the best-setups table (default 5)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    p = subparsers.add_parser("optimise", help="optimise a weighted objective or a two-metric front")
+    _common(p, bounds=True)
+    p.add_argument("--front", default=None, metavar="M1,M2", help="trace the front between two metrics")
+    p.add_argument("--n-front", type=int, default=7, help="points on the front (default 7)")
+    p.add_argument("--maxiter", type=int, default=60, help="differential-evolution generations (60)")
+    p.set_defaults(func=cmd_optimise)
+
+
+def _options(args: argparse.Namespace, **extra: Any) -> SweepOptions:
+    return SweepOptions(
+        input=mx.parse_input(args.input, v_peak_m_per_s=args.v_peak),
+        metrics=mx.parse_metrics(args.metrics),
+        f_min_hz=args.fmin,
+        f_max_hz=args.fmax,
+        n_freq=args.n_freq,
+        method=args.method,
+        duration_s=args.duration_s,
+        dt_s=args.dt_s,
+        seed=args.seed,
+        **extra,
+    )
+
+
+def _weights(text: str | None, metrics: tuple[str, ...]) -> dict[str, float] | None:
+    if not text:
+        return None
+    out = {}
+    for item in text.split(","):
+        name, _, val = item.partition("=")
+        name = name.strip()
+        if name not in metrics:
+            raise ConfigError(f"--weights: {name!r} is not one of --metrics ({', '.join(metrics)})")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            raise ConfigError(f"--weights: {item!r}: expected METRIC=NUMBER") from None
+        if not (out[name] >= 0 and np.isfinite(out[name])):
+            raise ConfigError(f"--weights: {item!r}: weight must be >= 0")
+    return out
+
+
+class _Bar:
+    """A text progress bar on stderr."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        frac = done / total if total else 1.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\rsweep [{bar:<30}] {100 * frac:5.1f} % {done}/{total} setups")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from rig.study import distributed, report
+    from rig.study.params import grid
+
+    car = load_car(args.car)
+    opts = _options(args, chunk=args.chunk)
+    params = [parse_vary(car, v, units=args.units) for v in args.vary]
+    names = [p.path for p in params]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--vary: a parameter is given twice ({', '.join(names)})")
+    weights = _weights(args.weights, opts.metrics)
+    n_setups = len(grid(params))
+    scheduler = args.scheduler
+    if scheduler is None and args.parallel == "dask":
+        scheduler = "local"
+    if scheduler is None and args.parallel == "auto" and distributed.available():
+        from rig.study.sweep import resolve_method
+
+        limit = _AUTO_DASK_FRF if resolve_method(car, opts) == "frf" else _AUTO_DASK_TIME
+        scheduler = "local" if n_setups >= limit else None
+    result = run_sweep(
+        car,
+        params,
+        opts,
+        scheduler=scheduler,
+        workers=args.workers,
+        progress=_Bar(not args.quiet and not args.json),
+    )
+    outdir = Path(args.outdir) if args.outdir else None
+    if outdir is not None:
+        summ = report.write_outputs(
+            result, outdir, weights=weights, units=args.units, plots=not args.no_plots, top=args.top
+        )
+    else:
+        summ = report.summary(result, weights=weights, units=args.units, top=args.top)
+    if args.check_on_rig:
+        summ["rig_check"] = _rig_check(args, car, result.paths, result, summ)
+        if outdir is not None:
+            (outdir / "summary.json").write_text(json.dumps(summ, indent=1))
+    if args.json:
+        print(json.dumps(summ))
+        return 0
+    _print_summary(summ, result)
+    return 0
+
+
+def _rig_check(args, car, paths, result, summ) -> dict[str, Any]:
+    from rig.study import report, rigcheck
+
+    best = int(np.argmin(report.objective(result, _weights(args.weights, result.metric_names))))
+    outdir = Path(args.outdir or "sweep_rig_check")
+    check = rigcheck.check_on_rig(
+        car,
+        paths,
+        result.values[best],
+        plan=args.check_on_rig,
+        outdir=outdir / "rig_check",
+        metric_names=result.metric_names,
+        predicted_start=result.start_metrics,
+        predicted_best=result.metrics[best],
+        log=lambda line: print(line, file=sys.stderr),
+    )
+    return check
+
+
+def _print_summary(summ: dict[str, Any], result) -> None:
+    print(
+        f"{summ['car']}: {summ['n_setups']} setups, input {summ['input']}, method {summ['method']} "
+        f"({summ['assembly']}, {summ['scheduler']}), {summ['wall_s']:.2f} s"
+    )
+    print("start: " + ", ".join(f"{m} {v:.4g} {summ['metrics'][m]}" for m, v in summ["start"].items()))
+    print("range: " + ", ".join(f"{m} {summ['min'][m]:.4g}..{summ['max'][m]:.4g}" for m in summ["min"]))
+    print("best setups:")
+    for row in summ["best"]:
+        params = ", ".join(f"{k} {v:.4g}" for k, v in row["params"].items())
+        print(f"  {row['rank']:<22} {params}  ->  {row['change']}")
+    for m, d in summ["steepest_improvement"].items():
+        if d:
+            words = ", ".join(f"{'more' if v > 0 else 'less'} {k} ({v:+.2f})" for k, v in d.items())
+            print(f"steepest improvement of {m}: {words}")
+    if summ.get("pareto_count") is not None:
+        print(f"Pareto front: {summ['pareto_count']} setups")
+    if "rig_check" in summ:
+        from rig.study.rigcheck import format_rows
+
+        print("rig check (predicted vs measured):")
+        for line in format_rows(summ["rig_check"]["rows"]):
+            print("  " + line)
+        for p in summ["rig_check"]["problems"]:
+            print(f"  problem: {p}")
+    if "files" in summ:
+        print("wrote: " + ", ".join(summ["files"]))
+
+
+def cmd_optimise(args: argparse.Namespace) -> int:
+    from rig.study.optimise import optimise
+
+    car = load_car(args.car)
+    opts = _options(args)
+    params = [parse_vary(car, v, units=args.units, bounds_only=True) for v in args.vary]
+    weights = _weights(args.weights, opts.metrics)
+    front = tuple(s.strip() for s in args.front.split(",")) if args.front else None
+    if front is not None and len(front) != 2:
+        raise ConfigError(f"--front: expected M1,M2, got {args.front!r}")
+    res = optimise(
+        car, params, opts, weights=weights, front=front, n_front=args.n_front, maxiter=args.maxiter
+    )
+    factors = [p.unit(args.units) for p in params]
+
+    def disp(vals: np.ndarray) -> dict[str, float]:
+        return {
+            (f"{p.name} ({u})" if u else p.name): float(v / f)
+            for p, (u, f), v in zip(params, factors, vals, strict=True)
+        }
+
+    out: dict[str, Any] = {
+        "car": car.name,
+        "input": opts.input.label,
+        "method": res.method,
+        "units": args.units,
+        "start": {
+            "params": disp(res.start_values),
+            "metrics": dict(zip(res.metric_names, res.start_metrics.tolist(), strict=True)),
+        },
+        "best": {
+            "params": disp(res.best.values),
+            "metrics": dict(zip(res.metric_names, res.best.metrics.tolist(), strict=True)),
+            "change": res.best.change,
+            "percent": res.best.percent,
+        },
+        "front": [
+            {
+                "params": disp(p.values),
+                "metrics": dict(zip(res.metric_names, p.metrics.tolist(), strict=True)),
+                "change": p.change,
+            }
+            for p in res.front
+        ],
+        "n_evaluations": res.n_evaluations,
+    }
+    if args.check_on_rig:
+        from rig.study import rigcheck
+
+        outdir = Path(args.outdir or "optimise_rig_check")
+        out["rig_check"] = rigcheck.check_on_rig(
+            car,
+            [p.path for p in params],
+            res.best.values,
+            plan=args.check_on_rig,
+            outdir=outdir / "rig_check",
+            metric_names=res.metric_names,
+            predicted_start=res.start_metrics,
+            predicted_best=res.best.metrics,
+            log=lambda line: print(line, file=sys.stderr),
+        )
+    if args.outdir:
+        from rig.study.rigcheck import write_car
+
+        od = Path(args.outdir)
+        od.mkdir(parents=True, exist_ok=True)
+        write_car(car, [p.path for p in params], res.best.values, od / "best_car.yaml", note=res.best.change)
+        (od / "optimum.json").write_text(json.dumps(out, indent=1))
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{car.name}: {res.n_evaluations} evaluations, input {opts.input.label}, method {res.method}")
+    print("start: " + ", ".join(f"{k} {v:.4g}" for k, v in out["start"]["params"].items()))
+    print(
+        "best:  "
+        + ", ".join(f"{k} {v:.4g}" for k, v in out["best"]["params"].items())
+        + f"  ->  {res.best.change}"
+    )
+    if res.front:
+        print(f"front {','.join(front)}:")
+        for p in out["front"]:
+            print("  " + ", ".join(f"{k} {v:.4g}" for k, v in p["params"].items()) + f"  ->  {p['change']}")
+    if "rig_check" in out:
+        from rig.study.rigcheck import format_rows
+
+        print("rig check (predicted vs measured):")
+        for line in format_rows(out["rig_check"]["rows"]):
+            print("  " + line)
+    return 0

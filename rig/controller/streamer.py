@@ -1,0 +1,208 @@
+"""The rig controller process: streams a rendered plan onto the bus at a fixed paced rate.
+
+Protocol (``dbc/rig.dbc`` comments): ``RigControl`` start (with Mode and TestId) before the first
+command, then ``Command = none`` every 100 ms, stop after the last command; ``RigHeartbeat`` every
+100 ms; per tick the four ``RigWheelpanCmd<C>`` (position and velocity feed-forward of the same
+instant) and ``RigAeroCmd``. The controller also listens: a ``RigControl`` e-stop from another
+node, or a car heartbeat in state fault/estop, aborts the plan.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import can
+
+from rig.can import Codec
+from rig.can.roles import AERO_SIGNALS
+from rig.car.batch import FrameBatcher
+from rig.car.pacing import LatenessStats, Pacer
+from rig.controller.plans import Plan, Trajectory
+from rig.controller.signals import CORNERS
+
+START_GRACE_S = 0.3
+"""After the start, car heartbeats older than the start may arrive for up to 3 heartbeat periods."""
+
+
+class State(IntEnum):
+    """Heartbeat states (``VAL_`` of the State signals)."""
+
+    INIT = 0
+    IDLE = 1
+    RUNNING = 2
+    STOPPED = 3
+    FAULT = 4
+    ESTOP = 5
+
+
+class Command(IntEnum):
+    """``RigControl.Command`` values."""
+
+    NONE = 0
+    START = 1
+    STOP = 2
+    ESTOP = 3
+    RESET = 4
+
+
+@dataclass
+class StreamResult:
+    """How a stream ended: ``completed`` (every sample sent), or the reason it stopped early."""
+
+    completed: bool
+    reason: str
+    samples_sent: int
+    total_samples: int
+    pacing: LatenessStats | None = None
+    car_faults: list[str] = field(default_factory=list)
+
+    @property
+    def exit_code(self) -> int:
+        """0 completed, 1 interrupted, 3 aborted by an e-stop or a car fault."""
+        if self.completed:
+            return 0
+        return 1 if self.reason == "interrupted" else 3
+
+
+def wait_for_nodes(
+    bus: can.BusABC,
+    codec: Codec,
+    names: tuple[str, ...],
+    *,
+    timeout_s: float,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> list[str]:
+    """Receive until every node in ``names`` (``car``, ``logger``) sent a heartbeat; the missing ones."""
+    wanted = {f"{n.capitalize()}Heartbeat" for n in names}
+    deadline = time.monotonic() + timeout_s
+    while wanted and time.monotonic() < deadline and not should_stop():
+        msg = bus.recv(timeout=0.05)
+        if msg is not None:
+            result = codec.decode(msg)
+            if result.valid:
+                wanted.discard(result.name)
+    return sorted(w.removesuffix("Heartbeat").lower() for w in wanted)
+
+
+def send_control(bus: can.BusABC, codec: Codec, command: Command, *, mode: int = 0, test_id: int = 0) -> None:
+    """One ``RigControl`` frame."""
+    bus.send(codec.encode("RigControl", {"Command": int(command), "Mode": mode, "TestId": test_id}))
+
+
+class Streamer:
+    """Stream ``traj`` (rendered at its own rate) for ``plan``; :meth:`run` gives a :class:`StreamResult`."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        codec: Codec,
+        plan: Plan,
+        traj: Trajectory,
+        *,
+        control_period_s: float = 0.1,
+        progress: Callable[[float, float], None] | None = None,
+        progress_period_s: float = 0.25,
+        abort_on_car_fault: bool = True,
+    ) -> None:
+        self.bus = bus
+        self.tx = FrameBatcher(bus)
+        self.codec = codec
+        self.plan = plan
+        self.traj = traj
+        self.period_s = 1.0 / traj.rate_hz
+        self.control_every = max(1, round(control_period_s / self.period_s))
+        self.progress_every = max(1, round(progress_period_s / self.period_s))
+        self.progress = progress
+        self.abort_on_car_fault = abort_on_car_fault
+        self.state = State.IDLE
+        self._cmd_names = tuple(f"RigWheelpanCmd{c.upper()}" for c in CORNERS)
+        self._pos = traj.position_m.T.tolist()
+        self._vel = traj.velocity_m_per_s.T.tolist()
+        self._force = traj.force_n.T.tolist()
+        self._car_faults: list[str] = []
+
+    def _heartbeat(self) -> None:
+        self.bus.send(self.codec.encode("RigHeartbeat", {"State": int(self.state)}))
+
+    def _listen(self, *, check_car: bool = True) -> str | None:
+        """Drain received frames; the reason to abort, if any. ``check_car`` False ignores car
+        heartbeats (right after start, one sent before the car saw the start may still arrive)."""
+        for _ in range(256):
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return None
+            result = self.codec.decode(msg)
+            if not result.valid:
+                continue
+            if result.name == "RigControl" and int(result.values["Command"]) == Command.ESTOP:
+                return "estop"
+            if result.name == "CarHeartbeat" and self.abort_on_car_fault and check_car:
+                car_state = int(result.values["State"])
+                if car_state in (State.FAULT, State.ESTOP):
+                    self._car_faults.append(State(car_state).name.lower())
+                    return f"car {State(car_state).name.lower()}"
+        return None
+
+    def send_sample(self, k: int) -> None:
+        """The five command frames of sample ``k``."""
+        pos, vel = self._pos[k], self._vel[k]
+        for i, name in enumerate(self._cmd_names):
+            self.tx.send(self.codec.encode(name, {"Position": pos[i], "Velocity": vel[i]}))
+        force = self._force[k] if self._force else [0.0] * len(AERO_SIGNALS)
+        self.tx.send(self.codec.encode("RigAeroCmd", dict(zip(AERO_SIGNALS, force, strict=True))))
+        self.tx.flush()
+
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> StreamResult:
+        """Start, stream every sample on absolute deadlines, stop. Heartbeats throughout."""
+        n = self.traj.t_s.size
+        mode, test_id = self.plan.mode_code, self.plan.test_id
+        self._listen()
+        pacer = Pacer(self.period_s, skip_after_s=10.0)
+        pacer.start()  # GC freeze first: START must be followed by commands without a gap
+        self.state = State.RUNNING
+        send_control(self.bus, self.codec, Command.START, mode=mode, test_id=test_id)
+        self._heartbeat()
+        reason = "completed"
+        k = 0
+        while k < n:
+            pacer.wait()
+            if should_stop():
+                reason = "interrupted"
+                break
+            self.send_sample(k)
+            if k % self.control_every == 0:
+                self._heartbeat()
+                send_control(self.bus, self.codec, Command.NONE, mode=mode, test_id=test_id)
+                abort = self._listen(check_car=k * self.period_s > START_GRACE_S)
+                if abort is not None:
+                    reason = abort
+                    break
+            if self.progress is not None and k % self.progress_every == 0:
+                self.progress(k / (n - 1), float(self.traj.t_s[k]))
+            k += 1
+        completed = reason == "completed"
+        self.state = State.STOPPED if completed or reason == "interrupted" else State.FAULT
+        if reason == "estop":
+            self.state = State.ESTOP
+        send_control(
+            self.bus,
+            self.codec,
+            Command.STOP if reason != "estop" else Command.ESTOP,
+            mode=mode,
+            test_id=test_id,
+        )
+        self._heartbeat()
+        if self.progress is not None and completed:
+            self.progress(1.0, float(self.traj.t_s[-1]))
+        time.sleep(0.05)
+        return StreamResult(
+            completed=completed,
+            reason=reason,
+            samples_sent=k,
+            total_samples=n,
+            pacing=pacer.stats(),
+            car_faults=self._car_faults,
+        )

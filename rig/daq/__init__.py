@@ -1,0 +1,1 @@
+"""DAQ: the MCAP session format and the logger process that writes it."""

@@ -1,0 +1,66 @@
+"""The MCAP session format: the contract between the logger, the importers and the analysis.
+
+A session file holds:
+
+* ``/can/raw``: every frame as received, schema :data:`RAW_FRAME_SCHEMA` (JSON), ``log_time`` = the
+  logger's receive time in integer ns since the Unix epoch.
+* ``/can/<MessageName>``: one channel per DBC message, JSON objects of the decoded physical values
+  (SI units, as scaled by the DBC) with schema :func:`decoded_schema`; channel metadata holds
+  ``frame_id`` (hex) and ``cycle_time_ms``. Sensor messages carry a ``SampleIdx`` signal that
+  increments once per frame; sample ``i`` of a message with cycle time ``T`` was taken at
+  ``t = i * T`` after the car daemon's start (16-bit, unwrapped by the reader).
+* metadata record :data:`META_SESSION` (string map): see :data:`SESSION_KEYS`.
+* metadata record :data:`META_STATS`, written when the logger finishes: frame, lost and corrupt
+  counts per message as JSON under key ``stats``.
+* attachments ``car.yaml`` (nominal car only, never the ``truth`` section), ``plan.yaml`` and the DBC.
+"""
+
+from __future__ import annotations
+
+import json
+
+TOPIC_RAW = "/can/raw"
+TOPIC_PREFIX = "/can/"
+META_SESSION = "rig.session"
+META_STATS = "rig.stats"
+SESSION_KEYS = (
+    "software_version",
+    "start_time_utc",
+    "car_name",
+    "plan_name",
+    "dbc_name",
+    "physics_dt_s",
+    "source",
+)
+ATTACH_CAR = "car.yaml"
+ATTACH_PLAN = "plan.yaml"
+
+RAW_FRAME_SCHEMA = {
+    "title": "rig.CanFrame",
+    "type": "object",
+    "properties": {
+        "id": {"type": "integer", "description": "arbitration id"},
+        "extended": {"type": "boolean"},
+        "fd": {"type": "boolean"},
+        "dlc": {"type": "integer", "description": "data length in bytes"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+    "required": ["id", "extended", "fd", "dlc", "data"],
+}
+
+
+def decoded_topic(message_name: str) -> str:
+    """Topic of the decoded channel of one DBC message."""
+    return f"{TOPIC_PREFIX}{message_name}"
+
+
+def decoded_schema(message_name: str, signals: dict[str, str]) -> bytes:
+    """JSON schema of a decoded message; ``signals`` maps signal name to unit."""
+    schema = {
+        "title": f"rig.{message_name}",
+        "type": "object",
+        "properties": {
+            name: {"type": "number", "description": unit} for name, unit in signals.items()
+        },
+    }
+    return json.dumps(schema).encode()

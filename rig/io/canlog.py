@@ -1,0 +1,121 @@
+"""Raw CAN logs decoded with the car's own DBC: candump ``.log`` and python-can's other formats.
+
+Every DBC signal becomes a channel ``Message.Signal`` (unit from the DBC), sampled at the times of the
+frames that carry it: a multiplexed signal only in frames with its multiplexer value (cantools decodes
+the mux), so each mux page is its own sample stream. Standard and extended ids are kept apart, byte
+order and scaling are the DBC's. Frames with an id the DBC does not define, or with the wrong length,
+are skipped and counted in one warning per id.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import can
+import cantools
+import numpy as np
+
+from rig.can.codec import load_database
+from rig.io.formats import ImportFormat, SourceChannel, SourceLog
+from rig.io.frames import LAST_LINE, Warnings, iter_frames
+
+
+class CanLogFormat(ImportFormat):
+    """Shared decoding of a frame log (subclasses choose the suffixes)."""
+
+    needs_dbc = True
+
+    def frames(self, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
+        return iter_frames(self.path, warnings)
+
+    def _read(self) -> SourceLog:
+        db = load_database(self.dbc)
+        by_id = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
+        warnings = Warnings()
+        times: dict[str, list[float]] = {}
+        values: dict[str, list[float]] = {}
+        unknown: dict[tuple[int, bool], list] = {}
+        bad_length: dict[str, list] = {}
+        frames: list[can.Message] = []
+        for where, msg in self.frames(warnings):
+            if msg.is_error_frame or msg.is_remote_frame:
+                continue
+            frames.append(msg)
+            message = by_id.get((msg.arbitration_id, msg.is_extended_id))
+            if message is None:
+                unknown.setdefault((msg.arbitration_id, msg.is_extended_id), [where, 0])[1] += 1
+                continue
+            if len(msg.data) != message.length:
+                if where.endswith(LAST_LINE):
+                    warnings.add(
+                        "truncated",
+                        f"{where.removesuffix(LAST_LINE)}: truncated last line (no newline) "
+                        f"ignored: {len(msg.data)} of {message.length} data bytes",
+                    )
+                    continue
+                entry = bad_length.setdefault(message.name, [where, 0, len(msg.data)])
+                entry[1] += 1
+                continue
+            try:
+                decoded = message.decode(bytes(msg.data), decode_choices=False, scaling=True)
+            except (cantools.database.DecodeError, ValueError, KeyError) as err:
+                warnings.add("decode", f"{where}: {message.name}: cannot decode ({err}); frame skipped")
+                continue
+            for sig, value in decoded.items():
+                key = f"{message.name}.{sig}"
+                times.setdefault(key, []).append(msg.timestamp)
+                values.setdefault(key, []).append(float(value))
+        for (frame_id, extended), (where, n) in unknown.items():
+            kind = "extended" if extended else "standard"
+            warnings.add(
+                "unknown id",
+                f"{where}: id 0x{frame_id:X} ({kind}) not in {self.dbc.name}; "
+                f"{n} frame(s) with this id ignored",
+            )
+        for name, (where, n, dlc) in bad_length.items():
+            warnings.add(
+                "length",
+                f"{where}: {name}: {dlc} data bytes, DBC says {db.get_message_by_name(name).length}; "
+                f"{n} frame(s) ignored",
+            )
+        t_zero = frames[0].timestamp if frames else 0.0
+        units = {f"{m.name}.{s.name}": s.unit or "" for m in db.messages for s in m.signals}
+        channels = {
+            key: SourceChannel(
+                key,
+                units.get(key, ""),
+                np.asarray(t, dtype=float) - t_zero,
+                np.asarray(values[key], dtype=float),
+            )
+            for key, t in times.items()
+        }
+        return SourceLog(
+            path=str(self.path),
+            format=self.name,
+            channels=channels,
+            t_zero_ns=round(t_zero * 1e9),
+            warnings=warnings,
+            frames=frames,
+            dbc_path=str(self.dbc),
+        )
+
+
+class CandumpFormat(CanLogFormat):
+    """candump ``-L`` text logs (``(TIME) CHANNEL ID#DATA``), checked line by line."""
+
+    name = "candump"
+    suffixes = (".log",)
+    description = "candump -L log (can-utils), decoded with --dbc"
+
+
+class PythonCanFormat(CanLogFormat):
+    """Vector ASC/BLF, PEAK TRC, python-can CSV/SQLite/MF4 through ``can.LogReader``."""
+
+    name = "python-can"
+    suffixes = (".asc", ".blf", ".trc", ".csv", ".db", ".mf4")
+    description = "Vector ASC/BLF, PEAK TRC, python-can CSV (can.LogReader), decoded with --dbc"
+
+    @classmethod
+    def sniff(cls, head: str) -> bool:
+        """Only ``.csv`` is shared: python-can's CSV starts with its ``timestamp,arbitration_id`` header."""
+        return head.lstrip().lower().startswith("timestamp,arbitration_id")

@@ -1,0 +1,159 @@
+"""Import formats: a small base class and a registry keyed by name and suffix (as python-can's log readers).
+
+A format reads one log into a :class:`SourceLog`: named channels, each with its own sample times (s from
+the log's time zero) and values in the log's units. :class:`ImportFormat` does the shared work (the file
+check, the channel lookup with a useful error); a format implements only :meth:`ImportFormat._read`.
+Built-in formats are registered by name with their module and loaded when first used
+(:data:`BUILTIN_FORMATS`); :func:`register_format` adds one. For a suffix claimed by several formats
+(``.csv``: MoTeC i2 export, python-can CSV, plain CSV) each candidate's :meth:`ImportFormat.sniff` looks
+at the first lines, in registration order.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import can
+import numpy as np
+
+from rig.errors import ConfigError, SessionReadError
+from rig.io.frames import Warnings
+
+
+@dataclass
+class SourceChannel:
+    """One channel as logged: ``t_s`` (s from the log's time zero, non-decreasing) and ``values``."""
+
+    name: str
+    unit: str
+    t_s: np.ndarray
+    values: np.ndarray
+
+
+@dataclass
+class SourceLog:
+    """What a format read: channels by name, the absolute time of t = 0, header fields, warnings.
+
+    ``t_zero_ns``: Unix-epoch ns of t = 0 when the log says (candump, MoTeC Log Date/Time), else None.
+    ``frames``: the raw CAN frames of a CAN log (for the session's ``/can/raw``), else empty.
+    """
+
+    path: str
+    format: str
+    channels: dict[str, SourceChannel]
+    t_zero_ns: int | None = None
+    header: dict[str, str] = field(default_factory=dict)
+    warnings: Warnings = field(default_factory=Warnings)
+    frames: list[can.Message] = field(default_factory=list)
+    dbc_path: str | None = None
+
+    def channel(self, name: str, *, where: str) -> SourceChannel:
+        """The channel called ``name`` (CAN logs also take a unique bare signal name); ConfigError
+        naming ``where`` (the MAP key) and the available channels otherwise."""
+        if name in self.channels:
+            return self.channels[name]
+        matches = [c for key, c in self.channels.items() if key.rsplit(".", 1)[-1] == name]
+        if len(matches) == 1:
+            return matches[0]
+        if len(matches) > 1:
+            raise ConfigError(
+                f"{where}: channel {name!r} is ambiguous in {self.path}: "
+                f"{sorted(c.name for c in matches)}; write Message.Signal"
+            )
+        shown = sorted(self.channels)
+        listing = ", ".join(shown[:40]) + (f", ... ({len(shown)} in all)" if len(shown) > 40 else "")
+        raise ConfigError(
+            f"{where}: mapped channel {name!r} not in {self.path}; channels: {listing or 'none'}"
+        )
+
+
+class ImportFormat(ABC):
+    """Base of the import formats. Subclasses set ``name``, ``suffixes``, ``description`` (and
+    ``needs_dbc``) and implement :meth:`_read`; :meth:`sniff` refines a shared suffix."""
+
+    name: ClassVar[str]
+    suffixes: ClassVar[tuple[str, ...]]
+    description: ClassVar[str]
+    needs_dbc: ClassVar[bool] = False
+
+    def __init__(
+        self, path: str | Path, *, dbc: str | Path | None = None, time_column: str | None = None
+    ) -> None:
+        self.path = Path(path)
+        self.dbc = None if dbc is None else Path(dbc)
+        self.time_column = time_column
+
+    @classmethod
+    def sniff(cls, head: str) -> bool:
+        """True when the first lines ``head`` look like this format (default: any)."""
+        return True
+
+    def read(self) -> SourceLog:
+        """Read the whole log (SessionReadError for a missing or unreadable file)."""
+        if not self.path.is_file():
+            raise SessionReadError(f"{self.path}: log file not found")
+        if self.needs_dbc and self.dbc is None:
+            raise ConfigError(f"{self.path}: a {self.name} log needs --dbc CAR.dbc to decode its frames")
+        return self._read()
+
+    @abstractmethod
+    def _read(self) -> SourceLog:
+        """Format-specific reading."""
+
+
+BUILTIN_FORMATS: dict[str, tuple[str, str]] = {
+    "candump": ("rig.io.canlog", "CandumpFormat"),
+    "motec": ("rig.io.csvlog", "MotecCsvFormat"),
+    "python-can": ("rig.io.canlog", "PythonCanFormat"),
+    "csv": ("rig.io.csvlog", "PlainCsvFormat"),
+}
+"""Format name -> (module, class), loaded lazily; order = sniffing order for shared suffixes."""
+
+_LOADED: dict[str, type[ImportFormat]] = {}
+
+
+def register_format(cls: type[ImportFormat]) -> type[ImportFormat]:
+    """Register an import format class under ``cls.name`` (usable as a decorator)."""
+    _LOADED[cls.name] = cls
+    BUILTIN_FORMATS.setdefault(cls.name, (cls.__module__, cls.__qualname__))
+    return cls
+
+
+def get_format(name: str) -> type[ImportFormat]:
+    """The format class called ``name``; ConfigError listing the known names otherwise."""
+    if name not in _LOADED:
+        if name not in BUILTIN_FORMATS:
+            raise ConfigError(f"unknown import format {name!r}; formats: {', '.join(BUILTIN_FORMATS)}")
+        module, cls = BUILTIN_FORMATS[name]
+        _LOADED[name] = getattr(importlib.import_module(module), cls)
+    return _LOADED[name]
+
+
+def format_for(path: str | Path, name: str | None = None) -> type[ImportFormat]:
+    """The format of ``path``: ``name`` if given, else by suffix, sniffing among formats that share it."""
+    if name is not None:
+        return get_format(name)
+    path = Path(path)
+    suffix = path.suffix.lower()
+    candidates = [get_format(n) for n in BUILTIN_FORMATS if suffix in get_format(n).suffixes]
+    if not candidates:
+        known = sorted({s for n in BUILTIN_FORMATS for s in get_format(n).suffixes})
+        raise ConfigError(
+            f"{path}: no import format for suffix {path.suffix!r}; known: {', '.join(known)} "
+            f"(or name one with --format)"
+        )
+    if len(candidates) == 1:
+        return candidates[0]
+    try:
+        with path.open("r", encoding="utf-8", errors="replace") as fh:
+            head = fh.read(4096)
+    except OSError as err:
+        raise SessionReadError(f"{path}: cannot read log: {err.strerror}") from err
+    for cls in candidates:
+        if cls.sniff(head):
+            return cls
+    return candidates[-1]

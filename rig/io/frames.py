@@ -1,0 +1,212 @@
+"""Reading CAN frame logs: candump ``.log`` (line-checked), python-can's other formats, rig MCAP sessions.
+
+:func:`iter_frames` yields ``(where, can.Message)`` in file order, ``where`` naming file and line (candump)
+or frame number, so every complaint points at its place. Problems are sorted into:
+
+* fatal (raise :class:`~rig.errors.SessionReadError`, exit 2): no such file, unknown suffix, time going
+  backwards in a log file (a log's clock must not run back; the schedule and the time base would be
+  wrong). MCAP sessions are put in ``log_time`` order first (MCAP allows any order);
+* recoverable (a line in ``warnings``, the frame skipped): a line that does not parse or has bad hex, and
+  a truncated last line (no newline at the end of the file).
+
+Formats other than candump and MCAP go through ``can.LogReader`` (.asc .blf .csv .trc .db .mf4): its
+readers stop on the first bad record, so a malformed record there ends the log with a warning.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import re
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+
+from rig.daq.format import TOPIC_RAW
+from rig.errors import SessionReadError
+
+CAN_ERR_FLAG = 0x20000000
+MAX_WARNINGS = 5
+LAST_LINE = " (last line, no newline)"
+"""Appended to ``where`` of a frame from a last line without newline: if it does not fit, it was cut."""
+_CANDUMP = re.compile(
+    r"^\((?P<ts>[0-9]+(?:\.[0-9]*)?)\)\s+(?P<chan>\S+)\s+(?P<id>[0-9A-Fa-f]{1,8})#(?P<data>\S*)(?:\s+[RrTt])?$"
+)
+_HEX = re.compile(r"^(?:[0-9A-Fa-f]{2})*$")
+
+
+class Warnings(list[str]):
+    """Warning lines collected while reading; repeated kinds are counted, not repeated past a limit."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.counts: dict[str, int] = {}
+
+    def add(self, kind: str, text: str) -> None:
+        n = self.counts.get(kind, 0) + 1
+        self.counts[kind] = n
+        if n <= MAX_WARNINGS:
+            self.append(text)
+
+    def summary(self) -> list[str]:
+        """The warnings, with one line per kind that was cut short."""
+        extra = [
+            f"... and {n - MAX_WARNINGS} more {kind} warnings"
+            for kind, n in self.counts.items()
+            if n > MAX_WARNINGS
+        ]
+        return [*self, *extra]
+
+
+def parse_candump_line(text: str) -> can.Message:
+    """One candump ``-L`` line -> ``can.Message`` (ValueError with the reason if it does not parse)."""
+    m = _CANDUMP.match(text)
+    if m is None:
+        raise ValueError("not a candump line '(TIME) CHANNEL ID#DATA'")
+    can_id_text, data = m["id"], m["data"]
+    can_id = int(can_id_text, 16)
+    is_fd = brs = esi = False
+    if data.startswith("#"):
+        if len(data) < 2 or data[1] not in "0123456789ABCDEFabcdef":
+            raise ValueError(f"CAN FD flags missing after '##' in {data!r}")
+        flags = int(data[1], 16)
+        is_fd, brs, esi = True, bool(flags & 1), bool(flags & 2)
+        data = data[2:]
+    if data[:1] in ("R", "r"):
+        dlc = int(data[1:]) if data[1:].isdigit() else 0
+        return can.Message(
+            timestamp=float(m["ts"]),
+            arbitration_id=can_id & 0x1FFFFFFF,
+            is_extended_id=len(can_id_text) > 3,
+            is_remote_frame=True,
+            dlc=dlc,
+            channel=m["chan"],
+        )
+    if not _HEX.match(data):
+        raise ValueError(f"bad hex data {data!r}")
+    if can_id & CAN_ERR_FLAG:
+        return can.Message(timestamp=float(m["ts"]), is_error_frame=True, channel=m["chan"])
+    return can.Message(
+        timestamp=float(m["ts"]),
+        arbitration_id=can_id & 0x1FFFFFFF,
+        is_extended_id=len(can_id_text) > 3,
+        is_fd=is_fd,
+        bitrate_switch=brs,
+        error_state_indicator=esi,
+        data=binascii.unhexlify(data),
+        channel=m["chan"],
+    )
+
+
+def _candump(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
+    with path.open("r", encoding="ascii", errors="replace", newline="") as fh:
+        lines = fh.read().split("\n")
+    last = len(lines)
+    if lines and lines[-1] == "":
+        lines.pop()
+        last = 0  # the file ends with a newline: no line can be truncated
+    for number, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text:
+            continue
+        try:
+            msg = parse_candump_line(text)
+        except ValueError as err:
+            if number == last:
+                warnings.add("truncated", f"{path}:{number}: truncated last line (no newline) ignored: {err}")
+            else:
+                warnings.add("bad line", f"{path}:{number}: {err}; frame skipped")
+            continue
+        yield (f"{path}:{number}", msg) if number != last else (f"{path}:{number}{LAST_LINE}", msg)
+
+
+def _mcap(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
+    """``/can/raw`` of a session in ``log_time`` order (a stable sort: MCAP does not require messages in
+    time order); a file cut short is read up to its last complete chunk (NonSeekingReader, field notes
+    "MCAP")."""
+    frames: list[tuple[str, can.Message]] = []
+    with path.open("rb") as fh:
+        try:
+            for item in NonSeekingReader(fh).iter_messages(topics=[TOPIC_RAW], log_time_order=False):
+                frames.append(_raw_frame(path, item, len(frames)))
+        except (McapError, EOFError) as err:
+            if not frames and fh.tell() <= 8:
+                raise SessionReadError(f"{path}: not an MCAP session ({type(err).__name__})") from err
+            warnings.add(
+                "truncated",
+                f"{path}: session ends early after {len(frames)} frames "
+                f"({type(err).__name__}); using what was read",
+            )
+    frames.sort(key=lambda item: item[1].timestamp)
+    yield from frames
+
+
+def _raw_frame(path: Path, item: tuple, count: int) -> tuple[str, can.Message]:
+    _schema, _channel, message = item
+    try:
+        raw = json.loads(message.data)
+        data = base64.b64decode(raw["data"], validate=True)
+        msg = can.Message(
+            timestamp=message.log_time / 1e9,
+            arbitration_id=int(raw["id"]),
+            is_extended_id=bool(raw["extended"]),
+            is_fd=bool(raw["fd"]),
+            data=data,
+        )
+    except (ValueError, KeyError, TypeError, binascii.Error) as err:
+        raise SessionReadError(f"{path}: {TOPIC_RAW} message {count}: malformed raw frame ({err})") from err
+    return f"{path}: {TOPIC_RAW} frame {count}", msg
+
+
+def _python_can(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
+    count = 0
+    try:
+        with can.LogReader(path) as reader:
+            for msg in reader:
+                count += 1
+                yield f"{path}: frame {count}", msg
+    except (ValueError, IndexError, KeyError, OSError, can.CanError) as err:
+        if count == 0 and isinstance(err, ValueError) and "No read support" in str(err):
+            raise SessionReadError(
+                f"{path}: unknown log format {path.suffix!r}; readable: {', '.join(frame_suffixes())}"
+            ) from err
+        warnings.add(
+            "bad record",
+            f"{path}: frame {count + 1}: cannot be read ({type(err).__name__}: "
+            f"{str(err).splitlines()[0] if str(err) else ''}); log ends here",
+        )
+
+
+def frame_suffixes() -> tuple[str, ...]:
+    """Suffixes :func:`iter_frames` reads."""
+    return tuple(sorted({".log", ".mcap", *can.io.MESSAGE_READERS}))
+
+
+def iter_frames(path: str | Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
+    """Frames of a log in file order with where they came from; time going backwards is fatal."""
+    path = Path(path)
+    if not path.is_file():
+        raise SessionReadError(f"{path}: log file not found")
+    suffix = path.suffix.lower()
+    if suffix == ".log":
+        source = _candump(path, warnings)
+    elif suffix == ".mcap":
+        source = _mcap(path, warnings)
+    elif suffix in can.io.MESSAGE_READERS:
+        source = _python_can(path, warnings)
+    else:
+        raise SessionReadError(
+            f"{path}: unknown log format {path.suffix!r}; readable: {', '.join(frame_suffixes())}"
+        )
+    last_t, last_where = None, ""
+    for where, msg in source:
+        if last_t is not None and msg.timestamp < last_t:
+            raise SessionReadError(
+                f"{where}: time goes backwards: {msg.timestamp:.6f} s after {last_t:.6f} s at {last_where}"
+            )
+        last_t, last_where = msg.timestamp, where
+        yield where, msg

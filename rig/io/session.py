@@ -1,0 +1,424 @@
+"""``rig import``: a car's log + MAP file -> an MCAP session in the rig/daq/format.py layout.
+
+The session is written exactly as the logger writes a rig session, so :func:`rig.analysis.reader.read_session`
+(``rig process``, ``rig modal``) reads it unchanged: each role goes into the decoded channel
+``/can/<Message>`` with the signal name that carries that role on the rig (rig/can/roles.py, the
+``dbc/rig.dbc`` grouping: ``acc_unsprung_fl`` -> ``/can/CarAccUnsprungF`` ``AccUnsprungFL``), SI values,
+a ``SampleIdx`` per sample and the channel metadata ``cycle_time_ms`` = 1000 / rate. Sample ``k`` of the
+uniform time base is at ``t = k / rate`` from the log's time zero (its first frame, or the CSV time 0),
+``SampleIdx = k`` and ``log_time`` = the log's absolute start + t. A CAN log's frames go to ``/can/raw``
+unchanged (with their recorded times), so ``rig replay SESSION.mcap`` plays the car's own bus.
+
+Resampling onto one uniform time base at ``rate_hz`` (MAP ``rate_hz``, default the fastest mapped
+channel), over the span all mapped channels cover (:func:`to_uniform`):
+
+* first every channel's times are snapped to its own sample grid (``j / own_rate`` from the time zero)
+  when all lie within a quarter of its period of it: a CAN frame arrives a bus latency after its sample
+  was taken, and that latency is not sampling time (the largest shift is recorded as ``snap_shift_s``);
+* ``on-grid``: a channel at the session rate is placed on the grid by its sample numbers (no
+  interpolation, values exact); missing samples are filled linearly and counted;
+* ``linear``: a slower channel is interpolated linearly onto the grid (upsampling; no new content; its
+  own samples fall on grid points when the rates are integer multiples, and are kept exactly);
+* ``polyphase``: a faster channel is placed on its own uniform grid, then decimated with
+  ``scipy.signal.resample_poly`` (anti-aliasing FIR, Kaiser window beta 5, the scipy default), then put on
+  the session grid by linear interpolation when the two grids are offset.
+
+The method per role is recorded in the session metadata (``import.resample``, JSON).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from mcap.writer import CompressionType, Writer
+
+from rig import __version__
+from rig.can.roles import ROLES
+from rig.daq import format as fmt
+from rig.daq.logger import nominal_car_yaml
+from rig.errors import ConfigError, SessionReadError
+from rig.io.formats import SourceLog, format_for
+from rig.io.mapping import MapFile, load_map
+from rig.io.units import SI_UNIT, role_quantity, same_unit, si_factor
+
+WRAP = 65536
+SNAP_TOLERANCE = 0.25
+"""Largest distance (in sample periods) of an ``on-grid`` sample from its grid point."""
+
+ROLE_SIGNALS: dict[str, tuple[str, str]] = {}
+for _key, _role in ROLES.items():
+    ROLE_SIGNALS.setdefault(_role, _key)
+"""Role -> (message, signal) of the rig session layout (first, i.e. dbc/rig.dbc, grouping)."""
+
+
+@dataclass
+class Uniform:
+    """Role signals on one grid ``t = (k0 + k) * dt_s`` (k = 0 .. n-1), SI, with how each was made."""
+
+    dt_s: float
+    k0: int
+    values: dict[str, np.ndarray]
+    methods: dict[str, dict[str, Any]]
+
+    @property
+    def n(self) -> int:
+        return int(next(iter(self.values.values())).shape[-1])
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return (self.k0 + np.arange(self.n)) * self.dt_s
+
+
+@dataclass
+class ImportResult:
+    """What ``rig import`` wrote."""
+
+    output: Path
+    format: str
+    rate_hz: float
+    n_samples: int
+    t0_s: float
+    roles: dict[str, dict[str, Any]]
+    warnings: list[str] = field(default_factory=list)
+    raw_frames: int = 0
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "output": str(self.output),
+            "format": self.format,
+            "rate_hz": self.rate_hz,
+            "samples": self.n_samples,
+            "t0_s": self.t0_s,
+            "duration_s": self.n_samples / self.rate_hz,
+            "raw_frames": self.raw_frames,
+            "roles": self.roles,
+            "warnings": self.warnings,
+        }
+
+
+def _period_s(t: np.ndarray, where: str) -> float:
+    if t.size < 2:
+        raise SessionReadError(f"{where}: {t.size} sample(s); cannot find its sample rate")
+    period = float(np.median(np.diff(t)))
+    if period <= 0:
+        raise SessionReadError(f"{where}: samples share one time stamp; cannot find its sample rate")
+    return period
+
+
+def _nice_rate(rate_hz: float) -> float:
+    """A measured rate rounded to the nearest integer Hz when within 0.5 % of it (timestamp jitter)."""
+    r = round(rate_hz)
+    return float(r) if r > 0 and abs(rate_hz / r - 1.0) < 0.005 else rate_hz
+
+
+def _snap(t: np.ndarray, v: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, int, float] | None:
+    """Sample numbers ``round(t / dt)`` and values (duplicates dropped), their count and the largest
+    shift (s), or None when some sample is more than SNAP_TOLERANCE periods off the grid."""
+    pos = t / dt
+    k = np.round(pos).astype(np.int64)
+    shift = float(np.max(np.abs(pos - k)))
+    if shift > SNAP_TOLERANCE:
+        return None
+    keep = np.concatenate([[True], np.diff(k) > 0])
+    return k[keep], v[keep], int(np.count_nonzero(~keep)), shift * dt
+
+
+def to_uniform(
+    series: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    rate_hz: float | None = None,
+    where: Mapping[str, str] | None = None,
+) -> Uniform:
+    """Put role series ``role -> (t_s, values)`` on one uniform grid (module docstring).
+
+    First each channel's times are snapped to its own sample grid ``j / own_rate`` when every sample
+    lies within SNAP_TOLERANCE periods of it (a CAN frame arrives a bus latency after its sample was
+    taken: the latency is not sampling time); the shift is recorded (``snap_shift_s``).
+    """
+    where = where or {}
+    periods = {r: _period_s(t, where.get(r, r)) for r, (t, _v) in series.items()}
+    rate = float(rate_hz) if rate_hz else _nice_rate(1.0 / min(periods.values()))
+    dt = 1.0 / rate
+    placed: dict[str, tuple[np.ndarray, np.ndarray, float, dict[str, Any]]] = {}
+    for role, (t, v) in series.items():
+        own_rate = _nice_rate(1.0 / periods[role])
+        if abs(own_rate / rate - 1.0) < 0.01:
+            own_rate = rate
+        info: dict[str, Any] = {"source_rate_hz": own_rate, "source_samples": int(t.size)}
+        snapped = _snap(t, v, 1.0 / own_rate)
+        if snapped is not None:
+            k, vals, info["duplicates"], info["snap_shift_s"] = snapped
+            placed[role] = (k / own_rate, vals, own_rate, info)
+        else:
+            info["snap_shift_s"] = None
+            placed[role] = (t, v, own_rate, info)
+    start = max(float(p[0][0]) for p in placed.values())
+    end = min(float(p[0][-1]) for p in placed.values())
+    if end <= start:
+        spans = {r: (round(float(p[0][0]), 6), round(float(p[0][-1]), 6)) for r, p in placed.items()}
+        raise SessionReadError(f"mapped channels do not overlap in time: {spans}")
+    k0 = int(np.ceil(start / dt - 1e-6))
+    n = int(np.floor(end / dt + 1e-6)) - k0 + 1
+    grid = k0 + np.arange(n)
+    grid_t = grid * dt
+    values: dict[str, np.ndarray] = {}
+    methods: dict[str, dict[str, Any]] = {}
+    for role, (t, v, own_rate, info) in placed.items():
+        if own_rate == rate and info["snap_shift_s"] is not None:
+            k = np.round(t * rate).astype(np.int64)
+            values[role] = np.interp(grid, k, v)
+            info["filled"] = int(np.count_nonzero(~np.isin(grid, k)))
+            info["method"] = "on-grid"
+        elif own_rate <= rate:
+            values[role] = np.interp(grid_t, t, v)
+            info["method"] = "linear"
+        else:
+            own_dt = 1.0 / own_rate
+            j0 = int(np.round(t[0] / own_dt))
+            own_t = (j0 + np.arange(int(np.round(t[-1] / own_dt)) - j0 + 1)) * own_dt
+            own_v = np.interp(own_t, t, v)
+            from scipy import signal  # imported here: scipy.signal takes about a second to import
+
+            ratio = Fraction(rate / own_rate).limit_denominator(1000)
+            dec = signal.resample_poly(own_v, ratio.numerator, ratio.denominator, padtype="line")
+            dec_t = own_t[0] + np.arange(dec.size) / rate
+            values[role] = np.interp(grid_t, dec_t, dec)
+            info.update(
+                method="polyphase",
+                up=ratio.numerator,
+                down=ratio.denominator,
+                window="kaiser(5.0)",
+                filled=max(0, int(own_t.size - t.size)),
+            )
+        methods[role] = info
+    return Uniform(dt_s=dt, k0=k0, values=values, methods=methods)
+
+
+def _si_series(
+    log: SourceLog, mapping: MapFile
+) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], dict[str, dict[str, Any]]]:
+    series: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    info: dict[str, dict[str, Any]] = {}
+    for role, spec in mapping.channels.items():
+        where = f"{mapping.path}: channels.{role}"
+        ch = log.channel(spec.channel, where=where)
+        unit = spec.unit if spec.unit is not None else ch.unit
+        if not unit:
+            raise ConfigError(
+                f"{where}: channel {ch.name!r} of {log.path} states no unit; give 'unit' "
+                f"(needs a {role_quantity(role).replace('_', ' ')}, e.g. {SI_UNIT[role_quantity(role)]})"
+            )
+        factor = si_factor(unit, role, where=f"{where} ({ch.name})")
+        if spec.unit is not None and ch.unit and not same_unit(spec.unit, ch.unit):
+            raise ConfigError(
+                f"{where}: MAP unit {spec.unit!r} disagrees with {log.path}'s unit {ch.unit!r} "
+                f"for {ch.name!r}"
+            )
+        if ch.t_s.size < 2:
+            raise SessionReadError(f"{where}: channel {ch.name!r} has {ch.t_s.size} sample(s) in {log.path}")
+        series[role] = (ch.t_s, spec.sign * (ch.values - spec.offset) * factor)
+        info[role] = {
+            "channel": ch.name,
+            "unit": unit,
+            "factor": factor,
+            "sign": spec.sign,
+            "offset": spec.offset,
+            "location": list(spec.location) if spec.location else None,
+        }
+    return series, info
+
+
+def _car_attachment(mapping: MapFile, car: str | Path | None) -> tuple[bytes | None, str]:
+    """The nominal car YAML (truth removed) with the MAP's sprung sensor locations as its sensor points."""
+    path = car if car is not None else mapping.car
+    if path is None:
+        return None, ""
+    data = yaml.safe_load(nominal_car_yaml(path))
+    sensors = dict(data.get("sensors") or {})
+    for role, spec in mapping.channels.items():
+        if role.startswith("acc_sprung_") and spec.location is not None:
+            sensors[role[len("acc_sprung_") :]] = {"x_m": spec.location[0], "y_m": spec.location[1]}
+    if sensors:
+        data["sensors"] = sensors
+    from rig.model import car_from_dict
+
+    car_from_dict(data, path=str(path))
+    return yaml.safe_dump(data, sort_keys=False).encode(), str(data.get("name", ""))
+
+
+def import_log(
+    log_path: str | Path,
+    *,
+    map_path: str | Path,
+    output: str | Path,
+    dbc: str | Path | None = None,
+    format_name: str | None = None,
+    car: str | Path | None = None,
+    rate_hz: float | None = None,
+) -> ImportResult:
+    """Import one log as a session (module docstring). Raises RigError subclasses; warnings are returned."""
+    mapping = load_map(map_path)
+    cls = format_for(log_path, format_name or mapping.format)
+    car_yaml, car_name = _car_attachment(mapping, car)
+    log = cls(log_path, dbc=dbc, time_column=mapping.time_column).read()
+    series, info = _si_series(log, mapping)
+    uni = to_uniform(
+        series,
+        rate_hz=rate_hz or mapping.rate_hz,
+        where={r: f"{mapping.path}: channels.{r} ({info[r]['channel']})" for r in series},
+    )
+    if uni.k0 < 0 or uni.k0 >= WRAP:
+        raise SessionReadError(
+            f"{log_path}: data start {uni.k0 * uni.dt_s:g} s after the log's time zero is outside "
+            f"0 .. {WRAP * uni.dt_s:g} s (the session's 16-bit sample index at {1 / uni.dt_s:g} Hz)"
+        )
+    for role, m in uni.methods.items():
+        info[role].update(m)
+    t_zero_ns = log.t_zero_ns if log.t_zero_ns is not None else 0
+    warnings = log.warnings.summary()
+    for role, m in uni.methods.items():
+        if m.get("filled"):
+            warnings.append(
+                f"{info[role]['channel']} ({role}): {m['filled']} missing sample(s) filled by "
+                f"linear interpolation"
+            )
+    attachments = {"map.yaml": mapping.text.encode()}
+    if car_yaml is not None:
+        attachments[fmt.ATTACH_CAR] = car_yaml
+    if log.dbc_path is not None:
+        attachments[Path(log.dbc_path).name] = Path(log.dbc_path).read_bytes()
+    start_utc = datetime.fromtimestamp(t_zero_ns / 1e9, UTC).isoformat(timespec="milliseconds")
+    metadata = {
+        "software_version": __version__,
+        "start_time_utc": start_utc,
+        "car_name": car_name,
+        "plan_name": f"import:{Path(log_path).stem}",
+        "dbc_name": Path(log.dbc_path).name if log.dbc_path else "",
+        "physics_dt_s": "0.0",
+        "source": f"rig import ({log.format})",
+        "import.format": log.format,
+        "import.source_file": str(log_path),
+        "import.rate_hz": repr(1.0 / uni.dt_s),
+        "import.t0_s": repr(uni.k0 * uni.dt_s),
+        "import.time_zero_ns": str(t_zero_ns),
+        "import.resample": json.dumps(uni.methods),
+        "import.map": json.dumps(mapping.as_dict()),
+        "import.header": json.dumps(log.header),
+        "import.warnings": json.dumps(warnings),
+    }
+    write_session(
+        output, uni, t_zero_ns=t_zero_ns, metadata=metadata, attachments=attachments, frames=log.frames
+    )
+    return ImportResult(
+        output=Path(output),
+        format=log.format,
+        rate_hz=1.0 / uni.dt_s,
+        n_samples=uni.n,
+        t0_s=uni.k0 * uni.dt_s,
+        roles=info,
+        warnings=warnings,
+        raw_frames=len(log.frames),
+    )
+
+
+def write_session(
+    path: str | Path,
+    uni: Uniform,
+    *,
+    t_zero_ns: int,
+    metadata: Mapping[str, str],
+    attachments: Mapping[str, bytes],
+    frames: list | None = None,
+) -> Path:
+    """Write role signals on their grid as a session (module docstring layout)."""
+    groups: dict[str, dict[str, str]] = {}
+    for role in uni.values:
+        msg, sig = ROLE_SIGNALS[role]
+        groups.setdefault(msg, {})[sig] = role
+    try:
+        fh = Path(path).open("wb")  # noqa: SIM115 - opened here to turn OSError into a one-line error
+    except OSError as err:
+        raise SessionReadError(f"{path}: cannot create session file: {err.strerror}") from err
+    with fh:
+        writer = Writer(fh, chunk_size=1 << 18, compression=CompressionType.ZSTD)
+        writer.start(profile="", library=f"rig {__version__} (rig import)")
+        cycle_ms = repr(1000.0 * uni.dt_s)
+        channels = {}
+        for msg, sig_roles in groups.items():
+            units = {sig: SI_UNIT[role_quantity(role)] for sig, role in sig_roles.items()}
+            units["SampleIdx"] = ""
+            schema = writer.register_schema(f"rig.{msg}", "jsonschema", fmt.decoded_schema(msg, units))
+            channels[msg] = writer.register_channel(
+                fmt.decoded_topic(msg),
+                "json",
+                schema,
+                metadata={"frame_id": "", "cycle_time_ms": cycle_ms, "source": "rig import"},
+            )
+        raw_id = None
+        if frames:
+            raw_schema = writer.register_schema(
+                "rig.CanFrame", "jsonschema", json.dumps(fmt.RAW_FRAME_SCHEMA).encode()
+            )
+            raw_id = writer.register_channel(fmt.TOPIC_RAW, "json", raw_schema)
+        writer.add_metadata(fmt.META_SESSION, dict(metadata))
+        for name, data in attachments.items():
+            writer.add_attachment(t_zero_ns, t_zero_ns, name, "text/plain", data)
+        columns = {
+            msg: [(sig, uni.values[role].tolist()) for sig, role in sig_roles.items()]
+            for msg, sig_roles in groups.items()
+        }
+        times = [t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9) for k in range(uni.n)]
+        raw_iter = iter(frames or ())
+        pending = next(raw_iter, None)
+        seq = 0
+        for k, t_ns in enumerate(times):
+            while raw_id is not None and pending is not None and round(pending.timestamp * 1e9) <= t_ns:
+                seq += 1
+                writer.add_message(
+                    raw_id,
+                    round(pending.timestamp * 1e9),
+                    _raw_json(pending),
+                    round(pending.timestamp * 1e9),
+                    seq,
+                )
+                pending = next(raw_iter, None)
+            for msg, cols in columns.items():
+                row = {sig: col[k] for sig, col in cols}
+                row["SampleIdx"] = (uni.k0 + k) % WRAP
+                seq += 1
+                writer.add_message(channels[msg], t_ns, json.dumps(row).encode(), t_ns, seq)
+        while raw_id is not None and pending is not None:
+            seq += 1
+            t_raw = round(pending.timestamp * 1e9)
+            writer.add_message(raw_id, t_raw, _raw_json(pending), t_raw, seq)
+            pending = next(raw_iter, None)
+        stats = {
+            "messages": {msg: {"frames": uni.n, "lost": 0, "corrupt": 0} for msg in groups},
+            "unknown": {},
+            "totals": {"frames": uni.n * len(groups), "lost": 0, "corrupt": 0, "unknown": 0},
+        }
+        writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(stats)})
+        writer.finish()
+    return Path(path)
+
+
+def _raw_json(msg: Any) -> bytes:
+    data = bytes(msg.data)
+    return json.dumps(
+        {
+            "id": msg.arbitration_id,
+            "extended": msg.is_extended_id,
+            "fd": msg.is_fd,
+            "dlc": len(data),
+            "data": base64.b64encode(data).decode(),
+        }
+    ).encode()

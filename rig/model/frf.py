@@ -1,0 +1,314 @@
+"""Analytic frequency response functions H(jw), shape (outputs, inputs, freq), vectorised over frequency
+and over many setups.
+
+Direct solve, per frequency: ``(-w^2 M + jw C + K) Q = B u(w)``, ``Y = (Oq + jw Ov - w^2 Oa) Q + Ou u(w)``.
+Modal superposition: with ``A = V diag(lambda) V^-1``,
+``H = C V diag(1 / (jw - lambda)) V^-1 B u(w) + D u(w)``.
+
+Named FRF inputs (wheelpan displacement inputs carry their velocity ``vr = jw zr`` for tyre damping):
+``heave`` all four wheelpans in phase (1 m); ``pitch`` a road pitch of 1 rad about the CG: front wheelpans
+``+a``, rear ``-b`` (nose up positive); ``roll`` a road roll of 1 rad: left ``+t/2``, right ``-t/2``
+(left up positive); ``FL FR RL RR`` one wheelpan; ``f_<actuator>`` one actuator force (N); or any model input
+name. Output names are the model's; ``heave``, ``pitch``, ``roll`` alias ``z_s``, ``theta_p``, ``theta_r``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from rig.errors import ConfigError
+from rig.model.config import CORNERS
+from rig.model.model import Model
+
+NAMED_INPUTS = ("heave", "pitch", "roll", "FL", "FR", "RL", "RR")
+OUTPUT_ALIASES = {"heave": "z_s", "pitch": "theta_p", "roll": "theta_r"}
+
+
+def input_vectors(model: Model, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(u0, u1)`` (model inputs x named inputs): the input vector is ``u0 + jw u1`` at frequency w."""
+    m = len(model.input_names)
+    u0 = np.zeros((m, len(names)))
+    u1 = np.zeros((m, len(names)))
+    car = model.car
+    for j, name in enumerate(names):
+        weights = _wheel_weights(model, name)
+        if weights is None:
+            u0[model.input_index(name), j] = 1.0
+            continue
+        for corner, w in weights.items():
+            if corner not in model.corners:
+                continue
+            group = _group_of(model, corner)
+            u0[model.input_index(f"zr_{group}"), j] += w / _group_size(model, group)
+            u1[model.input_index(f"vr_{group}"), j] += w / _group_size(model, group)
+        if not u0[:, j].any():
+            raise ConfigError(
+                f"{car.path}: FRF input {name!r}: the {model.kind} model has no matching wheelpan"
+            )
+    return u0, u1
+
+
+def _group_of(model: Model, corner: str) -> str:
+    for g in (corner, "front" if corner[0] == "f" else "rear", "left" if corner[1] == "l" else "right"):
+        if f"zr_{g}" in model.input_names:
+            return g
+    raise ConfigError(f"FRF input: no wheelpan input for corner {corner!r} in the {model.kind} model")
+
+
+def _group_size(model: Model, group: str) -> int:
+    return sum(1 for c in model.corners if _group_of(model, c) == group)
+
+
+def _wheel_weights(model: Model, name: str) -> dict[str, float] | None:
+    car = model.car
+    if name == "heave":
+        return {c: 1.0 for c in CORNERS}
+    if name.upper() in ("FL", "FR", "RL", "RR") and name not in model.input_names:
+        return {name.lower(): float(_group_size(model, _group_of(model, name.lower())))}
+    if name == "pitch":
+        if car.a_m is None:
+            raise ConfigError(f"{car.path}: FRF input 'pitch' needs the CG-to-axle geometry")
+        return {"fl": car.a_m, "fr": car.a_m, "rl": -car.b_m, "rr": -car.b_m}
+    if name == "roll":
+        if car.track_front_m is None:
+            raise ConfigError(f"{car.path}: FRF input 'roll' needs track widths")
+        tf, tr = car.track_front_m / 2, car.track_rear_m / 2
+        return {"fl": tf, "fr": -tf, "rl": tr, "rr": -tr}
+    if name in model.input_names:
+        return None
+    raise ConfigError(
+        f"FRF input {name!r}: unknown; valid: {', '.join(NAMED_INPUTS)} or a model input "
+        f"({', '.join(model.input_names)})"
+    )
+
+
+def output_rows(model: Model, names: Sequence[str]) -> list[int]:
+    return [model.output_index(OUTPUT_ALIASES.get(n, n) if n not in model.output_names else n) for n in names]
+
+
+def _omega(f_hz: np.ndarray) -> np.ndarray:
+    f = np.asarray(f_hz, dtype=float)
+    if f.ndim != 1 or not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise ConfigError(f"f_hz: expected a 1-D array of finite frequencies >= 0, got shape {f.shape}")
+    return 2 * np.pi * f
+
+
+def frf(
+    model: Model,
+    f_hz: np.ndarray,
+    *,
+    inputs: Sequence[str] = ("heave",),
+    outputs: Sequence[str] = ("z_s",),
+    method: str = "direct",
+) -> np.ndarray:
+    """H (outputs, inputs, freq), complex, of the (linearised) model; ``method`` direct | modal."""
+    lin = model.linearised()
+    w = _omega(f_hz)
+    u0, u1 = input_vectors(lin, inputs)
+    rows = output_rows(lin, outputs)
+    if method == "direct":
+        return _frf_direct(lin, w, u0, u1, rows)
+    if method == "modal":
+        ss = lin.state_space()
+        h = frf_batch_modal(ss.A[None], ss.B[None], ss.C[None][:, rows], ss.D[None][:, rows], u0, u1, w)
+        return h[0]
+    raise ConfigError(f"FRF method {method!r}: unknown; valid: direct, modal")
+
+
+def _frf_direct(lin: Model, w: np.ndarray, u0: np.ndarray, u1: np.ndarray, rows: list[int]) -> np.ndarray:
+    jw = 1j * w[:, None, None]
+    z = -(w[:, None, None] ** 2) * lin.M + jw * lin.C + lin.K  # (F, n, n)
+    uw = u0[None] + jw * u1[None]  # (F, m, k)
+    q = np.linalg.solve(z, lin.B[None] @ uw)  # (F, n, k)
+    o = lin.Oq[rows][None] + jw * lin.Ov[rows][None] - (w[:, None, None] ** 2) * lin.Oa[rows][None]
+    y = o @ q + lin.Ou[rows][None] @ uw  # (F, p, k)
+    return np.moveaxis(y, 0, -1)
+
+
+def invariant_basis(mats: Sequence[np.ndarray], start: np.ndarray, *, tol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (N, r) of the smallest subspace that contains ``start``'s columns and is invariant
+    under every matrix in ``mats`` (the joint reachable subspace of a family ``A_s`` from ``start``)."""
+    n = start.shape[0]
+    u, sv, _ = np.linalg.svd(start, full_matrices=False)
+    basis = u[:, sv > tol * max(sv.max(initial=0.0), 1e-300)]
+    frontier = basis
+    while frontier.shape[1] and basis.shape[1] < n:
+        cand = np.hstack([m @ frontier for m in mats])
+        scale = np.linalg.norm(cand, 2)
+        for _ in range(2):  # project out the basis twice (classical Gram-Schmidt, re-orthogonalised)
+            cand = cand - basis @ (basis.T @ cand)
+        u, sv, _ = np.linalg.svd(cand, full_matrices=False)
+        frontier = u[:, sv > tol * scale]
+        if frontier.shape[1]:
+            frontier = frontier - basis @ (basis.T @ frontier)
+            frontier, _ = np.linalg.qr(frontier)
+            basis = np.hstack([basis, frontier])
+    return basis if basis.shape[1] < n else np.eye(n)
+
+
+def _reduce(a: np.ndarray, b: np.ndarray, c: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Exact restriction of a family of state spaces to the subspace the inputs ``u`` can reach in any setup
+    (e.g. the left-right symmetric states under a heave input); verified on every setup, else unchanged."""
+    s_count = a.shape[0]
+    picks = sorted({0, s_count - 1, s_count // 2, s_count // 3, (2 * s_count) // 3})
+    mats = [a[0]] + [a[i] - a[0] for i in picks[1:]]
+    start = np.hstack([bb @ u for bb in b[picks]])
+    t = invariant_basis(mats, start)
+    if t.shape[1] == a.shape[1]:
+        return a, b, c
+    at = a @ t
+    leak = at - t @ (t.T @ at)
+    if np.max(np.linalg.norm(leak, axis=(1, 2)) / np.linalg.norm(a, axis=(1, 2))) > 1e-10:
+        return a, b, c
+    bu = b @ u
+    outside = np.linalg.norm(bu - t @ (t.T @ bu), axis=(1, 2))
+    if np.max(outside) > 1e-10 * np.max(np.linalg.norm(bu, axis=(1, 2))):
+        return a, b, c
+    return t.T @ at, t.T @ b, c @ t
+
+
+def frf_batch_modal(
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    u0: np.ndarray,
+    u1: np.ndarray,
+    w: np.ndarray,
+    *,
+    chunk: int = 128,
+) -> np.ndarray:
+    """Modal-superposition FRFs of many setups: H (setups, outputs, inputs, freq).
+
+    ``a`` (S, N, N), ``b`` (S, N, m), ``c`` (S, p, N), ``d`` (S, p, m) state spaces; ``u0 + jw u1`` (m, k) the
+    input combinations; ``w`` (F,) in rad/s. The family is first restricted (exactly, verified) to the states
+    the inputs can reach in any setup (a heave input on a symmetric car reaches 8 of 14); then one batched
+    eigendecomposition per chunk of setups and ``sum_r (C V)_r (V^-1 B u)_r / (jw - lambda_r)``.
+    """
+    a, b, c = _reduce(a, b, c, np.hstack([u0, u1]))
+    s_count = a.shape[0]
+    p, k, nf = c.shape[1], u0.shape[1], len(w)
+    out = np.empty((s_count, p, k, nf), dtype=complex)
+    # The jw u1 input term folds into the residues: jw / (jw - lam) = 1 + lam / (jw - lam), so
+    # H = sum_r g_r / (jw - lam_r) + C B u1 + D (u0 + jw u1) with g_r = (C v)_r (w^T B)_r (u0 + lam_r u1).
+    # Poles are sorted so that conjugate pairs (and the remaining real poles) sit side by side; each pair
+    # (l1, l2) with residues (g1, g2) is one real second-order term (exact partial-fraction recombination):
+    #   g1/(jw - l1) + g2/(jw - l2) = (A jw + B) / (pi - w^2 + j sigma w),
+    #   sigma = -(l1 + l2), pi = l1 l2, A = g1 + g2, B = -(g1 l2 + g2 l1)   (all real),
+    # evaluated in real arithmetic: with Dr = pi - w^2, Di = sigma w, P = Dr/|D|^2, Q = Di/|D|^2,
+    #   Re = B P + A w Q,  Im = A w P - B Q.
+    w2 = w * w
+    for s0 in range(0, s_count, chunk):
+        sl = slice(s0, min(s0 + chunk, s_count))
+        lam, v = np.linalg.eig(a[sl])
+        order = np.lexsort((lam.real, np.abs(lam.imag)))
+        lam = np.take_along_axis(lam, order, axis=1)
+        v = np.take_along_axis(v, order[:, None, :], axis=2)
+        vinv = np.linalg.inv(v)
+        cv = c[sl] @ v  # (s, p, N)
+        vb0 = vinv @ (b[sl] @ u0)  # (s, N, k)
+        vb1 = vinv @ (b[sl] @ u1)
+        ns = lam.shape[0]
+        g = cv[:, :, :, None] * (vb0 + lam[:, :, None] * vb1)[:, None, :, :]  # (s, p, N, k)
+        g = np.moveaxis(g, 3, 2).reshape(ns, p * k, -1)  # (s, p*k, N)
+        l1, l2 = lam[:, 0::2], lam[:, 1::2]
+        g1, g2 = g[:, :, 0::2], g[:, :, 1::2]
+        sigma = -(l1 + l2).real[:, :, None]
+        pi = (l1 * l2).real[:, :, None]
+        big_a = (g1 + g2).real
+        big_b = -(g1 * l2[:, None, :] + g2 * l1[:, None, :]).real
+        pm = np.subtract(pi, w2)  # Dr, then P (in place: no temporaries in this hot loop)
+        qm = np.multiply(sigma, w)  # Di, then Q
+        mag = np.multiply(pm, pm)
+        mag += np.square(qm)
+        np.reciprocal(mag, out=mag)
+        pm *= mag
+        qm *= mag
+        const = (c[sl] @ (b[sl] @ u1) + d[sl] @ u0).reshape(ns, p * k, 1)  # real
+        d1 = (d[sl] @ u1).reshape(ns, p * k, 1)
+        o = out[sl].reshape(ns, p * k, nf)
+        o.real = big_b @ pm + (big_a @ qm) * w + const
+        o.imag = (big_a @ pm) * w - big_b @ qm + d1 * w
+    return out
+
+
+def stacked_state_space(models: Sequence[Model]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stack the state spaces of models with the same structure: (A, B, C, D) each (S, ...)."""
+    ss = [mo.linearised().state_space() for mo in models]
+    return tuple(np.stack([s[i] for s in ss]) for i in range(4))
+
+
+def damping_sweep_state_space(
+    model: Model,
+    c_front_n_s_per_m: np.ndarray,
+    c_rear_n_s_per_m: np.ndarray,
+    *,
+    outputs: Sequence[str] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """State spaces (S, ...) of ``model`` with its front and rear damper coefficients set per setup.
+
+    Uses the linearity of the assembly in the damper coefficients: ``C(cf, cr) = C_0 + cf C_f + cr C_r``
+    (same for B and the output maps), so no per-setup model build is needed. ``outputs`` (names) limits the
+    output rows of C and D (default all, in ``model.output_names`` order).
+    """
+    from rig.model.model import build_model
+
+    cf = np.asarray(c_front_n_s_per_m, dtype=float)
+    cr = np.asarray(c_rear_n_s_per_m, dtype=float)
+    car = model.car
+
+    def variant(front: float, rear: float) -> Model:
+        v = car.with_corner("front", damper_n_s_per_m=front)
+        v = v.with_corner("rear", damper_n_s_per_m=rear) if not v.quarter_only else v
+        corner = model.corners[0] if model.kind == "quarter" else "fl"
+        return build_model(v, model.kind, corner=corner).linearised()
+
+    base, unit_f, unit_r = variant(0.0, 0.0), variant(1.0, 0.0), variant(0.0, 1.0)
+    if car.quarter_only:
+        unit_r = base
+    n = base.n_dof
+    minv = np.linalg.inv(base.M)
+
+    def lin(attr: str, rows: list[int] | None = None) -> np.ndarray:
+        pick = slice(None) if rows is None else rows
+        a0, af, ar = (getattr(mo, attr)[pick] for mo in (base, unit_f, unit_r))
+        return a0[None] + cf[:, None, None] * (af - a0)[None] + cr[:, None, None] * (ar - a0)[None]
+
+    rows = list(range(len(base.output_names))) if outputs is None else output_rows(base, outputs)
+    c_mat, b_mat = lin("C"), lin("B")
+    s = len(cf)
+    a = np.zeros((s, 2 * n, 2 * n))
+    a[:, :n, n:] = np.eye(n)
+    a[:, n:, :n] = -(minv @ base.K)
+    a[:, n:, n:] = -(minv[None] @ c_mat)
+    b = np.concatenate([np.zeros((s, n, b_mat.shape[2])), minv[None] @ b_mat], axis=1)
+    oa_minv = base.Oa[rows] @ minv
+    oq = np.broadcast_to(base.Oq[rows] - oa_minv @ base.K, (s, len(rows), n))
+    c = np.concatenate([oq, lin("Ov", rows) - oa_minv[None] @ c_mat], axis=2)
+    d = lin("Ou", rows) + oa_minv[None] @ b_mat
+    return a, b, c, d
+
+
+def plot_frf(f_hz: np.ndarray, h: np.ndarray, path: str, *, title: str = "", label: str = "") -> None:
+    """Magnitude and phase of one FRF (Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    ax1.plot(f_hz, np.abs(h), label=label)
+    ax1.set_ylabel("|H|")
+    ax1.set_title(title)
+    ax1.grid(True, alpha=0.3)
+    if label:
+        ax1.legend()
+    ax2.plot(f_hz, np.degrees(np.angle(h)))
+    ax2.set_ylabel("phase (deg)")
+    ax2.set_xlabel("frequency (Hz)")
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,363 @@
+"""``rig session``: one test end to end, each part a separate OS process, as on a real rig.
+
+Order (field notes, "Buses between processes"): the loopback bridge on a free 127.0.0.1 port
+(unless a bus is given), then the car daemon, the logger and the controller, started together (the
+controller streams only once it has heard the car's and the logger's heartbeats). Each child runs
+in its own process group (a Ctrl-C at the terminal reaches only the session, which then stops the
+children in order), writes a ready file when its loop runs, and logs to ``OUTDIR/<name>.log``.
+After the controller exits, the session waits ``settle_s`` so the logger records the car returning
+to neutral, then stops the car, the logger (which first drains what is still queued for it), and
+only then the bridge. Where the OS permits, the car and the controller run under SCHED_FIFO
+(their ``--sched auto``), the bridge, which every frame crosses, just below them, and the logger
+below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
+``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from rig.can import Codec, load_database
+from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
+from rig.errors import BusError, RigError
+
+SESSION_FILE = "session.mcap"
+SUMMARY_FILE = "summary.json"
+PROCESSES_FILE = "processes.json"
+CAR_SUMMARY = "car_summary.json"
+CAR_DUMP = "car_steps.npz"
+ANALYSIS_DIR = "analysis"
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """What ``rig session`` runs. ``bus_args`` None = a private bridge on a free 127.0.0.1 port."""
+
+    plan: str
+    car: str
+    outdir: Path
+    rig: str | None = None
+    bus_args: list[str] | None = None
+    rate_hz: float = 1000.0
+    dbc: list[str] | None = None
+    dump: bool = False
+    analysis: bool = True
+    settle_s: float | None = None
+    ready_timeout_s: float = 30.0
+
+
+@dataclass
+class SessionResult:
+    exit_code: int
+    summary: dict[str, Any]
+    problems: list[str] = field(default_factory=list)
+
+
+class _Child:
+    """One child process in its own process group, output to a log file."""
+
+    def __init__(self, name: str, argv: list[str], outdir: Path, *, stdout_pipe: bool = False) -> None:
+        self.name = name
+        self.log_path = outdir / f"{name}.log"
+        self.ready_path = outdir / f".{name}.ready"
+        self.ready_path.unlink(missing_ok=True)
+        self._log: IO[str] = self.log_path.open("w")
+        argv = [*argv, "--ready-file", str(self.ready_path)] if name != "bridge" else argv
+        self.proc = subprocess.Popen(
+            argv,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE if stdout_pipe else self._log,
+            stderr=self._log,
+            text=True,
+            start_new_session=True,
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def wait_ready(self, timeout_s: float, ready: Callable[[], bool] | None = None) -> None:
+        deadline = time.monotonic() + timeout_s
+        check = ready or self.ready_path.exists
+        while time.monotonic() < deadline:
+            if check():
+                return
+            if self.proc.poll() is not None:
+                raise RigError(
+                    f"{self.name} exited with code {self.proc.returncode} while starting: "
+                    f"{self.last_log_line()}"
+                )
+            time.sleep(0.02)
+        raise RigError(f"{self.name} did not start within {timeout_s:g} s (log: {self.log_path})")
+
+    def last_log_line(self) -> str:
+        self._log.flush()
+        lines = [ln for ln in self.log_path.read_text().splitlines() if ln.strip()]
+        return lines[-1] if lines else "no output"
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL (to the whole group) until it exits."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.proc.poll() is not None:
+                break
+            try:
+                os.killpg(self.proc.pid, sig) if sig == signal.SIGKILL else self.proc.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                continue
+        code = self.proc.wait()
+        self.ready_path.unlink(missing_ok=True)
+        self._log.close()
+        return code
+
+
+def _rig_argv(*args: str) -> list[str]:
+    return [sys.executable, "-m", "rig", *args]
+
+
+def run_session(
+    options: SessionOptions,
+    *,
+    progress: Callable[[float, float, float], None] | None = None,
+    log: Callable[[str], None] = lambda line: None,
+) -> SessionResult:
+    """Run one session (module docstring). Plan and limits are checked before any process starts."""
+    from rig.car.daemon import load_rig_file
+    from rig.cli.procs import prepare_plan
+    from rig.model import load_car
+
+    codec = Codec(load_database(options.dbc))
+    plan, traj, _ = prepare_plan(
+        options.plan, car_path=options.car, rig_path=options.rig, rate_hz=None, codec=codec
+    )
+    car = load_car(options.car)
+    rig = load_rig_file(options.rig).rig
+    outdir = options.outdir
+    outdir.mkdir(parents=True, exist_ok=True)
+    mcap_path = outdir / SESSION_FILE
+    dbc_args = [a for path in (options.dbc or []) for a in ("--dbc", path)]
+    rig_args = ["--rig", options.rig] if options.rig else []
+    children: dict[str, _Child] = {}
+    problems: list[str] = []
+    controller_out: list[dict[str, Any]] = []
+    t_start = time.time()
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        if options.bus_args is None:
+            port = free_port()
+            children["bridge"] = _Child(
+                "bridge", _rig_argv("bus", "serve", "--host", DEFAULT_HOST, "--port", str(port)), outdir
+            )
+            _raise_priority(children["bridge"].pid)  # before any client: its threads inherit it
+            children["bridge"].wait_ready(options.ready_timeout_s, lambda: port_accepts(port))
+            bus_args = ["-i", "remote", "-c", remote_channel(port)]
+            log(f"bridge on {remote_channel(port)}")
+        else:
+            bus_args = list(options.bus_args)
+        car_args = [
+            "car",
+            options.car,
+            "--rate-hz",
+            str(options.rate_hz),
+            "--summary",
+            str(outdir / CAR_SUMMARY),
+            *rig_args,
+            *dbc_args,
+            *bus_args,
+        ]
+        if options.dump:
+            car_args += ["--dump", str(outdir / CAR_DUMP)]
+        (outdir / CAR_SUMMARY).unlink(missing_ok=True)
+        # All three start at once (their imports overlap); the controller streams only after it has
+        # heard the car's and the logger's heartbeats, so nothing is missed.
+        children["car"] = _Child("car", _rig_argv(*car_args), outdir)
+        children["logger"] = _Child(
+            "logger",
+            _rig_argv(
+                "logger",
+                "-o",
+                str(mcap_path),
+                "--car",
+                options.car,
+                "--plan",
+                options.plan,
+                "--physics-dt-s",
+                repr(1.0 / options.rate_hz),
+                "--source",
+                "rig session",
+                *dbc_args,
+                *bus_args,
+            ),
+            outdir,
+        )
+        children["controller"] = _Child(
+            "controller",
+            _rig_argv(
+                "controller",
+                options.plan,
+                "--car",
+                options.car,
+                "--progress",
+                "--wait-for",
+                "car,logger",
+                "--wait-timeout",
+                str(options.ready_timeout_s),
+                *rig_args,
+                *dbc_args,
+                *bus_args,
+            ),
+            outdir,
+            stdout_pipe=True,
+        )
+        (outdir / PROCESSES_FILE).write_text(json.dumps({n: c.pid for n, c in children.items()}))
+        for name in ("car", "logger"):
+            children[name].wait_ready(options.ready_timeout_s)
+        _raise_priority(children["logger"].pid, priority=5)  # below the bridge; it must keep up
+        reader = threading.Thread(
+            target=_read_controller, args=(children["controller"], controller_out, progress), daemon=True
+        )
+        reader.start()
+        code = _wait_controller(children)
+        reader.join(timeout=2.0)
+        if code != 0:
+            problems.append(f"controller exited with code {code}")
+        settle = options.settle_s
+        if settle is None:
+            settle = rig.command_buffer_s + rig.neutral_ramp_s + 0.3
+            settle += 0.0 if code == 0 else rig.watchdog_s + rig.heartbeat_timeout_s
+        time.sleep(settle)
+    except KeyboardInterrupt:
+        problems.append("interrupted")
+    except RigError as err:
+        problems.append(str(err))
+    finally:
+        codes = {}
+        # senders first (the logger then drains what is still queued for it), the bridge last
+        for name in ("controller", "car", "logger", "bridge"):
+            if name in children:
+                codes[name] = children[name].stop(timeout_s=15.0 if name == "logger" else 5.0)
+        signal.signal(signal.SIGTERM, previous_term)
+    car_summary = _read_json(outdir / CAR_SUMMARY)
+    faults = (car_summary or {}).get("faults", [])
+    for fault in faults:
+        problems.append(
+            f"car fault: {fault['fault']} at t = {fault['t_s']:.3f} s {fault.get('detail', '')}".strip()
+        )
+    if car_summary is None:
+        problems.append(f"car wrote no summary (log: {outdir / 'car.log'})")
+    final = next((o for o in reversed(controller_out) if "completed" in o), None)
+    summary: dict[str, Any] = {
+        "plan": plan.name,
+        "car": car.name,
+        "duration_s": plan.duration_s,
+        "wall_s": time.time() - t_start,
+        "mcap": str(mcap_path) if mcap_path.exists() else None,
+        "exit_codes": codes,
+        "controller": final,
+        "car_summary": car_summary,
+        "logger": _logger_stats(mcap_path),
+        "problems": problems,
+        "samples": int(traj.t_s.size),
+    }
+    if options.analysis and mcap_path.exists() and not problems:
+        summary["analysis"] = _analyse(mcap_path, outdir, log)
+    (outdir / SUMMARY_FILE).write_text(json.dumps(summary, indent=1, default=float))
+    return SessionResult(exit_code=1 if problems else 0, summary=summary, problems=problems)
+
+
+def _raise_priority(pid: int, priority: int = 10) -> str:
+    """SCHED_FIFO (below the car's 20) for the bridge, which every frame crosses; nice -5 where FIFO is
+    not permitted; unchanged where neither is. Returns what it got."""
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+        return "fifo"
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, -5)
+        return "nice-5"
+    except OSError:
+        return "normal"
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _wait_controller(children: dict[str, _Child]) -> int:
+    """Wait for the controller; if the car or the logger dies first, stop it and report."""
+    controller = children["controller"].proc
+    while controller.poll() is None:
+        for name in ("car", "logger"):
+            code = children[name].proc.poll()
+            if code is not None:
+                raise RigError(
+                    f"{name} exited with code {code} during the test: {children[name].last_log_line()}"
+                )
+        time.sleep(0.05)
+    return controller.returncode
+
+
+def _read_controller(
+    child: _Child, out: list[dict[str, Any]], progress: Callable[[float, float, float], None] | None
+) -> None:
+    assert child.proc.stdout is not None
+    for line in child.proc.stdout:
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        out.append(obj)
+        if progress is not None and "progress" in obj:
+            progress(obj["progress"], obj["t_s"], obj["duration_s"])
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _logger_stats(mcap_path: Path) -> dict[str, Any] | None:
+    from rig.daq.logger import read_stats
+
+    if not mcap_path.exists():
+        return None
+    try:
+        stats = read_stats(mcap_path)
+    except Exception as err:  # a truncated file: report, do not fail the session summary
+        return {"error": f"{type(err).__name__}: {err}"}
+    return stats["totals"] if stats else None
+
+
+def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> Any:
+    """``rig.analysis`` process_session into ``OUTDIR/analysis`` when the analysis package provides it."""
+    try:
+        from rig.analysis import process_session
+    except ImportError:
+        try:
+            from rig.analysis.report import process_session
+        except ImportError:
+            return None
+    try:
+        return process_session(mcap_path, outdir / ANALYSIS_DIR)
+    except (RigError, ValueError, ArithmeticError) as err:
+        log(f"analysis failed: {err}")
+        return {"error": f"{type(err).__name__}: {err}"}
+
+
+__all__ = ["BusError", "SessionOptions", "SessionResult", "run_session"]

@@ -1,0 +1,297 @@
+"""Study outputs: Pareto front, best setups, steepest-improvement directions, results.csv, summary.json and
+the plots (seed 002 Figs 5 and 8: contours over two parameters, the current setup marked, the direction of
+steepest improvement drawn).
+
+Steepest improvement: the gradient of a metric over the two plotted parameters, each axis normalised by its
+range (parameters have different units), evaluated at the current setup by bilinear interpolation of
+``np.gradient`` of the grid; the arrow points along ``-grad``. Improvements are reported in seed 002's terms:
+``"pitch -43 %, heave +11 %"`` (change of each metric against the starting setup).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.interpolate
+
+from rig.study.metrics import SHORT, metric_unit
+from rig.study.sweep import SweepResult
+
+
+def pareto_mask(metrics: np.ndarray, *, block: int = 256) -> np.ndarray:
+    """True for the non-dominated rows of ``metrics`` (setups, metrics), all minimised."""
+    m = np.asarray(metrics, dtype=float)
+    keep = np.ones(len(m), dtype=bool)
+    for s0 in range(0, len(m), block):
+        blk = m[s0 : s0 + block, None, :]
+        le = np.all(m[None] <= blk, axis=2)
+        lt = np.any(m[None] < blk, axis=2)
+        keep[s0 : s0 + block] = ~np.any(le & lt, axis=1)
+    return keep
+
+
+def objective(result: SweepResult, weights: dict[str, float] | None = None) -> np.ndarray:
+    """Weighted sum of the metrics, each normalised by its start value: ``sum w_i m_i / m_i,start``."""
+    w = _weights(result.metric_names, weights)
+    return (result.metrics / result.start_metrics[None]) @ w
+
+
+def _weights(names: Sequence[str], weights: dict[str, float] | None) -> np.ndarray:
+    return np.array([float((weights or {}).get(n, 0.0 if weights else 1.0)) for n in names])
+
+
+def improvement_text(names: Sequence[str], start: np.ndarray, new: np.ndarray) -> str:
+    """``"pitch -43 %, heave +11 %"``: percentage change of each metric against the start."""
+    parts = []
+    for n, a, b in zip(names, start, new, strict=True):
+        pct = 100.0 * (b - a) / a if a else float("nan")
+        parts.append(f"{SHORT.get(n, n)} {pct:+.0f} %")
+    return ", ".join(parts)
+
+
+def percent_changes(names: Sequence[str], start: np.ndarray, new: np.ndarray) -> dict[str, float]:
+    return {n: float(100.0 * (b - a) / a) for n, a, b in zip(names, start, new, strict=True)}
+
+
+def _display(result: SweepResult, units: str) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Column names with units, values and start values in the display unit system."""
+    cols, factors = [], []
+    for p in result.params:
+        unit, f = p.unit(units)
+        cols.append(f"{p.name} ({unit})" if unit else p.name)
+        factors.append(f)
+    fac = np.array(factors)
+    return cols, result.values / fac, result.start_values / fac
+
+
+def best_setups(
+    result: SweepResult, *, weights: dict[str, float] | None = None, units: str = "si"
+) -> list[dict[str, Any]]:
+    """The best setup for each metric and for the weighted objective, with changes vs the start."""
+    cols, disp, _ = _display(result, units)
+    rows = []
+    picks = [(f"min {n}", int(np.argmin(result.metrics[:, j]))) for j, n in enumerate(result.metric_names)]
+    picks.append(("best objective", int(np.argmin(objective(result, weights)))))
+    for label, s in picks:
+        rows.append(
+            {
+                "rank": label,
+                "setup": s,
+                "params": dict(zip(cols, (float(v) for v in disp[s]), strict=True)),
+                "metrics": dict(zip(result.metric_names, (float(v) for v in result.metrics[s]), strict=True)),
+                "change": improvement_text(result.metric_names, result.start_metrics, result.metrics[s]),
+            }
+        )
+    return rows
+
+
+def steepest_direction(result: SweepResult, metric: str, axes: tuple[int, int] = (0, 1)) -> dict[str, float]:
+    """Unit direction (normalised parameter units) of steepest improvement of ``metric`` at the start setup
+    over parameters ``axes``, the other parameters at the grid values nearest the start; {} if the start
+    lies outside the grid or the grid is not a full factorial."""
+    grid2 = _slice2d(result, metric, axes)
+    if grid2 is None:
+        return {}
+    x, y, z = grid2
+    sx, sy = result.start_values[axes[0]], result.start_values[axes[1]]
+    if not (x[0] <= sx <= x[-1] and y[0] <= sy <= y[-1]):
+        return {}
+    xn, yn = (x - x[0]) / (x[-1] - x[0]), (y - y[0]) / (y[-1] - y[0])
+    gx, gy = np.gradient(z, xn, yn)
+    pt = [(sx - x[0]) / (x[-1] - x[0]), (sy - y[0]) / (y[-1] - y[0])]
+    dx = float(scipy.interpolate.RegularGridInterpolator((xn, yn), gx)(pt)[0])
+    dy = float(scipy.interpolate.RegularGridInterpolator((xn, yn), gy)(pt)[0])
+    norm = np.hypot(dx, dy)
+    if norm == 0:
+        return {}
+    return {result.params[axes[0]].name: -dx / norm, result.params[axes[1]].name: -dy / norm}
+
+
+def _slice2d(result: SweepResult, metric: str, axes: tuple[int, int]):
+    shape = result.grid_shape
+    if len(result.params) < 2 or int(np.prod(shape)) != len(result.values):
+        return None
+    z = result.metrics[:, result.metric_names.index(metric)].reshape(shape)
+    index: list[Any] = []
+    for i, p in enumerate(result.params):
+        if i in axes:
+            index.append(slice(None))
+        else:
+            index.append(int(np.argmin(np.abs(np.asarray(p.values) - result.start_values[i]))))
+    z2 = z[tuple(index)]
+    if axes[0] > axes[1]:
+        z2 = z2.T
+    return np.asarray(result.params[axes[0]].values), np.asarray(result.params[axes[1]].values), z2
+
+
+def summary(
+    result: SweepResult, *, weights: dict[str, float] | None = None, units: str = "si", top: int = 5
+) -> dict[str, Any]:
+    """The summary.json mapping."""
+    cols, _, start_disp = _display(result, units)
+    front = pareto_mask(result.metrics) if len(result.metric_names) > 1 else None
+    obj = objective(result, weights)
+    order = np.argsort(obj)[:top]
+    _, disp, _ = _display(result, units)
+    directions = {m: steepest_direction(result, m) for m in result.metric_names}
+    return {
+        "car": result.car.name,
+        "car_path": result.car.path,
+        "input": result.options.input.label,
+        "v_peak_m_per_s": result.options.input.v_peak_m_per_s
+        if result.options.input.kind != "iso8608"
+        else None,
+        "band_hz": [result.options.f_min_hz, result.options.f_max_hz],
+        "n_freq": result.options.n_freq,
+        "method": result.method,
+        "assembly": result.assembly,
+        "scheduler": result.scheduler,
+        "duration_s": result.options.duration_s if result.method == "time" else None,
+        "dt_s": result.options.dt_s if result.method == "time" else None,
+        "units": units,
+        "params": [
+            {"name": p.name, "path": p.path, "unit": c, "n": len(p.values), "start": float(s)}
+            for p, c, s in zip(result.params, cols, start_disp, strict=True)
+        ],
+        "n_setups": len(result.values),
+        "wall_s": result.wall_s,
+        "metrics": {m: metric_unit(m, result.options.input) for m in result.metric_names},
+        "start": dict(zip(result.metric_names, result.start_metrics.tolist(), strict=True)),
+        "min": dict(zip(result.metric_names, result.metrics.min(axis=0).tolist(), strict=True)),
+        "max": dict(zip(result.metric_names, result.metrics.max(axis=0).tolist(), strict=True)),
+        "weights": dict(
+            zip(result.metric_names, _weights(result.metric_names, weights).tolist(), strict=True)
+        ),
+        "best": best_setups(result, weights=weights, units=units),
+        "top_objective": [
+            {
+                "setup": int(s),
+                "objective": float(obj[s]),
+                "params": dict(zip(cols, disp[s].tolist(), strict=True)),
+                "change": improvement_text(result.metric_names, result.start_metrics, result.metrics[s]),
+            }
+            for s in order
+        ],
+        "pareto_count": int(front.sum()) if front is not None else None,
+        "steepest_improvement": directions,
+        **result.info,
+    }
+
+
+def write_csv(result: SweepResult, path: Path, *, units: str = "si") -> None:
+    cols, disp, _ = _display(result, units)
+    front = pareto_mask(result.metrics) if len(result.metric_names) > 1 else np.zeros(len(disp), bool)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["setup", *cols, *result.metric_names, "pareto"])
+        for s in range(len(disp)):
+            w.writerow(
+                [s, *(f"{v:.10g}" for v in disp[s]), *(f"{v:.10g}" for v in result.metrics[s]), int(front[s])]
+            )
+
+
+def write_outputs(
+    result: SweepResult,
+    outdir: Path,
+    *,
+    weights: dict[str, float] | None = None,
+    units: str = "si",
+    plots: bool = True,
+    top: int = 5,
+) -> dict[str, Any]:
+    """results.csv, summary.json, and (``plots``) contour_<metric>.png, contour_overlay.png, pareto.png."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_csv(result, outdir / "results.csv", units=units)
+    summ = summary(result, weights=weights, units=units, top=top)
+    files = ["results.csv", "summary.json"]
+    if plots:
+        files += plot_all(result, outdir, units=units)
+    summ["files"] = files
+    (outdir / "summary.json").write_text(json.dumps(summ, indent=1))
+    return summ
+
+
+def plot_all(result: SweepResult, outdir: Path, *, units: str = "si") -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    if _slice2d(result, result.metric_names[0], (0, 1)) is not None:
+        for m in result.metric_names:
+            fig, ax = plt.subplots(figsize=(6.5, 5.2))
+            _contour(ax, result, m, units, filled=True)
+            fig.tight_layout()
+            name = f"contour_{m}.png"
+            fig.savefig(outdir / name, dpi=110)
+            plt.close(fig)
+            files.append(name)
+        if len(result.metric_names) > 1:
+            fig, ax = plt.subplots(figsize=(6.5, 5.2))
+            for m, colour in zip(result.metric_names[:2], ("tab:blue", "tab:red"), strict=False):
+                _contour(ax, result, m, units, filled=False, colour=colour)
+            ax.set_title(f"{' and '.join(result.metric_names[:2])} ({result.options.input.label})")
+            fig.tight_layout()
+            fig.savefig(outdir / "contour_overlay.png", dpi=110)
+            plt.close(fig)
+            files.append("contour_overlay.png")
+    if len(result.metric_names) > 1:
+        fig, ax = plt.subplots(figsize=(6.5, 5.2))
+        m0, m1 = result.metrics[:, 0], result.metrics[:, 1]
+        front = pareto_mask(result.metrics)
+        ax.scatter(m0, m1, s=4, c="0.7", label="setups")
+        order = np.argsort(m0[front])
+        ax.plot(m0[front][order], m1[front][order], "o-", color="tab:red", ms=3, label="Pareto front")
+        ax.plot(*result.start_metrics[:2], "k*", ms=12, label="current setup")
+        ax.set_xlabel(
+            f"{result.metric_names[0]} ({metric_unit(result.metric_names[0], result.options.input)})"
+        )
+        ax.set_ylabel(
+            f"{result.metric_names[1]} ({metric_unit(result.metric_names[1], result.options.input)})"
+        )
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(outdir / "pareto.png", dpi=110)
+        plt.close(fig)
+        files.append("pareto.png")
+    return files
+
+
+def _contour(ax, result: SweepResult, metric: str, units: str, *, filled: bool, colour: str = "k") -> None:
+    """Seed 002 layout: the second parameter on x (rear damping), the first on y (front damping)."""
+    x, y, z = _slice2d(result, metric, (1, 0))
+    px, py = result.params[1], result.params[0]
+    (ux, fx), (uy, fy) = px.unit(units), py.unit(units)
+    xx, yy = np.meshgrid(x / fx, y / fy)
+    zz = z.T
+    if filled:
+        cs = ax.contourf(xx, yy, zz, levels=14, cmap="viridis")
+        ax.figure.colorbar(cs, ax=ax, label=f"{metric} ({metric_unit(metric, result.options.input)})")
+        lines = ax.contour(xx, yy, zz, levels=14, colors="k", linewidths=0.4)
+    else:
+        lines = ax.contour(xx, yy, zz, levels=8, colors=colour, linewidths=1.0)
+    ax.clabel(lines, fontsize=7, fmt="%.3g")
+    sx, sy = result.start_values[1] / fx, result.start_values[0] / fy
+    ax.plot(sx, sy, "r*" if filled else "k*", ms=14, label="current setup")
+    d = steepest_direction(result, metric, (1, 0))
+    if d:
+        dx = d[px.name] * 0.18 * (xx.max() - xx.min())
+        dy = d[py.name] * 0.18 * (yy.max() - yy.min())
+        ax.annotate(
+            "",
+            xy=(sx + dx, sy + dy),
+            xytext=(sx, sy),
+            arrowprops={"arrowstyle": "-|>", "color": "r" if filled else colour, "lw": 2},
+        )
+    ax.set_xlabel(f"{px.name} ({ux})" if ux else px.name)
+    ax.set_ylabel(f"{py.name} ({uy})" if uy else py.name)
+    if filled:
+        ax.set_title(f"{metric}: {result.options.input.label}; arrow: steepest improvement")
+    ax.legend(loc="upper right", fontsize=8)

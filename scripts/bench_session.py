@@ -1,0 +1,292 @@
+"""Benchmark a full session: bridge, car daemon, logger and controller as separate processes.
+
+Runs a heave sweep (0.5-20 Hz, 100 mm/s) of ``--duration`` seconds (default 60) through all the
+processes, as ``rig session`` starts them, then a latency probe; prints one JSON object:
+
+* car step lateness p50/p99/max and overruns (the daemon's own absolute-deadline statistics), and
+  their ratio to a baseline: the same pacer with no work, run in this process first;
+* frames/s and frames lost/corrupt as the logger recorded them (its rig.stats record);
+* command-to-sensor latency p50/p99 through the bus: this script, as a second controller after the
+  plan, steps the FL wheelpan command by 1 mm and times the first CarWheelpanF frame that shows the
+  move (includes the wait for the next 200 Hz sensor sample, up to 5 ms, and the servo's first 5 um);
+* CPU % of each process over the streaming phase (from /proc/PID/stat), and the machine's steal
+  time (CPU time the hypervisor gave to other guests) and load over the same phase: on a shared
+  2-core VM these, not the code, often decide the tail latencies.
+
+Usage: ``python scripts/bench_session.py [--duration 60] [--probes 50]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from rig.can import Codec
+from rig.can.bus import free_port, open_bus, port_accepts, remote_channel
+from rig.car.pacing import Pacer
+from rig.controller.streamer import Command, send_control
+from rig.daq.logger import read_stats
+
+ROOT = Path(__file__).resolve().parents[1]
+CAR = ROOT / "configs" / "cars" / "champcar_street.yaml"
+RIG = [sys.executable, "-m", "rig"]
+
+
+def cpu_ticks() -> tuple[int, int]:
+    """(all, stolen) CPU ticks of the machine (/proc/stat): steal = time the hypervisor ran others."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    return sum(fields[:8]), fields[7]
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def baseline_pacing(seconds: float) -> dict[str, float]:
+    pacer = Pacer(1e-3)
+    pacer.start()
+    for _ in range(int(seconds * 1000)):
+        pacer.wait()
+    stats = pacer.stats()
+    import gc
+
+    gc.enable()
+    return {"lateness_p50_s": stats.p50_s, "lateness_p99_s": stats.p99_s, "lateness_max_s": stats.max_s}
+
+
+def sweep_plan(path: Path, duration_s: float) -> None:
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "name": "bench_heave_sweep",
+                "ramp_in_s": 2.0,
+                "ramp_out_s": 1.0,
+                "wheelpan": [
+                    {
+                        "type": "swept_sine",
+                        "mode": "heave",
+                        "f_start_hz": 0.5,
+                        "f_stop_hz": 20.0,
+                        "v_peak_m_per_s": 0.1,
+                        "sweep": "log",
+                        "sweep_s": max(duration_s - 4.0, 1.0),
+                        "lead_s": 3.0,
+                        "tail_s": 1.0,
+                    }
+                ],
+                "aero": [{"type": "static_downforce", "total_n": 5000.0, "front_fraction": 0.45}],
+            }
+        )
+    )
+
+
+def probe_latency(channel: str, probes: int) -> list[float]:
+    """Step the FL command between 0 and 1 mm; time from send to the first feedback frame that moved."""
+    codec = Codec()
+    bus = open_bus({"interface": "remote", "channel": channel})
+    latencies: list[float] = []
+    try:
+        send_control(bus, codec, Command.START, mode=5, test_id=99)
+        level, target, t_sent = 0.0, 0.0, None
+        next_cmd = time.monotonic()
+        next_beat = next_cmd
+        next_step = next_cmd + 0.3
+        end = next_cmd + 0.3 + probes * 0.12 + 1.0
+        while time.monotonic() < end and len(latencies) < probes:
+            now = time.monotonic()
+            if t_sent is not None and now - t_sent > 0.1:  # no feedback seen: give this probe up
+                level, t_sent = target, None
+            if now >= next_step and t_sent is None:
+                target = 1e-3 if target == 0.0 else 0.0
+                next_step = now + 0.12
+                next_cmd = now
+            if now >= next_cmd:
+                for c in ("FL", "FR", "RL", "RR"):
+                    bus.send(
+                        codec.encode(
+                            f"RigWheelpanCmd{c}", {"Position": target if c == "FL" else 0.0, "Velocity": 0.0}
+                        )
+                    )
+                bus.send(
+                    codec.encode(
+                        "RigAeroCmd", {"ForceFront": 0.0, "ForceRearLeft": 0.0, "ForceRearRight": 0.0}
+                    )
+                )
+                if t_sent is None and target != level:
+                    t_sent = time.monotonic()
+                next_cmd += 0.005
+            if now >= next_beat:
+                bus.send(codec.encode("RigHeartbeat", {"State": 2}))
+                next_beat += 0.1
+            msg = bus.recv(timeout=0.0005)
+            while msg is not None:
+                got = codec.decode(msg)
+                moved = (
+                    got.valid and got.name == "CarWheelpanF" and abs(got.values["WheelpanFL"] - level) > 5e-6
+                )
+                if moved and t_sent is not None:
+                    latencies.append(time.monotonic() - t_sent)
+                    level, t_sent = target, None
+                msg = bus.recv(timeout=0)
+        send_control(bus, codec, Command.STOP)
+    finally:
+        bus.shutdown()
+    return latencies
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="plan duration in seconds (default 60)")
+    parser.add_argument("--probes", type=int, default=50, help="latency probes after the plan")
+    parser.add_argument(
+        "--baseline-s", type=float, default=5.0, help="seconds of the no-work pacing baseline"
+    )
+    args = parser.parse_args()
+
+    from rig.cli.procs import set_scheduling
+
+    bench_sched = set_scheduling("auto")  # baseline and probe get what the car gets
+    baseline = baseline_pacing(args.baseline_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        plan = out / "plan.yaml"
+        sweep_plan(plan, args.duration)
+        port = free_port()
+        channel = remote_channel(port)
+        bus = ["-i", "remote", "-c", channel]
+        procs: dict[str, subprocess.Popen] = {}
+        try:
+            procs["bridge"] = subprocess.Popen(
+                [*RIG, "bus", "serve", "--host", "127.0.0.1", "--port", str(port)],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+            from rig.session import _raise_priority
+
+            bridge_sched = _raise_priority(procs["bridge"].pid)
+            while not port_accepts(port):
+                time.sleep(0.05)
+            procs["car"] = subprocess.Popen(
+                [*RIG, "car", str(CAR), "--summary", str(out / "car.json"), *bus],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+            procs["logger"] = subprocess.Popen(
+                [*RIG, "logger", "-o", str(out / "s.mcap"), *bus],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+            procs["controller"] = subprocess.Popen(
+                [
+                    *RIG,
+                    "controller",
+                    str(plan),
+                    "--car",
+                    str(CAR),
+                    "--wait-for",
+                    "car,logger",
+                    "--progress",
+                    *bus,
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+                start_new_session=True,
+            )
+            _raise_priority(procs["logger"].pid, priority=5)
+            assert procs["controller"].stdout is not None
+            first = procs["controller"].stdout.readline()  # the first progress line: streaming started
+            if not first:
+                raise SystemExit("controller exited before streaming")
+            t0 = time.monotonic()
+            ticks0 = cpu_ticks()
+            cpu0 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+            cpu1 = dict(cpu0)
+            last = first
+            for line in procs["controller"].stdout:
+                last = line
+                cpu1 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+            controller = json.loads(last)
+            wall = time.monotonic() - t0
+            ticks1 = cpu_ticks()
+            steal_percent = 100.0 * (ticks1[1] - ticks0[1]) / max(ticks1[0] - ticks0[0], 1)
+            procs["controller"].wait()
+            cpu = {name: 100.0 * (cpu1[name] - cpu0[name]) / wall for name in procs}
+            latencies = probe_latency(channel, args.probes)
+        finally:
+            for name in ("controller", "car", "logger", "bridge"):
+                if name in procs and procs[name].poll() is None:
+                    procs[name].send_signal(2)
+                    try:
+                        procs[name].wait(20)
+                    except subprocess.TimeoutExpired:
+                        procs[name].kill()
+                        procs[name].wait()
+        car = json.loads((out / "car.json").read_text())
+        stats = read_stats(out / "s.mcap")
+        from mcap.reader import make_reader
+
+        with (out / "s.mcap").open("rb") as f:
+            st = make_reader(f).get_summary().statistics
+            span_s = (st.message_end_time - st.message_start_time) / 1e9
+    pacing = car["pacing"]
+    lat = np.array(latencies) if latencies else np.array([np.nan])
+    result = {
+        "duration_s": args.duration,
+        "plan_completed": controller.get("completed"),
+        "car": {
+            **pacing,
+            "sim_minus_wall_min_s": car["sim_minus_wall_min_s"],
+            "scheduling": car["scheduling"],
+            "faults": car["faults"],
+        },
+        "baseline_no_work_pacer": baseline,
+        "ratio_to_baseline": {
+            k: pacing[k] / baseline[k] if baseline[k] else None
+            for k in ("lateness_p50_s", "lateness_p99_s", "lateness_max_s")
+        },
+        "bridge_scheduling": bridge_sched,
+        "baseline_scheduling": bench_sched,
+        "frames": {
+            **stats["totals"],
+            "per_s": stats["totals"]["frames"] / span_s if span_s else None,
+            "recorded_span_s": span_s,
+        },
+        "command_to_sensor_latency_s": {
+            "p50": float(np.percentile(lat, 50)),
+            "p99": float(np.percentile(lat, 99)),
+            "max": float(lat.max()),
+            "probes": len(latencies),
+        },
+        "cpu_percent": cpu,
+        "machine": {
+            "steal_percent": steal_percent,
+            "load_average_1min": os.getloadavg()[0],
+            "cpus": os.cpu_count(),
+        },
+        "targets": {
+            "car_p99_le_1ms": pacing["lateness_p99_s"] <= 1e-3,
+            "no_step_late_beyond_5ms": pacing["lateness_max_s"] <= 5e-3,
+            "zero_frames_lost": stats["totals"]["lost"] == 0,
+            "command_to_sensor_p99_le_5ms": float(np.percentile(lat, 99)) <= 5e-3,
+        },
+    }
+    print(json.dumps(result, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""A simulated seven-post session through the analysis: H1 vs the analytic FRF, outputs and exports.
+
+The session is the nominal Champcar (configs/cars/champcar_street.yaml) simulated by rig.model under a
+random heave input (white wheelpan velocity, 30 mm/s RMS, 0.3-22 Hz), sampled at the DBC rate
+(200 Hz) and written as MCAP with DBC quantisation; the car YAML is attached, so the analysis
+compares with the same car.
+"""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig.analysis.frf import FrfOptions
+from rig.analysis.pipeline import ProcessOptions, analyse_session
+from rig.analysis.reader import read_session
+from rig.analysis.report import process_session
+from rig.analysis.synth import simulated_session
+from rig.model import build_model, load_car
+from rig.model.frf import frf as model_frf
+
+CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "champcar_street.yaml"
+OPTIONS = ProcessOptions(frf=FrfOptions(nperseg=4096))
+
+
+@pytest.fixture(scope="module")
+def heave_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return simulated_session(
+        tmp_path_factory.mktemp("session") / "heave.mcap", CAR, duration_s=120.0, kind="heave"
+    )
+
+
+@pytest.fixture(scope="module")
+def analysis(heave_session: Path):
+    return analyse_session(read_session(heave_session), OPTIONS)
+
+
+# FRF name -> (model output, derivative order of that output, order shown): the analytic FRF is
+# rig.model.frf's "heave" input (all four wheelpans, with their velocity), converted to the shown kind.
+ANALYTIC = {
+    "heave": ("z_s", 0),
+    "pitch": ("theta_p", 0),
+    "sprung_fl": ("acc_fl", 2),
+    "sprung_rr": ("acc_rr", 2),
+    "unsprung_fl": ("z_u_fl", 0),
+    "unsprung_rl": ("z_u_rl", 0),
+    "cp_load_fl": ("f_cp_fl", 0),
+    "cp_load_rr": ("f_cp_rr", 0),
+    "damper_vel_fl": ("damper_v_fl", 1),
+    "damper_vel_rl": ("damper_v_rl", 1),
+}
+
+
+def test_h1_equals_the_analytic_frf_where_coherence_is_high(analysis) -> None:
+    """Must-show: within 2 % magnitude and 2 degrees wherever coherence > 0.95 (0.5-20 Hz).
+
+    Lines the Welch resolution cannot resolve are held to 10 % and 5 degrees instead:
+    window smoothing biases H1 in proportion to the curvature of ln|H| across the Hann main lobe
+    (+-2 lines), so lines with ``|ln|H(f+2df)| + ln|H(f-2df)| - 2 ln|H(f)|| > 0.01`` (the lowest
+    lines of the heave-input pitch FRF, which rises as f^4.6, and the anti-resonance of the rear
+    corner near 9.9 Hz). At most 5 % of the checked lines are exempt.
+    """
+    car = load_car(CAR)
+    model = build_model(car, "full7")
+    f = analysis.frfs.f_hz
+    specs = {s.name: s for s in analysis.specs}
+    jw = 2j * np.pi * f
+    checked = exempt = 0
+    for name, (out, order) in ANALYTIC.items():
+        h_model = model_frf(model, f, inputs=["heave"], outputs=[out])[0, 0]
+        spec = specs[name]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h_model = h_model * jw ** (spec.shown_output_order - order) / jw**spec.shown_input_order
+            log_mag = np.log(np.abs(h_model))
+        curvature = np.zeros_like(f)
+        curvature[2:-2] = np.abs(log_mag[4:] + log_mag[:-4] - 2 * log_mag[2:-2])
+        ok = (analysis.coherence[name] > 0.95) & (f >= 0.5) & (f <= 20.0)
+        assert ok.sum() > 300, name
+        h = analysis.shown[name]
+        mag_err = np.abs(np.abs(h[ok]) / np.abs(h_model[ok]) - 1)
+        phase_err = np.degrees(np.abs(np.angle(h[ok] / h_model[ok])))
+        steep = curvature[ok] > 0.01
+        assert mag_err[~steep].max() < 0.02, (name, mag_err[~steep].max())
+        assert mag_err[steep].max(initial=0.0) < 0.10, name
+        assert phase_err[~steep].max() < 2.0, (name, phase_err[~steep].max())
+        assert phase_err[steep].max(initial=0.0) < 5.0, name
+        checked += int(ok.sum())
+        exempt += int(steep.sum())
+    assert checked > 3000
+    assert exempt < 0.05 * checked
+
+
+def test_heave_transmissibility_is_one_at_low_frequency(analysis) -> None:
+    f = analysis.frfs.f_hz
+    k = np.argmin(np.abs(f - 0.6))
+    assert abs(analysis.shown["heave"][k]) == pytest.approx(1.0, abs=0.05)  # 1 at 0 Hz, +3 % by 0.6 Hz
+
+
+def test_model_overlay_and_gap_metric(analysis) -> None:
+    gaps = {n: v["gap_db"] for n, v in analysis.summary["frfs"].items() if v["lines_trusted"]}
+    assert gaps["heave"] < 0.1 and gaps["pitch"] < 0.2
+    assert all(g < 0.5 for g in gaps.values()), gaps
+    assert analysis.summary["reference_input"].startswith("wheelpan_")
+
+
+def test_modal_table_has_seed_000_form(analysis) -> None:
+    rows = {r["mode"]: r for r in analysis.modal_table}
+    assert {"heave", "pitch", "roll"} <= set(rows)
+    heave = rows["heave"]
+    # Model pole of the heave mode: |lambda|/2pi = 4.32 Hz, zeta 0.384 (undamped K-M value 3.54 Hz).
+    assert heave["fn_undamped_hz"] == pytest.approx(3.54, abs=0.01)
+    assert len(heave["fn_measured_hz"]) == 1 and len(heave["zeta"]) == 1
+    # The circle fit of the base-excitation relative-motion FRF recovers the pole (heavily damped).
+    assert heave["fn_measured_hz"][0] == pytest.approx(heave["fn_theory_hz"], rel=0.02)
+    assert heave["zeta"][0] == pytest.approx(heave["zeta_theory"], rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def processed(heave_session: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("processed")
+    return out, process_session(heave_session, out, OPTIONS)
+
+
+def test_process_session_writes_report_plots_and_exports(processed) -> None:
+    out, summary = processed
+    loaded = json.loads((out / "summary.json").read_text())
+    assert loaded["modal_table"] == summary["modal_table"]
+    assert {"frf_body.png", "nyquist_heave.png"} <= set(loaded["files"]["plots"])
+    for name in loaded["files"]["plots"]:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (out / "report.md").read_text()
+    assert "| heave |" in report and "Modal table" in report
+    with (out / "frf.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:3] == ["f_hz", "heave_re", "heave_im"]
+    assert len(rows) - 1 == 2049
+
+
+def test_uff58_round_trip_with_pyuff(processed, analysis) -> None:
+    pyuff = pytest.importorskip("pyuff")
+    out, _ = processed
+    sets = pyuff.UFF(str(out / "frf.uff")).read_sets()
+    sets = sets if isinstance(sets, list) else [sets]
+    assert len(sets) == len(analysis.specs)
+    first = sets[0]
+    assert first["type"] == 58 and first["func_type"] == 4
+    assert np.allclose(first["x"], analysis.frfs.f_hz, atol=1e-3)
+    h = np.nan_to_num(analysis.shown[analysis.specs[0].name])
+    assert np.allclose(first["data"], h, rtol=1e-9, atol=1e-12 * np.abs(h).max())
