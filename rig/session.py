@@ -27,9 +27,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from rig.analysis.report import process_session
 from rig.can import Codec, load_database
 from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
+from rig.car.daemon import load_rig_file
+from rig.controller.plans import prepare_plan
 from rig.errors import BusError, RigError
+from rig.model import load_car
 
 SESSION_FILE = "session.mcap"
 SUMMARY_FILE = "summary.json"
@@ -135,16 +139,16 @@ def run_session(
     log: Callable[[str], None] = lambda line: None,
 ) -> SessionResult:
     """Run one session (module docstring). Plan and limits are checked before any process starts."""
-    from rig.car.daemon import load_rig_file
-    from rig.cli.procs import prepare_plan
-    from rig.model import load_car
-
     codec = Codec(load_database(options.dbc))
-    plan, traj, _ = prepare_plan(
-        options.plan, car_path=options.car, rig_path=options.rig, rate_hz=None, codec=codec
-    )
     car = load_car(options.car)
     rig = load_rig_file(options.rig).rig
+    plan, traj, _ = prepare_plan(
+        options.plan,
+        car=car,
+        rig=rig,
+        rate_hz=None,
+        cycle_s=(codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0,
+    )
     outdir = options.outdir
     outdir.mkdir(parents=True, exist_ok=True)
     mcap_path = outdir / SESSION_FILE
@@ -345,14 +349,7 @@ def _logger_stats(mcap_path: Path) -> dict[str, Any] | None:
 
 
 def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> Any:
-    """``rig.analysis`` process_session into ``OUTDIR/analysis`` when the analysis package provides it."""
-    try:
-        from rig.analysis import process_session
-    except ImportError:
-        try:
-            from rig.analysis.report import process_session
-        except ImportError:
-            return None
+    """:func:`rig.analysis.report.process_session` into ``OUTDIR/analysis``."""
     try:
         return process_session(mcap_path, outdir / ANALYSIS_DIR)
     except (RigError, ValueError, ArithmeticError) as err:

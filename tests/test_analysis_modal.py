@@ -75,7 +75,9 @@ def test_taubin_fit_is_not_biased_on_a_short_arc() -> None:
     [(s, [(10.0, 0.02, 1.0), (11.0, 0.03, 0.7)]) for s in range(5)]
     + [(s, [(10.48, 0.03, 1.0), (11.90, 0.04, 0.8)]) for s in range(3)],
 )
-def test_circle_fit_two_close_modes_frf_noise_30db(seed: int, truth: list[tuple[float, float, float]]) -> None:
+def test_circle_fit_two_close_modes_frf_noise_30db(
+    seed: int, truth: list[tuple[float, float, float]]
+) -> None:
     """Two modes 10 % apart (10 and 11 Hz), and seed 000's split roll pair (10.48/11.90 Hz, same-sign
     residues), noise at 30 dB SNR: fn within 0.5 %, zeta within 10 %."""
     h = noisy(receptance(truth), np.random.default_rng(seed))
@@ -169,3 +171,26 @@ def test_decay_fit_finds_each_blow_within_1_and_5_percent(fn: float, zeta: float
 def test_no_blows_in_a_steady_sine() -> None:
     t = np.arange(5000) / 500.0
     assert mi.detect_blows(np.sin(2 * np.pi * 3 * t), 500.0) == []
+
+
+def test_half_power_takes_only_interior_peaks_and_never_extrapolates() -> None:
+    """A mobility still rising at the band's lower edge (a mode at 0.3 Hz, below the 0.5-20 Hz band)
+    is no peak; a 1.0 Hz mode whose lower half-power point (0.82 Hz) is below a 0.9 Hz band edge keeps
+    its fn but gets no zeta; a clean 10 Hz mode is unchanged. Every fn lies inside the band."""
+    f = np.arange(0.0, 30.0, 0.2217)
+    w = 2 * np.pi * f
+    h = sum(a / ((2 * np.pi * fr) ** 2 - w**2 + 2j * z * 2 * np.pi * fr * w) for fr, z, a in (
+        (0.3, 0.5, 60.0), (10.0, 0.03, 100.0)
+    ))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        picks = mi.half_power(f, h, output_order=0, band_hz=(0.5, 20.0))
+    assert [round(p.fn_hz, 1) for p in picks] == [10.0]
+    assert all(0.5 < p.fn_hz < 20.0 for p in picks)
+    assert picks[0].zeta == pytest.approx(0.03, rel=0.2)
+    one = receptance([(1.0, 0.2, 1.0)])
+    [pick] = mi.half_power(F_HZ, one, output_order=0, band_hz=(0.9, 20.0))
+    assert pick.fn_hz == pytest.approx(1.0, abs=0.01)
+    assert pick.f1_hz is None and pick.zeta is None
+    assert pick.f2_hz == pytest.approx(1.22, abs=0.01)
+    [full] = mi.half_power(F_HZ, one, output_order=0, band_hz=(0.1, 20.0))
+    assert full.f1_hz == pytest.approx(0.82, abs=0.01) and full.zeta == pytest.approx(0.2, rel=0.05)

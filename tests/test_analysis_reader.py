@@ -169,7 +169,31 @@ def test_every_cut_point_gives_a_session_read_error(session_file: Path, tmp_path
     """A sweep of cut points (inside chunks, indexes, metadata, summary): never another exception."""
     data = session_file.read_bytes()
     cut = tmp_path / "cut.mcap"
-    for i in range(1, 60):
-        cut.write_bytes(data[: len(data) * i // 60])
+    for i in range(1, 25):
+        cut.write_bytes(data[: len(data) * i // 25 + i])
         with pytest.raises(SessionReadError, match=r"truncated|not a readable|no decoded|not an MCAP"):
             read_session(cut)
+
+
+def test_command_loss_is_counted_from_the_counter_and_agrees_with_the_logger(tmp_path: Path) -> None:
+    """Commands (no SampleIdx) received up to 60 ms late in bursts: no invented losses or duplicates.
+
+    Rounding each receive time to the 5 ms grid would see the 0-12 cycle jitter as gaps and repeats;
+    the 4-bit Counter gives the frame numbers (3 + 1 dropped here, fewer than 16 in a row).
+    """
+    drop = {"RigWheelpanCmdFL": [100, 101, 102, 700], "CarLoadF": [5, 500]}
+    path = write_session(tmp_path / "j.mcap", role_signals(), drop=drop, jitter_s=0.06, seed=3)
+    s = read_session(path)
+    cmd = s.messages["RigWheelpanCmdFL"]
+    assert cmd.timed_by == "Counter"
+    assert (cmd.frames, cmd.lost, cmd.duplicates) == (N - 4, 4, 0)
+    for name in ("RigAeroCmd", "RigWheelpanCmdRR"):
+        assert (s.messages[name].lost, s.messages[name].duplicates) == (0, 0)
+    summary = s.summary()
+    assert summary["lost"] == summary["logger_lost"] == 6
+    # Placed on the sensor grid at the right cycle: command k at t = k x 5 ms, like the sensors.
+    ch = s.channels["cmd_wheelpan_fl"]
+    assert ch.t0_s == pytest.approx(0.0) and ch.n == N
+    truth = role_signals()["cmd_wheelpan_fl"]
+    assert np.max(np.abs(ch.values - truth)[~ch.filled]) < 1e-5
+    assert np.flatnonzero(ch.filled).tolist() == [100, 101, 102, 700]

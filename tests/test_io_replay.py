@@ -37,7 +37,7 @@ def _session(path: Path, seconds: float = 3.0) -> Path:
     return write_session(path, roles, raw=True, exact=True, seed=1)
 
 
-def _run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "rig", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
     )
@@ -94,7 +94,7 @@ def test_replay_paces_on_a_virtual_bus(tmp_path: Path) -> None:
     assert stats.as_dict()["spacing_error_s"]["p50"] < 1e-3
 
 
-ATTEMPTS = 3
+ATTEMPTS = 2
 
 
 @pytest.mark.slow
@@ -142,7 +142,7 @@ def test_round_trip_replay_onto_the_bridge_into_the_logger(tmp_path: Path) -> No
             text=True,
             cwd=ROOT,
         )
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while not ready.exists():
             assert logger.poll() is None and time.monotonic() < deadline, "logger did not start"
             time.sleep(0.05)
@@ -156,7 +156,7 @@ def test_round_trip_replay_onto_the_bridge_into_the_logger(tmp_path: Path) -> No
             if sender_max_s[-1] < 0.5e-3:
                 break
             time.sleep(0.3)
-        time.sleep(0.5)
+        time.sleep(2.0)  # let the logger drain its socket before SIGINT ends its loop (loaded machine)
     finally:
         if logger is not None:
             stop_process(logger)

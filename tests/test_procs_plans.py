@@ -366,9 +366,10 @@ def test_seed002_heave_sweep_velocity_per_frequency_on_the_champcar_rig():
     (about (w T)^3 / 6 = 3 % at 20 Hz).
     """
     from rig.car.daemon import replay_commands
-    from rig.cli.procs import _geometry
+    from rig.controller.plans import geometry_from_car
+    from rig.model import load_car
 
-    plan = load_plan(TESTS / "heave_sweep.yaml", geometry=_geometry(str(CHAMPCAR)))
+    plan = load_plan(TESTS / "heave_sweep.yaml", geometry=geometry_from_car(load_car(CHAMPCAR)))
     cmd = plan.render(200.0)
     rig = RigSpec()
     t, pos, _ = replay_commands(cmd.t_s, cmd.position_m, cmd.velocity_m_per_s, rig=rig)

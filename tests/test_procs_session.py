@@ -81,7 +81,7 @@ def _run_session(
     outdir: Path, *extra: str, on_progress=None
 ) -> tuple[subprocess.CompletedProcess, list[str]]:
     proc = subprocess.Popen(
-        [*RIG, "session", SMOKE, "--car", CHAMPCAR, "-o", str(outdir), *extra],
+        [*RIG, "session", SMOKE, "--car", CHAMPCAR, "-o", str(outdir), "--json", *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -124,10 +124,13 @@ def test_smoke_session_end_to_end(tmp_path):
     rig_file.write_text(
         yaml.safe_dump({"rig": {"command_buffer_s": 0.25, "watchdog_s": 1.0, "heartbeat_timeout_s": 1.5}})
     )
-    result, _ = _run_session(tmp_path, "--dump", "--rig", str(rig_file), "--no-analysis")
+    result, _ = _run_session(tmp_path, "--dump", "--rig", str(rig_file))
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["controller"]["completed"] and not summary["problems"]
+    # the session ends in the FRF processing of its own MCAP
+    assert summary["analysis"]["frfs"]["heave"]["peak_magnitude"] > 1.0
+    assert (tmp_path / "analysis" / "report.md").exists()
     # nothing listened anywhere but loopback while the session ran
     listen = json.loads(result.stderr.split("LISTEN ")[-1])
     assert listen, "the bridge should have been seen listening"
@@ -319,7 +322,7 @@ def test_logger_sigkill_keeps_a_readable_file_and_sigterm_finalises_and_monitor(
         stats = next(
             json.loads(m.metadata["stats"]) for m in reader.iter_metadata() if m.name == fmt.META_STATS
         )
-    assert summary.statistics.message_count > count  # it ran longer than the killed one
+    assert summary.statistics.message_end_time > kill_ns  # it kept recording past the other's death
     assert stats["totals"]["frames"] > 5000 and stats["totals"]["corrupt"] == 0
     assert stats["messages"]["CarWheelpanF"]["lost"] == 0
 
@@ -365,18 +368,3 @@ def test_truth_section_is_never_recorded(tmp_path):
     car = tmp_path / "car.yaml"
     car.write_text(yaml.safe_dump(raw))
     assert "truth" not in yaml.safe_load(nominal_car_yaml(car))
-
-
-def test_session_hands_the_mcap_to_the_analysis(tmp_path, monkeypatch):
-    import rig.analysis
-    from rig.session import _analyse
-
-    calls = []
-    monkeypatch.setattr(
-        rig.analysis,
-        "process_session",
-        lambda path, outdir: calls.append((path, outdir)) or {"ok": 1},
-        raising=False,
-    )
-    assert _analyse(tmp_path / "session.mcap", tmp_path, log=print) == {"ok": 1}
-    assert calls == [(tmp_path / "session.mcap", tmp_path / "analysis")]

@@ -10,7 +10,7 @@ import pytest
 from rig.model import build_model, car_from_dict, car_to_dict, load_car
 from rig.model.frf import frf
 from rig.study import SweepOptions, apply, parse_input, parse_vary, run_sweep
-from rig.study.sweep import _poles, _state_spaces, evaluate_frf, evaluate_time
+from rig.study.sweep import _poles, _split, _state_spaces, evaluate_frf, evaluate_time
 
 CARS = Path(__file__).resolve().parents[1] / "configs" / "cars"
 ALL = ("peak_heave", "peak_pitch", "peak_roll", "cplv_front", "cplv_rear", "body_accel_rms")
@@ -38,7 +38,11 @@ def _direct(car, inp: str, f: np.ndarray, v_peak: float = 0.1) -> np.ndarray:
     else:
         h = frf(model, f, inputs=[inp], outputs=outs)[:, 0]
         gain2 = np.abs(h) ** 2
-        g = {"heave": 1.0, "pitch": max(car.a_m, car.b_m), "roll": max(car.track_front_m, car.track_rear_m) / 2}[inp]
+        g = {
+            "heave": 1.0,
+            "pitch": max(car.a_m, car.b_m),
+            "roll": max(car.track_front_m, car.track_rear_m) / 2,
+        }[inp]
         x = v_peak / (2 * np.pi * f * g)
         psd = x**2 / 2 / (f * np.log(f[-1] / f[0]))
     std = np.sqrt(np.trapezoid(gain2 * psd, f, axis=-1))
@@ -63,7 +67,7 @@ def test_sweep_equals_direct_per_setup(car, inp):
         parse_vary(car, "rear_damping=2000:14000:3"),
         parse_vary(car, "front_spring=200000,300000"),
     ]
-    opts = SweepOptions(input=parse_input(inp), metrics=ALL, n_freq=300, chunk=7)
+    opts = SweepOptions(input=parse_input(inp), metrics=ALL, n_freq=300, chunk=8)
     res = run_sweep(car, params, opts)
     assert res.metrics.shape == (24, 6) and res.assembly == "additive" and res.method == "frf"
     for s in (0, 5, 13, 23):
@@ -91,7 +95,9 @@ def test_block_poles_equal_full_eigenvalues(car):
     paths = ["corners.front.damper_n_s_per_m", "corners.rear.damper_n_s_per_m"]
     x, _ = _assemble(car, paths, vals, ["z_s"], ["heave"])
     a, b, _, _ = _state_spaces(x)
-    lam = _poles(a, b)
+    split = _split(a, b)
+    assert split is not None and split[0].shape[1] == 8  # heave reaches 8 of the 14 states
+    lam = _poles(a, split)
     for s in range(3):
         ref = np.linalg.eigvals(a[s])
         np.testing.assert_allclose(np.sort_complex(lam[s]), np.sort_complex(ref), rtol=1e-8, atol=1e-8)
@@ -111,7 +117,9 @@ def test_nonlinear_car_runs_in_the_time_domain(car):
     # a "bilinear" damper with equal bump and rebound is linear: the time-domain sweep of the non-linear
     # car must match the FRF metrics of the same car with that damping added to the linear dampers
     tree = car_to_dict(car)
-    tree["elements"] = [{"type": "bilinear_damper", "corner": "all", "bump_n_s_per_m": 1500.0, "rebound_n_s_per_m": 1500.0}]
+    tree["elements"] = [
+        {"type": "bilinear_damper", "corner": "all", "bump_n_s_per_m": 1500.0, "rebound_n_s_per_m": 1500.0}
+    ]
     nl = car_from_dict(tree, "nl.yaml")
     opts = SweepOptions(metrics=("cplv_front", "cplv_rear", "body_accel_rms"), duration_s=15.0)
     res = run_sweep(nl, [parse_vary(nl, "rear_damping=3650,6650")], opts)

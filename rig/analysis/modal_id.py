@@ -61,11 +61,17 @@ class CircleFit:
 
 @dataclass(frozen=True)
 class PeakPick:
-    """Half-power (-3 dB) estimate of one peak: zeta = (f2 - f1) / (2 fn)."""
+    """Half-power (-3 dB) estimate of one peak: zeta = (f2 - f1) / (2 fn).
+
+    ``f1_hz``/``f2_hz``: the half-power points, None where the magnitude does not fall to half power
+    inside the band on that side; ``zeta`` is None unless both were found.
+    """
 
     fn_hz: float
-    zeta: float
+    zeta: float | None
     peak_magnitude: float
+    f1_hz: float | None
+    f2_hz: float | None
 
 
 @dataclass(frozen=True)
@@ -146,19 +152,40 @@ def find_peaks(
     prominence_rel: float = 0.1,
     max_peaks: int = 6,
 ) -> list[int]:
-    """Indices of magnitude peaks in the band (valid lines only), largest first then sorted by frequency."""
-    mag = np.abs(h)
-    mask = np.isfinite(mag)
+    """Indices of interior magnitude peaks in the band (valid lines only), the ``max_peaks`` most
+    prominent, sorted by frequency.
+
+    A peak is a strict local maximum whose two neighbours are valid lines inside the band: the first
+    or last line of the band (or of a run of valid lines) is never a peak, however large, because a
+    magnitude still rising at the band edge is no resonance.
+    """
+    mask = analysis_mask(f_hz, h, band_hz=band_hz, valid=valid)
+    if mask.sum() < 3:
+        return []
+    m = np.where(mask, np.abs(h), 0.0)
+    peaks, props = signal.find_peaks(m, prominence=prominence_rel * m.max())
+    interior = (peaks > 0) & (peaks < m.size - 1)
+    interior[interior] = mask[peaks[interior] - 1] & mask[peaks[interior] + 1]
+    peaks, prominences = peaks[interior], props["prominences"][interior]
+    order = np.argsort(prominences)[::-1][:max_peaks]
+    return sorted(int(p) for p in peaks[order])
+
+
+def analysis_mask(
+    f_hz: np.ndarray,
+    h: np.ndarray,
+    *,
+    band_hz: tuple[float, float] | None = None,
+    valid: np.ndarray | None = None,
+) -> np.ndarray:
+    """Lines used for modal identification: finite, positive frequency, in the band, valid."""
+    f_hz = np.asarray(f_hz, dtype=float)
+    mask = np.isfinite(h) & (f_hz > 0)
     if band_hz is not None:
         mask &= (f_hz >= band_hz[0]) & (f_hz <= band_hz[1])
     if valid is not None:
         mask &= valid
-    if mask.sum() < 3:
-        return []
-    m = np.where(mask, mag, 0.0)
-    peaks, props = signal.find_peaks(m, prominence=prominence_rel * m.max())
-    order = np.argsort(props["prominences"])[::-1][:max_peaks]
-    return sorted(int(p) for p in peaks[order])
+    return mask
 
 
 def _arc(mag: np.ndarray, peak: int, lo_bound: int, hi_bound: int, level: float) -> tuple[int, int]:
@@ -308,8 +335,8 @@ def circle_fit(
     """Circle fit of every mode in the band, each on its own arc (module docstring).
 
     ``h``: FRF ``(freq,)`` with the given output/input derivative orders; ``valid``: lines to
-    trust (e.g. coherence above a threshold). First pass: each mode on the arc around its peak
-    bounded by the magnitude minima between peaks. Then ``n_iter`` passes refit each mode after
+    trust (e.g. coherence above a threshold); arcs use only valid lines inside ``band_hz``. First
+    pass: each mode on the arc around its peak bounded by the magnitude minima between peaks. Then ``n_iter`` passes refit each mode after
     subtracting the other modes' fitted terms (:func:`modal_term`), which removes the bias the
     neighbours' tails put on a close mode's arc. Modes with fewer than 5 arc points are skipped.
     """
@@ -317,9 +344,7 @@ def circle_fit(
     hf = to_form(
         np.asarray(h), f_hz, output_order=output_order, input_order=input_order, damping_form=damping_form
     )
-    ok = np.isfinite(hf) & (f_hz > 0)
-    if valid is not None:
-        ok &= valid
+    ok = analysis_mask(f_hz, hf, band_hz=band_hz, valid=valid)
     peaks = find_peaks(
         f_hz, hf, band_hz=band_hz, valid=ok, prominence_rel=prominence_rel, max_peaks=max_modes
     )
@@ -367,39 +392,42 @@ def half_power(
 ) -> list[PeakPick]:
     """Peak picking with half-power damping on the mobility magnitude (peak exactly at wr for viscous).
 
-    fn by parabolic interpolation of |Y| around the peak line; f1, f2 where |Y|^2 crosses half
-    its peak (linear interpolation). Biased above zeta ~ 0.07 and for close modes: a baseline.
+    Peaks: interior local maxima in the band (:func:`find_peaks`). fn by parabolic interpolation of
+    |Y| through the peak line and its two neighbours (so fn stays between them); f1, f2 where |Y|
+    crosses ``peak / sqrt(2)``, by linear interpolation between two adjacent valid in-band lines.
+    When the magnitude does not fall to half power on one side before the band edge or an invalid
+    line, that point and zeta are None (``f1_hz``/``f2_hz``), never extrapolated. Biased above
+    zeta ~ 0.07 and for close modes: a baseline.
     """
     f_hz = np.asarray(f_hz, dtype=float)
     y = to_form(np.asarray(h), f_hz, output_order=output_order, input_order=input_order)
-    ok = np.isfinite(y) & (f_hz > 0)
-    if valid is not None:
-        ok &= valid
-    mag = np.where(ok, np.abs(y), 0.0)
+    mask = analysis_mask(f_hz, y, band_hz=band_hz, valid=valid)
+    mag = np.where(mask, np.abs(y), 0.0)
     out = []
     for p in find_peaks(
-        f_hz, y, band_hz=band_hz, valid=ok, prominence_rel=prominence_rel, max_peaks=max_modes
+        f_hz, y, band_hz=band_hz, valid=mask, prominence_rel=prominence_rel, max_peaks=max_modes
     ):
         fn, peak = float(f_hz[p]), float(mag[p])
-        if 0 < p < f_hz.size - 1:
-            y0, y1, y2 = mag[p - 1], mag[p], mag[p + 1]
-            denom = y0 - 2 * y1 + y2
-            if denom < 0:
-                d = 0.5 * (y0 - y2) / denom
-                fn = float(f_hz[p] + d * (f_hz[p + 1] - f_hz[p]))
-                peak = float(y1 - 0.25 * (y0 - y2) * d)
+        y0, y1, y2 = mag[p - 1], mag[p], mag[p + 1]
+        denom = y0 - 2 * y1 + y2
+        if denom < 0:
+            d = float(np.clip(0.5 * (y0 - y2) / denom, -0.5, 0.5))
+            fn = float(f_hz[p] + d * (f_hz[p + 1] - f_hz[p] if d > 0 else f_hz[p] - f_hz[p - 1]))
+            peak = float(y1 - 0.25 * (y0 - y2) * d)
         half = peak / np.sqrt(2.0)
         lo = p
-        while lo > 0 and mag[lo] >= half:
+        while lo - 1 >= 0 and mask[lo - 1] and mag[lo] >= half:
             lo -= 1
         hi = p
-        while hi < f_hz.size - 1 and mag[hi] >= half:
+        while hi + 1 < f_hz.size and mask[hi + 1] and mag[hi] >= half:
             hi += 1
-        if mag[lo] >= half or mag[hi] >= half:
-            continue
-        f1 = float(np.interp(half, [mag[lo], mag[lo + 1]], [f_hz[lo], f_hz[lo + 1]]))
-        f2 = float(np.interp(half, [mag[hi], mag[hi - 1]], [f_hz[hi], f_hz[hi - 1]]))
-        out.append(PeakPick(fn_hz=fn, zeta=(f2 - f1) / (2 * fn), peak_magnitude=peak))
+        f1 = f2 = None
+        if mag[lo] < half:
+            f1 = float(np.interp(half, [mag[lo], mag[lo + 1]], [f_hz[lo], f_hz[lo + 1]]))
+        if mag[hi] < half:
+            f2 = float(np.interp(half, [mag[hi], mag[hi - 1]], [f_hz[hi], f_hz[hi - 1]]))
+        zeta = (f2 - f1) / (2 * fn) if f1 is not None and f2 is not None else None
+        out.append(PeakPick(fn_hz=fn, zeta=zeta, peak_magnitude=peak, f1_hz=f1, f2_hz=f2))
     return out
 
 

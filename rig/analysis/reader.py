@@ -12,11 +12,16 @@ from receive times, which are only needed to within half a wrap period (>= 0.65 
 cycles; 327 s at the default 5 ms), so the jitter of receive times never enters the time axis.
 The reference is the message with the longest wrap period (assumed unwrapped: the daemon started
 less than one of its wrap periods before the first frame, or all times shift together, which no
-analysis sees). Messages without ``SampleIdx`` (commands) are placed by receive time and linearly
-interpolated onto their cycle grid; that is the only use of receive times for values.
+analysis sees). Messages without ``SampleIdx`` (commands) are numbered by their 4-bit ``Counter``
+(:func:`counter_sequence`) and the whole sequence is placed on the cycle grid at one offset: the
+earliest receive time relative to the frame number (the least-delayed frame; commands arrive in
+bursts up to tens of ms late, so rounding each receive time to a cycle would invent both losses and
+duplicates). That offset is the only use of receive times for values; a message with neither
+``SampleIdx`` nor ``Counter`` falls back to rounding receive times.
 
-Missing data: per message, frames lost = gaps in the unwrapped index, duplicates dropped; lost
-samples are filled by linear interpolation and counted. Roles follow rig/can/roles.py.
+Missing data: per message, frames lost = gaps in the unwrapped index or in the counter sequence,
+duplicates dropped; lost samples are filled by linear interpolation and counted. Roles follow
+rig/can/roles.py.
 """
 
 from __future__ import annotations
@@ -31,11 +36,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
+from zstandard import ZstdError
 
 from rig.can.roles import ROLES
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW
@@ -47,16 +54,9 @@ _MSG = struct.Struct("<HIQ")
 _IDX = struct.Struct("<HI")
 _LEN = struct.Struct("<Q")
 SAMPLE_IDX = "SampleIdx"
+COUNTER = "Counter"
+COUNTER_PERIOD = 16
 
-try:
-    from orjson import loads as _json_loads
-except ImportError:
-    _json_loads = json.loads
-
-try:
-    from zstandard import ZstdError
-except ImportError:  # pragma: no cover - zstandard ships with mcap's extras here
-    ZstdError = McapError  # type: ignore[misc,assignment]
 
 _READ_ERRORS = (
     McapError,
@@ -129,11 +129,20 @@ class Session:
             "messages": {n: vars(m) for n, m in sorted(self.messages.items())},
             "frames": sum(m.frames for m in self.messages.values()),
             "lost": sum(m.lost for m in self.messages.values()),
+            "logger_lost": self.logger_lost(),
             "duration_s": max((m.t0_s + m.duration_s for m in self.messages.values()), default=0.0)
             - min((m.t0_s for m in self.messages.values()), default=0.0),
             "metadata": dict(self.metadata),
             "attachments": sorted(self.attachments),
         }
+
+    def logger_lost(self) -> int | None:
+        """Frames the logger counted lost (META_STATS) over the messages read; None without stats."""
+        per_message = self.logger_stats.get("messages") if isinstance(self.logger_stats, Mapping) else None
+        if not isinstance(per_message, Mapping):
+            return None
+        counts = [per_message.get(n, {}) for n in self.messages]
+        return sum(int(c.get("lost", 0)) for c in counts if isinstance(c, Mapping))
 
     def describe(self) -> str:
         """One line: how much was read and what is missing (used in error messages)."""
@@ -430,14 +439,13 @@ def _reference_start(raws: Sequence[_Raw] | Any) -> int | None:
 def _decode_rows(raw: _Raw, names: Sequence[str]) -> tuple[np.ndarray, int]:
     """Decode the JSON payloads; returns (values (len(names), n), corrupt count).
 
-    All payloads are parsed as one JSON array of objects (orjson when installed, else the standard
-    library; the result is the same) and each signal is gathered by ``np.fromiter``; on any malformed
-    payload, one payload at a time, counting the bad ones. (Measured: rewriting the objects as arrays
-    before parsing is slower.)
+    All payloads are parsed as one JSON array of objects (orjson) and each signal is gathered by
+    ``np.fromiter``; on any malformed payload, one payload at a time, counting the bad ones.
+    (Measured: rewriting the objects as arrays before parsing is slower.)
     """
     n = len(raw.payloads)
     try:
-        rows = _json_loads(b"[" + b",".join(raw.payloads) + b"]")
+        rows = orjson.loads(b"[" + b",".join(raw.payloads) + b"]")
         table = np.empty((len(names), n))
         for i, key in enumerate(names):
             table[i] = np.fromiter(map(operator.itemgetter(key), rows), dtype=float, count=n)
@@ -454,6 +462,19 @@ def _decode_rows(raw: _Raw, names: Sequence[str]) -> tuple[np.ndarray, int]:
         return np.array(good, dtype=float).reshape(len(good), len(names)).T, bad
 
 
+def counter_sequence(counter: np.ndarray) -> np.ndarray:
+    """Frame numbers (first = 0) of frames in receive order from their 4-bit ``Counter``.
+
+    A step of ``g = (c[i] - c[i-1]) mod 16`` means ``g - 1`` frames lost; ``g = 0`` is a repeat of
+    the previous frame (a duplicate). Runs of 16 or more lost frames in a row are not visible in the
+    counter (they alias to fewer); receive times are too jittery to resolve them (commands arrive in
+    bursts tens of ms late).
+    """
+    c = np.asarray(counter, dtype=np.int64)
+    steps = np.diff(c) % COUNTER_PERIOD
+    return np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+
+
 def _build(
     raw: _Raw, sig_roles: dict[str, str], ref_start_ns: int | None, stats: Mapping[str, Any]
 ) -> tuple[dict[str, Channel1D], MessageReport]:
@@ -461,12 +482,16 @@ def _build(
     n_raw = len(raw.payloads)
     first = json.loads(raw.payloads[0]) if n_raw else {}
     indexed = SAMPLE_IDX in first and ref_start_ns is not None
+    counted = not indexed and COUNTER in first
     sigs = [s for s in sig_roles if s in first]
-    names = [*sigs, SAMPLE_IDX] if indexed else sigs
+    names = [*sigs, SAMPLE_IDX] if indexed else [*sigs, COUNTER] if counted else sigs
     table, corrupt = _decode_rows(raw, names) if n_raw else (np.empty((len(names), 0)), 0)
     log_t = np.asarray(raw.log_times, dtype=np.int64)
     good = np.all(np.isfinite(table), axis=0)
     table, log_t = table[:, good], log_t[good]
+    if not indexed:
+        by_time = np.argsort(log_t, kind="stable")
+        table, log_t = table[:, by_time], log_t[by_time]
     per_message = stats.get("messages", {}) if isinstance(stats, Mapping) else {}
     logged = per_message.get(raw.name, {}) if isinstance(per_message, Mapping) else {}
     corrupt += int(logged.get("corrupt", 0)) if isinstance(logged, Mapping) else 0
@@ -484,9 +509,16 @@ def _build(
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
-        idx = np.round((log_t - ref) / 1e9 / dt).astype(np.int64)
-        values = table
-        timed_by = "receive time"
+        cycles = (log_t - ref) / 1e9 / dt
+        if counted:
+            seq = counter_sequence(table[-1])
+            idx = seq + round(float(np.min(cycles - seq)))
+            values = table[:-1]
+            timed_by = "Counter"
+        else:
+            idx = np.round(cycles).astype(np.int64)
+            values = table
+            timed_by = "receive time"
     order = np.argsort(idx, kind="stable")
     idx, values = idx[order], values[:, order]
     uniq, first_pos = np.unique(idx, return_index=True)

@@ -46,6 +46,7 @@ def write_session(
     exact: bool = False,
     chunk_size: int = 1 << 16,
     latency_s: float = 0.0004,
+    jitter_s: float = 0.0,
     seed: int = 0,
 ) -> Path:
     """Write a session file; returns its path.
@@ -54,7 +55,9 @@ def write_session(
     starting at sample index ``start_index`` (16-bit SampleIdx wraps like the car's). Model input
     names ``vr_<c>`` fill the wheelpan command Velocity signals. Every message whose data signals are
     all given is written; ``drop``: message -> frame numbers (0-based) left out (lost frames).
-    Receive times are the sample times plus ``latency_s`` with +-50 % jitter (seeded).
+    Receive times are the sample times plus ``latency_s`` with +-50 % jitter, plus a uniform extra
+    delay in ``[0, jitter_s)`` (bursty delivery, like the controller's command frames; a frame is
+    never received before the previous frame of its message, as on a CAN bus), all seeded.
     ``exact``: every frame through ``Codec.encode``/``decode`` (real counters and checksums, about
     40 us a frame); otherwise values are quantised by the DBC scaling with numpy and the raw frames
     carry the packed little-endian signals with Counter/Checksum left 0 (fast; the analysis reads
@@ -98,12 +101,15 @@ def write_session(
             for msg, _cid, _cycle, arrays, indexed in streams
         }
         seq = 0
+        last_ns: dict[str, int] = {}
         for k in range(n):
             for msg, cid, cycle_s, _arrays, _indexed in streams:
                 if k in drop.get(msg, ()):
                     continue
                 decoded_json, frame_id, data = frames[msg][0][k], frames[msg][1], frames[msg][2][k]
-                t_ns = t0_ns + int(((start_index + k) * cycle_s + latency_s * (0.5 + rng.random())) * 1e9)
+                delay_s = latency_s * (0.5 + rng.random()) + (jitter_s * rng.random() if jitter_s else 0.0)
+                t_ns = max(t0_ns + int(((start_index + k) * cycle_s + delay_s) * 1e9), last_ns.get(msg, 0))
+                last_ns[msg] = t_ns
                 if raw_id is not None:
                     payload = b'{"id": %d, "extended": false, "fd": false, "dlc": %d, "data": "%s"}' % (
                         frame_id,

@@ -17,6 +17,7 @@ unrelated ``~/.canrc`` cannot redirect the rig.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import socket
@@ -104,7 +105,7 @@ def open_bus(args_or_mapping: argparse.Namespace | Mapping[str, Any] | None = No
         if missing:
             raise BusError(f"socketcan channel {channel}: {missing}")
     try:
-        return can.Bus(**config)
+        bus = can.Bus(**config)
     except OSError as err:
         if interface == "remote":
             raise BusError(_bridge_hint(channel, err)) from err
@@ -116,6 +117,20 @@ def open_bus(args_or_mapping: argparse.Namespace | Mapping[str, Any] | None = No
         raise BusError(f"cannot open {interface} channel {channel}: {err}") from err
     except (TypeError, ValueError) as err:
         raise BusError(f"cannot open {interface} channel {channel}: {err}") from err
+    if interface == "remote":
+        _no_delay(bus)
+    return bus
+
+
+def _no_delay(bus: can.BusABC) -> None:
+    """Switch Nagle's algorithm off on the bridge client's TCP socket (python-can-remote exposes
+    ``bus.socket``; its server already does the same on its side): small frames must leave when sent,
+    not when the previous one is acknowledged (measured here: receive spacing error max 3.9 ms with
+    Nagle, 0.9 ms without, 1200 frames at 400 frames/s)."""
+    sock = getattr(bus, "socket", None)
+    if isinstance(sock, socket.socket) and sock.family in (socket.AF_INET, socket.AF_INET6):
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
 
 def close_bus(bus: can.BusABC) -> None:

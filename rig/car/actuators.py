@@ -13,7 +13,7 @@ what the hardware achieved, not what was commanded.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -108,14 +108,6 @@ def rig_spec_from_mapping(spec: Mapping[str, Any] | None, *, source: str) -> Rig
     if aero["force_max_n"] <= aero["force_min_n"]:
         raise ConfigError(f"{source}: rig.aero.force_max_n: must exceed force_min_n={aero['force_min_n']:g}")
     return RigSpec(wheelpan=WheelpanSpec(**wheelpan), aero=AeroSpec(**aero), **top)
-
-
-def rig_spec_to_mapping(spec: RigSpec) -> dict[str, Any]:
-    """Inverse of :func:`rig_spec_from_mapping` (for metadata and child processes)."""
-    out: dict[str, Any] = {f.name: getattr(spec, f.name) for f in fields(spec)}
-    out["wheelpan"] = {f.name: getattr(spec.wheelpan, f.name) for f in fields(spec.wheelpan)}
-    out["aero"] = {f.name: getattr(spec.aero, f.name) for f in fields(spec.aero)}
-    return out
 
 
 def _discretise(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -20,18 +20,14 @@ import struct
 import threading
 
 import can
-
-try:
-    from can_remote.protocol import (
-        BINARY_MESSAGE_TYPE,
-        BINARY_MSG_STRUCT,
-        IS_BRS,
-        IS_ESI,
-        IS_EXTENDED_ID,
-        IS_FD,
-    )
-except ImportError:  # pragma: no cover - python-can-remote is a dependency
-    BINARY_MSG_STRUCT = None
+from can_remote.protocol import (
+    BINARY_MESSAGE_TYPE,
+    BINARY_MSG_STRUCT,
+    IS_BRS,
+    IS_ESI,
+    IS_EXTENDED_ID,
+    IS_FD,
+)
 
 _WS_BINARY_FIN = 0x82
 
@@ -44,8 +40,7 @@ class FrameBatcher:
         protocol = getattr(bus, "remote_protocol", None)
         ws = getattr(protocol, "_ws", None)
         usable = (
-            BINARY_MSG_STRUCT is not None
-            and ws is not None
+            ws is not None
             and getattr(protocol, "_use_binary", False)
             and getattr(ws, "mask", False)
             and hasattr(ws, "socket")

@@ -22,6 +22,7 @@ _COMMAND_MODULES = (
     "rig.cli.procs",
     "rig.cli.io",
     "rig.cli.study",
+    "rig.cli.diagnose",
 )
 
 

@@ -137,45 +137,24 @@ def _cmd_car(args: argparse.Namespace) -> int:
 # ---- rig controller --------------------------------------------------------------------------
 
 
-def _geometry(car_path: str | None):
-    from rig.controller.signals import Geometry
-    from rig.model import load_car
-
-    if car_path is None:
-        return None
-    car = load_car(car_path)
-    names = tuple(car.actuators)
-    return Geometry(
-        wheelbase_m=car.wheelbase_m,
-        aero_names=names,
-        aero_x_m=tuple(car.actuators[n].x_m for n in names),
-        aero_y_m=tuple(car.actuators[n].y_m for n in names),
-    )
-
-
-def prepare_plan(
-    plan_path: str, *, car_path: str | None, rig_path: str | None, rate_hz: float | None, codec: Codec
-):
-    """Load, render and limit-check a plan (PlanError before anything starts). Returns (plan, traj)."""
-    from rig.car.daemon import load_rig_file
-    from rig.controller.plans import check_limits, load_plan
-
-    plan = load_plan(plan_path, geometry=_geometry(car_path))
-    cycle_ms = codec.message("RigWheelpanCmdFL").cycle_time or 5
-    rate = rate_hz or plan.rate_hz or 1000.0 / cycle_ms
-    traj = plan.render(rate)
-    limits = plan.effective_limits(load_rig_file(rig_path).rig)
-    check_limits(traj, limits, source=plan.source, aero_names=plan.aero_names)
-    return plan, traj, limits
+def _command_cycle_s(codec: Codec) -> float:
+    """The wheelpan command cycle of the DBC (the controller's default streaming period)."""
+    return (codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0
 
 
 def _cmd_controller(args: argparse.Namespace) -> int:
-    from rig.controller.plans import peaks
+    from rig.car.daemon import load_rig_file
+    from rig.controller.plans import peaks, prepare_plan
     from rig.controller.streamer import Streamer, wait_for_nodes
+    from rig.model import load_car
 
     codec = _codec(args)
     plan, traj, limits = prepare_plan(
-        args.plan, car_path=args.car, rig_path=args.rig, rate_hz=args.rate_hz, codec=codec
+        args.plan,
+        car=load_car(args.car) if args.car else None,
+        rig=load_rig_file(args.rig).rig,
+        rate_hz=args.rate_hz,
+        cycle_s=_command_cycle_s(codec),
     )
     if args.check:
         _print_json(
@@ -300,10 +279,45 @@ def _cmd_session(args: argparse.Namespace) -> int:
     bar = ProgressBar(sys.stderr)
     result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
     bar.close()
-    _print_json(result.summary)
+    if args.json:
+        _print_json(result.summary)
+    else:
+        print(session_report(result.summary, Path(args.output)))
     for problem in result.problems:
         print(f"rig session: {problem}", file=sys.stderr)
     return result.exit_code
+
+
+def session_report(summary: dict[str, Any], outdir: Path) -> str:
+    """A few lines for the engineer at the rig: what ran, what was lost, the FRF peaks and modes."""
+    logger = summary.get("logger") or {}
+    car = summary.get("car_summary") or {}
+    pacing = car.get("pacing") or {}
+    lines = [
+        f"session {summary['plan']} on {summary['car']}: {summary['duration_s']:.1f} s of plan "
+        f"in {summary['wall_s']:.1f} s wall",
+        f"frames {logger.get('frames', 0)}, lost {logger.get('lost', 0)}, "
+        f"corrupt {logger.get('corrupt', 0)}; "
+        f"car step lateness p50 {pacing.get('lateness_p50_s', 0) * 1e3:.2f} ms, "
+        f"p99 {pacing.get('lateness_p99_s', 0) * 1e3:.2f} ms, overruns {pacing.get('overruns', 0)}",
+    ]
+    analysis = summary.get("analysis") or {}
+    frfs = analysis.get("frfs") or {}
+    if frfs:
+        lines.append(f"{'FRF':<16}{'peak':>10}  {'unit':<12}{'at Hz':>7}{'gap dB':>8}")
+        for name in ("heave", "pitch", "roll", "cp_load_fl", "cp_load_rl"):
+            if name in frfs:
+                frf = frfs[name]
+                lines.append(
+                    f"{name:<16}{frf['peak_magnitude']:>10.3g}  {frf['unit']:<12}{frf['peak_f_hz']:>7.2f}"
+                    f"{frf['gap_db']:>8.2f}"
+                )
+    if "error" in analysis:
+        lines.append(f"analysis failed: {analysis['error']}")
+    elif analysis:
+        lines.append(f"report: {outdir / 'analysis' / 'report.md'}")
+    lines.append(f"session file: {summary.get('mcap')}; summary: {outdir / 'summary.json'}")
+    return "\n".join(lines)
 
 
 class ProgressBar:
@@ -456,6 +470,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rate-hz", type=float, default=1000.0, help="physics rate (default 1000)")
     p.add_argument("--dump", action="store_true", help="car writes its model inputs/outputs (car_steps.npz)")
     p.add_argument("--no-analysis", action="store_true", help="skip the FRF processing")
+    p.add_argument("--json", action="store_true", help="print the whole session summary as one JSON object")
     p.add_argument("--dbc", action="append", default=None, metavar="FILE", help="DBC file(s)")
     g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
     g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")

@@ -22,15 +22,16 @@ _AUTO_DASK_FRF, _AUTO_DASK_TIME = 200_000, 50
 
 def _common(p: argparse.ArgumentParser, *, bounds: bool) -> None:
     p.add_argument("car", metavar="CAR.yaml", help="car configuration file")
-    form = "NAME=LO:HI" if bounds else "NAME=LO:HI:N[:log] or NAME=V1,V2,..."
+    form = "NAME=LO:HI" if bounds else "NAME=LO:HI:N"
     p.add_argument(
         "--vary",
         action="append",
         default=[],
         required=True,
         metavar=form,
-        help=f"parameter to vary (repeat): an alias ({', '.join(ALIASES)}) or a dotted car path "
-        "such as corners.front.spring_n_per_m, elements.0.rebound_n_s_per_m",
+        help=f"parameter to vary (repeat{'' if bounds else '; also NAME=LO:HI:N:log or NAME=V1,V2,...'}): "
+        f"an alias ({', '.join(ALIASES)}) or a dotted car path such as corners.front.spring_n_per_m, "
+        "elements.0.rebound_n_s_per_m",
     )
     p.add_argument(
         "--input",
@@ -167,7 +168,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     else:
         summ = report.summary(result, weights=weights, units=args.units, top=args.top)
     if args.check_on_rig:
-        summ["rig_check"] = _rig_check(args, car, result.paths, result, summ)
+        summ["rig_check"] = _rig_check(args, car, result)
         if outdir is not None:
             (outdir / "summary.json").write_text(json.dumps(summ, indent=1))
     if args.json:
@@ -177,14 +178,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rig_check(args, car, paths, result, summ) -> dict[str, Any]:
+def _rig_check(args: argparse.Namespace, car, result) -> dict[str, Any]:
     from rig.study import report, rigcheck
 
     best = int(np.argmin(report.objective(result, _weights(args.weights, result.metric_names))))
     outdir = Path(args.outdir or "sweep_rig_check")
-    check = rigcheck.check_on_rig(
+    return rigcheck.check_on_rig(
         car,
-        paths,
+        result.paths,
         result.values[best],
         plan=args.check_on_rig,
         outdir=outdir / "rig_check",
@@ -193,7 +194,6 @@ def _rig_check(args, car, paths, result, summ) -> dict[str, Any]:
         predicted_best=result.metrics[best],
         log=lambda line: print(line, file=sys.stderr),
     )
-    return check
 
 
 def _print_summary(summ: dict[str, Any], result) -> None:

@@ -31,6 +31,7 @@ from rig.car.actuators import RigSpec
 from rig.controller.schema import Param, check_mapping
 from rig.controller.signals import CORNERS, MODES, Geometry, Signal, make_signal
 from rig.errors import PlanError
+from rig.model.config import CarConfig
 
 MODE_CODES = {
     "idle": 0,
@@ -373,3 +374,34 @@ def sweep_report(
             }
         )
     return out
+
+
+def geometry_from_car(car: CarConfig) -> Geometry:
+    """The plan geometry of a car: wheelbase (rear road delay) and aero actuator attachment points."""
+    names = tuple(car.actuators)
+    return Geometry(
+        wheelbase_m=car.wheelbase_m,
+        aero_names=names,
+        aero_x_m=tuple(car.actuators[n].x_m for n in names),
+        aero_y_m=tuple(car.actuators[n].y_m for n in names),
+    )
+
+
+def prepare_plan(
+    plan_path: str | Path,
+    *,
+    car: CarConfig | None,
+    rig: RigSpec,
+    rate_hz: float | None,
+    cycle_s: float,
+) -> tuple[Plan, Trajectory, Any]:
+    """Load, render and limit-check a plan; :class:`PlanError` before anything starts.
+
+    The streaming rate is ``rate_hz``, else the plan's own, else ``1 / cycle_s`` (the DBC command
+    cycle). Returns the plan, its rendered trajectory and the limits it was checked against.
+    """
+    plan = load_plan(plan_path, geometry=geometry_from_car(car) if car is not None else None)
+    traj = plan.render(rate_hz or plan.rate_hz or 1.0 / cycle_s)
+    limits = plan.effective_limits(rig)
+    check_limits(traj, limits, source=plan.source, aero_names=plan.aero_names)
+    return plan, traj, limits

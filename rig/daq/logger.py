@@ -182,8 +182,8 @@ def run_logger(
 
     The logger's own heartbeats are recorded as sent (a bus does not echo a client's own frames).
     After the stop, frames still queued in the transport (a logger that fell behind) are drained
-    until the bus has been quiet for ``drain_quiet_s`` (at most ``drain_max_s``): stop the senders
-    first and nothing they sent is lost.
+    until one stamped after the stop arrives or the bus has been quiet for ``drain_quiet_s`` (at
+    most ``drain_max_s``): nothing sent before the stop is lost.
     """
     codec = Codec(recorder.codec.db)
     start = time.monotonic()
@@ -205,6 +205,7 @@ def run_logger(
                 break
             recorder.record(msg, time.time_ns())
         recorder.maybe_flush()
+    stopped_at = time.time()
     end = time.monotonic() + drain_max_s
     while time.monotonic() < end:
         msg = bus.recv(timeout=drain_quiet_s)
@@ -212,6 +213,8 @@ def run_logger(
             break
         recorder.record(msg, time.time_ns())
         recorder.maybe_flush()
+        if msg.timestamp >= stopped_at:  # relayed after the stop: the backlog is recorded
+            break
     return recorder.stats
 
 

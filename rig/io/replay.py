@@ -11,8 +11,6 @@ spacing error is the change of lateness between consecutive frames.
 
 from __future__ import annotations
 
-import contextlib
-import socket
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -160,7 +158,6 @@ def replay(
     if not speed > 0:
         raise ConfigError(f"--speed must be > 0, got {speed!r}")
     stats = ReplayStats(recorded_s=(frames[-1].timestamp - frames[0].timestamp) / speed)
-    _no_delay(bus)
     r0 = frames[0].timestamp
     wall0 = time.perf_counter()
     next_progress = wall0 + PROGRESS_PERIOD_S
@@ -199,16 +196,6 @@ def replay(
     if progress is not None:
         progress(stats.frames_sent, stats.recorded_s, stats.recorded_s)
     return stats
-
-
-def _no_delay(bus: can.BusABC) -> None:
-    """Switch Nagle's algorithm off on a TCP transport (python-can-remote exposes ``bus.socket``): small
-    frames must leave when sent, not when the previous one is acknowledged (measured here: receive spacing
-    error max 3.9 ms with Nagle, 0.9 ms without, 1200 frames at 400 frames/s)."""
-    sock = getattr(bus, "socket", None)
-    if isinstance(sock, socket.socket) and sock.family in (socket.AF_INET, socket.AF_INET6):
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
 
 def write_log(frames: Iterable[can.Message], path: str | Path) -> int:

@@ -29,8 +29,9 @@ Variances from FRFs: ``var(y) = int S(f) |H_y(f)|^2 df`` (trapezoid on the frequ
 of a slow log sweep: the response at f is a sinusoid of mean square ``|H X|^2 / 2`` and the sweep spends
 ``dt / df = 1 / (f ln(f2 / f1))`` of its time per Hz, so ``S(f) = X(f)^2 / (2 f ln(f2 / f1))``.
 From a simulated record the same metrics are the sample statistics (standard deviation, RMS) and the
-peaks of H1 estimates (seed 002 eq 12, Welch averaging, Hann window) against the named input (each track
-for the ISO road).
+peaks of H1 estimates (seed 002 eq 12, Welch averaging, Hann window) against the named input (for the ISO
+road: against each track's front wheelpan, the RMS of the two tracks' peaks; a random record gives a noisy
+estimate of the analytic peak, biased upwards by the noise at the maximum).
 """
 
 from __future__ import annotations

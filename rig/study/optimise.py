@@ -91,7 +91,7 @@ def _minimise(fun, bounds: list[tuple[float, float]], seed: int, maxiter: int) -
         res.x,
         method="Nelder-Mead",
         bounds=[(0.0, 1.0)] * len(bounds),
-        options={"xatol": 1e-5, "fatol": 1e-9, "maxfev": 400},
+        options={"xatol": 1e-4, "fatol": 1e-7, "maxfev": 150},
     )
     z = pol.x if pol.fun <= res.fun else res.x
     return lo + z * (hi - lo)

@@ -234,8 +234,16 @@ def plot_all(result: SweepResult, outdir: Path, *, units: str = "si") -> list[st
             files.append(name)
         if len(result.metric_names) > 1:
             fig, ax = plt.subplots(figsize=(6.5, 5.2))
-            for m, colour in zip(result.metric_names[:2], ("tab:blue", "tab:red"), strict=False):
-                _contour(ax, result, m, units, filled=False, colour=colour)
+            from matplotlib.lines import Line2D
+
+            handles = []
+            for i, (m, colour) in enumerate(
+                zip(result.metric_names[:2], ("tab:blue", "tab:red"), strict=False)
+            ):
+                _contour(ax, result, m, units, filled=False, colour=colour, mark=i == 0)
+                handles.append(Line2D([], [], color=colour, label=f"{m} (arrow: steepest improvement)"))
+            handles.append(Line2D([], [], color="k", marker="*", ls="", ms=12, label="current setup"))
+            ax.legend(handles=handles, loc="upper right", fontsize=8)
             ax.set_title(f"{' and '.join(result.metric_names[:2])} ({result.options.input.label})")
             fig.tight_layout()
             fig.savefig(outdir / "contour_overlay.png", dpi=110)
@@ -264,7 +272,9 @@ def plot_all(result: SweepResult, outdir: Path, *, units: str = "si") -> list[st
     return files
 
 
-def _contour(ax, result: SweepResult, metric: str, units: str, *, filled: bool, colour: str = "k") -> None:
+def _contour(
+    ax, result: SweepResult, metric: str, units: str, *, filled: bool, colour: str = "k", mark: bool = True
+) -> None:
     """Seed 002 layout: the second parameter on x (rear damping), the first on y (front damping)."""
     x, y, z = _slice2d(result, metric, (1, 0))
     px, py = result.params[1], result.params[0]
@@ -279,7 +289,8 @@ def _contour(ax, result: SweepResult, metric: str, units: str, *, filled: bool, 
         lines = ax.contour(xx, yy, zz, levels=8, colors=colour, linewidths=1.0)
     ax.clabel(lines, fontsize=7, fmt="%.3g")
     sx, sy = result.start_values[1] / fx, result.start_values[0] / fy
-    ax.plot(sx, sy, "r*" if filled else "k*", ms=14, label="current setup")
+    if mark:
+        ax.plot(sx, sy, "r*" if filled else "k*", ms=14, label="current setup")
     d = steepest_direction(result, metric, (1, 0))
     if d:
         dx = d[px.name] * 0.18 * (xx.max() - xx.min())
@@ -294,4 +305,4 @@ def _contour(ax, result: SweepResult, metric: str, units: str, *, filled: bool, 
     ax.set_ylabel(f"{py.name} ({uy})" if uy else py.name)
     if filled:
         ax.set_title(f"{metric}: {result.options.input.label}; arrow: steepest improvement")
-    ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper right", fontsize=8)

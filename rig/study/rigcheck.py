@@ -115,12 +115,12 @@ def _start_values(car: CarConfig, paths: Sequence[str]) -> list[float]:
 
 def format_rows(rows: Sequence[dict[str, Any]]) -> list[str]:
     """Predicted vs measured, one line per metric."""
-    out = [f"{'metric':<16}{'predicted':>24}{'measured':>24}"]
+    out = [f"{'metric':<16}{'predicted':>30}{'measured':>30}"]
     for r in rows:
         pred = f"{r['predicted_start']:.4g} -> {r['predicted_best']:.4g} ({r['predicted_pct']:+.0f} %)"
         if r["measured_pct"] is None:
             meas = "n/a (no rig FRF)"
         else:
             meas = f"{r['measured_start']:.4g} -> {r['measured_best']:.4g} ({r['measured_pct']:+.0f} %)"
-        out.append(f"{r['metric']:<16}{pred:>24}{meas:>24}")
+        out.append(f"{r['metric']:<16}{pred:>30}{meas:>30}")
     return out

@@ -7,7 +7,9 @@ values); a setup's matrices are ``X_start + sum_i (X(p_i) - X_start)`` for every
 G, output maps, input vectors). That is exact when the parameters act on different elements (front and
 rear dampers, springs, bars, masses) and is verified on sample setups against full builds; if it does not
 hold (motion ratio and damper of the same corner, say) every setup is built. Then the state spaces (seed
-000's form, ``rig.model.model``), the FRFs by batched modal superposition
+000's form, ``rig.model.model``), restricted exactly to the states the input reaches (an invariant subspace
+of every setup's A, verified), output rows that are equal in every setup computed once (left and right
+contact loads of a symmetric car under heave), the FRFs by batched modal superposition
 (:func:`rig.model.frf.frf_batch_modal`) and the metrics (:mod:`rig.study.metrics`).
 
 Stability: every setup's poles (eigenvalues of A) must have ``Re < -1e-9 |lambda|``; otherwise the sweep
@@ -45,7 +47,7 @@ _KEYS = ("M", "C", "K", "B", "G", "Oq", "Ov", "Oa", "Ou", "U0", "U1", "geo")
 class SweepOptions:
     """What to compute. Frequencies ``n_freq`` log-spaced in [f_min_hz, f_max_hz] (FRF metrics; the
     sweep band of the time-domain input too). ``method``: auto (time domain when the car has non-linear
-    elements) | frf | time. ``chunk``: setups per task (default 2000 for FRF, 20 for time domain)."""
+    elements) | frf | time. ``chunk``: setups per task (default 500 for FRF, 20 for time domain)."""
 
     input: mx.InputSpec = field(default_factory=lambda: mx.InputSpec("heave"))
     metrics: tuple[str, ...] = ("peak_heave", "peak_pitch")
@@ -131,6 +133,8 @@ def _assemble(
     car: CarConfig, paths: Sequence[str], values: np.ndarray, outputs: Sequence[str], inputs: Sequence[str]
 ) -> tuple[dict[str, np.ndarray], str]:
     """Stacked arrays (setups, ...) for ``values`` (setups, params): additive assembly, verified."""
+    if len(values) <= 3:
+        return _per_setup(car, paths, values, outputs, inputs), "per-setup"
     base = _arrays(car, outputs, inputs)
     start = np.array([_current(car, p) for p in paths])
     stacked = {k: np.broadcast_to(v, (len(values), *v.shape)).copy() for k, v in base.items()}
@@ -212,38 +216,67 @@ def _state_spaces(x: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
     return a, b, c, d
 
 
-def _poles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Eigenvalues (setups, N) of every A. With T an orthonormal basis invariant under every A (the states
-    the inputs ``b`` reach, :func:`rig.model.frf.invariant_basis`) and T' its complement, A is block upper
-    triangular in [T, T'], so its poles are those of ``T^T A T`` and ``T'^T A T'`` (two smaller problems)."""
+def _split(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(T, T')``: an orthonormal basis T invariant under every A that holds the states the inputs ``b``
+    reach (:func:`rig.model.frf.invariant_basis`; a heave input on a symmetric car reaches 8 of 14) and its
+    complement T'; verified on every setup. None if T is the whole space or the check fails."""
     s_count, n = a.shape[:2]
     picks = sorted({0, s_count - 1, s_count // 2})
     t = invariant_basis([a[0]] + [a[i] - a[0] for i in picks[1:]], np.hstack([b[i] for i in picks]))
     r = t.shape[1]
     if r == n:
-        return np.linalg.eigvals(a)
+        return None
     full, _ = np.linalg.qr(np.hstack([t, np.eye(n)]))
     tc = full[:, r:n]
-    at = a @ t
-    leak = tc.T @ at
-    if np.max(np.abs(leak)) > 1e-10 * np.max(np.abs(a)):
+    scale = np.max(np.abs(a))
+    if np.max(np.abs(tc.T @ a @ t)) > 1e-10 * scale or np.max(np.abs(tc.T @ b)) > 1e-10 * np.max(np.abs(b)):
+        return None
+    return t, tc
+
+
+def _poles(a: np.ndarray, split: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """Eigenvalues (setups, N) of every A. In the basis [T, T'] of :func:`_split` A is block upper
+    triangular, so its poles are those of ``T^T A T`` and ``T'^T A T'`` (two smaller problems)."""
+    if split is None:
         return np.linalg.eigvals(a)
-    return np.concatenate([np.linalg.eigvals(t.T @ at), np.linalg.eigvals(tc.T @ a @ tc)], axis=1)
+    t, tc = split
+    return np.concatenate([np.linalg.eigvals(t.T @ a @ t), np.linalg.eigvals(tc.T @ a @ tc)], axis=1)
 
 
-def _check_stable(
-    a: np.ndarray, b: np.ndarray, paths: Sequence[str], values: np.ndarray, offset: int
-) -> None:
-    lam = _poles(a, b)
+def _distinct_rows(c: np.ndarray, d: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """Output rows that differ in some setup (a symmetric car under a symmetric input gives equal left and
+    right contact loads): the rows to compute and, for every row, the computed row it equals."""
+    keep: list[int] = []
+    inverse = np.empty(c.shape[1], dtype=int)
+    for i in range(c.shape[1]):
+        for j, r in enumerate(keep):
+            sc = max(float(np.max(np.abs(c[:, r]))), float(np.max(np.abs(d[:, r]))), 1e-300)
+            if (
+                np.max(np.abs(c[:, i] - c[:, r])) <= 1e-13 * sc
+                and np.max(np.abs(d[:, i] - d[:, r])) <= 1e-13 * sc
+            ):
+                inverse[i] = j
+                break
+        else:
+            inverse[i] = len(keep)
+            keep.append(i)
+    return keep, inverse
+
+
+def _check_stable(lam: np.ndarray, paths: Sequence[str], values: np.ndarray, offset: int) -> None:
     bad = np.any(lam.real >= -1e-9 * np.abs(lam), axis=1)
     if bad.any():
         s = int(np.flatnonzero(bad)[0])
         worst = lam[s][np.argmax(lam[s].real)]
         setup = ", ".join(f"{p}={v:g}" for p, v in zip(paths, values[s], strict=True))
         raise ConfigError(
-            f"sweep: {int(bad.sum())} setups of this chunk are unstable or undamped, e.g. setup "
-            f"{offset + s} ({setup}): pole {worst.real:+.3g}{worst.imag:+.3g}j rad/s; narrow the range"
+            f"sweep: {int(bad.sum())} setups of this chunk are unstable or undamped, e.g. "
+            f"{_label(offset, s)} ({setup}): pole {worst.real:+.3g}{worst.imag:+.3g}j rad/s; narrow the range"
         )
+
+
+def _label(offset: int, s: int) -> str:
+    return "the start setup" if offset < 0 else f"setup {offset + s}"
 
 
 def _static_loads(x: dict[str, np.ndarray], outputs: Sequence[str]) -> dict[str, np.ndarray]:
@@ -261,12 +294,17 @@ def evaluate_frf(
     inp = options.input
     x, how = _assemble(car, paths, np.atleast_2d(values), outputs, inp.frf_inputs)
     a, b, c, d = _state_spaces(x)
-    _check_stable(a, b, paths, np.atleast_2d(values), offset)
+    split = _split(a, b)
+    _check_stable(_poles(a, split), paths, np.atleast_2d(values), offset)
+    if split is not None:  # exact restriction to the reachable states (T is invariant under every A)
+        t = split[0]
+        a, b, c = t.T @ a @ t, t.T @ b, c @ t
+    rows, inverse = _distinct_rows(c, d)
     k = len(inp.frf_inputs)
     e0 = np.vstack([np.eye(k), np.zeros((k, k))])
     e1 = np.vstack([np.zeros((k, k)), np.eye(k)])
     f = options.f_hz
-    h = frf_batch_modal(a, b, c, d, e0, e1, 2 * np.pi * f)
+    h = frf_batch_modal(a, b, c[:, rows], d[:, rows], e0, e1, 2 * np.pi * f)[:, inverse]
     geo = x["geo"]
     gain = np.array([mx.input_gain(inp, *g) for g in geo])
     out = mx.metrics_from_frf(
@@ -324,7 +362,7 @@ def evaluate_time(
         ):
             setup = ", ".join(f"{p}={v:g}" for p, v in zip(paths, vals, strict=True))
             raise ConfigError(
-                f"sweep: setup {offset + s} ({setup}) is unstable in simulation (body motion diverges); "
+                f"sweep: {_label(offset, s)} ({setup}) is unstable in simulation (body motion diverges); "
                 f"narrow the range or reduce --dt-s"
             )
         out[s] = mx.metrics_from_record(
@@ -379,7 +417,7 @@ def run_sweep(
     method = resolve_method(car, options)
     vals = grid(params) if values is None else np.atleast_2d(np.asarray(values, dtype=float))
     paths = [p.path for p in params]
-    size = options.chunk or (2000 if method == "frf" else 20)
+    size = options.chunk or (500 if method == "frf" else 20)
     tasks = chunks(len(vals), size)
     t0 = time.perf_counter()
     start_values = np.array([_current(car, p) for p in paths])

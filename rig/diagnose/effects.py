@@ -1,0 +1,352 @@
+"""Effect library of the discrepancy workflow: candidate missing effects, each with physical parameters,
+bounds, a data signature, how to hide it in a car's ``truth`` section and how to add it to a car.
+
+Every effect acts through the model's element interface (:mod:`rig.model.elements`): the hidden (truth)
+form is a list of element specs registered here or in rig.model (``truth.elements``), and the corrected
+model is the nominal car with the fitted change (an element spec, or the car parameter the element
+perturbs, so the corrected YAML reads like a set-up sheet). Sensor effects act on the recorded channels
+(``truth.sensors``, the daemon's :class:`rig.car.daemon.Imperfection`) and are applied to the model's
+predicted FRFs. ``tests/test_diagnose_effects.py`` checks that both forms give the same FRFs.
+
+Element classes registered here (YAML ``type``):
+
+- ``roll_stiffness`` (axle; ``roll_n_m_per_rad``, any sign): an anti-roll bar's roll stiffness, body to
+  axle, added to the car's bar (negative: the real bar is softer).
+- ``wheel_rate`` (corner; ``rate_n_per_m``, any sign): a spring at the wheel in parallel with the corner
+  spring (a spring-rate or motion-ratio error: wheel rate = k MR^2).
+- ``unsprung_mass`` (corner; ``mass_kg``, any sign): extra unsprung mass.
+- ``tyre_damping`` (corner; ``c_n_s_per_m``, any sign): extra tyre vertical damping.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from rig.model.config import CarConfig
+from rig.model.elements import AntiRollBar, Element, register_element
+
+if TYPE_CHECKING:
+    from rig.model.model import Assembly
+
+AXLE_CORNERS = {"front": ("fl", "fr"), "rear": ("rl", "rr")}
+
+
+@register_element
+class RollStiffness(Element):
+    """Extra anti-roll-bar roll stiffness of one axle (N m/rad; same connection as the car's bar)."""
+
+    type_name = "roll_stiffness"
+    params: ClassVar[dict[str, str]] = {"roll_n_m_per_rad": "any"}
+    per_corner = False
+
+    def __init__(self, name: str, axle: str, roll_n_m_per_rad: float):
+        super().__init__(name)
+        self.axle, self.k_roll = axle, roll_n_m_per_rad
+
+    def stamp(self, asm: Assembly) -> None:
+        track = asm.car.track_m(AXLE_CORNERS[self.axle][0])
+        if track:
+            AntiRollBar(self.axle, self.k_roll, track).stamp(asm)
+
+
+@register_element
+class WheelRate(Element):
+    """A spring of ``rate_n_per_m`` at the wheel (motion ratio 1) in parallel with the corner spring."""
+
+    type_name = "wheel_rate"
+    params: ClassVar[dict[str, str]] = {"rate_n_per_m": "any"}
+
+    def __init__(self, name: str, corner: str, rate_n_per_m: float):
+        super().__init__(name)
+        self.corner, self.k = corner, rate_n_per_m
+
+    def stamp(self, asm: Assembly) -> None:
+        d, e, _ = asm.suspension(self.corner, 1.0)
+        asm.add_stiffness(d, e, self.k)
+
+
+@register_element
+class UnsprungMassDelta(Element):
+    """Extra unsprung mass ``mass_kg`` on the corner's wheel (with its weight)."""
+
+    type_name = "unsprung_mass"
+    params: ClassVar[dict[str, str]] = {"mass_kg": "any"}
+
+    def __init__(self, name: str, corner: str, mass_kg: float):
+        super().__init__(name)
+        self.corner, self.mass_kg = corner, mass_kg
+
+    def stamp(self, asm: Assembly) -> None:
+        if asm.has_wheel:
+            row = asm.wheel_row(self.corner)
+            asm.add_mass(row, self.mass_kg)
+            asm.add_gravity(row, self.mass_kg)
+
+
+@register_element
+class TyreDamping(Element):
+    """Extra tyre vertical damping ``c_n_s_per_m`` (adds to the contact-patch load like the tyre damper)."""
+
+    type_name = "tyre_damping"
+    params: ClassVar[dict[str, str]] = {"c_n_s_per_m": "any"}
+
+    def __init__(self, name: str, corner: str, c_n_s_per_m: float):
+        super().__init__(name)
+        self.corner, self.c = corner, c_n_s_per_m
+
+    def stamp(self, asm: Assembly) -> None:
+        if asm.has_wheel:
+            d, _, ev = asm.tyre(self.corner)
+            asm.add_damping(d, ev, self.c)
+            asm.add_output(f"f_cp_{self.corner}", ov=self.c * d, ou=-self.c * ev)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One effect parameter: SI name, bounds, starting value and the typical scale of the fit."""
+
+    name: str
+    lo: float
+    hi: float
+    start: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class Effect:
+    """A candidate missing effect (module docstring). ``kind``: ``linear`` (fitted on FRFs) or ``sensor``.
+
+    ``bounds(car)`` gives the parameters for a car; ``truth(car, values)`` the ``truth`` section entries
+    that hide the effect (``{"elements": [...], "sensors": {...}}``); ``apply(car, values)`` the corrected
+    nominal car; ``sensor(values)`` for sensor effects: role prefix -> (gain, latency_s) applied to the
+    model's predicted channels.
+    """
+
+    name: str
+    title: str
+    kind: str
+    signature: str
+    bounds: Callable[[CarConfig], tuple[ParamSpec, ...]]
+    truth: Callable[[CarConfig, Sequence[float]], dict[str, Any]]
+    apply: Callable[[CarConfig, Sequence[float]], CarConfig]
+    sensor: Callable[[Sequence[float]], dict[str, tuple[float, float]]] | None = None
+
+    def params(self, car: CarConfig) -> tuple[ParamSpec, ...]:
+        return self.bounds(car)
+
+
+def _corner_spec(type_name: str, corner: Any, **params: float) -> dict[str, Any]:
+    return {"type": type_name, "name": f"truth_{type_name}", "corner": corner, **params}
+
+
+def _arb(axle: str) -> Effect:
+    attr = f"arb_{axle}_n_m_per_rad"
+
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        nominal = getattr(car, attr)
+        wheel = car.corner(axle).wheel_rate_n_per_m * car.track_m(axle) ** 2 / 2  # springs' roll stiffness
+        span = max(nominal, wheel)
+        return (ParamSpec("delta_roll_n_m_per_rad", -nominal, 3.0 * span, 0.0, "N m/rad"),)
+
+    def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
+        spec = {"type": "roll_stiffness", "name": f"truth_arb_{axle}", "axle": axle, "roll_n_m_per_rad": v[0]}
+        return {"elements": [spec]}
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return dataclasses.replace(car, **{attr: max(getattr(car, attr) + float(v[0]), 0.0)})
+
+    return Effect(
+        name=f"arb_{axle}",
+        title=f"{axle} anti-roll bar roll stiffness error",
+        kind="linear",
+        signature=(
+            "roll FRF only: roll natural frequency (and the roll-input loads and damper travels of that axle) "
+            "shifted; heave and pitch FRFs unchanged"
+        ),
+        bounds=bounds,
+        truth=truth,
+        apply=apply,
+    )
+
+
+def _heave_spring(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        rate = car.corner(axle).wheel_rate_n_per_m
+        return (ParamSpec("rate_n_per_m", 0.0, 4.0 * rate, 0.5 * rate, "N/m"),)
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {"type": "heave_spring", "name": name, "axle": axle, "rate_n_per_m": max(float(v[0]), 1e-9)}
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        name = f"heave_spring_{axle}_{len(car.elements)}"
+        return dataclasses.replace(car, elements=(*car.elements, spec(v, name)))
+
+    return Effect(
+        name=f"heave_spring_{axle}",
+        title=f"{axle} heave (third) spring",
+        kind="linear",
+        signature=(
+            "heave and pitch stiffer (the axle's bounce frequency up), roll FRF unchanged; "
+            "the axle's loads and damper travels in heave/pitch change, not in roll"
+        ),
+        bounds=bounds,
+        truth=lambda car, v: {"elements": [spec(v, f"truth_heave_spring_{axle}")]},
+        apply=apply,
+    )
+
+
+def _wheel_rate(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        return (ParamSpec("rate_scale", 0.5, 1.8, 1.0, "1"),)
+
+    def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
+        delta = (float(v[0]) - 1.0) * car.corner(axle).wheel_rate_n_per_m
+        return {"elements": [_corner_spec("wheel_rate", axle, rate_n_per_m=delta)]}
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return car.with_corner(axle, spring_n_per_m=car.corner(axle).spring_n_per_m * float(v[0]))
+
+    return Effect(
+        name=f"wheel_rate_{axle}",
+        title=f"{axle} wheel rate error (spring rate or motion ratio)",
+        kind="linear",
+        signature=(
+            "the axle's ride (heave, pitch) and roll stiffness scale together: heave, pitch and roll "
+            "frequencies move, the wheel-hop frequency barely"
+        ),
+        bounds=bounds,
+        truth=truth,
+        apply=apply,
+    )
+
+
+def _unsprung(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        m = car.corner(axle).unsprung_kg or 1.0
+        return (ParamSpec("delta_mass_kg", -0.5 * m, 1.5 * m, 0.0, "kg"),)
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return car.with_corner(axle, unsprung_kg=car.corner(axle).unsprung_kg + float(v[0]))
+
+    return Effect(
+        name=f"unsprung_mass_{axle}",
+        title=f"{axle} unsprung mass error",
+        kind="linear",
+        signature="the axle's wheel-hop frequency moves (unsprung FRF peak, contact-patch load); body modes barely",
+        bounds=bounds,
+        truth=lambda car, v: {"elements": [_corner_spec("unsprung_mass", axle, mass_kg=float(v[0]))]},
+        apply=apply,
+    )
+
+
+def _tyre_damping(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        cc = car.corner(axle)
+        crit = 2 * math.sqrt((cc.tyre_k_n_per_m or 1.0) * (cc.unsprung_kg or 1.0))
+        return (ParamSpec("delta_c_n_s_per_m", -cc.tyre_c_n_s_per_m, 0.5 * crit, 0.0, "N s/m"),)
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return car.with_corner(axle, tyre_c_n_s_per_m=car.corner(axle).tyre_c_n_s_per_m + float(v[0]))
+
+    return Effect(
+        name=f"tyre_damping_{axle}",
+        title=f"{axle} tyre vertical damping",
+        kind="linear",
+        signature=(
+            "the axle's wheel-hop peak lower and wider (unsprung FRF, contact-patch load), and the load FRF "
+            "phase leads at high frequency; body modes unchanged"
+        ),
+        bounds=bounds,
+        truth=lambda car, v: {"elements": [_corner_spec("tyre_damping", axle, c_n_s_per_m=float(v[0]))]},
+        apply=apply,
+    )
+
+
+ACC_FAMILIES = ("acc_sprung", "acc_unsprung")
+
+
+def _latency() -> Effect:
+    return Effect(
+        name="sensor_latency",
+        title="accelerometer latency (sprung and unsprung)",
+        kind="sensor",
+        signature=(
+            "accelerometer FRFs lag by a phase growing linearly with frequency (2 pi f tau), magnitudes "
+            "unchanged; load cell and damper channels unaffected"
+        ),
+        bounds=lambda car: (ParamSpec("latency_s", 0.0, 0.05, 0.002, "s"),),
+        truth=lambda car, v: {"sensors": {fam: {"latency_s": float(v[0])} for fam in ACC_FAMILIES}},
+        apply=lambda car, v: car,
+        sensor=lambda v: {fam: (1.0, float(v[0])) for fam in ACC_FAMILIES},
+    )
+
+
+def _acc_gain() -> Effect:
+    return Effect(
+        name="acc_sprung_scale",
+        title="sprung accelerometer scale error",
+        kind="sensor",
+        signature=(
+            "every sprung-acceleration FRF (heave, pitch, roll, corners) off by one constant factor at all "
+            "frequencies, phase unchanged; loads, dampers and unsprung accelerometers agree"
+        ),
+        bounds=lambda car: (ParamSpec("gain", 0.5, 1.5, 1.0, "1"),),
+        truth=lambda car, v: {"sensors": {"acc_sprung": {"gain": float(v[0])}}},
+        apply=lambda car, v: car,
+        sensor=lambda v: {"acc_sprung": (float(v[0]), 0.0)},
+    )
+
+
+def library() -> dict[str, Effect]:
+    """All effects by name, in the issue's priority order."""
+    effects = [
+        *(_arb(a) for a in AXLE_CORNERS),
+        *(_heave_spring(a) for a in AXLE_CORNERS),
+        *(_tyre_damping(a) for a in AXLE_CORNERS),
+        *(_wheel_rate(a) for a in AXLE_CORNERS),
+        *(_unsprung(a) for a in AXLE_CORNERS),
+        _latency(),
+        _acc_gain(),
+    ]
+    return {e.name: e for e in effects}
+
+
+EFFECTS: Mapping[str, Effect] = library()
+
+
+def with_truth(car: CarConfig, hidden: Sequence[tuple[str, Sequence[float]]]) -> CarConfig:
+    """The car with the named effects hidden in its ``truth`` section (elements and sensor imperfections)."""
+    elements: list[dict[str, Any]] = list((car.truth or {}).get("elements", []))
+    sensors: dict[str, dict[str, float]] = {
+        k: dict(v) for k, v in ((car.truth or {}).get("sensors") or {}).items()
+    }
+    for i, (name, values) in enumerate(hidden):
+        part = EFFECTS[name].truth(car, values)
+        for spec in part.get("elements", []):
+            elements.append({**spec, "name": f"{spec['name']}_{i}"})
+        for fam, imp in part.get("sensors", {}).items():
+            sensors.setdefault(fam, {}).update(imp)
+    truth: dict[str, Any] = {}
+    if elements:
+        truth["elements"] = elements
+    if sensors:
+        truth["sensors"] = sensors
+    return dataclasses.replace(car, truth=truth or None)
+
+
+def sensor_factor(
+    corrections: Mapping[str, tuple[float, float]], channel: str, f_hz: np.ndarray
+) -> np.ndarray | float:
+    """Gain x exp(-j w tau) of the sensor corrections that apply to a derived channel (1 if none)."""
+    fam = "acc_sprung" if channel in ("heave_acc", "pitch_acc", "roll_acc") else channel.rsplit("_", 1)[0]
+    factor: np.ndarray | float = 1.0
+    for prefix, (gain, tau) in corrections.items():
+        if fam == prefix:
+            factor = factor * gain * np.exp(-2j * np.pi * np.asarray(f_hz) * tau)
+    return factor

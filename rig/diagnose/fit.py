@@ -1,0 +1,410 @@
+"""The discrepancy loop: localise, hypothesise, fit, rank, add, repeat (issue 7 workflow a-e).
+
+Statistic: the normalised FRF residual ``r`` of rig.diagnose.measure (log magnitude and phase over the
+H1 standard deviation), ``chi2 = sum r^2`` over every usable line of every session; for the true model
+``chi2 / N`` is about 1. Each candidate effect is
+
+1. *hypothesised* by a coarse scan of its parameter over its bounds (``GRID`` points): its signature fits
+   the data if some value lowers ``chi2`` by more than its BIC price;
+2. *fitted* by ``scipy.optimize.least_squares`` (trust-region, bounded) from the best scan point, in
+   parameters normalised to their bounds; the standard deviation comes from the Jacobian at the optimum,
+   ``cov = (J^T J)^-1 max(chi2 / (N - k), 1)``;
+3. *ranked* by ``delta_BIC = chi2_before - chi2_after - k ln N`` (Schwarz 1978).
+
+The winner (largest ``delta_BIC`` above ``BIC_MIN``) is added and every added effect is re-fitted jointly;
+the loop stops when no candidate passes, after ``max_effects``, or when the residual is at the noise floor
+(``chi2 / N <= FLOOR_CHI2`` in every session). No winner at the first step is "no significant missing effect".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from rig.diagnose.effects import EFFECTS, Effect, ParamSpec
+from rig.diagnose.measure import Gap, SessionFrfs, gap, pooled_gap, predict, residual
+from rig.model import CarConfig, build_model
+from rig.model.modal import modes
+
+GRID = 7
+N_FIT = 3
+"""Only the effects whose scan fits best are fitted in full (the others cannot win)."""
+BIC_MIN = 25.0
+"""A winner must beat its BIC price by this much: adjacent Hann-windowed lines are correlated, so chi2
+differences are inflated about twofold; 25 keeps the null sessions of the tests free of false positives."""
+FLOOR_CHI2 = 1.03
+"""The residual is at the noise floor when chi2 per residual is below this (the loop stops)."""
+BANDS_HZ = ((0.5, 4.0), (4.0, 8.0), (8.0, 14.0), (14.0, 20.0))
+
+
+@dataclass
+class State:
+    """The model being corrected: the car, the sensor corrections, and the effects added so far."""
+
+    car: CarConfig
+    sensors: dict[str, tuple[float, float]] = field(default_factory=dict)
+    added: list[tuple[str, list[float]]] = field(default_factory=list)
+
+
+def realise(base: CarConfig, added: Sequence[tuple[str, Sequence[float]]]) -> State:
+    """The state of ``base`` with ``added`` effects (name, values) applied in order."""
+    car, sensors = base, {}
+    for name, values in added:
+        eff = EFFECTS[name]
+        if eff.kind == "sensor":
+            for fam, (g, tau) in eff.sensor(values).items():
+                g0, t0 = sensors.get(fam, (1.0, 0.0))
+                sensors[fam] = (g0 * g, t0 + tau)
+        else:
+            car = eff.apply(car, values)
+    return State(car, sensors, [(n, list(v)) for n, v in added])
+
+
+def predictions(state: State, meas: Sequence[SessionFrfs]) -> list[np.ndarray]:
+    model = build_model(state.car, "full7")
+    return [predict(model, m, state.sensors) for m in meas]
+
+
+def residuals(state: State, meas: Sequence[SessionFrfs]) -> np.ndarray:
+    return np.concatenate([residual(p, m) for p, m in zip(predictions(state, meas), meas, strict=True)])
+
+
+@dataclass
+class Candidate:
+    """One fitted effect: values and their standard deviations, chi2 after, delta BIC, gap after."""
+
+    effect: str
+    title: str
+    params: list[str]
+    units: list[str]
+    values: list[float]
+    std: list[float]
+    chi2: float
+    delta_bic: float
+    signature_fit: float
+    gap: Gap
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["gap"] = self.gap.to_dict()
+        d["signature"] = EFFECTS[self.effect].signature
+        return d
+
+
+def _scale(specs: Sequence[ParamSpec]) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.array([p.lo for p in specs])
+    return lo, np.array([p.hi for p in specs]) - lo
+
+
+def fit_effects(
+    base: CarConfig,
+    fixed: Sequence[tuple[str, Sequence[float]]],
+    free: Sequence[tuple[str, Sequence[float]]],
+    meas: Sequence[SessionFrfs],
+) -> tuple[list[list[float]], list[list[float]], float, int]:
+    """Least-squares fit of the ``free`` effects' values (from their given starts) on top of ``base`` +
+    ``fixed``; returns (values, std per effect, chi2, N)."""
+    specs = [list(EFFECTS[n].params(base)) for n, _ in free]
+    flat = [p for s in specs for p in s]
+    lo, span = _scale(flat)
+    span = np.where(span > 0, span, 1.0)
+    x0 = np.clip((np.concatenate([np.asarray(v, float) for _, v in free]) - lo) / span, 0.0, 1.0)
+
+    def unpack(x: np.ndarray) -> list[tuple[str, list[float]]]:
+        v, out, i = lo + x * span, [], 0
+        for (name, _), s in zip(free, specs, strict=True):
+            out.append((name, [float(a) for a in v[i : i + len(s)]]))
+            i += len(s)
+        return out
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        return residuals(realise(base, [*fixed, *unpack(x)]), meas)
+
+    res = scipy.optimize.least_squares(fun, x0, bounds=(0.0, 1.0), diff_step=1e-4, x_scale=0.1, max_nfev=40)
+    chi2, n, k = float(res.fun @ res.fun), res.fun.size, x0.size
+    try:
+        cov = np.linalg.inv(res.jac.T @ res.jac) * max(chi2 / max(n - k, 1), 1.0)
+        std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        std_x = np.full(k, np.inf)
+    values = unpack(res.x)
+    std, i = [], 0
+    for s in specs:
+        std.append([float(a) for a in (std_x[i : i + len(s)] * span[i : i + len(s)])])
+        i += len(s)
+    return [v for _, v in values], std, chi2, n
+
+
+def scan(state: State, base: CarConfig, name: str, meas: Sequence[SessionFrfs]) -> tuple[list[float], float]:
+    """Hypothesis test by a grid over the bounds (one-parameter effects; more: the start values)."""
+    specs = EFFECTS[name].params(base)
+    if len(specs) != 1:
+        v = [p.start for p in specs]
+        r = residuals(realise(base, [*state.added, (name, v)]), meas)
+        return v, float(r @ r)
+    p = specs[0]
+    grid = np.unique(np.append(np.linspace(p.lo, p.hi, GRID), p.start))
+    best = (None, math.inf)
+    for g in grid:
+        r = residuals(realise(base, [*state.added, (name, [float(g)])]), meas)
+        c = float(r @ r)
+        if c < best[1]:
+            best = ([float(g)], c)
+    return best
+
+
+def effect_params(base: CarConfig, name: str) -> list[ParamSpec]:
+    return list(EFFECTS[name].params(base))
+
+
+@dataclass
+class StepResult:
+    """One pass of the loop: candidates ranked, the winner, and the state after adding it."""
+
+    candidates: list[Candidate]
+    winner: Candidate | None
+    state: State
+    gap_before: Gap
+    gap_after: Gap
+
+
+def step(
+    base: CarConfig, state: State, meas: Sequence[SessionFrfs], *, effects: Sequence[str] | None = None
+) -> StepResult:
+    """Hypothesise, fit and rank every effect not yet added; add the winner and re-fit all added jointly."""
+    r0 = residuals(state, meas)
+    chi0, n = float(r0 @ r0), r0.size
+    g0 = pooled_gap(predictions(state, meas), meas)
+    done = {a for a, _ in state.added}
+    scans = {}
+    for name in effects or list(EFFECTS):
+        if name not in done:
+            start, c_scan = scan(state, base, name, meas)
+            if chi0 - c_scan - len(EFFECTS[name].params(base)) * math.log(n) > 0:
+                scans[name] = (start, c_scan)
+    cands = []
+    for name in sorted(scans, key=lambda nm: scans[nm][1])[:N_FIT]:
+        eff: Effect = EFFECTS[name]
+        k = len(eff.params(base))
+        start, c_scan = scans[name]
+        values, std, chi2, _ = fit_effects(base, state.added, [(name, start)], meas)
+        trial = realise(base, [*state.added, (name, values[0])])
+        cands.append(
+            Candidate(
+                effect=name,
+                title=eff.title,
+                params=[p.name for p in eff.params(base)],
+                units=[p.unit for p in eff.params(base)],
+                values=values[0],
+                std=std[0],
+                chi2=chi2,
+                delta_bic=chi0 - chi2 - k * math.log(n),
+                signature_fit=(chi0 - c_scan) / max(chi0 - n, chi0 - c_scan, 1e-12),
+                gap=pooled_gap(predictions(trial, meas), meas),
+            )
+        )
+    cands.sort(key=lambda c: -c.delta_bic)
+    winner = cands[0] if cands and cands[0].delta_bic > BIC_MIN else None
+    if winner is None:
+        return StepResult(cands, None, state, g0, g0)
+    free = [*state.added, (winner.effect, winner.values)]
+    values, std, chi2, _ = fit_effects(base, [], free, meas)
+    new = realise(base, [(nm, v) for (nm, _), v in zip(free, values, strict=True)])
+    winner = dataclasses.replace(winner, values=values[-1], std=std[-1], chi2=chi2)
+    return StepResult(cands, winner, new, g0, pooled_gap(predictions(new, meas), meas))
+
+
+@dataclass
+class Diagnosis:
+    """The whole workflow's result (see :func:`diagnose`)."""
+
+    base: CarConfig
+    final: State
+    steps: list[StepResult]
+    localisation: list[dict[str, Any]]
+    modal: dict[str, list[dict[str, Any]]]
+    frf_table: list[dict[str, Any]]
+    gap_before: Gap
+    gap_after: Gap
+    amplitude: list[dict[str, Any]]
+    meas: list[SessionFrfs] = field(repr=False, default_factory=list)
+
+    @property
+    def named(self) -> list[str]:
+        return [s.winner.effect for s in self.steps if s.winner is not None]
+
+    @property
+    def verdict(self) -> str:
+        if not self.named:
+            return "no significant missing effect"
+        return "missing effect(s): " + ", ".join(self.named)
+
+    @property
+    def excess_reduction(self) -> float:
+        """Fraction of the excess over the noise floor removed by the corrections: per session
+        ``max(chi2 - n, 0)`` (the squared excess gap times the information), summed over sessions so that
+        a gap confined to one test is not diluted by the others."""
+        before = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(State(self.base), self.meas))
+        after = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(self.final, self.meas))
+        return float(1.0 - after / before) if before > 0 else 0.0
+
+
+def session_gaps(state: State, meas: Sequence[SessionFrfs]) -> list[Gap]:
+    """:class:`Gap` of each session (a gap confined to one test is not diluted by the others)."""
+    return [gap(p, m) for p, m in zip(predictions(state, meas), meas, strict=True)]
+
+
+def localise(state: State, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+    """Per session, FRF and band: gap, noise floor, excess, and whether the excess is significant
+    (the FRF's chi2 per line above ``1 + 4 sqrt(2 / n)``, a 4-sigma chi-square excursion)."""
+    out = []
+    for pred, m in zip(predictions(state, meas), meas, strict=True):
+        for i, name in enumerate(m.names):
+            if not m.mask[i].any():
+                continue
+            for band in (None, *BANDS_HZ):
+                sel = m.mask[i] & ((m.f_hz >= band[0]) & (m.f_hz <= band[1]) if band else True)
+                if sel.sum() < 3:
+                    continue
+                lr = np.log(pred[i, sel] / m.h[i, sel]) / m.sigma[i, sel]
+                chi = float(np.mean(lr.real**2 + lr.imag**2) / 2)
+                g = gap(pred, m, [i], band)
+                out.append(
+                    {
+                        "session": m.name,
+                        "frf": name,
+                        "band_hz": list(band) if band else "all",
+                        "gap_db": g.gap_db,
+                        "floor_db": g.floor_db,
+                        "excess_db": g.excess_db,
+                        "chi2_per_line": chi,
+                        "significant": chi > 1 + 4 * math.sqrt(2 / (2 * sel.sum())),
+                    }
+                )
+    return out
+
+
+def frf_table(before: State, after: State, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+    """Before/after gap per FRF of every session."""
+    rows = []
+    for pb, pa, m in zip(predictions(before, meas), predictions(after, meas), meas, strict=True):
+        for i, name in enumerate(m.names):
+            if not m.mask[i].any():
+                continue
+            gb, ga = gap(pb, m, [i]), gap(pa, m, [i])
+            rows.append(
+                {
+                    "session": m.name,
+                    "frf": name,
+                    "gap_before_db": gb.gap_db,
+                    "gap_after_db": ga.gap_db,
+                    "floor_db": gb.floor_db,
+                    "excess_before_db": gb.excess_db,
+                    "excess_after_db": ga.excess_db,
+                }
+            )
+    return rows
+
+
+def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+    """Sessions driven the same way at different amplitudes: the gap between their measured FRFs over
+    the floor of both (a linear car gives the same FRF at every amplitude)."""
+    out = []
+    for i, a in enumerate(meas):
+        for b in meas[i + 1 :]:
+            if a.reference != b.reference or a.names != b.names or a.f_hz.shape != b.f_hz.shape:
+                continue
+            same = all(
+                np.allclose(np.median(a.weights[k].real), np.median(b.weights[k].real), atol=0.1)
+                for k in a.weights
+                if k in b.weights
+            )
+            if not same:
+                continue
+            m = a.mask & b.mask
+            lr = np.log(a.h[m] / b.h[m]) / np.hypot(a.sigma[m], b.sigma[m])
+            chi = float(np.mean(lr.real**2 + lr.imag**2) / 2) if lr.size else float("nan")
+            out.append(
+                {
+                    "sessions": [a.name, b.name],
+                    "input_rms_m_per_s": [a.input_rms_m_per_s, b.input_rms_m_per_s],
+                    "chi2_per_line": chi,
+                    "amplitude_dependent": bool(lr.size and chi > 1 + 4 * math.sqrt(1 / lr.size)),
+                }
+            )
+    return out
+
+
+def measured_modes(meas: Sequence[SessionFrfs]) -> dict[str, list[Any]]:
+    """Circle fits (rig.analysis.modal_id) of the heave, pitch and roll FRFs, each from the session where
+    that FRF is best excited."""
+    from rig.analysis.modal_id import circle_fit
+    from rig.analysis.pipeline import modal_form
+
+    out = {}
+    for body in ("heave", "pitch", "roll"):
+        best = max(
+            (m for m in meas if body in m.names and m.mask[m.names.index(body)].any()),
+            key=lambda m: float(np.mean(m.coherence[m.names.index(body)])),
+            default=None,
+        )
+        if best is None:
+            continue
+        i = best.names.index(body)
+        h, oo, io = modal_form(best.specs[i], best.h[i], best.f_hz, best.weights, "displacement")
+        out[body] = circle_fit(
+            best.f_hz, h, output_order=oo, input_order=io, band_hz=(0.5, 20.0), valid=best.coherence[i] >= 0.8
+        )
+    return out
+
+
+def modal_comparison(
+    states: dict[str, State], meas: Sequence[SessionFrfs]
+) -> dict[str, list[dict[str, Any]]]:
+    """Seed 000's table (rig.analysis.pipeline.modal_table) against each model state."""
+    from rig.analysis.pipeline import modal_table
+
+    circles = measured_modes(meas)
+    return {k: modal_table(modes(build_model(s.car, "full7")), circles, {}) for k, s in states.items()}
+
+
+def diagnose(
+    base: CarConfig,
+    meas: Sequence[SessionFrfs],
+    *,
+    max_effects: int = 3,
+    effects: Sequence[str] | None = None,
+) -> Diagnosis:
+    """Run the loop (module docstring) on measured sessions against the nominal car ``base``."""
+    state = State(base)
+    steps = []
+    loc = localise(state, meas)
+    for _ in range(max_effects):
+        if max(g.chi2 / max(g.n, 1) for g in session_gaps(state, meas)) <= FLOOR_CHI2:
+            break
+        res = step(base, state, meas, effects=effects)
+        if res.winner is None:
+            steps.append(res)
+            break
+        steps.append(res)
+        state = res.state
+    g0 = pooled_gap(predictions(State(base), meas), meas)
+    g1 = pooled_gap(predictions(state, meas), meas)
+    return Diagnosis(
+        base=base,
+        final=state,
+        steps=[s for s in steps if s.winner is not None] or steps[:1],
+        localisation=loc,
+        modal=modal_comparison({"nominal": State(base), "corrected": state}, meas),
+        frf_table=frf_table(State(base), state, meas),
+        gap_before=g0,
+        gap_after=g1,
+        amplitude=amplitude_dependence(meas),
+        meas=list(meas),
+    )

@@ -1,0 +1,252 @@
+"""Measured FRFs of the sessions a diagnosis runs on, with their noise floor, and the model's twins.
+
+Per session: the H1 FRFs of the derived channels (rig.analysis.frf: body heave/pitch/roll, unsprung
+accelerations, contact-patch loads, damper velocities) against the most driven wheelpan, the input weights
+``G_rc / G_rr`` of the other wheelpans (so the model prediction is ``sum_c H_yc w_c``, rig.analysis.compare),
+and the noise floor from the coherence: the H1 estimate's relative standard deviation in magnitude (and its
+phase standard deviation in radians) is (Bendat & Piersol)
+
+    sigma = sqrt((1 - gamma^2) / (2 n_d gamma^2)),
+
+with ``n_d`` the number of independent averages: Welch blocks overlapping by 75 % with a Hann window are
+not independent; their variance is that of ``n_d ~= 0.53 n_avg`` blocks (Welch 1967; checked on the null
+sessions of tests/test_diagnose_workflow.py, where the normalised residual of the true model has unit
+variance). A floor ``sigma_min`` stands for what the estimator cannot resolve (leakage, quantisation).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rig.analysis import compare
+from rig.analysis.frf import FrfOptions, FrfSpec, derived_signals, estimate_frf, frf_specs, shown_frf
+from rig.analysis.pipeline import body_geometry
+from rig.analysis.reader import Session
+from rig.diagnose.effects import sensor_factor
+from rig.errors import ConfigError
+from rig.model import CarConfig, Model
+
+FIT_FRFS = ("heave", "pitch", "roll", "unsprung_", "cp_load_", "damper_vel_")
+OVERLAP_EFFICIENCY = 0.53
+SIGMA_MIN = 0.01
+EXCITED_COHERENCE = 0.7
+"""An FRF takes part only if its median coherence in band reaches this (a roll test's heave FRF does not)."""
+DIAGNOSE_FRF = FrfOptions(block_s=4.0, f_min_hz=0.75, f_max_hz=20.0, coherence_min=0.8)
+
+
+@dataclass
+class SessionFrfs:
+    """One session's measured FRFs (``h``, ``coherence``, ``sigma``: (n_frf, freq)) and input weights."""
+
+    name: str
+    f_hz: np.ndarray
+    specs: list[FrfSpec]
+    h: np.ndarray
+    coherence: np.ndarray
+    sigma: np.ndarray
+    mask: np.ndarray
+    weights: dict[str, np.ndarray]
+    reference: str
+    n_averages: int
+    input_rms_m_per_s: float
+    signals: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    fs_hz: float = 0.0
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.specs]
+
+
+def _input_roles(roles: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for c, name in compare.CORNER_INPUTS.items():
+        for role in (f"wheelpan_{c}", f"cmd_wheelpan_{c}"):
+            if role in roles:
+                out[role] = name
+                break
+    return out
+
+
+def frfs_from_signals(
+    name: str,
+    signals: Mapping[str, np.ndarray],
+    fs_hz: float,
+    car: CarConfig,
+    *,
+    options: FrfOptions = DIAGNOSE_FRF,
+    coherence_fit_min: float = 0.5,
+) -> SessionFrfs:
+    """Measured FRFs of one session from role-keyed signals on one time grid (module docstring)."""
+    inputs = _input_roles(list(signals))
+    if not inputs:
+        raise ConfigError(f"{name}: no wheelpan input channels (wheelpan_<c> or cmd_wheelpan_<c>)")
+    spread = {r: float(np.std(signals[r])) for r in inputs}
+    reference = max(spread, key=lambda r: spread[r])
+    if spread[reference] <= 0:
+        raise ConfigError(f"{name}: no wheelpan moves (std 0)")
+    outputs = {
+        r: v for r, v in signals.items() if r.startswith(("acc_sprung_", "acc_unsprung_", "load_", "damper_"))
+    }
+    derived = derived_signals(outputs, body_geometry(car))
+    specs = [s for s in frf_specs(list(derived)) if s.name.startswith(FIT_FRFS)]
+    channels = sorted({s.channel for s in specs})
+    frfs = estimate_frf(
+        signals[reference][None],
+        np.stack([derived[c] for c in channels]),
+        fs_hz,
+        options=options,
+        input_names=[reference],
+        output_names=channels,
+        input_orders=[0],
+        output_orders=[2 if c.endswith("_acc") or c.startswith("acc_") else 0 for c in channels],
+    )
+    excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
+    wset = estimate_frf(
+        signals[reference][None],
+        np.stack([signals[r] for r in excited]),
+        fs_hz,
+        options=options,
+        input_names=[reference],
+        output_names=excited,
+    )
+    weights = {inputs[r]: wset.h1[i, 0] for i, r in enumerate(excited)}
+    f = frfs.f_hz
+    h = np.stack([shown_frf(frfs, s, reference) for s in specs])
+    coh = np.stack([frfs.coherence[frfs.index(s.channel, reference)] for s in specs])
+    n_d = max(OVERLAP_EFFICIENCY * frfs.n_averages, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma = np.sqrt((1 - coh) / (2 * n_d * np.maximum(coh, 1e-12)))
+    sigma = np.hypot(sigma, SIGMA_MIN)
+    band = (f >= options.f_min_hz) & (f <= options.f_max_hz)
+    f, h, coh, sigma = f[band], h[:, band], coh[:, band], sigma[:, band]
+    weights = {k: v[band] for k, v in weights.items()}
+    excited_frf = np.median(coh, axis=-1) >= EXCITED_COHERENCE
+    mask = excited_frf[:, None] & (coh >= coherence_fit_min) & np.isfinite(h) & (np.abs(h) > 0)
+    vel = np.gradient(signals[reference], 1.0 / fs_hz)
+    return SessionFrfs(
+        name=name,
+        f_hz=f,
+        specs=specs,
+        h=h,
+        coherence=coh,
+        sigma=sigma,
+        mask=mask,
+        weights=weights,
+        reference=reference,
+        n_averages=frfs.n_averages,
+        input_rms_m_per_s=float(np.std(vel)),
+        signals=dict(signals),
+        fs_hz=fs_hz,
+    )
+
+
+def frfs_from_session(session: Session, car: CarConfig, **kw: object) -> SessionFrfs:
+    """:func:`frfs_from_signals` on a read MCAP session (all roles on the first role's grid)."""
+    roles = sorted(session.channels)
+    t, values = session.aligned(roles)
+    return frfs_from_signals(
+        session.path, dict(zip(roles, values, strict=True)), 1.0 / float(t[1] - t[0]), car, **kw
+    )
+
+
+def predict(
+    model: Model, meas: SessionFrfs, sensors: Mapping[str, tuple[float, float]] | None = None
+) -> np.ndarray:
+    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds."""
+    pred = compare.model_frfs(model, meas.f_hz, meas.specs, meas.weights)
+    out = np.empty_like(meas.h)
+    for i, s in enumerate(meas.specs):
+        out[i] = pred[s.name] * sensor_factor(sensors or {}, s.channel, meas.f_hz)
+    return out
+
+
+def residual(pred: np.ndarray, meas: SessionFrfs) -> np.ndarray:
+    """Normalised log-magnitude and phase errors on the usable lines: ``[ln|Hm/H| ; arg(Hm/H)] / sigma``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = pred[meas.mask] / meas.h[meas.mask]
+    lr = np.log(ratio)
+    s = meas.sigma[meas.mask]
+    return np.concatenate([lr.real / s, lr.imag / s])
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Model-measurement gap over a set of lines.
+
+    ``gap_db``: the coherence-weighted RMS log-magnitude error (rig.analysis.compare.gap_db);
+    ``floor_db``: the same average of the H1 standard deviation (what noise alone gives). ``excess_db``:
+    the part of the gap noise cannot explain, from the inverse-variance-weighted residual
+    (``chi2`` over ``n`` normalised log-magnitude and phase residuals, ``info = sum 1/sigma^2``):
+    ``excess_db = (20 / ln 10) sqrt(max(chi2 - n, 0) / info)``, 0 for a model at the noise floor.
+    """
+
+    gap_db: float
+    floor_db: float
+    chi2: float = 0.0
+    n: int = 0
+    info: float = 1.0
+
+    @property
+    def excess_db(self) -> float:
+        return float(20 / np.log(10) * np.sqrt(max(self.chi2 - self.n, 0.0) / self.info)) if self.n else 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "gap_db": self.gap_db,
+            "floor_db": self.floor_db,
+            "excess_db": self.excess_db,
+            "chi2_per_residual": self.chi2 / self.n if self.n else float("nan"),
+        }
+
+
+def _gap_terms(
+    pred: np.ndarray, meas: SessionFrfs, m: np.ndarray
+) -> tuple[float, float, float, float, float, int]:
+    w = np.where(m, meas.coherence, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lr = np.log(np.where(m, pred, 1.0) / np.where(m, meas.h, 1.0))
+    s = np.where(m, meas.sigma, 1.0)
+    err_db = 20 / np.log(10) * lr.real
+    floor_db = 20 / np.log(10) * s
+    chi2 = float(np.sum(np.where(m, (lr.real**2 + lr.imag**2) / s**2, 0.0)))
+    info = float(np.sum(np.where(m, 2 / s**2, 0.0)))
+    return (
+        float(np.sum(w * err_db**2)),
+        float(np.sum(w * floor_db**2)),
+        float(w.sum()),
+        chi2,
+        info,
+        int(2 * m.sum()),
+    )
+
+
+def _combine(terms: Sequence[tuple[float, float, float, float, float, int]]) -> Gap:
+    e, f, w, chi2, info, n = (sum(t[i] for t in terms) for i in range(6))
+    if w <= 0:
+        return Gap(float("nan"), float("nan"))
+    return Gap(float(np.sqrt(e / w)), float(np.sqrt(f / w)), chi2, int(n), info)
+
+
+def gap(
+    pred: np.ndarray,
+    meas: SessionFrfs,
+    rows: Sequence[int] | None = None,
+    band: tuple[float, float] | None = None,
+) -> Gap:
+    """:class:`Gap` over the usable lines of the FRF ``rows`` (all by default) within ``band``."""
+    m = meas.mask.copy()
+    if rows is not None:
+        keep = np.zeros(len(meas.specs), bool)
+        keep[list(rows)] = True
+        m &= keep[:, None]
+    if band is not None:
+        m &= ((meas.f_hz >= band[0]) & (meas.f_hz <= band[1]))[None]
+    return _combine([_gap_terms(pred, meas, m)])
+
+
+def pooled_gap(preds: Sequence[np.ndarray], meas: Sequence[SessionFrfs]) -> Gap:
+    """:class:`Gap` pooled over every FRF of every session."""
+    return _combine([_gap_terms(p, m, m.mask) for p, m in zip(preds, meas, strict=True)])

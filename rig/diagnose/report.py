@@ -1,0 +1,198 @@
+"""``rig diagnose`` outputs: read the sessions, run the loop, write the corrected car(s), the JSON summary,
+the before/after tables (report.md) and overlay plots (matplotlib, Agg)."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig.analysis.reader import read_session
+from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
+from rig.diagnose.measure import frfs_from_session
+from rig.model import CarConfig, load_car, save_car
+
+PLOT_FRFS = ("heave", "pitch", "roll", "unsprung_fl", "unsprung_rl", "cp_load_fl", "cp_load_rl")
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if isinstance(x, float):
+        return f"{x:.{digits}g}" if np.isfinite(x) else "-"
+    if isinstance(x, list):
+        return "/".join(_fmt(v, digits) for v in x) or "-"
+    return str(x)
+
+
+def summary(d: Diagnosis) -> dict[str, Any]:
+    """JSON-able result."""
+    return {
+        "verdict": d.verdict,
+        "named": d.named,
+        "gap_before": d.gap_before.to_dict(),
+        "gap_after": d.gap_after.to_dict(),
+        "excess_reduction": d.excess_reduction,
+        "steps": [
+            {
+                "winner": s.winner.to_dict() if s.winner else None,
+                "candidates": [c.to_dict() for c in s.candidates],
+                "gap_before": s.gap_before.to_dict(),
+                "gap_after": s.gap_after.to_dict(),
+            }
+            for s in d.steps
+        ],
+        "final_effects": [{"effect": n, "values": v} for n, v in d.final.added],
+        "sensor_corrections": {k: {"gain": g, "latency_s": t} for k, (g, t) in d.final.sensors.items()},
+        "localisation": [r for r in d.localisation if r["significant"]],
+        "modal": d.modal,
+        "frf_table": d.frf_table,
+        "amplitude_dependence": d.amplitude,
+    }
+
+
+def markdown(d: Diagnosis, images: Sequence[str]) -> str:
+    lines = [f"# Diagnosis: {d.verdict}", ""]
+    g0, g1 = d.gap_before, d.gap_after
+    lines += [
+        f"Pooled gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (noise floor {g0.floor_db:.3f} dB); excess over the "
+        f"floor {g0.excess_db:.3f} -> {g1.excess_db:.3f} dB ({100 * d.excess_reduction:.0f} % removed).",
+        "",
+    ]
+    for i, s in enumerate(d.steps, 1):
+        if s.winner is None:
+            continue
+        w = s.winner
+        vals = ", ".join(
+            f"{p} = {v:.4g} +- {e:.2g} {u}"
+            for p, v, e, u in zip(w.params, w.values, w.std, w.units, strict=True)
+        )
+        lines += [
+            f"## Step {i}: {w.title} ({w.effect})",
+            "",
+            f"Fitted: {vals}; delta BIC {w.delta_bic:.0f}.",
+            "",
+        ]
+        lines += ["| candidate | values | delta BIC | gap after (dB) |", "| --- | --- | --- | --- |"]
+        for c in s.candidates:
+            lines.append(f"| {c.effect} | {_fmt(c.values, 4)} | {c.delta_bic:.0f} | {c.gap.gap_db:.3f} |")
+        lines.append("")
+    lines += [
+        "## FRF gaps before / after",
+        "",
+        "| session | FRF | before dB | after dB | floor dB |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in d.frf_table:
+        lines.append(
+            f"| {Path(r['session']).name} | {r['frf']} | {r['gap_before_db']:.3f} | {r['gap_after_db']:.3f} | "
+            f"{r['floor_db']:.3f} |"
+        )
+    lines += [
+        "",
+        "## Modes (model vs measured circle fits)",
+        "",
+        "| mode | nominal fn Hz | corrected fn Hz | measured fn Hz | measured zeta |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for a, b in zip(d.modal.get("nominal", []), d.modal.get("corrected", []), strict=False):
+        lines.append(
+            f"| {a['mode']} | {_fmt(a['fn_theory_hz'])} | {_fmt(b['fn_theory_hz'])} | {_fmt(a['fn_measured_hz'])} | "
+            f"{_fmt(a['zeta'])} |"
+        )
+    lines += ["", *(f"![]({p})" for p in images), ""]
+    return "\n".join(lines)
+
+
+def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
+    """Measured vs nominal vs corrected magnitude for the main FRFs of every session."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    before = predictions(State(d.base), d.meas)
+    after = predictions(d.final, d.meas)
+    out = []
+    for k, (m, pb, pa) in enumerate(zip(d.meas, before, after, strict=True)):
+        rows = [i for i, n in enumerate(m.names) if n in PLOT_FRFS and m.mask[i].any()]
+        if not rows:
+            continue
+        fig, axes = plt.subplots(len(rows), 1, figsize=(7, 2.2 * len(rows)), squeeze=False)
+        for ax, i in zip(axes[:, 0], rows, strict=True):
+            ax.semilogy(m.f_hz, np.abs(m.h[i]), "k.", ms=3, label="measured")
+            ax.semilogy(m.f_hz, np.abs(pb[i]), "r--", label="nominal")
+            ax.semilogy(m.f_hz, np.abs(pa[i]), "b-", label="corrected")
+            ax.set_ylabel(f"{m.names[i]} [{m.specs[i].unit}]")
+        axes[0, 0].legend(fontsize=7)
+        axes[0, 0].set_title(Path(m.name).name)
+        axes[-1, 0].set_xlabel("frequency (Hz)")
+        fig.tight_layout()
+        name = f"overlay_{k}.png"
+        fig.savefig(outdir / name, dpi=80)
+        plt.close(fig)
+        out.append(name)
+    return out
+
+
+def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> dict[str, Any]:
+    """Corrected car per step (``car_step<i>.yaml``) and final (``car_corrected.yaml``), ``diagnosis.json``,
+    ``report.md`` and overlay plots; returns the summary with the written paths."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for i in range(1, len(d.final.added) + 1):
+        car = realise(d.base, d.final.added[:i]).car
+        path = out / f"car_step{i}.yaml"
+        save_car(
+            car, path, header=f"rig diagnose: {d.base.name} + {', '.join(n for n, _ in d.final.added[:i])}"
+        )
+        files.append(str(path))
+    header = f"rig diagnose: {d.verdict}"
+    if d.final.sensors:
+        header += "\nsensor corrections (not part of the ride model): " + json.dumps(
+            {k: {"gain": g, "latency_s": t} for k, (g, t) in d.final.sensors.items()}
+        )
+    save_car(d.final.car, out / "car_corrected.yaml", header=header)
+    files.append(str(out / "car_corrected.yaml"))
+    images = plot_overlays(d, out) if plots else []
+    (out / "report.md").write_text(markdown(d, images))
+    result = summary(d)
+    result["files"] = [*files, str(out / "report.md"), *(str(out / p) for p in images)]
+    (out / "diagnosis.json").write_text(json.dumps(_jsonable(result), indent=1))
+    return result
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def run(
+    sessions: Sequence[str | Path],
+    car: CarConfig | str | Path,
+    outdir: str | Path,
+    *,
+    max_effects: int = 3,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Read the sessions, diagnose against the nominal ``car``, write the outputs; adds ``timing_s``."""
+    t0 = time.perf_counter()
+    base = car if isinstance(car, CarConfig) else load_car(car)
+    meas = [frfs_from_session(read_session(p), base) for p in sessions]
+    t1 = time.perf_counter()
+    d = diagnose(base, meas, max_effects=max_effects)
+    t2 = time.perf_counter()
+    result = write_outputs(d, outdir, plots=plots)
+    t3 = time.perf_counter()
+    result["timing_s"] = {"read_and_frf": t1 - t0, "diagnose": t2 - t1, "outputs": t3 - t2, "total": t3 - t0}
+    return result

@@ -1,0 +1,147 @@
+"""Benchmark of ``rig sweep`` (issue 8); prints one JSON object.
+
+1. Linear: 10,000 front x rear damping setups of the Champcar (seed 002 Table 1), 500 frequencies, 4 metrics
+   (peak heave, peak pitch, front and rear CPLV) under the heave swept sine, by the batched sweep; against a
+   per-setup loop of ``np.linalg.solve`` on ``(-w^2 M + jw C + K) Q = B u`` (given the same matrices for
+   free, metrics computed the same way), timed on ``--baseline-setups`` setups and scaled to 10,000.
+2. Time domain: 1,000 setups (front damping x rear damping x rebound of a bilinear damper on every corner)
+   simulated for ``--duration-s`` each, serial and on a local Dask cluster (2 worker processes, 127.0.0.1),
+   speed-up and identity of the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rig.model import car_from_dict, car_to_dict, load_car
+from rig.study import SweepOptions, parse_vary, run_sweep
+from rig.study import metrics as mx
+from rig.study.sweep import _assemble
+
+CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "champcar_street.yaml"
+METRICS = ("peak_heave", "peak_pitch", "cplv_front", "cplv_rear")
+
+
+def baseline(car, paths, values, opts: SweepOptions) -> np.ndarray:
+    """Per-setup direct FRFs by np.linalg.solve and the same metrics."""
+    outputs = mx.outputs_for(METRICS)
+    x, _ = _assemble(car, paths, values, outputs, ["heave"])
+    f = opts.f_hz
+    w = 2 * np.pi * f
+    jw = 1j * w[:, None, None]
+    out = np.empty((len(values), len(METRICS)))
+    for s in range(len(values)):
+        m, c, k, b = x["M"][s], x["C"][s], x["K"][s], x["B"][s]
+        u = x["U0"][s] + jw * x["U1"][s]  # (F, m, 1)
+        q = np.linalg.solve(-(w[:, None, None] ** 2) * m + jw * c + k, b @ u)
+        o = x["Oq"][s] + jw * x["Ov"][s] - (w[:, None, None] ** 2) * x["Oa"][s]
+        y = o @ q + x["Ou"][s] @ u  # (F, p, 1)
+        h = np.moveaxis(y, 0, -1)[None]  # (1, p, 1, F)
+        q0 = np.linalg.solve(k, x["G"][s])
+        static = {o_[5:]: float(x["Oq"][s][i] @ q0) for i, o_ in enumerate(outputs) if o_.startswith("f_cp_")}
+        out[s] = mx.metrics_from_frf(
+            h, f, outputs=outputs, metrics=METRICS, inp=opts.input,
+            static_n={key: np.array([v]) for key, v in static.items()}, gain=np.ones(1),
+            wheelbase_m=np.array([car.wheelbase_m]),
+        )[0]  # fmt: skip
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--baseline-setups", type=int, default=1000)
+    ap.add_argument("--time-setups-side", type=int, default=10, help="setups = side^3 (default 1000)")
+    ap.add_argument("--duration-s", type=float, default=2.0)
+    ap.add_argument("--dt-s", type=float, default=1e-3)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    car = load_car(CAR)
+    params = [parse_vary(car, "front_damping=1000:20000:100"), parse_vary(car, "rear_damping=1000:20000:100")]
+    opts = SweepOptions(metrics=METRICS, n_freq=500)
+    times = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        res = run_sweep(car, params, opts)
+        times.append(time.perf_counter() - t0)
+    nb = args.baseline_setups
+    t0 = time.perf_counter()
+    ref = baseline(car, res.paths, res.values[:nb], opts)
+    t_base = (time.perf_counter() - t0) * len(res.values) / nb
+    linear = {
+        "setups": len(res.values),
+        "n_freq": opts.n_freq,
+        "metrics": list(METRICS),
+        "sweep_s": min(times),
+        "sweep_s_runs": times,
+        "assembly": res.assembly,
+        "baseline_solve_loop_s": t_base,
+        "baseline_setups_timed": nb,
+        "speedup_vs_solve_loop": t_base / min(times),
+        "max_rel_diff_vs_baseline": float(np.max(np.abs(ref - res.metrics[:nb]) / np.abs(ref))),
+        "target_s": 5.0,
+        "meets_target": min(times) <= 5.0,
+    }
+
+    tree = car_to_dict(car)
+    tree["elements"] = [
+        {"type": "bilinear_damper", "corner": "all", "bump_n_s_per_m": 800.0, "rebound_n_s_per_m": 2400.0}
+    ]
+    nl = car_from_dict(tree, "bench_nonlinear.yaml")
+    n = args.time_setups_side
+    tparams = [
+        parse_vary(nl, f"front_damping=4000:12000:{n}"),
+        parse_vary(nl, f"rear_damping=3000:9000:{n}"),
+        parse_vary(nl, f"elements.0.rebound_n_s_per_m=1000:4000:{n}"),
+    ]
+    topts = SweepOptions(metrics=METRICS, duration_s=args.duration_s, dt_s=args.dt_s)
+    run_sweep(nl, [parse_vary(nl, "front_damping=4000,5000")], topts)  # warm-up (imports, first calls)
+    t0 = time.perf_counter()
+    serial = run_sweep(nl, tparams, topts)
+    t_serial = time.perf_counter() - t0
+    from distributed import Client, LocalCluster
+
+    t0 = time.perf_counter()
+    cluster = LocalCluster(
+        host="127.0.0.1", protocol="tcp://", n_workers=args.workers, threads_per_worker=1,
+        processes=True, dashboard_address=None,
+    )  # fmt: skip
+    with Client(cluster) as client:
+        client.wait_for_workers(args.workers)
+        t_start = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        dask_res = run_sweep(nl, tparams, topts, scheduler=cluster.scheduler_address)
+        t_dask = time.perf_counter() - t0
+    cluster.close()
+    timed = {
+        "setups": len(serial.values),
+        "method": serial.method,
+        "duration_s_each": args.duration_s,
+        "dt_s": args.dt_s,
+        "serial_s": t_serial,
+        "dask_s": t_dask,
+        "dask_workers": args.workers,
+        "cluster_start_s": t_start,
+        "speedup_on_dask": t_serial / t_dask,
+        "identical_to_serial": bool(np.array_equal(serial.metrics, dask_res.metrics)),
+        "scheduler": dask_res.scheduler,
+    }
+    print(
+        json.dumps(
+            {
+                "cpu_count": os.cpu_count(),
+                "load_avg_1min": os.getloadavg()[0],
+                "linear": linear,
+                "time_domain": timed,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

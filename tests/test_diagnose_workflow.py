@@ -1,0 +1,156 @@
+"""Must-show of issue 7 on cars and effect sizes drawn at random from a seed (not the shipped examples):
+each effect named first with >= 80 % of the excess gap removed and its parameter within 15 %; no false
+positive without a hidden effect; two hidden effects both named; seed 000's pattern diagnosed."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rig.diagnose.effects import with_truth
+from rig.diagnose.fit import diagnose
+from rig.diagnose.measure import frfs_from_signals
+from rig.diagnose.synthetic import truth_signals
+from rig.model import load_car
+
+DURATION_S = 20.0
+
+
+def random_car(seed: int):
+    """A car near the FSAE or Champcar file with every mass, inertia, rate and damper scaled by 0.8-1.25."""
+    rng = np.random.default_rng(seed)
+    car = load_car("configs/cars/fsae.yaml" if seed % 2 else "configs/cars/champcar_street.yaml")
+
+    def s():
+        return float(rng.uniform(0.8, 1.25))
+
+    for axle in ("front", "rear"):
+        c = car.corner(axle)
+        car = car.with_corner(
+            axle,
+            spring_n_per_m=c.spring_n_per_m * s(),
+            damper_n_s_per_m=c.damper_n_s_per_m * s(),
+            unsprung_kg=c.unsprung_kg * s(),
+            tyre_k_n_per_m=c.tyre_k_n_per_m * s(),
+        )
+    arb = 40000.0 * s() if car.arb_front_n_m_per_rad == 0 else None
+    return dataclasses.replace(
+        car,
+        name=f"random_{seed}",
+        sprung_kg=car.sprung_kg * s(),
+        pitch_inertia_kg_m2=car.pitch_inertia_kg_m2 * s(),
+        roll_inertia_kg_m2=car.roll_inertia_kg_m2 * s(),
+        arb_front_n_m_per_rad=arb if arb else car.arb_front_n_m_per_rad * s(),
+        arb_rear_n_m_per_rad=0.8 * arb if arb else car.arb_rear_n_m_per_rad * s(),
+    )
+
+
+def hidden_value(name: str, car, rng) -> float:
+    """A realistic effect size for ``name`` on ``car`` (sign and size at random)."""
+    sign = rng.choice([-1.0, 1.0])
+    axle = "front" if name.endswith("front") else "rear"
+    if name.startswith("arb_"):
+        nominal = getattr(car, f"arb_{axle}_n_m_per_rad")
+        total = nominal + car.corner(axle).wheel_rate_n_per_m * car.track_m(axle) ** 2 / 2
+        size = rng.uniform(0.15, 0.3) * total
+        return float(size if size > 0.7 * nominal else sign * size)  # a bar cannot go below zero
+    if name.startswith("heave_spring"):
+        return float(car.corner(axle).wheel_rate_n_per_m * rng.uniform(0.3, 0.9))
+    if name.startswith("wheel_rate"):
+        return float(1.0 + sign * rng.uniform(0.12, 0.3))
+    if name.startswith("unsprung"):
+        return float(car.corner(axle).unsprung_kg * sign * rng.uniform(0.2, 0.4))
+    if name.startswith("tyre_damping"):
+        c = car.corner(axle)
+        return float(2 * np.sqrt(c.tyre_k_n_per_m * c.unsprung_kg) * rng.uniform(0.04, 0.08))
+    if name == "sensor_latency":
+        return float(rng.integers(4, 13) * 1e-3)  # the daemon rounds latency to 1 ms physics steps
+    if name == "acc_sprung_scale":
+        return float(1.0 + sign * rng.uniform(0.06, 0.15))
+    raise KeyError(name)
+
+
+def sessions(truth, nominal, seed: int, kinds=("heave", "pitch", "roll")):
+    out = []
+    for i, kind in enumerate(kinds):
+        # a roll input moves each wheelpan half as much as heave does: drive it twice as hard
+        vel = 0.06 if kind == "roll" else 0.03
+        sig, fs = truth_signals(
+            truth, kind, duration_s=DURATION_S, seed=100 * seed + i, velocity_rms_m_per_s=vel
+        )
+        out.append(frfs_from_signals(kind, sig, fs, nominal))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "seed"),
+    [
+        ("arb_front", 11),
+        ("arb_rear", 12),
+        ("heave_spring_front", 13),
+        ("heave_spring_rear", 14),
+        ("wheel_rate_rear", 15),
+        ("unsprung_mass_front", 16),
+        ("tyre_damping_rear", 17),
+        ("sensor_latency", 18),
+        ("acc_sprung_scale", 19),
+    ],
+)
+def test_hidden_effect_named_fitted_and_gap_closed(name, seed):
+    car = random_car(seed)
+    value = hidden_value(name, car, np.random.default_rng(seed))
+    d = diagnose(car, sessions(with_truth(car, [(name, [value])]), car, seed))
+    assert d.named and d.named[0] == name, (d.named, value)
+    assert d.excess_reduction >= 0.8, (d.gap_before, d.gap_after)
+    fitted = d.final.added[0][1][0]
+    ref = value - 1.0 if name.endswith(("wheel_rate_rear", "scale")) else value  # the size of the error
+    est = fitted - 1.0 if name.endswith(("wheel_rate_rear", "scale")) else fitted
+    assert abs(est - ref) <= 0.15 * abs(ref), (fitted, value)
+
+
+@pytest.mark.parametrize("seed", [21, 22, 23])
+def test_no_hidden_effect_no_false_positive(seed):
+    car = random_car(seed)
+    d = diagnose(car, sessions(car, car, seed))
+    assert d.named == [], [(s.winner.effect, s.winner.delta_bic) for s in d.steps if s.winner]
+    assert d.verdict == "no significant missing effect"
+
+
+def test_two_hidden_effects_both_named():
+    car = random_car(31)
+    rng = np.random.default_rng(31)
+    hidden = [(n, [hidden_value(n, car, rng)]) for n in ("arb_front", "unsprung_mass_rear")]
+    d = diagnose(car, sessions(with_truth(car, hidden), car, 31))
+    assert set(d.named[:2]) == {"arb_front", "unsprung_mass_rear"}, d.named
+    fitted = dict(d.final.added)
+    for name, (v,) in hidden:
+        assert abs(fitted[name][0] - v) <= 0.15 * abs(v)
+    assert d.excess_reduction >= 0.8
+
+
+def test_seed000_pattern_pitch_19_percent_high():
+    """Seed 000's table: measured pitch about 19 % above the model (heave a few % up). Hidden cause here: a
+    front heave spring sized so the truth car's pitch pole is 19 % above the nominal's; the diagnosis must
+    name it and its corrected model must reproduce the measured (circle-fit) heave and pitch frequencies."""
+    import scipy.optimize
+
+    from rig.model import build_model
+    from rig.model.modal import modes
+
+    car = random_car(41)
+
+    def pitch_hz(rate):
+        truth = with_truth(car, [("heave_spring_front", [rate])])
+        return next(m.wn_hz for m in modes(build_model(truth, include_truth=True)) if m.name == "pitch")
+
+    target = 1.19 * pitch_hz(1e-6)
+    rate = scipy.optimize.brentq(lambda r: pitch_hz(r) - target, 1.0, 10 * car.front.wheel_rate_n_per_m)
+    d = diagnose(car, sessions(with_truth(car, [("heave_spring_front", [rate])]), car, 41))
+    assert d.named[0] == "heave_spring_front", d.named
+    rows = {r["mode"]: (r, c) for r, c in zip(d.modal["nominal"], d.modal["corrected"], strict=True)}
+    for mode in ("heave", "pitch"):
+        nominal, corrected = rows[mode]
+        measured = corrected["fn_measured_hz"][0]
+        assert abs(corrected["fn_theory_hz"] - measured) <= 0.03 * measured, (mode, corrected)
+    nominal, corrected = rows["pitch"]
+    assert nominal["fn_measured_hz"][0] / nominal["fn_theory_hz"] == pytest.approx(1.19, abs=0.04)
