@@ -37,6 +37,7 @@ def test_circle_fit_single_ideal_viscous_mode_is_exact(zeta: float) -> None:
     assert fits[0].zeta > 0
     assert fits[0].fn_hz == pytest.approx(10.0, rel=1e-6)
     assert fits[0].zeta == pytest.approx(zeta, rel=1e-6)
+    assert fits[0].residual_rel < 1e-6
 
 
 def test_circle_fit_single_ideal_hysteretic_mode_is_exact() -> None:

@@ -10,6 +10,7 @@ import pytest
 from rig.analysis.reader import read_session
 from rig.analysis.synth import write_session
 from rig.can.roles import ROLES
+from rig.cli import main
 from rig.errors import SessionReadError
 
 N = 1200  # 6 s at the default 200 Hz
@@ -58,7 +59,7 @@ def test_roundtrip_values_times_and_gaps(session_file: Path) -> None:
     rep = s.messages["CarLoadF"]
     assert (rep.frames, rep.lost, rep.duplicates) == (N - 4, 4, 0)
     assert s.messages["CarAccSprungF"].lost == 0
-    assert s.messages["RigWheelpanCmdFL"].timed_by == "receive time"
+    assert s.messages["RigWheelpanCmdFL"].timed_by == "Counter"
     assert s.messages["CarAccSprungF"].timed_by == "SampleIdx"
 
 
@@ -117,23 +118,25 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "rig", *args], capture_output=True, text=True, timeout=120)
 
 
-def test_cli_exit_2_with_one_line_for_bad_files(session_file: Path, tmp_path: Path) -> None:
+def test_cli_exit_2_with_one_line_for_bad_files(
+    session_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Empty and junk files through ``rig.cli.main`` in-process; the truncated file through a real
+    ``python -m rig`` process (exit status and stderr end to end, one process to keep the test fast)."""
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x00" * 100)
-    cut = _cut(session_file, tmp_path / "cut.mcap", 0.5)
-    cases = (
-        (("modal", str(empty)), "empty file"),
-        (("modal", str(junk)), "not an MCAP file"),
-        (("process", str(cut), "-o", str(tmp_path / "out")), "truncated"),
-    )
-    for cmd, pattern in cases:
-        r = run_cli(*cmd)
-        assert r.returncode == 2, r.stderr
-        assert "Traceback" not in r.stderr
-        lines = r.stderr.strip().splitlines()
+    for path, pattern in ((empty, "empty file"), (junk, "not an MCAP file")):
+        assert main(["modal", str(path)]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("rig: error: ") and pattern in lines[0]
+    cut = _cut(session_file, tmp_path / "cut.mcap", 0.5)
+    r = run_cli("process", str(cut), "-o", str(tmp_path / "out"))
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rig: error: ") and "truncated" in lines[0]
     assert "frames" in r.stderr and "--allow-truncated" in r.stderr
     assert not (tmp_path / "out" / "summary.json").exists()
 

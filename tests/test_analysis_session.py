@@ -9,14 +9,16 @@ compares with the same car.
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from rig.analysis.frf import FrfOptions
-from rig.analysis.pipeline import ProcessOptions, analyse_session
+from rig.analysis.modal_id import CircleFit
+from rig.analysis.pipeline import ProcessOptions, analyse_session, modal_table
 from rig.analysis.reader import read_session
-from rig.analysis.report import process_session
+from rig.analysis.report import write_outputs
 from rig.analysis.synth import simulated_session
 from rig.model import build_model, load_car
 from rig.model.frf import frf as model_frf
@@ -112,15 +114,19 @@ def test_modal_table_has_seed_000_form(analysis) -> None:
     # Model pole of the heave mode: |lambda|/2pi = 4.32 Hz, zeta 0.384 (undamped K-M value 3.54 Hz).
     assert heave["fn_undamped_hz"] == pytest.approx(3.54, abs=0.01)
     assert len(heave["fn_measured_hz"]) == 1 and len(heave["zeta"]) == 1
+    # 120 s with 4096-sample blocks: 20 averages, a clean arc -> a reliable fit, no extra peaks.
+    assert heave["reliable"] and heave["unreliable_reasons"] == [] and heave["extra_peaks_hz"] == []
     # The circle fit of the base-excitation relative-motion FRF recovers the pole (heavily damped).
     assert heave["fn_measured_hz"][0] == pytest.approx(heave["fn_theory_hz"], rel=0.02)
     assert heave["zeta"][0] == pytest.approx(heave["zeta_theory"], rel=0.05)
 
 
 @pytest.fixture(scope="module")
-def processed(heave_session: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+def processed(analysis, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """The outputs of ``rig process`` (report.write_outputs, the last step of process_session) for the
+    already analysed session: reading and analysing it a second time would check nothing new."""
     out = tmp_path_factory.mktemp("processed")
-    return out, process_session(heave_session, out, OPTIONS)
+    return out, write_outputs(analysis, out, OPTIONS)
 
 
 def test_process_session_writes_report_plots_and_exports(processed) -> None:
@@ -149,3 +155,47 @@ def test_uff58_round_trip_with_pyuff(processed, analysis) -> None:
     assert np.allclose(first["x"], analysis.frfs.f_hz, atol=1e-3)
     h = np.nan_to_num(analysis.shown[analysis.specs[0].name])
     assert np.allclose(first["data"], h, rtol=1e-9, atol=1e-12 * np.abs(h).max())
+
+
+def _fit(fn_hz: float, n_points: int = 40, residual_rel: float = 0.01) -> CircleFit:
+    return CircleFit(
+        fn_hz=fn_hz, zeta=0.2, zeta_std=0.01, n_pairs=100, center=1j, radius=1.0, f_lo_hz=fn_hz - 2,
+        f_hi_hz=fn_hz + 2, n_points=n_points, damping_form="viscous", diameter=-2j, residual_rel=residual_rel,
+    )
+
+
+def test_modal_table_takes_one_fit_per_mode_nearest_the_pole_and_flags_unreliable_fits() -> None:
+    """The short-session pitch FRF's three fits (9.56, 11.5, 12.9 Hz) against the 9.03 Hz pole."""
+    pole = SimpleNamespace(name="pitch", wn_hz=9.03, fn_hz=7.13, zeta=0.16, energy={})
+    circles = {"pitch": [_fit(12.9), _fit(9.56), _fit(11.5)]}
+    [_, pitch, _] = modal_table([pole], circles, {}, n_averages=1)
+    assert pitch["fn_measured_hz"] == [9.56] and len(pitch["zeta"]) == 1
+    assert sorted(pitch["extra_peaks_hz"]) == [11.5, 12.9]
+    assert pitch["match_band_hz"] == pytest.approx([0.6 * 9.03, 1.6 * 9.03])
+    assert not pitch["reliable"] and "1 average" in pitch["unreliable_reasons"][0]
+    [_, ok, _] = modal_table([pole], circles, {}, n_averages=20)
+    assert ok["reliable"] and ok["unreliable_reasons"] == []
+    [_, short, _] = modal_table([pole], {"pitch": [_fit(9.5, n_points=6)]}, {}, n_averages=20)
+    assert not short["reliable"] and "arc has 6 points" in short["unreliable_reasons"][0]
+    [_, ragged, _] = modal_table([pole], {"pitch": [_fit(9.5, residual_rel=0.16)]}, {}, n_averages=20)
+    assert not ragged["reliable"] and "off the circle by 16%" in ragged["unreliable_reasons"][0]
+    [_, far, _] = modal_table([pole], {"pitch": [_fit(20.0)]}, {}, n_averages=20)
+    assert far["fn_measured_hz"] == [] and far["extra_peaks_hz"] == [20.0] and not far["reliable"]
+
+
+def test_short_session_notes_one_average_and_reports_no_band_edge_peaks(tmp_path: Path) -> None:
+    """4 s of random pitch input with the default 8 s blocks: one Welch average, said in the notes;
+    every mode has at most one measured fn, none reliable; no FRF or half-power peak on a band edge."""
+    path = simulated_session(tmp_path / "short.mcap", CAR, duration_s=4.0, kind="pitch", jitter_s=0.02)
+    a = analyse_session(read_session(path))
+    assert a.summary["frf"]["n_averages"] == 1
+    assert any(n.startswith("n_averages = 1: a 4.0 s record with 8 s blocks") for n in a.notes)
+    assert all(len(r["fn_measured_hz"]) <= 1 and not r["reliable"] for r in a.modal_table)
+    assert a.summary["session"]["lost"] == a.summary["session"]["logger_lost"] == 0
+    f = a.frfs.f_hz
+    band = f[(f >= 0.5) & (f <= 20.0)]
+    edge = (band[0], band[-1])
+    for picks in a.peaks.values():
+        assert all(edge[0] < p.fn_hz < edge[1] for p in picks)
+    for v in a.summary["frfs"].values():
+        assert not np.isfinite(v["peak_f_hz"]) or edge[0] < v["peak_f_hz"] < edge[1]

@@ -116,12 +116,15 @@ def test_no_hidden_effect_no_false_positive(seed):
     assert d.verdict == "no significant missing effect"
 
 
-def test_two_hidden_effects_both_named():
-    car = random_car(31)
-    rng = np.random.default_rng(31)
-    hidden = [(n, [hidden_value(n, car, rng)]) for n in ("arb_front", "unsprung_mass_rear")]
-    d = diagnose(car, sessions(with_truth(car, hidden), car, 31))
-    assert set(d.named[:2]) == {"arb_front", "unsprung_mass_rear"}, d.named
+@pytest.mark.parametrize(
+    ("pair", "seed"), [(("arb_front", "unsprung_mass_rear"), 31), (("arb_front", "heave_spring_rear"), 33)]
+)
+def test_two_hidden_effects_both_named(pair, seed):
+    car = random_car(seed)
+    rng = np.random.default_rng(seed)
+    hidden = [(n, [hidden_value(n, car, rng)]) for n in pair]
+    d = diagnose(car, sessions(with_truth(car, hidden), car, seed))
+    assert set(d.named[:2]) == set(pair), d.named
     fitted = dict(d.final.added)
     for name, (v,) in hidden:
         assert abs(fitted[name][0] - v) <= 0.15 * abs(v)
@@ -129,9 +132,10 @@ def test_two_hidden_effects_both_named():
 
 
 def test_seed000_pattern_pitch_19_percent_high():
-    """Seed 000's table: measured pitch about 19 % above the model (heave a few % up). Hidden cause here: a
-    front heave spring sized so the truth car's pitch pole is 19 % above the nominal's; the diagnosis must
-    name it and its corrected model must reproduce the measured (circle-fit) heave and pitch frequencies."""
+    """Seed 000's table: measured pitch about 19 % above the model. Hidden cause here: a front heave spring
+    sized so the truth car's pitch pole is 19 % above the nominal's; the diagnosis must name it and the
+    corrected model must reproduce the measured (circle-fit) heave, pitch and roll frequencies when the same
+    circle fit is applied to its FRFs. (The split roll mode is not reproduced: see the report.)"""
     import scipy.optimize
 
     from rig.model import build_model
@@ -148,9 +152,12 @@ def test_seed000_pattern_pitch_19_percent_high():
     d = diagnose(car, sessions(with_truth(car, [("heave_spring_front", [rate])]), car, 41))
     assert d.named[0] == "heave_spring_front", d.named
     rows = {r["mode"]: (r, c) for r, c in zip(d.modal["nominal"], d.modal["corrected"], strict=True)}
-    for mode in ("heave", "pitch"):
+    # like for like: the same circle fit on the model's FRFs and on the measured ones (seed 000's method)
+    for mode in ("heave", "pitch", "roll"):
         nominal, corrected = rows[mode]
         measured = corrected["fn_measured_hz"][0]
-        assert abs(corrected["fn_theory_hz"] - measured) <= 0.03 * measured, (mode, corrected)
+        assert abs(corrected["fn_model_fit_hz"][0] - measured) <= 0.03 * measured, (mode, corrected)
+    # seed 000's comparison: measured pitch about 19 % above the nominal model's theoretical frequency
     nominal, corrected = rows["pitch"]
     assert nominal["fn_measured_hz"][0] / nominal["fn_theory_hz"] == pytest.approx(1.19, abs=0.04)
+    assert corrected["fn_theory_hz"] / nominal["fn_theory_hz"] == pytest.approx(1.19, abs=0.04)

@@ -3,7 +3,7 @@
 The single-DoF decay fits (rig.analysis.modal_id, seed 000 Figs 5-6) of each struck wheel from an
 imported log (sensor noise, DBC quantisation, sensor conventions undone by the MAP, resampling) agree
 with the same fits on the noise-free model response that generated the log: the import preserves the
-modal content. ``rig modal`` itself needs an input channel (see the xfail below).
+modal content, and ``rig modal`` gives the output-only modal table of the imported session.
 """
 
 from __future__ import annotations
@@ -96,10 +96,5 @@ def test_rig_modal_on_an_imported_session(
     )
     code = main(["modal", str(session)])
     out, err = capsys.readouterr()
-    if code == 2 and "no input channels" in err:
-        pytest.xfail(
-            "rig modal (rig.analysis.pipeline.analyse_session) needs an input channel (wheelpan_<c>, "
-            "cmd_wheelpan_<c> or cmd_aero_<a>); a car's hammer or bump log has none (output-only)"
-        )
     assert code == 0, err
-    assert "wheel_fl" in out
+    assert ("wheel_fl" if name == "hammer" else "roll") in out

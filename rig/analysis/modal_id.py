@@ -44,7 +44,8 @@ DAMPING_FORMS = ("viscous", "hysteretic")
 
 @dataclass(frozen=True)
 class CircleFit:
-    """One mode from the circle fit. ``zeta_std``: spread of the per-pair estimates."""
+    """One mode from the circle fit. ``zeta_std``: spread of the per-pair estimates;
+    ``residual_rel``: RMS distance of the arc points from the circle over its radius."""
 
     fn_hz: float
     zeta: float
@@ -57,6 +58,7 @@ class CircleFit:
     n_points: int
     damping_form: str
     diameter: complex
+    residual_rel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -298,6 +300,7 @@ def circle_fit_arc(
         n_points=int(f_hz.size),
         damping_form=damping_form,
         diameter=complex(diameter),
+        residual_rel=float(np.sqrt(np.mean((np.abs(h - centre) - radius) ** 2)) / radius),
     )
 
 
@@ -336,9 +339,11 @@ def circle_fit(
 
     ``h``: FRF ``(freq,)`` with the given output/input derivative orders; ``valid``: lines to
     trust (e.g. coherence above a threshold); arcs use only valid lines inside ``band_hz``. First
-    pass: each mode on the arc around its peak bounded by the magnitude minima between peaks. Then ``n_iter`` passes refit each mode after
-    subtracting the other modes' fitted terms (:func:`modal_term`), which removes the bias the
-    neighbours' tails put on a close mode's arc. Modes with fewer than 5 arc points are skipped.
+    pass: each mode on the arc around its peak bounded by the magnitude minima between peaks. Then
+    ``n_iter`` passes refit each mode after subtracting the other modes' fitted terms
+    (:func:`modal_term`), which removes the bias the neighbours' tails put on a close mode's arc.
+    Modes with fewer than 5 arc points are skipped, and fits that end up on the same mode (fn within
+    one line spacing) are merged (:func:`_distinct`).
     """
     f_hz = np.asarray(f_hz, dtype=float)
     hf = to_form(
@@ -376,7 +381,18 @@ def circle_fit(
                 p_c = bounds[i] + int(np.argmax(np.abs(hc[bounds[i] : bounds[i + 1] + 1])))
                 new.append(fit_on(hc, p_c, 0, f_hz.size - 1) or fits[k])
             fits = new
-    return fits
+    return _distinct(fits, float(np.min(np.diff(f_hz))) if f_hz.size > 1 else 0.0)
+
+
+def _distinct(fits: list[CircleFit], df_hz: float) -> list[CircleFit]:
+    """Drop fits that converged onto another fit's mode (fn within one line spacing): the refit
+    passes can pull two peaks of one mode's ragged arc onto the same circle; the fit with more arc
+    points is kept."""
+    kept: list[CircleFit] = []
+    for fit in sorted(fits, key=lambda c: -c.n_points):
+        if all(abs(fit.fn_hz - k.fn_hz) > df_hz for k in kept):
+            kept.append(fit)
+    return sorted(kept, key=lambda c: c.fn_hz)
 
 
 def half_power(

@@ -5,7 +5,9 @@ also writes plots, exports and the report.
 Reference input: the most strongly driven wheelpan (position feedback ``wheelpan_<c>``, else the
 command ``cmd_wheelpan_<c>``), or the most strongly driven aero actuator when no wheelpan moves.
 Every FRF is relative to it (seed 002 eqs 17-18 use the front-left wheelpan of a heave test); the
-model overlay accounts for how the other inputs moved relative to it (rig.analysis.compare).
+model overlay accounts for how the other inputs moved relative to it (rig.analysis.compare). Inputs
+that never move (e.g. aero commands held at 0 N) are left out, so their span (commands are sent only
+while the plan runs) does not cut the record.
 """
 
 from __future__ import annotations
@@ -28,7 +30,15 @@ from rig.analysis.frf import (
     frf_specs,
     shown_frf,
 )
-from rig.analysis.modal_id import CircleFit, DecayFit, PeakPick, circle_fit, fit_decays, half_power
+from rig.analysis.modal_id import (
+    CircleFit,
+    DecayFit,
+    PeakPick,
+    circle_fit,
+    find_peaks,
+    fit_decays,
+    half_power,
+)
 from rig.analysis.reader import Session
 from rig.daq.format import ATTACH_CAR
 from rig.errors import ConfigError, RigError
@@ -120,17 +130,20 @@ def _inputs(session: Session) -> dict[str, str]:
 
 
 def _peak(f_hz: np.ndarray, h: np.ndarray, ok: np.ndarray) -> tuple[float, float]:
-    mag = np.where(ok, np.abs(h), -np.inf)
-    if not np.isfinite(mag).any():
+    """The largest interior local maximum of |h| on trusted lines (modal_id.find_peaks), refined by a
+    parabola through it and its neighbours; NaN when |h| has no interior maximum (e.g. it only falls
+    or rises across the band: the band-edge value is no peak)."""
+    cand = find_peaks(f_hz, h, valid=ok, prominence_rel=0.0, max_peaks=f_hz.size)
+    if not cand:
         return float("nan"), float("nan")
-    k = int(np.argmax(mag))
-    f, m = float(f_hz[k]), float(mag[k])
-    if 0 < k < f_hz.size - 1 and np.isfinite(mag[k - 1]) and np.isfinite(mag[k + 1]):
-        y0, y1, y2 = mag[k - 1], mag[k], mag[k + 1]
-        den = y0 - 2 * y1 + y2
-        if den < 0:
-            d = 0.5 * (y0 - y2) / den
-            f, m = float(f + d * (f_hz[1] - f_hz[0])), float(y1 - 0.25 * (y0 - y2) * d)
+    mag = np.abs(h)
+    k = max(cand, key=lambda i: mag[i])
+    y0, y1, y2 = mag[k - 1], mag[k], mag[k + 1]
+    f, m = float(f_hz[k]), float(y1)
+    den = y0 - 2 * y1 + y2
+    if den < 0:
+        d = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+        f, m = float(f + d * (f_hz[1] - f_hz[0])), float(y1 - 0.25 * (y0 - y2) * d)
     return f, m
 
 
@@ -150,10 +163,15 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     geometry = body_geometry(car) if car is not None else None
     inputs = _inputs(session)
     if not inputs:
-        raise ConfigError(
-            f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>); "
-            f"have {sorted(session.channels)}"
+        from rig.analysis.output_only import analyse_output_only
+
+        return analyse_output_only(
+            session, car=car, model=model, notes=notes, band_hz=(fo.f_min_hz, fo.f_max_hz)
         )
+    moving = {
+        r: m for r, m in inputs.items() if np.ptp(session.channels[r].values) > 0 or r == opts.reference
+    }
+    inputs = moving or inputs
     outputs = [r for r in sorted(session.channels) if r.startswith(OUTPUT_PREFIXES)]
     roles = list(inputs) + outputs
     t, values = session.aligned(roles)
@@ -252,7 +270,29 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
             theory = modes(model)
         except RigError as err:
             notes.append(f"model modes unavailable: {err}")
-    table = modal_table(theory, circles, decays)
+    table = modal_table(
+        theory,
+        circles,
+        decays,
+        n_averages=frfs.n_averages,
+        f_hz=f_hz,
+        coherence=coh,
+        coherence_min=fo.coherence_min,
+        band_hz=band,
+    )
+    if frfs.n_averages < MIN_AVERAGES:
+        record_s = t.size / fs_hz
+        block_s = frfs.nperseg / fs_hz
+        nominal_s = fo.block_length(fs_hz, 2**62) / fs_hz
+        need_s = nominal_s * (1 + (MIN_AVERAGES - 1) * (1 - fo.overlap))
+        notes.append(
+            f"n_averages = {frfs.n_averages}: a {record_s:.1f} s record with {fo.block_s:g} s blocks "
+            f"(nperseg {frfs.nperseg}, {block_s:.2f} s after clipping to the record) gives "
+            f"{frfs.n_averages} Welch average(s); coherence is not meaningful "
+            f"({'identically 1' if frfs.n_averages == 1 else f'about 1/{frfs.n_averages} even for noise'}), "
+            f"so every circle fit is marked unreliable; a record of >= {need_s:.1f} s gives "
+            f"{MIN_AVERAGES} averages at this block length"
+        )
     summary = {
         "session": session.summary(),
         "car": car.name if car else None,
@@ -334,26 +374,97 @@ def _fit_dict(c: CircleFit) -> dict[str, Any]:
     return d
 
 
+MIN_ARC_POINTS = 8
+MIN_AVERAGES = 4
+MAX_RESIDUAL_REL = 0.1
+
+
+def fit_reliability(
+    fit: CircleFit,
+    *,
+    n_averages: int | None = None,
+    f_hz: np.ndarray | None = None,
+    coherence: np.ndarray | None = None,
+    coherence_min: float = 0.8,
+    min_arc_points: int = MIN_ARC_POINTS,
+    min_averages: int = MIN_AVERAGES,
+    max_residual_rel: float = MAX_RESIDUAL_REL,
+) -> list[str]:
+    """Reasons a circle fit is not to be trusted (empty: reliable).
+
+    Too few arc points (< ``min_arc_points``: 5 fix the circle and the resonance with nothing left to
+    check them); too few Welch averages (< ``min_averages``: with ``n`` averages two unrelated
+    signals still show a coherence of about ``1/n``, identically 1 for one average, so the coherence
+    gate cannot reject noise); a line on the arc below ``coherence_min``; or arc points scattered
+    off the circle (RMS > ``max_residual_rel`` x radius: the data is no single-mode circle).
+    """
+    reasons = []
+    if fit.n_points < min_arc_points:
+        reasons.append(f"arc has {fit.n_points} points (< {min_arc_points})")
+    if fit.residual_rel > max_residual_rel:
+        reasons.append(f"arc points off the circle by {fit.residual_rel:.0%} of its radius RMS")
+    if n_averages is not None and n_averages < min_averages:
+        reasons.append(f"FRF from {n_averages} average(s) (< {min_averages}): coherence not meaningful")
+    if coherence is not None and f_hz is not None:
+        on_arc = (f_hz >= fit.f_lo_hz) & (f_hz <= fit.f_hi_hz)
+        low = float(np.min(coherence[on_arc])) if on_arc.any() else 1.0
+        if low < coherence_min:
+            reasons.append(f"coherence on the arc down to {low:.2f} (< {coherence_min})")
+    return reasons
+
+
 def modal_table(
     theory: list[Any],
     circles: dict[str, list[CircleFit]],
     decays: dict[str, list[DecayFit]],
     *,
     window: tuple[float, float] = (0.6, 1.6),
+    n_averages: int | None = None,
+    f_hz: np.ndarray | None = None,
+    coherence: dict[str, np.ndarray] | None = None,
+    coherence_min: float = 0.8,
+    band_hz: tuple[float, float] | None = None,
 ) -> list[dict[str, Any]]:
-    """Seed 000's table: mode, theoretical fn, measured fn(s), damping ratio(s).
+    """Seed 000's table: mode, theoretical fn, measured fn, damping ratio.
 
     The theoretical fn is the model pole's natural frequency ``|lambda| / 2 pi`` (what a modal fit
     of a measurement identifies); the undamped ``K phi = w^2 M phi`` frequency and the model's
     damping ratio are listed too (they differ by 20 % for the Champcar's heave mode, zeta 0.38).
-    Body modes (heave, pitch, roll) take every circle-fit mode of their FRF whose fn lies within
-    ``window`` x the theoretical fn (so a split mode lists both, like seed 000's roll 10.48/11.90);
-    each wheel takes its unsprung FRF's circle fits and its hammer-blow decay fits (seed 000 Figs
-    5-6) near the wheel-hop mode in which that wheel carries the most energy.
+    Per theoretical mode, the measurement is the ONE circle fit of its FRF (body modes: the heave,
+    pitch, roll FRF; each wheel: its unsprung FRF, against the wheel-hop mode in which that wheel
+    carries the most energy) nearest the model's pole among those within ``window`` x the pole's
+    fn (``match_band_hz``); the FRF's other fits are listed as ``extra_peaks_hz``, not as the mode's
+    measurement. Without a model pole the fit with the largest circle is taken. ``reliable`` is
+    False with ``unreliable_reasons`` from :func:`fit_reliability`. Hammer-blow decay fits (seed 000
+    Figs 5-6) are repeated measurements of one mode: every blow within the window is listed.
     """
     rows = []
+    coh = coherence or {}
 
-    def row(mode: str, m: Any, method: str, source: str, sel: list[Any]) -> dict[str, Any]:
+    def row(mode: str, m: Any, method: str, source: str, fits: list[Any], band: tuple[float, float]) -> dict:
+        if method == "circle fit":
+            inside = [x for x in fits if band[0] <= x.fn_hz <= band[1]]
+            if m is not None:
+                sel = [min(inside, key=lambda x: abs(x.fn_hz - m.wn_hz))] if inside else []
+            else:
+                sel = [max(fits, key=lambda x: x.radius)] if fits else []
+        else:
+            sel = [x for x in fits if band[0] <= x.fn_hz <= band[1]]
+        reasons = (
+            fit_reliability(
+                sel[0],
+                n_averages=n_averages,
+                f_hz=f_hz,
+                coherence=coh.get(source.removesuffix(" FRF")),
+                coherence_min=coherence_min,
+            )
+            if method == "circle fit" and sel
+            else []
+        )
+        if m is not None and not sel and band_hz is not None and not band_hz[0] <= m.wn_hz <= band_hz[1]:
+            reasons.append(f"model pole {m.wn_hz:.2f} Hz outside the analysis band {list(band_hz)} Hz")
+        elif m is not None and not sel and method == "circle fit":
+            reasons.append(f"no circle fit within the match band {band[0]:.2f}-{band[1]:.2f} Hz")
         return {
             "mode": mode,
             "fn_theory_hz": m.wn_hz if m else None,
@@ -361,26 +472,30 @@ def modal_table(
             "zeta_theory": m.zeta if m else None,
             "method": method,
             "source": source,
+            "match_band_hz": [band[0], band[1]] if m else None,
             "fn_measured_hz": [x.fn_hz for x in sel],
             "zeta": [x.zeta for x in sel],
             "zeta_std": [x.zeta_std for x in sel],
+            "extra_peaks_hz": [x.fn_hz for x in fits if x not in sel] if method == "circle fit" else [],
+            "reliable": bool(sel) and not reasons,
+            "unreliable_reasons": reasons,
         }
+
+    def band_of(m: Any) -> tuple[float, float]:
+        return (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
 
     by_name = {m.name: m for m in theory}
     for body in ("heave", "pitch", "roll"):
         m = by_name.get(body)
-        lo_hz, hi_hz = (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
-        sel = [c for c in circles.get(body, []) if lo_hz <= c.fn_hz <= hi_hz]
-        rows.append(row(body, m, "circle fit", f"{body} FRF", sel))
+        rows.append(row(body, m, "circle fit", f"{body} FRF", circles.get(body, []), band_of(m)))
     hops = [m for m in theory if m.name.startswith("wheel_hop")]
     for c in CORNERS:
         m = max(hops, key=lambda mo: mo.energy.get(f"z_u_{c}", 0.0)) if hops else None
-        lo_hz, hi_hz = (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
         for method, source, fits in (
             ("circle fit", f"unsprung_{c} FRF", circles.get(f"unsprung_{c}", [])),
             ("decay fit", f"acc_unsprung_{c}", decays.get(f"acc_unsprung_{c}", [])),
         ):
             if fits:
-                sel = [x for x in fits if lo_hz <= x.fn_hz <= hi_hz]
-                rows.append(row(f"wheel_{c}" + (f" ({m.name})" if m else ""), m, method, source, sel))
+                name = f"wheel_{c}" + (f" ({m.name})" if m else "")
+                rows.append(row(name, m, method, source, fits, band_of(m)))
     return rows

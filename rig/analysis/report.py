@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from rig.analysis.export import ExportFrf, write_csv, write_uff58
 from rig.analysis.modal_id import to_form
-from rig.analysis.pipeline import Analysis, ProcessOptions, analyse_session
+from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
 
 GROUPS = {
@@ -64,6 +64,8 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
     ax_p.set_ylim(-190, 190)
     ax_c.set_ylabel("coherence")
     ax_c.set_ylim(0, 1.05)
+    if a.frfs.n_averages < MIN_AVERAGES:
+        ax_c.set_title(f"coherence from {a.frfs.n_averages} average(s): not meaningful", fontsize=9)
     ax_c.set_xlabel("frequency (Hz)")
     for ax in (ax_m, ax_p, ax_c):
         ax.grid(True, which="both", alpha=0.3)
@@ -98,7 +100,10 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
-    ax.set_title(f"{name} ({'mobility' if damping_form == 'viscous' else 'receptance'} form), circle fit")
+    title = f"{name} ({'mobility' if damping_form == 'viscous' else 'receptance'} form), circle fit"
+    if a.frfs.n_averages < MIN_AVERAGES:
+        title += f"\n{a.frfs.n_averages} average(s): fits unreliable"
+    ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
@@ -122,7 +127,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
         "",
         f"- car: {s['car'] or '-'}; reference input: `{s['reference_input']}` ({s['input_quantity']})",
         f"- read {ses['bytes_read']} of {ses['file_bytes']} bytes; {ses['frames']} frames, "
-        f"{ses['lost']} lost; "
+        f"{ses['lost']} lost (logger counted {_fmt(ses.get('logger_lost'))}); "
         f"duration {ses['duration_s']:.1f} s; truncated: {ses['truncated']}",
         f"- FRF: H1 (seed 002 eq 12), Hann, nperseg {s['frf']['nperseg']}, overlap {s['frf']['overlap']}, "
         f"{s['frf']['n_averages']} averages, df {s['frf']['df_hz']:.4f} Hz, band {s['frf']['band_hz']} Hz",
@@ -133,26 +138,31 @@ def markdown(a: Analysis, images: list[str]) -> str:
         "| FRF | unit | peak f (Hz) | peak | gap vs model (dB) | mean coherence |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
+    n_avg = s["frf"]["n_averages"]
     for name, v in s["frfs"].items():
+        coh = f"n/a ({n_avg} avg)" if n_avg < 2 else _fmt(v["coherence_mean_in_band"], 3)
         lines.append(
             f"| {name} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | {_fmt(v['peak_magnitude'], 4)} | "
-            f"{_fmt(v['gap_db'], 2)} | {_fmt(v['coherence_mean_in_band'], 3)} |"
+            f"{_fmt(v['gap_db'], 2)} | {coh} |"
         )
     lines += [
         "",
         "## Modal table (seed 000 form)",
         "",
-        "Theoretical fn: the nominal model's pole |lambda|/2pi (undamped K-M value in brackets).",
+        "Theoretical fn: the nominal model's pole |lambda|/2pi (undamped K-M value in brackets). "
+        "Measured: the fit nearest the pole within 0.6-1.6 x its fn; other fits of that FRF are extra peaks.",
         "",
         "| mode | theoretical fn (Hz) | measured fn (Hz) | model damping ratio | measured damping ratio "
-        "| method |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| method | extra peaks (Hz) | reliable |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in s["modal_table"]:
+        why = "; ".join(r.get("unreliable_reasons", []))
+        verdict = "yes" if r.get("reliable") else f"no{': ' + why if why else ''}"
         lines.append(
             f"| {r['mode']} | {_fmt(r['fn_theory_hz'], 2)} ({_fmt(r['fn_undamped_hz'], 2)}) | "
             f"{_fmt(r['fn_measured_hz'], 2)} | {_fmt(r['zeta_theory'], 3)} | {_fmt(r['zeta'], 3)} | "
-            f"{r['method']} ({r['source']}) |"
+            f"{r['method']} ({r['source']}) | {_fmt(r.get('extra_peaks_hz', []), 2)} | {verdict} |"
         )
     lines += ["", "## Plots", ""] + [f"![{Path(p).stem}]({p})" for p in images]
     return "\n".join(lines) + "\n"

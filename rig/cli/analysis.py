@@ -6,6 +6,7 @@ The analysis (scipy, matplotlib) is imported inside the commands so that other `
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -85,10 +86,14 @@ def cmd_process(args: argparse.Namespace) -> int:
     from rig.analysis.report import write_outputs
 
     opts = _options(args, plots=not args.no_plots)
-    summary = write_outputs(analyse_session(session, opts), args.outdir, opts)
+    analysis = analyse_session(session, opts)
+    if not analysis.specs:
+        opts = dataclasses.replace(opts, exports=False)
+    summary = write_outputs(analysis, args.outdir, opts)
     _warn_truncated(summary)
     n_plots = len(summary["files"]["plots"])
-    print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots, frf.csv, frf.uff")
+    exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
+    print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
     nan = float("nan")
     for name, v in summary["frfs"].items():
         peak_f, peak, gap = (nan if v[k] is None else v[k] for k in ("peak_f_hz", "peak_magnitude", "gap_db"))
@@ -126,9 +131,19 @@ def cmd_modal(args: argparse.Namespace) -> int:
         model_zeta = f"{r['zeta_theory']:.3f}" if r["zeta_theory"] is not None else "-"
         print(
             f"{r['mode']:40s} {theory:>12s} {_cell(r['fn_measured_hz'], 2):>15s} {model_zeta:>10s} "
-            f"{_cell(r['zeta'], 3):>12s}  {r['method']} ({r['source']})"
+            f"{_zeta_cell(r):>12s}  {r['method']} ({r['source']})"
         )
+    for note in analysis.notes:
+        print(f"note: {note}")
     return 0
+
+
+def _zeta_cell(r: dict[str, Any]) -> str:
+    """Measured damping ratio(s), with the +- uncertainty where the fit gives one."""
+    std = r.get("zeta_std") or []
+    if not r["zeta"] or len(std) != len(r["zeta"]) or any(s is None for s in std):
+        return _cell(r["zeta"], 3)
+    return "/".join(f"{z:.3f}+-{s:.3f}" for z, s in zip(r["zeta"], std, strict=True))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

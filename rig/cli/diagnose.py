@@ -1,4 +1,6 @@
-"""``rig diagnose SESSION.mcap [MORE.mcap ...] --model CAR.yaml -o OUTDIR [--json]``: thin CLI over rig.diagnose."""
+"""``rig diagnose SESSION.mcap [MORE.mcap ...] --model CAR.yaml -o OUTDIR [--json]``.
+
+Thin CLI over rig.diagnose."""
 
 from __future__ import annotations
 

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rig.model.config import CarConfig
-from rig.model.elements import AntiRollBar, Element, register_element
+from rig.model.elements import AntiRollBar, ConnectionElement, Element, register_element
 
 if TYPE_CHECKING:
     from rig.model.model import Assembly
@@ -107,6 +107,44 @@ class TyreDamping(Element):
             asm.add_output(f"f_cp_{self.corner}", ov=self.c * d, ou=-self.c * ev)
 
 
+@register_element
+class SuspensionDamping(Element):
+    """A linear damper ``c_n_s_per_m`` at the damper (car's motion ratio), parallel to the corner's."""
+
+    type_name = "suspension_damping"
+    params: ClassVar[dict[str, str]] = {"c_n_s_per_m": "any"}
+
+    def __init__(self, name: str, corner: str, c_n_s_per_m: float):
+        super().__init__(name)
+        self.corner, self.c = corner, c_n_s_per_m
+
+    def stamp(self, asm: Assembly) -> None:
+        d, _, ev = asm.suspension(self.corner, asm.car.corner(self.corner).motion_ratio)
+        asm.add_damping(d, ev, self.c)
+
+
+@register_element
+class DigressiveDamper(ConnectionElement):
+    """Makes the corner's linear damper digressive: above ``knee_m_per_s`` (at the damper) the slope drops to
+    ``high_slope_ratio`` x the nominal coefficient (force continuous at the knee). Not linearised: below the
+    knee the damper is the nominal one."""
+
+    type_name = "digressive_damper"
+    params: ClassVar[dict[str, str]] = {"knee_m_per_s": "pos", "high_slope_ratio": "nonneg"}
+
+    def __init__(self, name: str, corner: str, knee_m_per_s: float, high_slope_ratio: float):
+        super().__init__(name, corner)
+        self.knee, self.ratio, self.c = knee_m_per_s, high_slope_ratio, 0.0
+
+    def bind(self, asm: Assembly) -> None:
+        super().bind(asm)
+        self.c = asm.car.corner(self.corner).damper_n_s_per_m
+
+    def law(self, delta: float, delta_d: float, t: float) -> float:
+        over = abs(delta_d) - self.knee
+        return -math.copysign((1.0 - self.ratio) * self.c * over, delta_d) if over > 0.0 else 0.0
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One effect parameter: SI name, bounds, starting value and the typical scale of the fit."""
@@ -122,6 +160,7 @@ class ParamSpec:
 class Effect:
     """A candidate missing effect (module docstring). ``kind``: ``linear`` (fitted on FRFs) or ``sensor``.
 
+    ``kind`` ``nonlinear``: fitted on FRFs through its statistical linearisation per session (``linearise``).
     ``bounds(car)`` gives the parameters for a car; ``truth(car, values)`` the ``truth`` section entries
     that hide the effect (``{"elements": [...], "sensors": {...}}``); ``apply(car, values)`` the corrected
     nominal car; ``sensor(values)`` for sensor effects: role prefix -> (gain, latency_s) applied to the
@@ -136,6 +175,11 @@ class Effect:
     truth: Callable[[CarConfig, Sequence[float]], dict[str, Any]]
     apply: Callable[[CarConfig, Sequence[float]], CarConfig]
     sensor: Callable[[Sequence[float]], dict[str, tuple[float, float]]] | None = None
+    linearise: Callable[[CarConfig, Sequence[float], Mapping[str, tuple[float, float]]], CarConfig] | None = (
+        None
+    )
+    """Non-linear effects: the car with the effect's statistical linearisation for a session whose damper
+    travel and velocity standard deviations (at the damper) are ``stats[corner] = (sigma_x, sigma_v)``."""
 
     def params(self, car: CarConfig) -> tuple[ParamSpec, ...]:
         return self.bounds(car)
@@ -166,7 +210,7 @@ def _arb(axle: str) -> Effect:
         title=f"{axle} anti-roll bar roll stiffness error",
         kind="linear",
         signature=(
-            "roll FRF only: roll natural frequency (and the roll-input loads and damper travels of that axle) "
+            "roll FRF only: roll natural frequency (and that axle's roll-input loads and damper travels) "
             "shifted; heave and pitch FRFs unchanged"
         ),
         bounds=bounds,
@@ -238,7 +282,9 @@ def _unsprung(axle: str) -> Effect:
         name=f"unsprung_mass_{axle}",
         title=f"{axle} unsprung mass error",
         kind="linear",
-        signature="the axle's wheel-hop frequency moves (unsprung FRF peak, contact-patch load); body modes barely",
+        signature=(
+            "the axle's wheel-hop frequency moves (unsprung FRF peak, contact-patch load); body modes barely"
+        ),
         bounds=bounds,
         truth=lambda car, v: {"elements": [_corner_spec("unsprung_mass", axle, mass_kg=float(v[0]))]},
         apply=apply,
@@ -265,6 +311,120 @@ def _tyre_damping(axle: str) -> Effect:
         bounds=bounds,
         truth=lambda car, v: {"elements": [_corner_spec("tyre_damping", axle, c_n_s_per_m=float(v[0]))]},
         apply=apply,
+    )
+
+
+_GAUSS_U = np.linspace(-12.0, 12.0, 2401)
+
+
+def _gauss_mean(fn: Callable[[np.ndarray], np.ndarray], sigma: float) -> float:
+    """``E[fn(v)]`` for ``v ~ N(0, sigma^2)`` (trapezoid rule on +-12 sigma)."""
+    v = sigma * _GAUSS_U
+    return float(np.trapezoid(fn(v) * np.exp(-0.5 * _GAUSS_U**2), _GAUSS_U) / math.sqrt(2 * math.pi))
+
+
+def friction_c_eq(force_n: float, smoothing_m_per_s: float, sigma_v: float) -> float:
+    """Statistical (Booton) linearisation of ``F tanh(v / v0)`` under Gaussian velocity: ``E[dF/dv]``."""
+    v0 = smoothing_m_per_s
+    u = np.linspace(-25.0, 25.0, 2001)  # the derivative lives within a few v0 of zero
+    dens = np.exp(-0.5 * (u * v0 / sigma_v) ** 2) / (math.sqrt(2 * math.pi) * sigma_v)
+    return float(force_n * np.trapezoid(np.cosh(u) ** -2 * dens, u))
+
+
+def _q(x: float) -> float:
+    return 0.5 * math.erfc(x / math.sqrt(2))
+
+
+def _per_corner(
+    car: CarConfig,
+    axle: str,
+    stats: Mapping[str, tuple[float, float]],
+    fn: Callable[[str, float, float], dict],
+) -> CarConfig:
+    specs = []
+    for c in AXLE_CORNERS[axle]:
+        sx, sv = stats.get(c, (0.0, 0.0))
+        if sx > 0 and sv > 0:
+            specs.append({"name": f"lin_{c}_{len(car.elements)}_{len(specs)}", "corner": c, **fn(c, sx, sv)})
+    return dataclasses.replace(car, elements=(*car.elements, *specs))
+
+
+def _friction(axle: str) -> Effect:
+    v0 = 0.005
+
+    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
+        return _per_corner(
+            car,
+            axle,
+            stats,
+            lambda c, sx, sv: {"type": "suspension_damping", "c_n_s_per_m": friction_c_eq(v[0], v0, sv)},
+        )
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {
+            "type": "friction",
+            "name": name,
+            "corner": axle,
+            "force_n": float(v[0]),
+            "smoothing_m_per_s": v0,
+        }
+
+    return Effect(
+        name=f"friction_{axle}",
+        title=f"{axle} suspension Coulomb friction (smoothed, at the damper)",
+        kind="nonlinear",
+        signature=(
+            "extra damping that falls with amplitude (equivalent c = E[dF/dv] ~ F sqrt(2/pi) / sigma_v): the "
+            "axle's body-mode peaks lower at small inputs, close to nominal at large ones"
+        ),
+        bounds=lambda car: (ParamSpec("force_n", 0.0, 300.0, 20.0, "N"),),
+        truth=lambda car, v: {"elements": [spec(v, f"truth_friction_{axle}")]},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"friction_{axle}_{len(car.elements)}"))
+        ),
+        linearise=linearise,
+    )
+
+
+def _digressive(axle: str) -> Effect:
+    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
+        c0 = car.corner(axle).damper_n_s_per_m
+        return _per_corner(
+            car,
+            axle,
+            stats,
+            lambda c, sx, sv: {
+                "type": "suspension_damping",
+                "c_n_s_per_m": -(1 - v[1]) * c0 * 2 * _q(v[0] / sv),
+            },
+        )
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {
+            "type": "digressive_damper",
+            "name": name,
+            "corner": axle,
+            "knee_m_per_s": max(float(v[0]), 1e-6),
+            "high_slope_ratio": float(v[1]),
+        }
+
+    return Effect(
+        name=f"digressive_damper_{axle}",
+        title=f"{axle} digressive damper (knee velocity, high-speed slope ratio)",
+        kind="nonlinear",
+        signature=(
+            "damping that falls with amplitude once damper velocities pass the knee (equivalent c = c0 (1 - "
+            "(1 - r) P(|v| > knee))): body-mode peaks higher at large inputs, nominal at small ones"
+        ),
+        bounds=lambda car: (
+            ParamSpec("knee_m_per_s", 0.002, 0.1, 0.02, "m/s"),
+            ParamSpec("high_slope_ratio", 0.0, 1.0, 0.5, "1"),
+        ),
+        truth=lambda car, v: {"elements": [spec(v, f"truth_digressive_{axle}")]},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"digressive_damper_{axle}_{len(car.elements)}"))
+        ),
+        linearise=linearise,
     )
 
 
@@ -311,6 +471,8 @@ def library() -> dict[str, Effect]:
         *(_tyre_damping(a) for a in AXLE_CORNERS),
         *(_wheel_rate(a) for a in AXLE_CORNERS),
         *(_unsprung(a) for a in AXLE_CORNERS),
+        *(_friction(a) for a in AXLE_CORNERS),
+        *(_digressive(a) for a in AXLE_CORNERS),
         _latency(),
         _acc_gain(),
     ]

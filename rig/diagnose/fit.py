@@ -19,6 +19,7 @@ the loop stops when no candidate passes, after ``max_effects``, or when the resi
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -28,11 +29,12 @@ import numpy as np
 import scipy.optimize
 
 from rig.diagnose.effects import EFFECTS, Effect, ParamSpec
-from rig.diagnose.measure import Gap, SessionFrfs, gap, pooled_gap, predict, residual
+from rig.diagnose.measure import Gap, SessionFrfs, gap, pooled_gap, predict, predict_all, residual
 from rig.model import CarConfig, build_model
 from rig.model.modal import modes
 
 GRID = 7
+GRID_2D = 3
 N_FIT = 3
 """Only the effects whose scan fits best are fitted in full (the others cannot win)."""
 BIC_MIN = 25.0
@@ -50,6 +52,24 @@ class State:
     car: CarConfig
     sensors: dict[str, tuple[float, float]] = field(default_factory=dict)
     added: list[tuple[str, list[float]]] = field(default_factory=list)
+    base: CarConfig | None = None
+
+    @property
+    def nonlinear(self) -> bool:
+        return any(EFFECTS[n].kind == "nonlinear" for n, _ in self.added)
+
+    def linear_car(self, stats: dict[str, tuple[float, float]]) -> CarConfig:
+        """The car for one session: non-linear effects replaced by their linearisation at its amplitude."""
+        if not self.nonlinear:
+            return self.car
+        car = self.base
+        for name, values in self.added:
+            eff = EFFECTS[name]
+            if eff.kind == "linear":
+                car = eff.apply(car, values)
+            elif eff.kind == "nonlinear":
+                car = eff.linearise(car, values, stats)
+        return car
 
 
 def realise(base: CarConfig, added: Sequence[tuple[str, Sequence[float]]]) -> State:
@@ -63,12 +83,14 @@ def realise(base: CarConfig, added: Sequence[tuple[str, Sequence[float]]]) -> St
                 sensors[fam] = (g0 * g, t0 + tau)
         else:
             car = eff.apply(car, values)
-    return State(car, sensors, [(n, list(v)) for n, v in added])
+    return State(car, sensors, [(n, list(v)) for n, v in added], base)
 
 
 def predictions(state: State, meas: Sequence[SessionFrfs]) -> list[np.ndarray]:
-    model = build_model(state.car, "full7")
-    return [predict(model, m, state.sensors) for m in meas]
+    """Model FRFs of every session (a non-linear effect enters through its linearisation per session)."""
+    if not state.nonlinear:
+        return predict_all(build_model(state.car, "full7"), meas, state.sensors)
+    return [predict(build_model(state.linear_car(m.stats), "full7"), m, state.sensors) for m in meas]
 
 
 def residuals(state: State, meas: Sequence[SessionFrfs]) -> np.ndarray:
@@ -144,18 +166,16 @@ def fit_effects(
 def scan(state: State, base: CarConfig, name: str, meas: Sequence[SessionFrfs]) -> tuple[list[float], float]:
     """Hypothesis test by a grid over the bounds (one-parameter effects; more: the start values)."""
     specs = EFFECTS[name].params(base)
-    if len(specs) != 1:
-        v = [p.start for p in specs]
-        r = residuals(realise(base, [*state.added, (name, v)]), meas)
-        return v, float(r @ r)
-    p = specs[0]
-    grid = np.unique(np.append(np.linspace(p.lo, p.hi, GRID), p.start))
-    best = (None, math.inf)
-    for g in grid:
-        r = residuals(realise(base, [*state.added, (name, [float(g)])]), meas)
+    axes = [
+        np.unique(np.append(np.linspace(p.lo, p.hi, GRID if len(specs) == 1 else GRID_2D), p.start))
+        for p in specs
+    ]
+    best: tuple[list[float], float] = ([p.start for p in specs], math.inf)
+    for point in itertools.product(*axes):
+        r = residuals(realise(base, [*state.added, (name, [float(g) for g in point])]), meas)
         c = float(r @ r)
         if c < best[1]:
-            best = ([float(g)], c)
+            best = ([float(g) for g in point], c)
     return best
 
 
@@ -233,11 +253,12 @@ class Diagnosis:
     gap_before: Gap
     gap_after: Gap
     amplitude: list[dict[str, Any]]
+    resimulated: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     meas: list[SessionFrfs] = field(repr=False, default_factory=list)
 
     @property
     def named(self) -> list[str]:
-        return [s.winner.effect for s in self.steps if s.winner is not None]
+        return [n for n, _ in self.final.added]
 
     @property
     def verdict(self) -> str:
@@ -341,23 +362,24 @@ def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
     return out
 
 
-def measured_modes(meas: Sequence[SessionFrfs]) -> dict[str, list[Any]]:
+def measured_modes(
+    meas: Sequence[SessionFrfs], preds: Sequence[np.ndarray] | None = None
+) -> dict[str, list[Any]]:
     """Circle fits (rig.analysis.modal_id) of the heave, pitch and roll FRFs, each from the session where
-    that FRF is best excited."""
+    that FRF is best excited; of the model's predicted FRFs ``preds`` (same lines and validity) if given."""
     from rig.analysis.modal_id import circle_fit
     from rig.analysis.pipeline import modal_form
 
     out = {}
     for body in ("heave", "pitch", "roll"):
-        best = max(
-            (m for m in meas if body in m.names and m.mask[m.names.index(body)].any()),
-            key=lambda m: float(np.mean(m.coherence[m.names.index(body)])),
-            default=None,
-        )
-        if best is None:
+        cands = [k for k, m in enumerate(meas) if body in m.names and m.mask[m.names.index(body)].any()]
+        if not cands:
             continue
+        k = max(cands, key=lambda j: float(np.mean(meas[j].coherence[meas[j].names.index(body)])))
+        best = meas[k]
         i = best.names.index(body)
-        h, oo, io = modal_form(best.specs[i], best.h[i], best.f_hz, best.weights, "displacement")
+        frf = best.h[i] if preds is None else preds[k][i]
+        h, oo, io = modal_form(best.specs[i], frf, best.f_hz, best.weights, "displacement")
         out[body] = circle_fit(
             best.f_hz, h, output_order=oo, input_order=io, band_hz=(0.5, 20.0), valid=best.coherence[i] >= 0.8
         )
@@ -367,11 +389,92 @@ def measured_modes(meas: Sequence[SessionFrfs]) -> dict[str, list[Any]]:
 def modal_comparison(
     states: dict[str, State], meas: Sequence[SessionFrfs]
 ) -> dict[str, list[dict[str, Any]]]:
-    """Seed 000's table (rig.analysis.pipeline.modal_table) against each model state."""
+    """Seed 000's table (rig.analysis.pipeline.modal_table) against each model state, plus
+    ``fn_model_fit_hz``/``zeta_model_fit``: the same circle fit applied to the model's own predicted FRFs
+    (like for like: a circle fit of a heavily damped, coupled mode is not the pole frequency)."""
     from rig.analysis.pipeline import modal_table
 
     circles = measured_modes(meas)
-    return {k: modal_table(modes(build_model(s.car, "full7")), circles, {}) for k, s in states.items()}
+    out = {}
+    for key, st in states.items():
+        rows = modal_table(modes(build_model(st.car, "full7")), circles, {})
+        model_fits = measured_modes(meas, predictions(st, meas))
+        for row in rows:
+            fits = model_fits.get(row["mode"], [])
+            lo, hi = (
+                (0.6 * row["fn_theory_hz"], 1.6 * row["fn_theory_hz"]) if row["fn_theory_hz"] else (0, np.inf)
+            )
+            sel = [c for c in fits if lo <= c.fn_hz <= hi] if row["mode"] in model_fits else []
+            row["fn_model_fit_hz"] = [c.fn_hz for c in sel]
+            row["zeta_model_fit"] = [c.zeta for c in sel]
+        out[key] = rows
+    return out
+
+
+def resimulate(car: CarConfig, meas: SessionFrfs, *, physics_dt_s: float = 0.001) -> np.ndarray:
+    """Time-domain check of a (possibly non-linear) car: re-simulate the session's recorded wheelpan motion
+    (interpolated to the physics step; velocity by ``np.gradient``) through rig.model's stepper and estimate
+    the FRFs exactly as from the measurement; returns them on the measured FRFs' lines (n_frf, freq)."""
+    from rig.analysis.synth import simulate_roles
+    from rig.diagnose.measure import frfs_from_signals
+
+    model = build_model(car, "full7")
+    sig = meas.signals
+    n = next(iter(sig.values())).size
+    t = np.arange(n) / meas.fs_hz
+    tf = np.arange(0.0, t[-1], physics_dt_s)
+    u = np.zeros((len(model.input_names), tf.size))
+    for i, name in enumerate(model.input_names):
+        role = f"wheelpan_{name[3:]}" if name.startswith("zr_") else None
+        if role in sig:
+            u[i] = np.interp(tf, t, sig[role])
+            u[model.input_names.index(f"vr_{name[3:]}")] = np.gradient(u[i], physics_dt_s)
+    roles = simulate_roles(model, u, physics_dt_s, static_loads_n=model.static_corner_loads_n())
+    step_n = round(1.0 / (meas.fs_hz * physics_dt_s))
+    sampled = {r: v[::step_n] for r, v in roles.items() if r in sig}
+    sim = frfs_from_signals(meas.name, sampled, meas.fs_hz, car)
+    return np.stack(
+        [
+            sim.h[sim.names.index(nm)] if nm in sim.names else np.full(meas.f_hz.size, np.nan)
+            for nm in meas.names
+        ]
+    )
+
+
+def resimulated_gaps(car: CarConfig, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+    """Per session: the gap of the time-domain re-simulation of ``car`` (:func:`resimulate`)."""
+    out = []
+    for m in meas:
+        h = resimulate(car, m)
+        h = np.where(np.isfinite(h), h, m.h)
+        out.append({"session": m.name, **gap(h, m).to_dict()})
+    return out
+
+
+def _bic(state: State, meas: Sequence[SessionFrfs]) -> float:
+    r = residuals(state, meas)
+    k = sum(len(EFFECTS[n].params(state.base or state.car)) for n, _ in state.added)
+    return float(r @ r) + k * math.log(r.size)
+
+
+def revisit(base: CarConfig, state: State, steps: Sequence[StepResult], meas: Sequence[SessionFrfs]) -> State:
+    """Greedy selection can take an effect that explains two hidden ones partly (a rear wheel-rate error
+    looks like a rear heave spring plus roll stiffness): with several effects added, each is swapped for
+    the runner-up candidates of its step, all re-fitted jointly, and the swap kept if the BIC drops."""
+    best, best_bic = state, _bic(state, meas)
+    for i, st in enumerate(steps):
+        for alt in st.candidates[1:]:
+            names = [n for n, _ in best.added]
+            if alt.effect in names:
+                continue
+            trial = list(best.added)
+            trial[i] = (alt.effect, alt.values)
+            values, _, _, _ = fit_effects(base, [], trial, meas)
+            cand = realise(base, [(n, v) for (n, _), v in zip(trial, values, strict=True)])
+            bic = _bic(cand, meas)
+            if bic < best_bic - BIC_MIN:
+                best, best_bic = cand, bic
+    return best
 
 
 def diagnose(
@@ -380,11 +483,21 @@ def diagnose(
     *,
     max_effects: int = 3,
     effects: Sequence[str] | None = None,
+    resimulate_check: bool = False,
 ) -> Diagnosis:
-    """Run the loop (module docstring) on measured sessions against the nominal car ``base``."""
+    """Run the loop (module docstring) on measured sessions against the nominal car ``base``.
+
+    When a non-linear effect was added (or ``resimulate_check``), the nominal and corrected cars are also
+    re-simulated in the time domain on the recorded inputs (:func:`resimulated_gaps`): the corrected car's
+    non-linear elements themselves, not their linearisation, must close the gap."""
     state = State(base)
     steps = []
     loc = localise(state, meas)
+    amp = amplitude_dependence(meas)
+    if effects is None and not any(a["amplitude_dependent"] for a in amp):
+        effects = [
+            n for n, e in EFFECTS.items() if e.kind != "nonlinear"
+        ]  # signature needs amplitude dependence
     for _ in range(max_effects):
         if max(g.chi2 / max(g.n, 1) for g in session_gaps(state, meas)) <= FLOOR_CHI2:
             break
@@ -394,6 +507,8 @@ def diagnose(
             break
         steps.append(res)
         state = res.state
+    if len(state.added) > 1:
+        state = revisit(base, state, [s for s in steps if s.winner is not None], meas)
     g0 = pooled_gap(predictions(State(base), meas), meas)
     g1 = pooled_gap(predictions(state, meas), meas)
     return Diagnosis(
@@ -405,6 +520,11 @@ def diagnose(
         frf_table=frf_table(State(base), state, meas),
         gap_before=g0,
         gap_after=g1,
-        amplitude=amplitude_dependence(meas),
+        amplitude=amp,
+        resimulated=(
+            {"nominal": resimulated_gaps(base, meas), "corrected": resimulated_gaps(state.car, meas)}
+            if resimulate_check or state.nonlinear
+            else {}
+        ),
         meas=list(meas),
     )

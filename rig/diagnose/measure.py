@@ -20,14 +20,24 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal
 
 from rig.analysis import compare
-from rig.analysis.frf import FrfOptions, FrfSpec, derived_signals, estimate_frf, frf_specs, shown_frf
+from rig.analysis.frf import (
+    FrfOptions,
+    FrfSpec,
+    convert_order,
+    derived_signals,
+    estimate_frf,
+    frf_specs,
+    shown_frf,
+)
 from rig.analysis.pipeline import body_geometry
 from rig.analysis.reader import Session
 from rig.diagnose.effects import sensor_factor
 from rig.errors import ConfigError
 from rig.model import CarConfig, Model
+from rig.model.frf import frf as model_frf
 
 FIT_FRFS = ("heave", "pitch", "roll", "unsprung_", "cp_load_", "damper_vel_")
 OVERLAP_EFFICIENCY = 0.53
@@ -52,6 +62,7 @@ class SessionFrfs:
     reference: str
     n_averages: int
     input_rms_m_per_s: float
+    stats: dict[str, tuple[float, float]] = field(default_factory=dict)
     signals: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     fs_hz: float = 0.0
 
@@ -126,6 +137,11 @@ def frfs_from_signals(
     excited_frf = np.median(coh, axis=-1) >= EXCITED_COHERENCE
     mask = excited_frf[:, None] & (coh >= coherence_fit_min) & np.isfinite(h) & (np.abs(h) > 0)
     vel = np.gradient(signals[reference], 1.0 / fs_hz)
+    stats = {
+        c: damper_stats(signals[f"damper_{c}"], fs_hz)
+        for c in compare.CORNER_INPUTS
+        if f"damper_{c}" in signals
+    }
     return SessionFrfs(
         name=name,
         f_hz=f,
@@ -138,8 +154,22 @@ def frfs_from_signals(
         reference=reference,
         n_averages=frfs.n_averages,
         input_rms_m_per_s=float(np.std(vel)),
+        stats=stats,
         signals=dict(signals),
         fs_hz=fs_hz,
+    )
+
+
+def damper_stats(
+    x: np.ndarray, fs_hz: float, band_hz: tuple[float, float] = (0.3, 25.0)
+) -> tuple[float, float]:
+    """Standard deviations of damper travel and velocity (m, m/s) from the travel's Welch PSD over ``band_hz``
+    (velocity PSD = (2 pi f)^2 x travel PSD; the band keeps pot noise out of the velocity)."""
+    f, p = signal.welch(np.asarray(x, float), fs=fs_hz, nperseg=min(1024, len(x)), detrend="linear")
+    sel = (f >= band_hz[0]) & (f <= band_hz[1])
+    df = float(f[1] - f[0])
+    return float(np.sqrt(np.sum(p[sel]) * df)), float(
+        np.sqrt(np.sum(p[sel] * (2 * np.pi * f[sel]) ** 2) * df)
     )
 
 
@@ -153,13 +183,59 @@ def frfs_from_session(session: Session, car: CarConfig, **kw: object) -> Session
 
 
 def predict(
-    model: Model, meas: SessionFrfs, sensors: Mapping[str, tuple[float, float]] | None = None
+    model: Model,
+    meas: SessionFrfs,
+    sensors: Mapping[str, tuple[float, float]] | None = None,
+    *,
+    h: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds."""
-    pred = compare.model_frfs(model, meas.f_hz, meas.specs, meas.weights)
+    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds.
+
+    ``h``: the model's corner FRFs (:data:`CORNER_FRF_OUTPUTS` x FL..RR x the session's lines), when
+    already computed for another session on the same lines.
+    """
+    pred = compare.model_frfs(model, meas.f_hz, meas.specs, meas.weights) if h is None else _weighted(h, meas)
     out = np.empty_like(meas.h)
     for i, s in enumerate(meas.specs):
         out[i] = pred[s.name] * sensor_factor(sensors or {}, s.channel, meas.f_hz)
+    return out
+
+
+CORNER_INPUTS = tuple(compare.CORNER_INPUTS.values())
+
+
+def corner_frfs(model: Model, f_hz: np.ndarray, outputs: Sequence[str]) -> np.ndarray:
+    """Model FRFs of ``outputs`` for each wheelpan alone (outputs, FL..RR, freq)."""
+    return model_frf(model, f_hz, inputs=list(CORNER_INPUTS), outputs=list(outputs))
+
+
+def _weighted(h: np.ndarray, meas: SessionFrfs) -> dict[str, np.ndarray]:
+    """rig.analysis.compare.model_frfs from precomputed corner FRFs (outputs in ``meas.specs`` order)."""
+    w = np.stack([np.asarray(meas.weights.get(k, np.zeros(meas.f_hz.size))) for k in CORNER_INPUTS])
+    eff = np.einsum("oif,if->of", h, w)
+    return {
+        s.name: convert_order(
+            eff[i],
+            meas.f_hz,
+            output_shift=s.shown_output_order - s.model_order,
+            input_shift=s.shown_input_order,
+        )
+        for i, s in enumerate(meas.specs)
+    }
+
+
+def predict_all(
+    model: Model, meas: Sequence[SessionFrfs], sensors: Mapping[str, tuple[float, float]] | None = None
+) -> list[np.ndarray]:
+    """:func:`predict` for several sessions of one model, computing the model FRFs once per frequency grid
+    and output list."""
+    cache: dict[tuple, np.ndarray] = {}
+    out = []
+    for m in meas:
+        key = (m.f_hz.size, float(m.f_hz[0]), float(m.f_hz[-1]), tuple(s.model_output for s in m.specs))
+        if key not in cache:
+            cache[key] = corner_frfs(model, m.f_hz, [s.model_output for s in m.specs])
+        out.append(predict(model, m, sensors, h=cache[key]))
     return out
 
 

@@ -50,6 +50,7 @@ def summary(d: Diagnosis) -> dict[str, Any]:
         "modal": d.modal,
         "frf_table": d.frf_table,
         "amplitude_dependence": d.amplitude,
+        "time_domain_resimulation": d.resimulated,
     }
 
 
@@ -57,7 +58,8 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
     lines = [f"# Diagnosis: {d.verdict}", ""]
     g0, g1 = d.gap_before, d.gap_after
     lines += [
-        f"Pooled gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (noise floor {g0.floor_db:.3f} dB); excess over the "
+        f"Pooled gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (noise floor {g0.floor_db:.3f} dB); "
+        "excess over the "
         f"floor {g0.excess_db:.3f} -> {g1.excess_db:.3f} dB ({100 * d.excess_reduction:.0f} % removed).",
         "",
     ]
@@ -87,20 +89,35 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
     ]
     for r in d.frf_table:
         lines.append(
-            f"| {Path(r['session']).name} | {r['frf']} | {r['gap_before_db']:.3f} | {r['gap_after_db']:.3f} | "
+            f"| {Path(r['session']).name} | {r['frf']} | {r['gap_before_db']:.3f} | "
+            f"{r['gap_after_db']:.3f} | "
             f"{r['floor_db']:.3f} |"
         )
+    if d.resimulated:
+        lines += [
+            "",
+            "## Time-domain re-simulation of the recorded inputs",
+            "",
+            "| session | nominal gap dB | corrected gap dB | floor dB |",
+            "| --- | --- | --- | --- |",
+        ]
+        for a, b in zip(d.resimulated["nominal"], d.resimulated["corrected"], strict=True):
+            lines.append(
+                f"| {Path(a['session']).name} | {a['gap_db']:.3f} | {b['gap_db']:.3f} | {a['floor_db']:.3f} |"
+            )
     lines += [
         "",
-        "## Modes (model vs measured circle fits)",
+        "## Modes (model poles; circle fits of the model's and the measured FRFs)",
         "",
-        "| mode | nominal fn Hz | corrected fn Hz | measured fn Hz | measured zeta |",
-        "| --- | --- | --- | --- | --- |",
+        "| mode | nominal pole fn Hz | corrected pole fn Hz | nominal fit fn Hz | corrected fit fn Hz | "
+        "measured fit fn Hz | measured zeta |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for a, b in zip(d.modal.get("nominal", []), d.modal.get("corrected", []), strict=False):
         lines.append(
-            f"| {a['mode']} | {_fmt(a['fn_theory_hz'])} | {_fmt(b['fn_theory_hz'])} | {_fmt(a['fn_measured_hz'])} | "
-            f"{_fmt(a['zeta'])} |"
+            f"| {a['mode']} | {_fmt(a['fn_theory_hz'])} | {_fmt(b['fn_theory_hz'])} | "
+            f"{_fmt(a.get('fn_model_fit_hz', []))} | {_fmt(b.get('fn_model_fit_hz', []))} | "
+            f"{_fmt(a['fn_measured_hz'])} | {_fmt(a['zeta'])} |"
         )
     lines += ["", *(f"![]({p})" for p in images), ""]
     return "\n".join(lines)

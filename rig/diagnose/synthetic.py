@@ -4,7 +4,8 @@ walkthrough), without the real-time rig.
 What the car daemon does per session, offline: the truth model (``build_model(include_truth=True)``) under a
 random wheelpan input (rig.analysis.synth.excitation) at the 1 kHz physics step, the sensor roles
 (rig.analysis.synth.simulate_roles), the ``truth.sensors`` imperfections and sensor noise
-(rig.car.daemon.Imperfection: ``gain * true(t - latency) + offset + noise``, latency rounded to physics steps),
+(rig.car.daemon.Imperfection: ``gain * true(t - latency) + offset + noise``, latency rounded to physics
+steps),
 then sampled at the 200 Hz DBC rate. Only the nominal car (truth removed) is attached to the MCAP file.
 """
 
@@ -80,6 +81,6 @@ def nominal_yaml(car: CarConfig) -> bytes:
 
 def write_truth_session(path: str | Path, car: CarConfig, kind: str, **kw: object) -> Path:
     """A session file (MCAP, rig/daq/format.py) of :func:`truth_signals`; attaches only the nominal car."""
-    signals, fs = truth_signals(car, kind, **kw)
+    signals, _ = truth_signals(car, kind, **kw)
     meta = {"car_name": car.name, "plan_name": f"random_{kind}", "physics_dt_s": "0.001"}
     return write_session(path, signals, metadata=meta, attachments={"car.yaml": nominal_yaml(car)})

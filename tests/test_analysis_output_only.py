@@ -1,0 +1,198 @@
+"""Output-only modal analysis of imported car logs (rig.analysis.output_only; seed 000 hammer and bump tests).
+
+References are computed here from the nominal car's matrices (scipy eigenvalues of the state matrix, not
+rig.model.modal), so the identification is checked against the physics that generated the logs
+(scripts/make_sample_logs.py: the blows are exact free responses of configs/cars/fsae.yaml from an initial
+wheel velocity M^-1 e_c J).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from rig.analysis.modal_id import fit_decays
+from rig.analysis.output_only import identify
+from rig.analysis.pipeline import analyse_session
+from rig.analysis.reader import read_session
+from rig.cli import main
+from rig.io import import_log
+from rig.model import build_model, load_car
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
+CORNERS = ("fl", "fr", "rl", "rr")
+BLOWS_S = {"fl": 0.5, "fr": 3.0, "rl": 5.5, "rr": 8.0}
+HAMMER_J_N_S = 4.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model(load_car(ROOT / "configs/cars/fsae.yaml"), "full7")
+
+
+@pytest.fixture(scope="module")
+def poles(model) -> np.ndarray:
+    """Independent reference: the model's damped poles (upper half plane), eigenvalues of A."""
+    lam = scipy.linalg.eigvals(model.state_space().A)
+    return lam[lam.imag > 0]
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("output_only")
+    paths = {}
+    for test in ("hammer", "bump"):
+        paths[f"{test}_candump"] = out / f"{test}_can.mcap"
+        import_log(
+            DATA / f"fsae_{test}.log",
+            map_path=ROOT / "configs/maps/fsae_daq.yaml",
+            output=paths[f"{test}_candump"],
+            dbc=ROOT / "dbc/fsae_daq.dbc",
+        )
+    paths["hammer_motec"] = out / "hammer_motec.mcap"
+    import_log(
+        DATA / "fsae_hammer_motec.csv",
+        map_path=ROOT / "configs/maps/fsae_motec.yaml",
+        output=paths["hammer_motec"],
+    )
+    return paths
+
+
+def _hz(lam: np.ndarray) -> np.ndarray:
+    return np.abs(lam) / (2 * np.pi)
+
+
+def _wheel_residues(model, poles: np.ndarray, corner: str) -> np.ndarray:
+    """|residue| of each pole in the struck wheel's acceleration after the blow: y = C e^{At} x0 with
+    x0 = [0, M^-1 e_c J], C the row of A giving that wheel's acceleration."""
+    a = model.state_space().A
+    n = len(model.dof_names)
+    k = model.dof_names.index(f"z_u_{corner}")
+    lam, v = scipy.linalg.eig(a)
+    e = np.zeros(n)
+    e[k] = HAMMER_J_N_S
+    x0 = np.concatenate([np.zeros(n), np.linalg.solve(model.M, e)])
+    res = (a[n + k] @ v) * np.linalg.solve(v, x0)
+    return np.array([abs(res[np.argmin(abs(lam - p))]) for p in poles])
+
+
+def _rows(table: list[dict], method: str) -> dict[str, dict]:
+    return {r["mode"].split(" ")[0]: r for r in table if r["method"].startswith(method)}
+
+
+@pytest.mark.parametrize("source", ["hammer_candump", "hammer_motec"])
+def test_hammer_per_wheel_fits_match_the_model_poles(source, sessions, model, poles) -> None:
+    """Each struck wheel: the ERA pole dominant at that wheel within 5 % in fn (and 15 % in zeta) of the
+    model pole nearest it, that pole being a wheel-hop pole carrying >= 25 % of the largest residue in the
+    wheel's own free response (so it is that wheel's mode, not a body mode); the seed 000 SDoF decay fit
+    within 10 % of the nearest wheel-hop pole (it fits one damped cosine to a sum of four comparable
+    wheel-hop modes: an effective value, measured here 0.1-6 % off)."""
+    a = analyse_session(read_session(sessions[source]))
+    era_rows = _rows(a.modal_table, "ERA, mode dominant")
+    sdof_rows = _rows(a.modal_table, "decay fit")
+    hop = poles[(_hz(poles) > 12.0) & (_hz(poles) < 45.0)]
+    assert hop.size == 4
+    print(f"\n{source}: model wheel-hop poles " + ", ".join(f"{f:.2f}" for f in sorted(_hz(hop))) + " Hz")
+    for c in CORNERS:
+        era, sdof = era_rows[f"wheel_{c}"], sdof_rows[f"wheel_{c}"]
+        assert len(era["fn_measured_hz"]) == 1 and len(sdof["fn_measured_hz"]) == 1
+        fn, zeta = era["fn_measured_hz"][0], era["zeta"][0]
+        k = int(np.argmin(abs(_hz(hop) - fn)))
+        ref_fn, ref_zeta = _hz(hop)[k], -hop[k].real / abs(hop[k])
+        residues = _wheel_residues(model, poles, c)
+        share = residues[np.argmin(abs(poles - hop[k]))] / residues.max()
+        f_sdof = sdof["fn_measured_hz"][0]
+        ref_sdof = _hz(hop)[np.argmin(abs(_hz(hop) - f_sdof))]
+        print(
+            f"  {c}: ERA {fn:6.2f} Hz z {zeta:.3f}+-{era['zeta_std'][0]:.3f} vs model {ref_fn:6.2f} Hz z "
+            f"{ref_zeta:.3f} (residue share {share:.2f}); SDoF {f_sdof:6.2f} Hz z {sdof['zeta'][0]:.3f}"
+            f"+-{sdof['zeta_std'][0]:.3f} vs nearest {ref_sdof:6.2f} Hz"
+        )
+        assert fn == pytest.approx(ref_fn, rel=0.05)
+        assert zeta == pytest.approx(ref_zeta, rel=0.15)
+        assert share >= 0.25
+        assert era["fn_theory_hz"] == pytest.approx(ref_fn, rel=1e-6)
+        assert f_sdof == pytest.approx(ref_sdof, rel=0.10)
+        assert sdof["zeta_std"][0] > 0
+
+
+def test_struck_wheel_rule_drops_cross_talk(sessions) -> None:
+    """Per-channel blow detection (modal_id.fit_decays) also fits the un-struck wheels' responses to each
+    blow (cross-talk through the bar and body); the struck-wheel rule keeps exactly one blow per wheel, at
+    its own blow time, with the struck wheel's peak >= 3x every other wheel's."""
+    session = read_session(sessions["hammer_candump"])
+    res = identify(session)
+    assert [(b.struck, round(b.t_s, 1)) for b in res.blows] == [(c, t) for c, t in BLOWS_S.items()]
+    for b in res.blows:
+        others = [v for c, v in b.peaks_m_s2.items() if c != b.struck]
+        assert b.peaks_m_s2[b.struck] >= 3 * max(others)
+    cross_talk = 0
+    for c in CORNERS:
+        ch = session.channels[f"acc_unsprung_{c}"]
+        naive = fit_decays(ch.values, 1.0 / ch.dt_s, t0_s=ch.t0_s)
+        cross_talk += sum(
+            1 for f in naive for o, t in BLOWS_S.items() if o != c and abs(f.t_start_s - t) < 0.15
+        )
+        kept = res.decays[f"acc_unsprung_{c}"]
+        assert len(kept) == 1 and abs(kept[0].t_start_s - BLOWS_S[c]) < 0.02
+    assert cross_talk >= 4  # measured: fits on other wheels' blows exist, so the rule has work to do
+
+
+def test_bump_run_chassis_modes(sessions, poles) -> None:
+    """Bump run: roll from the free responses after the road events within 5 % in fn and 40 % in zeta of
+    the model's roll pole (the lightly damped pole near 11 Hz; road roughness keeps forcing during the
+    'free' windows, measured -1.7 % and -25 %); heave and pitch (zeta 0.34 and 0.5, under a cycle to 1/e)
+    are reported as not identifiable, and the output says so."""
+    a = analyse_session(read_session(sessions["bump_candump"]))
+    rows = {r["mode"]: r for r in a.modal_table}
+    assert not any(r["mode"].startswith("wheel_") for r in a.modal_table)
+    roll_pole = poles[(_hz(poles) > 8) & (_hz(poles) < 14) & (-poles.real / abs(poles) < 0.1)]
+    assert roll_pole.size == 1
+    roll = rows["roll"]
+    print(f"\nbump roll {roll['fn_measured_hz']} Hz z {roll['zeta']} vs model {_hz(roll_pole)[0]:.2f} Hz")
+    assert roll["fn_measured_hz"][0] == pytest.approx(_hz(roll_pole)[0], rel=0.05)
+    assert roll["zeta"][0] == pytest.approx(-roll_pole[0].real / abs(roll_pole[0]), rel=0.40)
+    for body in ("heave", "pitch"):
+        assert rows[body]["fn_measured_hz"] == []
+        assert rows[body]["note"].startswith("not identifiable from this data")
+        assert any(n.startswith(f"{body}: not identifiable") for n in a.notes)
+
+
+def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> None:
+    """``rig modal`` exits 0 with the seed 000 table on both logs; ``rig process`` writes its report."""
+    assert main(["modal", str(sessions["hammer_motec"])]) == 0
+    out, _ = capsys.readouterr()
+    for c in CORNERS:
+        assert f"wheel_{c}" in out
+    assert "+-" in out and "note: hammer: 4 blow(s)" in out
+    assert main(["modal", str(sessions["bump_candump"])]) == 0
+    out, _ = capsys.readouterr()
+    assert "roll" in out and "heave: not identifiable from this data" in out
+    assert main(["modal", str(sessions["bump_candump"]), "--json"]) == 0
+    table = json.loads(capsys.readouterr()[0])["modal_table"]
+    assert {r["mode"] for r in table} == {"heave", "pitch", "roll"}
+    assert main(["process", str(sessions["hammer_candump"]), "-o", str(tmp_path / "p"), "--no-plots"]) == 0
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert len(summary["output_only"]["blows"]) == 4
+    assert "Modal table" in (tmp_path / "p" / "report.md").read_text()
+
+
+def test_no_input_and_no_unsprung_accelerometer_is_a_one_line_error(tmp_path, capsys) -> None:
+    """Without inputs and without unsprung accelerometers there is nothing to identify: exit 2, one line."""
+    import yaml
+
+    spec = yaml.safe_load((ROOT / "configs/maps/fsae_motec.yaml").read_text())
+    spec["car"] = str(ROOT / "configs/cars/fsae.yaml")
+    spec["channels"] = {k: v for k, v in spec["channels"].items() if k.startswith("acc_sprung_")}
+    map_path = tmp_path / "sprung_only.yaml"
+    map_path.write_text(yaml.safe_dump(spec))
+    session = tmp_path / "sprung_only.mcap"
+    import_log(DATA / "fsae_hammer_motec.csv", map_path=map_path, output=session)
+    assert main(["modal", str(session)]) == 2
+    err = capsys.readouterr()[1].strip()
+    assert err.startswith("rig: error:") and "no acc_unsprung_<c>" in err and "\n" not in err

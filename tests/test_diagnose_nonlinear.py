@@ -1,0 +1,54 @@
+"""Non-linear effects (issue 7 Must-show): friction and a digressive damper hidden in the truth car, recorded
+at two heave amplitudes (their signature: damping that changes with amplitude); the diagnosis must flag the
+amplitude dependence, name the effect first, remove >= 80 % of the excess gap and fit the parameters within
+15 %. The fit is on FRFs through the effect's statistical linearisation at each session's measured damper
+velocity; the truth car is simulated with the non-linear element itself (rig.model Stepper, 1 kHz)."""
+
+import numpy as np
+import pytest
+from test_diagnose_workflow import random_car
+
+from rig.diagnose.effects import friction_c_eq, with_truth
+from rig.diagnose.fit import diagnose
+from rig.diagnose.measure import frfs_from_signals
+from rig.diagnose.synthetic import truth_signals
+
+
+def amplitude_sessions(truth, nominal, seed):
+    out = []
+    for i, (kind, vel) in enumerate((("heave", 0.015), ("heave", 0.045), ("pitch", 0.03))):
+        sig, fs = truth_signals(truth, kind, duration_s=20.0, seed=100 * seed + i, velocity_rms_m_per_s=vel)
+        out.append(frfs_from_signals(f"{kind}_{vel}", sig, fs, nominal))
+    return out
+
+
+def test_friction_linearisation_matches_closed_form():
+    """Booton's E[dF/dv] for F tanh(v/v0) tends to F sqrt(2/pi)/sigma when sigma >> v0."""
+    assert friction_c_eq(30.0, 1e-5, 0.05) == pytest.approx(30.0 * np.sqrt(2 / np.pi) / 0.05, rel=1e-3)
+
+
+@pytest.mark.parametrize(("name", "seed"), [("friction_front", 51), ("digressive_damper_rear", 53)])
+def test_nonlinear_effect_named_and_fitted(name, seed):
+    car = random_car(seed)
+    rng = np.random.default_rng(seed)
+    if name.startswith("friction"):
+        values = [float(rng.uniform(15.0, 40.0))]
+    else:
+        values = [float(rng.uniform(0.01, 0.02)), float(rng.uniform(0.25, 0.5))]
+    d = diagnose(car, amplitude_sessions(with_truth(car, [(name, values)]), car, seed))
+    assert any(a["amplitude_dependent"] for a in d.amplitude)
+    assert d.named and d.named[0] == name, d.named
+    assert d.excess_reduction >= 0.8
+    fitted = dict(d.final.added)[name]
+    for f, v in zip(fitted, values, strict=True):
+        assert abs(f - v) <= 0.15 * abs(v), (fitted, values)
+
+
+def test_corrected_nonlinear_car_closes_gap_in_time_domain_resimulation():
+    """The corrected car's friction element itself (not its linearisation), re-simulated on the recorded
+    wheelpan motion, reproduces the measured FRFs: its gap is near the noise floor, the nominal's is not."""
+    car = random_car(55)
+    d = diagnose(car, amplitude_sessions(with_truth(car, [("friction_rear", [30.0])]), car, 55))
+    assert d.named[0] == "friction_rear"
+    for nominal, corrected in zip(d.resimulated["nominal"], d.resimulated["corrected"], strict=True):
+        assert corrected["excess_db"] <= 0.25 * max(nominal["excess_db"], 0.2), (nominal, corrected)
