@@ -52,3 +52,18 @@ def test_corrected_nonlinear_car_closes_gap_in_time_domain_resimulation():
     assert d.named[0] == "friction_rear"
     for nominal, corrected in zip(d.resimulated["nominal"], d.resimulated["corrected"], strict=True):
         assert corrected["excess_db"] <= 0.25 * max(nominal["excess_db"], 0.2), (nominal, corrected)
+
+
+def test_damper_asymmetry_named_from_jacking():
+    """Extra rebound damping (bilinear_damper, 30-80 % of the nominal coefficient) jacks the axle down: the
+    mean damper travels move off static by many standard errors (the null sessions stay within 1-2); the
+    fit uses the FRFs (mean coefficient) and the mean travels (E[law] = (c_b - c_r) sigma_v / sqrt(2 pi))."""
+    from test_diagnose_workflow import sessions
+
+    car = random_car(61)
+    rebound = float(np.random.default_rng(61).uniform(0.3, 0.8)) * car.front.damper_n_s_per_m
+    d = diagnose(car, sessions(with_truth(car, [("damper_asymmetry_front", [0.0, rebound])]), car, 61))
+    assert d.named and d.named[0] == "damper_asymmetry_front", d.named
+    bump, fitted = dict(d.final.added)["damper_asymmetry_front"]
+    assert abs(fitted - rebound) <= 0.15 * rebound and bump <= 0.15 * rebound
+    assert d.excess_reduction >= 0.8

@@ -288,6 +288,11 @@ def _cmd_session(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _fmt(value: float | None, width: int, spec: str) -> str:
+    """``value`` right-aligned in ``width`` by ``spec``, or a dash where there is no value."""
+    return f"{value:>{width}{spec}}" if value is not None else f"{'-':>{width}}"
+
+
 def session_report(summary: dict[str, Any], outdir: Path) -> str:
     """A few lines for the engineer at the rig: what ran, what was lost, the FRF peaks and modes."""
     logger = summary.get("logger") or {}
@@ -309,8 +314,8 @@ def session_report(summary: dict[str, Any], outdir: Path) -> str:
             if name in frfs:
                 frf = frfs[name]
                 lines.append(
-                    f"{name:<16}{frf['peak_magnitude']:>10.3g}  {frf['unit']:<12}{frf['peak_f_hz']:>7.2f}"
-                    f"{frf['gap_db']:>8.2f}"
+                    f"{name:<16}{_fmt(frf['peak_magnitude'], 10, '.3g')}  {frf['unit']:<12}"
+                    f"{_fmt(frf['peak_f_hz'], 7, '.2f')}{_fmt(frf['gap_db'], 8, '.2f')}"
                 )
     if "error" in analysis:
         lines.append(f"analysis failed: {analysis['error']}")

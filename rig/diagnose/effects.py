@@ -156,6 +156,9 @@ class ParamSpec:
     unit: str
 
 
+DcForce = Callable[[CarConfig, Sequence[float], Mapping[str, tuple[float, float]]], dict[str, float]]
+
+
 @dataclass(frozen=True)
 class Effect:
     """A candidate missing effect (module docstring). ``kind``: ``linear`` (fitted on FRFs) or ``sensor``.
@@ -180,6 +183,9 @@ class Effect:
     )
     """Non-linear effects: the car with the effect's statistical linearisation for a session whose damper
     travel and velocity standard deviations (at the damper) are ``stats[corner] = (sigma_x, sigma_v)``."""
+    dc_force: DcForce | None = None
+    """Effects with an even (asymmetric) force law: the mean force ``E[law]`` (N, at the damper, the element's
+    sign) per corner for a session's damper statistics; it jacks the car off its static ride height."""
 
     def params(self, car: CarConfig) -> tuple[ParamSpec, ...]:
         return self.bounds(car)
@@ -428,6 +434,53 @@ def _digressive(axle: str) -> Effect:
     )
 
 
+def _asymmetry(axle: str) -> Effect:
+    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
+        return _per_corner(
+            car,
+            axle,
+            stats,
+            lambda c, sx, sv: {"type": "suspension_damping", "c_n_s_per_m": 0.5 * (v[0] + v[1])},
+        )
+
+    def dc_force(
+        car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]
+    ) -> dict[str, float]:
+        # E[c_b v+ + c_r v-] for v ~ N(0, sigma_v^2): (c_b - c_r) sigma_v / sqrt(2 pi)
+        return {
+            c: (v[0] - v[1]) * stats[c][1] / math.sqrt(2 * math.pi) for c in AXLE_CORNERS[axle] if c in stats
+        }
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {
+            "type": "bilinear_damper",
+            "name": name,
+            "corner": axle,
+            "bump_n_s_per_m": float(v[0]),
+            "rebound_n_s_per_m": float(v[1]),
+        }
+
+    return Effect(
+        name=f"damper_asymmetry_{axle}",
+        title=f"{axle} damper bump/rebound asymmetry (extra bump and rebound coefficients at the damper)",
+        kind="nonlinear",
+        signature=(
+            "the FRFs see the mean of the extra bump and rebound damping; the difference jacks the car: the "
+            "axle's mean damper travel moves off static (down with more rebound), with even harmonics"
+        ),
+        bounds=lambda car: (
+            ParamSpec("bump_n_s_per_m", 0.0, 1.5 * car.corner(axle).damper_n_s_per_m, 0.0, "N s/m"),
+            ParamSpec("rebound_n_s_per_m", 0.0, 1.5 * car.corner(axle).damper_n_s_per_m, 0.0, "N s/m"),
+        ),
+        truth=lambda car, v: {"elements": [spec(v, f"truth_asymmetry_{axle}")]},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"damper_asymmetry_{axle}_{len(car.elements)}"))
+        ),
+        linearise=linearise,
+        dc_force=dc_force,
+    )
+
+
 ACC_FAMILIES = ("acc_sprung", "acc_unsprung")
 
 
@@ -473,6 +526,7 @@ def library() -> dict[str, Effect]:
         *(_unsprung(a) for a in AXLE_CORNERS),
         *(_friction(a) for a in AXLE_CORNERS),
         *(_digressive(a) for a in AXLE_CORNERS),
+        *(_asymmetry(a) for a in AXLE_CORNERS),
         _latency(),
         _acc_gain(),
     ]

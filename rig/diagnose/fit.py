@@ -34,6 +34,8 @@ from rig.model import CarConfig, build_model
 from rig.model.modal import modes
 
 GRID = 7
+DC_SIGMAS = 5.0
+"""A mean damper travel this many standard errors off static is a jacked ride height."""
 GRID_2D = 3
 N_FIT = 3
 """Only the effects whose scan fits best are fitted in full (the others cannot win)."""
@@ -93,8 +95,38 @@ def predictions(state: State, meas: Sequence[SessionFrfs]) -> list[np.ndarray]:
     return [predict(build_model(state.linear_car(m.stats), "full7"), m, state.sensors) for m in meas]
 
 
+def dc_residual(state: State, meas: SessionFrfs, model: Any) -> np.ndarray:
+    """Normalised errors of the mean damper travels: the mean forces of the even effects (``dc_force``),
+    applied quasi-statically (``K q = -sum E[law] d``), against the measured means."""
+    corners = [c for c in meas.dc if f"damper_x_{c}" in model.output_names]
+    forces: dict[str, float] = {}
+    for name, values in state.added:
+        eff = EFFECTS[name]
+        if eff.dc_force is not None:
+            for c, f in eff.dc_force(state.base or state.car, values, meas.stats).items():
+                forces[c] = forces.get(c, 0.0) + f
+    rows = {c: model.Oq[model.output_index(f"damper_x_{c}")] for c in corners}
+    pred = dict.fromkeys(corners, 0.0)
+    if forces:
+        gen = -sum(f * rows[c] for c, f in forces.items() if c in rows)
+        q = np.linalg.solve(model.K, gen)
+        pred = {c: float(rows[c] @ q) for c in corners}
+    return np.array([(pred[c] - meas.dc[c][0]) / meas.dc[c][1] for c in corners])
+
+
 def residuals(state: State, meas: Sequence[SessionFrfs]) -> np.ndarray:
-    return np.concatenate([residual(p, m) for p, m in zip(predictions(state, meas), meas, strict=True)])
+    """FRF residuals of every session (rig.diagnose.measure.residual) and the mean-damper-travel residuals."""
+    if not state.nonlinear:
+        model = build_model(state.car, "full7")
+        models = [model] * len(meas)
+        preds = predict_all(model, meas, state.sensors)
+    else:
+        models = [build_model(state.linear_car(m.stats), "full7") for m in meas]
+        preds = [predict(mod, m, state.sensors) for mod, m in zip(models, meas, strict=True)]
+    parts = []
+    for p, m, mod in zip(preds, meas, models, strict=True):
+        parts += [residual(p, m), dc_residual(state, m, mod)]
+    return np.concatenate(parts)
 
 
 @dataclass
@@ -494,10 +526,15 @@ def diagnose(
     steps = []
     loc = localise(state, meas)
     amp = amplitude_dependence(meas)
-    if effects is None and not any(a["amplitude_dependent"] for a in amp):
+    jacked = any(abs(mean) > DC_SIGMAS * se for m in meas for mean, se in m.dc.values())
+    if effects is None:
+        # non-linear signatures: amplitude dependence (friction, digressive), a jacked ride height (asymmetry)
+        varies = any(a["amplitude_dependent"] for a in amp)
         effects = [
-            n for n, e in EFFECTS.items() if e.kind != "nonlinear"
-        ]  # signature needs amplitude dependence
+            n
+            for n, e in EFFECTS.items()
+            if e.kind != "nonlinear" or (e.dc_force is not None and jacked) or (e.dc_force is None and varies)
+        ]
     for _ in range(max_effects):
         if max(g.chi2 / max(g.n, 1) for g in session_gaps(state, meas)) <= FLOOR_CHI2:
             break

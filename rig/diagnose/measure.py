@@ -63,6 +63,7 @@ class SessionFrfs:
     n_averages: int
     input_rms_m_per_s: float
     stats: dict[str, tuple[float, float]] = field(default_factory=dict)
+    dc: dict[str, tuple[float, float]] = field(default_factory=dict)
     signals: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     fs_hz: float = 0.0
 
@@ -155,6 +156,7 @@ def frfs_from_signals(
         n_averages=frfs.n_averages,
         input_rms_m_per_s=float(np.std(vel)),
         stats=stats,
+        dc={c: damper_mean(signals[f"damper_{c}"], fs_hz) for c in stats},
         signals=dict(signals),
         fs_hz=fs_hz,
     )
@@ -171,6 +173,15 @@ def damper_stats(
     return float(np.sqrt(np.sum(p[sel]) * df)), float(
         np.sqrt(np.sum(p[sel] * (2 * np.pi * f[sel]) ** 2) * df)
     )
+
+
+def damper_mean(x: np.ndarray, fs_hz: float) -> tuple[float, float]:
+    """Mean damper travel about static (m; the pots are zeroed on the static car) and its standard error,
+    ``sqrt(G(f -> 0) / (2 T))`` with ``G`` the one-sided Welch PSD (largest value below 1 Hz)."""
+    x = np.asarray(x, float)
+    f, p = signal.welch(x, fs=fs_hz, nperseg=min(1024, len(x)), detrend="constant")
+    g0 = float(np.max(p[(f > 0) & (f < 1.0)], initial=float(p[1]) if p.size > 1 else 0.0))
+    return float(np.mean(x)), float(np.hypot(np.sqrt(g0 * fs_hz / (2 * len(x))), 1e-6))
 
 
 def frfs_from_session(session: Session, car: CarConfig, **kw: object) -> SessionFrfs:
