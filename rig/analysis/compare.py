@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from rig.analysis.frf import FrfSpec, convert_order
+from rig.model.frf import NAMED_INPUTS
 from rig.model.frf import frf as model_frf
 from rig.model.model import Model
 
@@ -63,11 +64,12 @@ def model_frfs(
 ) -> dict[str, np.ndarray]:
     """Model FRFs ``name -> (freq,)`` in each spec's shown kind, for the measured excitation.
 
-    ``weights``: model input (``FL`` .. ``RR`` wheelpans, ``f_<actuator>``) -> ``G_rc / G_rr`` on
-    ``f_hz`` (complex, ``(freq,)``); ``input_order``: order of the reference input (0 for a
-    wheelpan position or a force).
+    ``weights``: model input (``FL`` .. ``RR`` wheelpans, ``f_<actuator>``, or a named combination
+    ``heave``/``pitch``/``roll`` of rig.model.frf) -> ``G_rc / G_rr`` on ``f_hz`` (complex,
+    ``(freq,)``; 1 for a multi-input partial or equivalent-input FRF); ``input_order``: order of
+    the reference input (0 for a wheelpan position or a force).
     """
-    inputs = [name for name in weights if name in CORNER_INPUTS.values() or name in model.input_names]
+    inputs = [name for name in weights if name in NAMED_INPUTS or name in model.input_names]
     outputs = [s.model_output for s in specs if s.model_output in model.output_names]
     if not inputs or not outputs:
         return {}

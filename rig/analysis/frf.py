@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -82,6 +83,18 @@ class FrfOptions:
         else:
             nperseg = int(2 ** round(np.log2(max(self.block_s * fs_hz, 8.0))))
         return int(min(nperseg, n_samples))
+
+    def welch_kwargs(self, fs_hz: float, n_samples: int) -> dict[str, Any]:
+        """The keyword arguments of ``scipy.signal.welch``/``csd`` for a record of ``n_samples``."""
+        nperseg = self.block_length(fs_hz, n_samples)
+        return {
+            "fs": fs_hz,
+            "window": self.window,
+            "nperseg": nperseg,
+            "noverlap": round(self.overlap * nperseg),
+            "detrend": self.detrend,
+            "scaling": "density",
+        }
 
 
 @dataclass(frozen=True)
@@ -195,15 +208,8 @@ def estimate_frf(
     nperseg = opts.block_length(fs_hz, n)
     if n < 8:
         raise ConfigError(f"FRF needs at least 8 samples, got {n}")
-    noverlap = round(opts.overlap * nperseg)
-    kw = {
-        "fs": fs_hz,
-        "window": opts.window,
-        "nperseg": nperseg,
-        "noverlap": noverlap,
-        "detrend": opts.detrend,
-        "scaling": "density",
-    }
+    kw = opts.welch_kwargs(fs_hz, n)
+    noverlap = kw["noverlap"]
     q = opts.differentiate_input
     xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
     f_hz, g_xx = signal.welch(xq, **kw)
@@ -411,4 +417,153 @@ def shown_frf(frfs: FrfSet, spec: FrfSpec, input_name: str, *, estimator: str = 
         frfs.f_hz,
         output_shift=spec.shown_output_order - spec.measured_order,
         input_shift=spec.shown_input_order - frfs.input_orders[i_in],
+    )
+
+
+INPUT_COHERENT_MIN = 0.99
+INPUT_COND_MAX = 100.0
+
+
+@dataclass(frozen=True)
+class MimoFrfSet:
+    """Multi-input H1 (Bendat & Piersol ch. 7) and its conditioning, on one frequency axis.
+
+    ``frfs``: an :class:`FrfSet` whose inputs are the measured inputs (partial FRFs) followed by the
+    named input combinations; its ``coherence`` is the multiple coherence of each output (the same
+    for every input), 0 and ``h1`` NaN on excluded lines; ``h2`` is NaN (no MIMO H2 here).
+    ``g_xx_matrix``: ``(inputs, inputs, freq)`` input cross-spectra (``[i, k] = csd(x_i, x_k)``);
+    ``input_coherence``: ``(inputs, inputs, freq)`` ordinary coherence of each input pair;
+    ``condition``: ``(freq,)`` condition number of the input coherence matrix
+    ``D^-1/2 G_xx D^-1/2``; ``valid``: ``(freq,)`` lines with ``condition <= cond_max`` (the others
+    are excluded: the inputs there are too nearly dependent to separate).
+    """
+
+    frfs: FrfSet
+    multiple_coherence: np.ndarray
+    g_xx_matrix: np.ndarray
+    input_coherence: np.ndarray
+    condition: np.ndarray
+    valid: np.ndarray
+    cond_max: float
+    combinations: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def inputs_fully_coherent(
+    input_coherence: np.ndarray,
+    f_hz: np.ndarray,
+    *,
+    band_hz: tuple[float, float],
+    threshold: float = INPUT_COHERENT_MIN,
+) -> tuple[bool, float]:
+    """Whether every input pair is coherent (median ordinary coherence over the band >= ``threshold``,
+    robust to the few lines a sweep leaves without energy); returns (verdict, lowest pair median)."""
+    n = input_coherence.shape[0]
+    band = (f_hz >= band_hz[0]) & (f_hz <= band_hz[1])
+    medians = [float(np.median(input_coherence[i, k, band])) for i in range(n) for k in range(i + 1, n)]
+    low = min(medians, default=1.0)
+    return low >= threshold, low
+
+
+def estimate_mimo_frf(
+    x: np.ndarray,
+    y: np.ndarray,
+    fs_hz: float,
+    *,
+    options: FrfOptions | None = None,
+    input_names: Sequence[str] | None = None,
+    output_names: Sequence[str] | None = None,
+    input_orders: Sequence[int] | None = None,
+    output_orders: Sequence[int] | None = None,
+    combinations: Mapping[str, np.ndarray] | None = None,
+    cond_max: float = INPUT_COND_MAX,
+) -> MimoFrfSet:
+    """Multi-input H1 from the Welch cross-spectral matrix (same window/blocks as :func:`estimate_frf`).
+
+    With scipy's convention ``G_xy[i, o] = csd(x_i, y_o) = E[conj(X_i) Y_o]`` and ``Y = H X``,
+    ``G_xy = G_xx H^T``, so per line ``H^T = G_xx^-1 G_xy`` (Bendat & Piersol's ``H = G_yx G_xx^-1``);
+    each row of ``H`` holds the partial FRFs of one output (the response to one input with the others
+    held still). Multiple coherence: ``gamma^2_y = Re(sum_i conj(H_i) G_{x_i y}) / G_yy``.
+    ``combinations``: name -> vector over the inputs (e.g. heave = all ones); its FRF is ``H u``.
+    Lines whose input coherence matrix has a condition number above ``cond_max`` are excluded
+    (NaN FRF, coherence 0). Inputs are differentiated ``options.differentiate_input`` times as in
+    :func:`estimate_frf` and the FRFs corrected by the differentiator's response.
+    """
+    opts = options or FrfOptions()
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    if x.shape[-1] != y.shape[-1]:
+        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
+    n = x.shape[-1]
+    if n < 8:
+        raise ConfigError(f"FRF needs at least 8 samples, got {n}")
+    n_in = x.shape[0]
+    combos = {k: np.asarray(v, dtype=complex) for k, v in (combinations or {}).items()}
+    for name, u in combos.items():
+        if u.shape != (n_in,):
+            raise ConfigError(f"MIMO combination {name!r}: expected {n_in} weights, got shape {u.shape}")
+    nperseg = opts.block_length(fs_hz, n)
+    kw = opts.welch_kwargs(fs_hz, n)
+    noverlap = kw["noverlap"]
+    q = opts.differentiate_input
+    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
+    f_hz, g_xx = signal.csd(xq[:, None, :], xq[None, :, :], **kw)  # (in, in, F)
+    _, g_yy = signal.welch(y, **kw)
+    _, g_xy = signal.csd(xq[:, None, :], y[None, :, :], **kw)  # (in, out, F)
+    d = np.real(np.einsum("iif->if", g_xx))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = 1.0 / np.sqrt(d)
+        r = g_xx * scale[:, None, :] * scale[None, :, :]
+        in_coh = np.nan_to_num(np.clip(np.abs(r) ** 2, 0.0, 1.0), nan=0.0)
+    r_f = np.moveaxis(np.nan_to_num(r), -1, 0)  # (F, in, in)
+    eig = np.linalg.eigvalsh(0.5 * (r_f + np.conj(np.swapaxes(r_f, 1, 2))))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(eig[:, 0] > 0, eig[:, -1] / np.where(eig[:, 0] > 0, eig[:, 0], 1.0), np.inf)
+    valid = np.isfinite(cond) & (cond <= cond_max) & (d > 0).all(axis=0)
+    n_out = y.shape[0]
+    h = np.full((n_out, n_in, f_hz.size), np.nan, dtype=complex)
+    gm = np.moveaxis(g_xx[:, :, valid], -1, 0)
+    sol = np.linalg.solve(gm, np.moveaxis(g_xy[:, :, valid], -1, 0))  # (Fv, in, out) = H^T
+    h[:, :, valid] = np.moveaxis(sol, 0, -1).transpose(1, 0, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        explained = np.real(np.einsum("oif,iof->of", np.conj(h), g_xy))
+        mult = np.where(valid[None], explained / g_yy, 0.0)
+    mult = np.nan_to_num(np.clip(mult, 0.0, 1.0), nan=0.0)
+    power = np.ones(f_hz.size)
+    if xq is not x:
+        resp = differentiator_response(f_hz, fs_hz, q)
+        h = h * resp
+        power = 1.0 / np.abs(resp) ** 2
+    names_in = tuple(input_names) if input_names is not None else tuple(f"x{i}" for i in range(n_in))
+    names_out = tuple(output_names) if output_names is not None else tuple(f"y{i}" for i in range(n_out))
+    orders_in = tuple(input_orders) if input_orders is not None else (0,) * n_in
+    h_all = [h] + [np.einsum("oif,i->of", h, u)[:, None, :] for u in combos.values()]
+    g_all = [d * power] + [
+        (np.real(np.einsum("i,ikf,k->f", np.conj(u), g_xx, u)) * power)[None] for u in combos.values()
+    ]
+    h_all_arr = np.concatenate(h_all, axis=1)
+    step = nperseg - noverlap
+    frfs = FrfSet(
+        f_hz=f_hz,
+        h1=h_all_arr,
+        h2=np.full_like(h_all_arr, np.nan),
+        coherence=np.repeat(mult[:, None, :], h_all_arr.shape[1], axis=1),
+        g_xx=np.concatenate(g_all, axis=0),
+        g_yy=g_yy,
+        input_names=names_in + tuple(combos),
+        output_names=names_out,
+        input_orders=orders_in + (orders_in[0] if orders_in else 0,) * len(combos),
+        output_orders=tuple(output_orders) if output_orders is not None else (0,) * n_out,
+        fs_hz=float(fs_hz),
+        nperseg=nperseg,
+        n_averages=int(1 + (n - nperseg) // step),
+    )
+    return MimoFrfSet(
+        frfs=frfs,
+        multiple_coherence=mult,
+        g_xx_matrix=g_xx,
+        input_coherence=in_coh,
+        condition=cond,
+        valid=valid,
+        cond_max=float(cond_max),
+        combinations=combos,
     )

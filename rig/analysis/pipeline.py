@@ -12,7 +12,7 @@ while the plan runs) does not cut the record.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -21,13 +21,16 @@ import yaml
 from rig.analysis import compare
 from rig.analysis.frf import (
     CORNERS,
+    INPUT_COHERENT_MIN,
     BodyGeometry,
     FrfOptions,
     FrfSet,
     FrfSpec,
     derived_signals,
     estimate_frf,
+    estimate_mimo_frf,
     frf_specs,
+    inputs_fully_coherent,
     shown_frf,
 )
 from rig.analysis.modal_id import (
@@ -43,6 +46,7 @@ from rig.analysis.reader import Session
 from rig.daq.format import ATTACH_CAR
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
+from rig.model.frf import input_vectors
 from rig.model.modal import modes
 
 OUTPUT_PREFIXES = ("acc_sprung_", "acc_unsprung_", "load_", "damper_")
@@ -84,6 +88,8 @@ class Analysis:
     modal_table: list[dict[str, Any]]
     notes: list[str]
     summary: dict[str, Any]
+    estimator: str = "h1"
+    partials: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
 
 def nominal_car(session: Session, car_path: str | None = None) -> CarConfig | None:
@@ -191,6 +197,38 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     quantity = "force" if reference.startswith("cmd_aero_") else "displacement"
     derived = derived_signals({r: sig[r] for r in outputs}, geometry)
     names = list(derived)
+    output_orders = [2 if n.endswith("_acc") or n.startswith("acc_") else 0 for n in names]
+    band = (fo.f_min_hz, fo.f_max_hz)
+    wheels = [r for r in inputs if r in wheel and spread[r] > 1e-3 * spread[reference]]
+    mimo = None
+    if quantity == "displacement" and len(wheels) >= 2:
+        mimo = _mimo(sig, wheels, inputs, derived, names, output_orders, fs_hz, fo, model, band, notes)
+    if mimo is not None:
+        frfs, mimo_info = mimo
+        specs, shown, coh, model_shown, spec_weights, partials = _mimo_views(
+            frfs, names, wheels, inputs, model, quantity
+        )
+        return _finish(
+            session,
+            opts,
+            car,
+            model,
+            t,
+            fs_hz,
+            sig,
+            outputs,
+            reference,
+            quantity,
+            frfs,
+            specs,
+            shown,
+            coh,
+            model_shown,
+            spec_weights,
+            notes,
+            mimo_info=mimo_info,
+            partials=partials,
+        )
     frfs = estimate_frf(
         sig[reference][None],
         np.stack([derived[n] for n in names]),
@@ -199,7 +237,7 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         input_names=[reference],
         output_names=names,
         input_orders=[0],
-        output_orders=[2 if n.endswith("_acc") or n.startswith("acc_") else 0 for n in names],
+        output_orders=output_orders,
     )
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
     weights_set = estimate_frf(
@@ -212,44 +250,241 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     )
     weights = {inputs[r]: weights_set.h1[i, 0] for i, r in enumerate(excited)}
     specs = frf_specs(names, input_quantity=quantity)
-    f_hz = frfs.f_hz
-    band = (fo.f_min_hz, fo.f_max_hz)
     shown = {s.name: shown_frf(frfs, s, reference) for s in specs}
     coh = {s.name: frfs.coherence[frfs.index(s.channel, reference)] for s in specs}
-    model_shown = compare.model_frfs(model, f_hz, specs, weights) if model is not None else {}
+    model_shown = compare.model_frfs(model, frfs.f_hz, specs, weights) if model is not None else {}
+    return _finish(
+        session,
+        opts,
+        car,
+        model,
+        t,
+        fs_hz,
+        sig,
+        outputs,
+        reference,
+        quantity,
+        frfs,
+        specs,
+        shown,
+        coh,
+        model_shown,
+        {s.name: weights for s in specs},
+        notes,
+    )
+
+
+def _frf_summary(
+    f_hz: np.ndarray,
+    h: np.ndarray,
+    h_model: np.ndarray | None,
+    coherence: np.ndarray,
+    fo: FrfOptions,
+) -> dict[str, Any]:
+    """Peak, gap to the model and coherence statistics of one shown FRF over the analysis band."""
+    band = (fo.f_min_hz, fo.f_max_hz)
     in_band = (f_hz >= band[0]) & (f_hz <= band[1])
-    frf_summary = {}
-    for s in specs:
-        ok = in_band & (coh[s.name] >= fo.coherence_min) & np.isfinite(shown[s.name])
-        pf, pm = _peak(f_hz, shown[s.name], ok)
-        gap = (
-            compare.gap_db(
-                f_hz,
-                shown[s.name],
-                model_shown[s.name],
-                coh[s.name],
-                band_hz=band,
-                coherence_min=fo.coherence_min,
-            )
-            if s.name in model_shown
-            else float("nan")
+    ok = in_band & (coherence >= fo.coherence_min) & np.isfinite(h)
+    pf, pm = _peak(f_hz, h, ok)
+    gap = (
+        compare.gap_db(f_hz, h, h_model, coherence, band_hz=band, coherence_min=fo.coherence_min)
+        if h_model is not None
+        else float("nan")
+    )
+    return {
+        "peak_f_hz": pf,
+        "peak_magnitude": pm,
+        "gap_db": gap,
+        "coherence_mean_in_band": float(np.mean(coherence[in_band])) if in_band.any() else float("nan"),
+        "lines_trusted": int(ok.sum()),
+    }
+
+
+def _mimo(
+    sig: dict[str, np.ndarray],
+    wheels: list[str],
+    inputs: dict[str, str],
+    derived: dict[str, np.ndarray],
+    names: list[str],
+    output_orders: list[int],
+    fs_hz: float,
+    fo: FrfOptions,
+    model: Model | None,
+    band: tuple[float, float],
+    notes: list[str],
+) -> tuple[FrfSet, dict[str, Any]] | None:
+    """Multi-input H1 over the moving wheelpans when they are not fully coherent with each other
+    (rig.analysis.frf.estimate_mimo_frf), with the equivalent heave/pitch/roll inputs of
+    rig.model.frf.input_vectors; None (single-input path) when every pair is coherent."""
+    x = np.stack([sig[r] for r in wheels])
+    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=fo)
+    coherent, low = inputs_fully_coherent(probe.input_coherence, probe.frfs.f_hz, band_hz=band)
+    if coherent:
+        return None
+    corners = [inputs[r].lower() for r in wheels]
+    combos: dict[str, np.ndarray] = {}
+    if model is not None:
+        named = ["heave", "pitch", "roll"]
+        try:
+            u0, _ = input_vectors(model, named)
+        except RigError as err:
+            notes.append(f"equivalent inputs unavailable: {err}")
+            u0 = None
+        if u0 is not None:
+            for j, name in enumerate(named):
+                w = {
+                    c: u0[model.input_index(f"zr_{c}"), j] for c in CORNERS if f"zr_{c}" in model.input_names
+                }
+                if all(abs(v) == 0 or c in corners for c, v in w.items()):
+                    combos[name] = np.array([w.get(c, 0.0) for c in corners])
+    else:
+        combos["heave"] = np.ones(len(wheels))
+    est = estimate_mimo_frf(
+        x,
+        np.stack([derived[n] for n in names]),
+        fs_hz,
+        options=fo,
+        input_names=wheels,
+        output_names=names,
+        input_orders=[0] * len(wheels),
+        output_orders=output_orders,
+        combinations=combos,
+    )
+    f_hz = est.frfs.f_hz
+    in_band = (f_hz >= band[0]) & (f_hz <= band[1])
+    excluded = int((in_band & ~est.valid).sum())
+    cond_band = est.condition[in_band]
+    notes.append(
+        f"multi-input H1 over {', '.join(wheels)}: the wheelpans are not fully coherent (lowest pair median "
+        f"ordinary coherence {low:.3f} < {INPUT_COHERENT_MIN} over {band[0]:g}-{band[1]:g} Hz); corner FRFs "
+        f"are partial FRFs to their own wheelpan, body FRFs the response to the equivalent "
+        f"{'/'.join(combos) or '-'} input, coherence is the multiple coherence"
+    )
+    if excluded:
+        notes.append(
+            f"{excluded} of {int(in_band.sum())} band lines excluded: input coherence matrix condition "
+            f"number > {est.cond_max:g} (median {float(np.median(cond_band)):.3g} in band): the inputs there "
+            "are too nearly dependent to separate (e.g. a rear road that is a delayed copy of the front, "
+            "or one road component per line)"
         )
-        frf_summary[s.name] = {
+    info = {
+        "estimator": "mimo_h1",
+        "inputs": wheels,
+        "equivalent_inputs": {k: [float(v) for v in u.real] for k, u in combos.items()},
+        "input_pair_coherence_median_min": low,
+        "cond_max": est.cond_max,
+        "lines_in_band": int(in_band.sum()),
+        "lines_excluded": excluded,
+        "condition_median_in_band": float(np.median(cond_band)) if cond_band.size else float("nan"),
+    }
+    return est.frfs, info
+
+
+def _mimo_views(
+    frfs: FrfSet,
+    names: list[str],
+    wheels: list[str],
+    inputs: dict[str, str],
+    model: Model | None,
+    quantity: str,
+) -> tuple[list[FrfSpec], dict, dict, dict, dict, dict]:
+    """Shown FRFs of a multi-input estimate: body FRFs (heave, pitch, roll) against their equivalent
+    input (per unit road heave in m, road pitch and roll in rad), corner FRFs against their own
+    wheelpan; every FRF also against every wheelpan (``partials``: name -> input role -> FRF)."""
+    base = frf_specs(names, input_quantity=quantity)
+    own = {inputs[r]: r for r in wheels}
+    specs: list[FrfSpec] = []
+    shown: dict[str, np.ndarray] = {}
+    coh: dict[str, np.ndarray] = {}
+    model_shown: dict[str, np.ndarray] = {}
+    spec_weights: dict[str, dict[str, np.ndarray]] = {}
+    partials: dict[str, dict[str, Any]] = {}
+    ones = np.ones(frfs.f_hz.size)
+    for s in base:
+        corner = s.name.rsplit("_", 1)[-1]
+        if s.name in ("heave", "pitch", "roll"):
+            if s.name not in frfs.input_names:
+                continue
+            unit = "m/m" if s.name == "heave" else "rad/rad"
+            spec = replace(s, unit=unit, label=f"{s.name} / equivalent {s.name} input (multi-input H1)")
+            src = s.name
+            w = dict.fromkeys(compare.CORNER_INPUTS.values(), ones) if s.name == "heave" else {}
+            model_in = {s.name: ones}
+        elif corner in CORNERS and compare.CORNER_INPUTS[corner] in own:
+            spec = replace(s, label=f"{s.label} (partial, multi-input H1)")
+            src = own[compare.CORNER_INPUTS[corner]]
+            w = {compare.CORNER_INPUTS[corner]: ones}
+            model_in = w
+        else:
+            continue
+        specs.append(spec)
+        shown[spec.name] = shown_frf(frfs, spec, src)
+        coh[spec.name] = frfs.coherence[frfs.index(spec.channel, src)]
+        spec_weights[spec.name] = w
+        if model is not None:
+            model_shown.update(compare.model_frfs(model, frfs.f_hz, [spec], model_in))
+        partials[spec.name] = {}
+        for r in wheels:
+            p_spec = replace(s, label=f"{s.name} / {inputs[r]} (partial)")
+            h = shown_frf(frfs, p_spec, r)
+            hm = (
+                compare.model_frfs(model, frfs.f_hz, [p_spec], {inputs[r]: ones}).get(s.name)
+                if model is not None
+                else None
+            )
+            partials[spec.name][r] = (p_spec.unit, h, hm, frfs.coherence[frfs.index(s.channel, r)])
+    return specs, shown, coh, model_shown, spec_weights, partials
+
+
+def _finish(
+    session: Session,
+    opts: ProcessOptions,
+    car: CarConfig | None,
+    model: Model | None,
+    t: np.ndarray,
+    fs_hz: float,
+    sig: dict[str, np.ndarray],
+    outputs: list[str],
+    reference: str,
+    quantity: str,
+    frfs: FrfSet,
+    specs: list[FrfSpec],
+    shown: dict[str, np.ndarray],
+    coh: dict[str, np.ndarray],
+    model_shown: dict[str, np.ndarray],
+    spec_weights: dict[str, dict[str, np.ndarray]],
+    notes: list[str],
+    *,
+    mimo_info: dict[str, Any] | None = None,
+    partials: dict[str, dict[str, Any]] | None = None,
+) -> Analysis:
+    """Peaks, gaps, modal fits, modal table and summary shared by the single- and multi-input paths."""
+    fo = opts.frf
+    f_hz = frfs.f_hz
+    band = (fo.f_min_hz, fo.f_max_hz)
+    frf_summary = {
+        s.name: {
             "label": s.label,
             "unit": s.unit,
-            "peak_f_hz": pf,
-            "peak_magnitude": pm,
-            "gap_db": gap,
-            "coherence_mean_in_band": float(np.mean(coh[s.name][in_band])) if in_band.any() else float("nan"),
-            "lines_trusted": int(ok.sum()),
+            **_frf_summary(f_hz, shown[s.name], model_shown.get(s.name), coh[s.name], fo),
         }
+        for s in specs
+    }
+    partial_summary = {
+        name: {
+            r: {"unit": unit, **_frf_summary(f_hz, h, hm, c, fo)} for r, (unit, h, hm, c) in per_input.items()
+        }
+        for name, per_input in (partials or {}).items()
+    }
     circles: dict[str, list[CircleFit]] = {}
     peaks: dict[str, list[PeakPick]] = {}
     fit_frfs: dict[str, tuple[np.ndarray, int, int]] = {}
     for s in specs:
         if s.name not in MODAL_FRFS:
             continue
-        h_fit, out_order, in_order = fit_frfs[s.name] = modal_form(s, shown[s.name], f_hz, weights, quantity)
+        h_fit, out_order, in_order = fit_frfs[s.name] = modal_form(
+            s, shown[s.name], f_hz, spec_weights[s.name], quantity
+        )
         kw = {
             "output_order": out_order,
             "input_order": in_order,
@@ -308,7 +543,9 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
             "band_hz": list(band),
             "coherence_min": fo.coherence_min,
         },
+        "estimator": "mimo_h1" if mimo_info else "h1",
         "frfs": frf_summary,
+        **({"mimo": {**mimo_info, "partial_frfs": partial_summary}} if mimo_info else {}),
         "modal_table": table,
         "circle_fits": {k: [_fit_dict(c) for c in v] for k, v in circles.items()},
         "half_power": {k: [vars(p) for p in v] for k, v in peaks.items()},
@@ -336,6 +573,8 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         modal_table=table,
         notes=notes,
         summary=summary,
+        estimator="mimo_h1" if mimo_info else "h1",
+        partials={k: {r: v[1] for r, v in d.items()} for k, d in (partials or {}).items()},
     )
 
 

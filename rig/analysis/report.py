@@ -59,7 +59,11 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
             ax_p.plot(f[band], np.degrees(np.angle(hm[band])), color=color, ls="--", lw=1)
     ax_m.set_ylabel("|H|")
     ax_m.legend(fontsize=8, title="solid: H1 measured, dashed: nominal model", title_fontsize=8)
-    ax_m.set_title(f"{group}: FRF vs {a.reference}")
+    ax_m.set_title(
+        f"{group}: multi-input H1 (body: equivalent inputs, corners: own wheelpan)"
+        if a.estimator == "mimo_h1"
+        else f"{group}: FRF vs {a.reference}"
+    )
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_ylim(-190, 190)
     ax_c.set_ylabel("coherence")
@@ -122,6 +126,9 @@ def markdown(a: Analysis, images: list[str]) -> str:
     """The Markdown report: read summary, FRF table (peaks, gaps), modal table, plots."""
     s = a.summary
     ses = s["session"]
+    estimator = (
+        "multi-input H1 (Bendat & Piersol), multiple coherence" if "mimo" in s else "H1 (seed 002 eq 12)"
+    )
     lines = [
         f"# Session report: {Path(ses['path']).name}",
         "",
@@ -129,7 +136,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
         f"- read {ses['bytes_read']} of {ses['file_bytes']} bytes; {ses['frames']} frames, "
         f"{ses['lost']} lost (logger counted {_fmt(ses.get('logger_lost'))}); "
         f"duration {ses['duration_s']:.1f} s; truncated: {ses['truncated']}",
-        f"- FRF: H1 (seed 002 eq 12), Hann, nperseg {s['frf']['nperseg']}, overlap {s['frf']['overlap']}, "
+        f"- FRF: {estimator}, Hann, nperseg {s['frf']['nperseg']}, overlap {s['frf']['overlap']}, "
         f"{s['frf']['n_averages']} averages, df {s['frf']['df_hz']:.4f} Hz, band {s['frf']['band_hz']} Hz",
         *(f"- note: {n}" for n in s["notes"]),
         "",
@@ -145,6 +152,20 @@ def markdown(a: Analysis, images: list[str]) -> str:
             f"| {name} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | {_fmt(v['peak_magnitude'], 4)} | "
             f"{_fmt(v['gap_db'], 2)} | {coh} |"
         )
+    if "mimo" in s:
+        lines += [
+            "",
+            "## Partial FRFs (multi-input H1: each input with the others held still)",
+            "",
+            "| FRF | input | unit | peak f (Hz) | peak | gap vs model (dB) | lines trusted |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for name, per_input in s["mimo"]["partial_frfs"].items():
+            for role, v in per_input.items():
+                lines.append(
+                    f"| {name} | {role} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | "
+                    f"{_fmt(v['peak_magnitude'], 4)} | {_fmt(v['gap_db'], 2)} | {v['lines_trusted']} |"
+                )
     lines += [
         "",
         "## Modal table (seed 000 form)",
