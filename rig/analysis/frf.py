@@ -532,7 +532,8 @@ def estimate_mimo_frf(
     if xq is not x:
         resp = differentiator_response(f_hz, fs_hz, q)
         h = h * resp
-        power = 1.0 / np.abs(resp) ** 2
+        with np.errstate(divide="ignore"):  # the differentiator's response is 0 at DC: no input there
+            power = 1.0 / np.abs(resp) ** 2
     names_in = tuple(input_names) if input_names is not None else tuple(f"x{i}" for i in range(n_in))
     names_out = tuple(output_names) if output_names is not None else tuple(f"y{i}" for i in range(n_out))
     orders_in = tuple(input_orders) if input_orders is not None else (0,) * n_in
