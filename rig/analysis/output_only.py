@@ -524,7 +524,7 @@ def analyse_output_only(
 ) -> Any:
     """rig.analysis.pipeline.Analysis of a session without input channels (module docstring): no
     FRFs, the modal table from blows and road events."""
-    from rig.analysis.pipeline import Analysis
+    from rig.analysis.pipeline import Analysis, theory_modes_summary
 
     if not any(r.startswith("acc_unsprung_") for r in session.channels):
         raise ConfigError(
@@ -584,9 +584,7 @@ def analyse_output_only(
             "body_poles": [vars(p) for p in res.body_poles],
             "road_events_s": res.road_events_s,
         },
-        "theory_modes": [
-            {"name": m.name, "fn_hz": m.wn_hz, "fn_undamped_hz": m.fn_hz, "zeta": m.zeta} for m in theory
-        ],
+        "theory_modes": theory_modes_summary(theory),
         "notes": notes,
     }
     return Analysis(

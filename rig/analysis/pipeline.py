@@ -12,6 +12,7 @@ while the plan runs) does not cut the record.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -47,7 +48,7 @@ from rig.daq.format import ATTACH_CAR
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
 from rig.model.frf import input_vectors
-from rig.model.modal import modes
+from rig.model.modal import Mode, modes
 
 OUTPUT_PREFIXES = ("acc_sprung_", "acc_unsprung_", "load_", "damper_")
 MODAL_FRFS = ("heave", "pitch", "roll", *(f"unsprung_{c}" for c in CORNERS))
@@ -205,30 +206,8 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         mimo = _mimo(sig, wheels, inputs, derived, names, output_orders, fs_hz, fo, model, band, notes)
     if mimo is not None:
         frfs, mimo_info = mimo
-        specs, shown, coh, model_shown, spec_weights, partials = _mimo_views(
-            frfs, names, wheels, inputs, model, quantity
-        )
-        return _finish(
-            session,
-            opts,
-            car,
-            model,
-            t,
-            fs_hz,
-            sig,
-            outputs,
-            reference,
-            quantity,
-            frfs,
-            specs,
-            shown,
-            coh,
-            model_shown,
-            spec_weights,
-            notes,
-            mimo_info=mimo_info,
-            partials=partials,
-        )
+        views = _mimo_views(frfs, names, wheels, inputs, model, quantity, mimo_info)
+        return _finish(session, opts, car, model, t, fs_hz, sig, outputs, reference, quantity, views, notes)
     frfs = estimate_frf(
         sig[reference][None],
         np.stack([derived[n] for n in names]),
@@ -253,25 +232,14 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     shown = {s.name: shown_frf(frfs, s, reference) for s in specs}
     coh = {s.name: frfs.coherence[frfs.index(s.channel, reference)] for s in specs}
     model_shown = compare.model_frfs(model, frfs.f_hz, specs, weights) if model is not None else {}
-    return _finish(
-        session,
-        opts,
-        car,
-        model,
-        t,
-        fs_hz,
-        sig,
-        outputs,
-        reference,
-        quantity,
-        frfs,
-        specs,
-        shown,
-        coh,
-        model_shown,
-        {s.name: weights for s in specs},
-        notes,
-    )
+    views = FrfViews(frfs, specs, shown, coh, model_shown, {s.name: weights for s in specs})
+    return _finish(session, opts, car, model, t, fs_hz, sig, outputs, reference, quantity, views, notes)
+
+
+def theory_modes_summary(theory: Sequence[Mode]) -> list[dict[str, Any]]:
+    """The nominal model's modes as summary.json lists them: pole |lambda|/2 pi as ``fn_hz``, the
+    undamped natural frequency as ``fn_undamped_hz``."""
+    return [{"name": m.name, "fn_hz": m.wn_hz, "fn_undamped_hz": m.fn_hz, "zeta": m.zeta} for m in theory]
 
 
 def _frf_summary(
@@ -380,6 +348,22 @@ def _mimo(
     return est.frfs, info
 
 
+@dataclass(frozen=True)
+class FrfViews:
+    """What the single- and multi-input paths hand to :func:`_finish`: the estimate, the FRFs shown
+    (by spec name: FRF, coherence, model overlay, model input weights) and, for a multi-input
+    estimate, its summary and the partial FRFs against every wheelpan."""
+
+    frfs: FrfSet
+    specs: list[FrfSpec]
+    shown: dict[str, np.ndarray]
+    coherence: dict[str, np.ndarray]
+    model: dict[str, np.ndarray]
+    weights: dict[str, dict[str, np.ndarray]]
+    mimo_info: dict[str, Any] | None = None
+    partials: dict[str, dict[str, Any]] | None = None
+
+
 def _mimo_views(
     frfs: FrfSet,
     names: list[str],
@@ -387,7 +371,8 @@ def _mimo_views(
     inputs: dict[str, str],
     model: Model | None,
     quantity: str,
-) -> tuple[list[FrfSpec], dict, dict, dict, dict, dict]:
+    mimo_info: dict[str, Any],
+) -> FrfViews:
     """Shown FRFs of a multi-input estimate: body FRFs (heave, pitch, roll) against their equivalent
     input (per unit road heave in m, road pitch and roll in rad), corner FRFs against their own
     wheelpan; every FRF also against every wheelpan (``partials``: name -> input role -> FRF)."""
@@ -433,7 +418,7 @@ def _mimo_views(
                 else None
             )
             partials[spec.name][r] = (p_spec.unit, h, hm, frfs.coherence[frfs.index(s.channel, r)])
-    return specs, shown, coh, model_shown, spec_weights, partials
+    return FrfViews(frfs, specs, shown, coh, model_shown, spec_weights, mimo_info, partials)
 
 
 def _finish(
@@ -447,18 +432,13 @@ def _finish(
     outputs: list[str],
     reference: str,
     quantity: str,
-    frfs: FrfSet,
-    specs: list[FrfSpec],
-    shown: dict[str, np.ndarray],
-    coh: dict[str, np.ndarray],
-    model_shown: dict[str, np.ndarray],
-    spec_weights: dict[str, dict[str, np.ndarray]],
+    views: FrfViews,
     notes: list[str],
-    *,
-    mimo_info: dict[str, Any] | None = None,
-    partials: dict[str, dict[str, Any]] | None = None,
 ) -> Analysis:
     """Peaks, gaps, modal fits, modal table and summary shared by the single- and multi-input paths."""
+    frfs, specs, shown, coh = views.frfs, views.specs, views.shown, views.coherence
+    model_shown, spec_weights = views.model, views.weights
+    mimo_info, partials = views.mimo_info, views.partials
     fo = opts.frf
     f_hz = frfs.f_hz
     band = (fo.f_min_hz, fo.f_max_hz)
@@ -550,9 +530,7 @@ def _finish(
         "circle_fits": {k: [_fit_dict(c) for c in v] for k, v in circles.items()},
         "half_power": {k: [vars(p) for p in v] for k, v in peaks.items()},
         "decay_fits": {k: [vars(d) for d in v] for k, v in decays.items()},
-        "theory_modes": [
-            {"name": m.name, "fn_hz": m.wn_hz, "fn_undamped_hz": m.fn_hz, "zeta": m.zeta} for m in theory
-        ],
+        "theory_modes": theory_modes_summary(theory),
         "notes": notes,
     }
     return Analysis(
