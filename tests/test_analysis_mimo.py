@@ -171,3 +171,72 @@ def test_coherent_inputs_keep_the_single_input_path() -> None:
         est = estimate_mimo_frf(x, x[:1], 200.0, options=FrfOptions(nperseg=1024))
         verdict, low = inputs_fully_coherent(est.input_coherence, est.frfs.f_hz, band_hz=(0.5, 20.0))
         assert verdict is expected, low
+
+
+def test_road_with_delayed_rear_takes_the_reduced_rank_path(model, tmp_path) -> None:
+    """An ISO 8608 class B road at 20 m/s (the shipped random_road plan's road, 40 s): the rear
+    wheelpans replay the front ones one wheelbase / speed later, so the four inputs have rank 2 and
+    the full multi-input H1 is singular on every line. The analysis keeps fl and fr, expresses rl
+    and rr through their measured transfer, and each FRF is per unit front input with the rear
+    following. Reference, independent of the estimated transfer: the analytic corner FRFs combined
+    with the exact delay, ``H_F + H_R exp(-j w L / V)``, where the coherence > 0.95 and the FRF is
+    resolvable (as in the test above), 0.5-20 Hz: median magnitude error < 2 % (measured 0.4-1.2 %),
+    worst line < 9 % and 6 degrees (measured 4.7-7.1 %, 3.1-4.5 degrees, next to the wheelbase
+    filter's notches, where the 15 averages of a 40 s record and the 0.145 s delay inside each
+    10 s Hann block bias the measured transfer most)."""
+    from rig.controller.plans import geometry_from_car, plan_from_mapping
+
+    car = model.car
+    speed = 20.0
+    road = {
+        "type": "iso8608_road", "road_class": "B", "speed_m_per_s": speed, "duration_s": 40.0,
+        "f_min_hz": 0.5, "f_max_hz": 25.0, "seed": 8608, "components": 2000,
+    }
+    plan = plan_from_mapping(
+        {"name": "road", "ramp_in_s": 1.0, "ramp_out_s": 1.0, "wheelpan": [road]},
+        source="road.yaml", geometry=geometry_from_car(car),
+    )
+    traj = plan.render(1.0 / DT_S)
+    u = np.zeros((len(model.input_names), traj.position_m.shape[-1]))
+    for k, c in enumerate(CORNERS):
+        u[model.input_index(f"zr_{c}")] = traj.position_m[k]
+        u[model.input_index(f"vr_{c}")] = traj.velocity_m_per_s[k]
+    roles = simulate_roles(model, u, DT_S, static_loads_n=model.static_corner_loads_n())
+    path = write_session(
+        tmp_path / "road.mcap",
+        {r: v[::STEP] for r, v in roles.items()},
+        metadata={"car_name": car.name, "plan_name": "road"},
+        attachments={"car.yaml": CAR.read_bytes()},
+    )
+    a = analyse_session(read_session(path), ProcessOptions(plots=False, exports=False))
+    m = a.summary["mimo"]
+    assert m["inputs"] == ["wheelpan_fl", "wheelpan_fr"]
+    assert set(m["dependent_inputs"]) == {"wheelpan_rl", "wheelpan_rr"}
+    assert min(m["dependent_inputs"].values()) > 0.99
+    assert any(n.startswith("reduced rank") for n in a.summary["notes"])
+    f = a.frfs.f_hz
+    delay = np.exp(-2j * np.pi * f * car.wheelbase_m / speed)
+    specs = {s.name: s for s in a.specs}
+    band = (f >= 0.5) & (f <= 20.0)
+    # FRF name -> (model output, order, front input weights per unit shown input)
+    cases = {
+        "heave": ("z_s", 0, {"FL": 1.0, "FR": 1.0}),
+        "unsprung_fl": ("z_u_fl", 0, {"FL": 1.0}),
+        "damper_vel_rl": ("damper_v_rl", 1, {"FL": 1.0}),
+        "cp_load_rr": ("f_cp_rr", 0, {"FR": 1.0}),
+    }
+    for name, (out, order, front) in cases.items():
+        ref = sum(
+            w * (_analytic(model, f, specs[name], out, order, c) + delay * _analytic(
+                model, f, specs[name], out, order, "R" + c[1]))
+            for c, w in front.items()
+        )
+        log_mag = np.log(np.abs(ref))
+        curvature = np.zeros_like(f)
+        curvature[2:-2] = np.abs(log_mag[4:] + log_mag[:-4] - 2 * log_mag[2:-2])
+        ok = band & (a.coherence[name] > 0.95) & (curvature <= 0.02)
+        assert ok.sum() > 0.4 * band.sum(), (name, int(ok.sum()))  # the wheelbase filter has notches
+        mag, phase = _errors(a.shown[name], ref, ok)
+        median = float(np.median(np.abs(np.abs(a.shown[name][ok]) / np.abs(ref[ok]) - 1)))
+        assert median < 0.02 and mag < 0.09 and phase < 6.0, (name, median, mag, phase)
+        assert a.summary["frfs"][name]["gap_db"] < 0.2, name

@@ -205,8 +205,8 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     if quantity == "displacement" and len(wheels) >= 2:
         mimo = _mimo(sig, wheels, inputs, derived, names, output_orders, fs_hz, fo, model, band, notes)
     if mimo is not None:
-        frfs, mimo_info = mimo
-        views = _mimo_views(frfs, names, wheels, inputs, model, quantity, mimo_info)
+        frfs, mimo_info, model_weights = mimo
+        views = _mimo_views(frfs, names, inputs, model, quantity, mimo_info, model_weights)
         return _finish(session, opts, car, model, t, fs_hz, sig, outputs, reference, quantity, views, notes)
     frfs = estimate_frf(
         sig[reference][None],
@@ -280,16 +280,37 @@ def _mimo(
     model: Model | None,
     band: tuple[float, float],
     notes: list[str],
-) -> tuple[FrfSet, dict[str, Any]] | None:
+) -> tuple[FrfSet, dict[str, Any], dict[str, dict[str, Any]]] | None:
     """Multi-input H1 over the moving wheelpans when they are not fully coherent with each other
     (rig.analysis.frf.estimate_mimo_frf), with the equivalent heave/pitch/roll inputs of
-    rig.model.frf.input_vectors; None (single-input path) when every pair is coherent."""
-    x = np.stack([sig[r] for r in wheels])
-    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=fo)
+    rig.model.frf.input_vectors; None (single-input path) when every pair is coherent.
+
+    Reduced rank: when some wheelpans are (nearly) linear functions of others, e.g. a road whose
+    rear axle replays the front one wheelbase / speed later, the full input matrix is singular on
+    every line. :func:`_independent_inputs` then keeps a well-conditioned subset and expresses the
+    others through their measured transfer ``T`` from it (``x_dep = T x_sel``); each FRF is then the
+    response per unit selected input with the dependent inputs moving as they did, and the model
+    overlay is the model driven the same way (``H_model [I; T]``). Also returns, per input or
+    combination, the model input weights (``FL`` .. ``RR`` -> ``(freq,)``) that reproduce it."""
+    x_all = np.stack([sig[r] for r in wheels])
+    probe = estimate_mimo_frf(x_all, x_all[:1], fs_hz, options=fo)
     coherent, low = inputs_fully_coherent(probe.input_coherence, probe.frfs.f_hz, band_hz=band)
     if coherent:
         return None
-    corners = [inputs[r].lower() for r in wheels]
+    f_probe = probe.frfs.f_hz
+    in_band = (f_probe >= band[0]) & (f_probe <= band[1])
+    selected, dependent = wheels, []
+    if np.median(probe.condition[in_band]) > probe.cond_max:
+        selected, dependent = _independent_inputs(x_all, wheels, fs_hz, fo, in_band)
+    x = np.stack([sig[r] for r in selected])
+    transfer: dict[str, np.ndarray] = {}
+    dep_info: dict[str, Any] = {}
+    if dependent:
+        dep = estimate_mimo_frf(x, np.stack([sig[r] for r in dependent]), fs_hz, options=fo)
+        for i, r in enumerate(dependent):
+            transfer[r] = dep.frfs.h1[i, : len(selected)]  # (selected, freq)
+            dep_info[r] = float(np.median(dep.multiple_coherence[i, in_band]))
+    corners = [inputs[r].lower() for r in selected]
     combos: dict[str, np.ndarray] = {}
     if model is not None:
         named = ["heave", "pitch", "roll"]
@@ -303,41 +324,68 @@ def _mimo(
                 w = {
                     c: u0[model.input_index(f"zr_{c}"), j] for c in CORNERS if f"zr_{c}" in model.input_names
                 }
-                if all(abs(v) == 0 or c in corners for c, v in w.items()):
-                    combos[name] = np.array([w.get(c, 0.0) for c in corners])
+                u = np.array([w.get(c, 0.0) for c in corners])
+                # full rank: only combinations of the driven corners; reduced: each new direction
+                usable = (
+                    _spans_new_direction(u, combos.values())
+                    if dependent
+                    else all(abs(v) == 0 or c in corners for c, v in w.items())
+                )
+                if usable:
+                    combos[name] = u
     else:
-        combos["heave"] = np.ones(len(wheels))
+        combos["heave"] = np.ones(len(selected))
     est = estimate_mimo_frf(
         x,
         np.stack([derived[n] for n in names]),
         fs_hz,
         options=fo,
-        input_names=wheels,
+        input_names=selected,
         output_names=names,
-        input_orders=[0] * len(wheels),
+        input_orders=[0] * len(selected),
         output_orders=output_orders,
         combinations=combos,
     )
     f_hz = est.frfs.f_hz
+    ones = np.ones(f_hz.size)
+
+    def weights_of(u: np.ndarray) -> dict[str, Any]:
+        w: dict[str, Any] = {inputs[r]: u[k] * ones for k, r in enumerate(selected)}
+        for r, t_sel in transfer.items():
+            w[inputs[r]] = np.einsum("sf,s->f", t_sel, u)
+        return w
+
+    eye = np.eye(len(selected))
+    model_weights = {r: weights_of(eye[k]) for k, r in enumerate(selected)}
+    for name, u in combos.items():
+        model_weights[name] = {name: ones} if not dependent else weights_of(u)
     in_band = (f_hz >= band[0]) & (f_hz <= band[1])
     excluded = int((in_band & ~est.valid).sum())
     cond_band = est.condition[in_band]
     notes.append(
-        f"multi-input H1 over {', '.join(wheels)}: the wheelpans are not fully coherent (lowest pair median "
-        f"ordinary coherence {low:.3f} < {INPUT_COHERENT_MIN} over {band[0]:g}-{band[1]:g} Hz); corner FRFs "
-        f"are partial FRFs to their own wheelpan, body FRFs the response to the equivalent "
+        f"multi-input H1 over {', '.join(selected)}: the wheelpans are not fully coherent (lowest pair "
+        f"median ordinary coherence {low:.3f} < {INPUT_COHERENT_MIN} over {band[0]:g}-{band[1]:g} Hz); "
+        f"corner FRFs are partial FRFs to their own wheelpan, body FRFs the response to the equivalent "
         f"{'/'.join(combos) or '-'} input, coherence is the multiple coherence"
     )
+    if dependent:
+        notes.append(
+            f"reduced rank: {', '.join(dependent)} follow {', '.join(selected)} (median multiple coherence "
+            + ", ".join(f"{r} {c:.3f}" for r, c in dep_info.items())
+            + "), e.g. a rear axle replaying the front road; FRFs are per unit "
+            f"{'/'.join(selected)} input with the dependent wheelpans moving as measured, and so is the "
+            "model overlay"
+        )
     if excluded:
         notes.append(
             f"{excluded} of {int(in_band.sum())} band lines excluded: input coherence matrix condition "
             f"number > {est.cond_max:g} (median {float(np.median(cond_band)):.3g} in band): the inputs there "
-            "are too nearly dependent to separate (e.g. a rear road that is a delayed copy of the front, "
-            "or one road component per line)"
+            "are too nearly dependent to separate (e.g. one road component per line)"
         )
     info = {
         "estimator": "mimo_h1",
-        "inputs": wheels,
+        "inputs": selected,
+        "dependent_inputs": dep_info,
         "equivalent_inputs": {k: [float(v) for v in u.real] for k, u in combos.items()},
         "input_pair_coherence_median_min": low,
         "cond_max": est.cond_max,
@@ -345,7 +393,35 @@ def _mimo(
         "lines_excluded": excluded,
         "condition_median_in_band": float(np.median(cond_band)) if cond_band.size else float("nan"),
     }
-    return est.frfs, info
+    return est.frfs, info, model_weights
+
+
+def _independent_inputs(
+    x: np.ndarray, wheels: list[str], fs_hz: float, fo: FrfOptions, in_band: np.ndarray
+) -> tuple[list[str], list[str]]:
+    """Greedy well-conditioned subset: an input joins when the band-median condition number of the
+    subset's input coherence matrix stays within ``cond_max``. Inputs driven at least half as hard as
+    the strongest come first in corner order (a road keeps its front wheelpans), then the rest."""
+    spread = np.std(x, axis=-1)
+    order = sorted(range(len(wheels)), key=lambda i: (bool(spread[i] < 0.5 * spread.max()), i))
+    keep = [order[0]]
+    for i in order[1:]:
+        trial = [*keep, i]
+        probe = estimate_mimo_frf(x[trial], x[trial[:1]], fs_hz, options=fo)
+        if np.median(probe.condition[in_band]) <= probe.cond_max:
+            keep = trial
+    keep.sort()
+    return [wheels[i] for i in keep], [w for i, w in enumerate(wheels) if i not in keep]
+
+
+def _spans_new_direction(u: np.ndarray, others: Any, tol: float = 1e-6) -> bool:
+    """True when ``u`` is non-zero and not a multiple of any vector in ``others``."""
+    if np.linalg.norm(u) <= tol:
+        return False
+    for v in others:
+        if np.linalg.matrix_rank(np.stack([u, v]), tol=tol * max(np.linalg.norm(u), np.linalg.norm(v))) < 2:
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -367,24 +443,29 @@ class FrfViews:
 def _mimo_views(
     frfs: FrfSet,
     names: list[str],
-    wheels: list[str],
     inputs: dict[str, str],
     model: Model | None,
     quantity: str,
     mimo_info: dict[str, Any],
+    model_weights: dict[str, dict[str, Any]],
 ) -> FrfViews:
     """Shown FRFs of a multi-input estimate: body FRFs (heave, pitch, roll) against their equivalent
     input (per unit road heave in m, road pitch and roll in rad), corner FRFs against their own
-    wheelpan; every FRF also against every wheelpan (``partials``: name -> input role -> FRF)."""
+    wheelpan (or, for a dependent wheelpan, the selected one it follows most), every FRF also
+    against every selected wheelpan (``partials``: name -> input role -> FRF)."""
+    wheels = list(mimo_info["inputs"])
     base = frf_specs(names, input_quantity=quantity)
     own = {inputs[r]: r for r in wheels}
+    follows: dict[str, str] = {}  # dependent corner input -> the selected input it follows most
+    for r in mimo_info.get("dependent_inputs", {}):
+        strength = {s: float(np.nanmedian(np.abs(model_weights[s][inputs[r]]))) for s in wheels}
+        follows[inputs[r]] = max(strength, key=lambda s: strength[s])
     specs: list[FrfSpec] = []
     shown: dict[str, np.ndarray] = {}
     coh: dict[str, np.ndarray] = {}
     model_shown: dict[str, np.ndarray] = {}
     spec_weights: dict[str, dict[str, np.ndarray]] = {}
     partials: dict[str, dict[str, Any]] = {}
-    ones = np.ones(frfs.f_hz.size)
     for s in base:
         corner = s.name.rsplit("_", 1)[-1]
         if s.name in ("heave", "pitch", "roll"):
@@ -393,27 +474,26 @@ def _mimo_views(
             unit = "m/m" if s.name == "heave" else "rad/rad"
             spec = replace(s, unit=unit, label=f"{s.name} / equivalent {s.name} input (multi-input H1)")
             src = s.name
-            w = dict.fromkeys(compare.CORNER_INPUTS.values(), ones) if s.name == "heave" else {}
-            model_in = {s.name: ones}
         elif corner in CORNERS and compare.CORNER_INPUTS[corner] in own:
             spec = replace(s, label=f"{s.label} (partial, multi-input H1)")
             src = own[compare.CORNER_INPUTS[corner]]
-            w = {compare.CORNER_INPUTS[corner]: ones}
-            model_in = w
+        elif corner in CORNERS and compare.CORNER_INPUTS[corner] in follows:
+            src = follows[compare.CORNER_INPUTS[corner]]
+            spec = replace(s, label=f"{s.name} / {src} (it follows that input; multi-input H1)")
         else:
             continue
         specs.append(spec)
         shown[spec.name] = shown_frf(frfs, spec, src)
         coh[spec.name] = frfs.coherence[frfs.index(spec.channel, src)]
-        spec_weights[spec.name] = w
+        spec_weights[spec.name] = model_weights[src]
         if model is not None:
-            model_shown.update(compare.model_frfs(model, frfs.f_hz, [spec], model_in))
+            model_shown.update(compare.model_frfs(model, frfs.f_hz, [spec], model_weights[src]))
         partials[spec.name] = {}
         for r in wheels:
             p_spec = replace(s, label=f"{s.name} / {inputs[r]} (partial)")
             h = shown_frf(frfs, p_spec, r)
             hm = (
-                compare.model_frfs(model, frfs.f_hz, [p_spec], {inputs[r]: ones}).get(s.name)
+                compare.model_frfs(model, frfs.f_hz, [p_spec], model_weights[r]).get(s.name)
                 if model is not None
                 else None
             )

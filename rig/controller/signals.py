@@ -337,8 +337,10 @@ class SpectralRoad(Signal):
     """Random road from a one-sided displacement PSD G(n) (m^3, n in cycles/m), as a sum of sines.
 
     z(x) = sum_i A_i cos(2 pi n_i x + phi_i), A_i = sqrt(2 G(n_i) dn_i), random phases (seeded);
-    n_i log-spaced over [f_min/V, f_max/V]. Left and right tracks are independent
-    (``tracks: independent``) or equal (``identical``); the rear axle sees the front's profile
+    one n_i in each of ``components`` log-spaced bins dn_i over [f_min/V, f_max/V], drawn
+    log-uniformly inside its bin. Left and right tracks are independent (``tracks: independent``:
+    their own frequencies and phases, so no frequency line is shared and a multi-input FRF can
+    separate them) or equal (``identical``); the rear axle sees the front's profile
     ``wheelbase / V`` later (x = V t).
     """
 
@@ -365,20 +367,26 @@ class SpectralRoad(Signal):
             )
         speed = self.p["speed_m_per_s"]
         edges = np.geomspace(self.p["f_min_hz"] / speed, self.p["f_max_hz"] / speed, self.p["components"] + 1)
-        self.n_per_m = np.sqrt(edges[:-1] * edges[1:])
-        self.amp_m = np.sqrt(2 * self.psd_m3(self.n_per_m) * np.diff(edges))
         rng = np.random.default_rng(self.p["seed"])
-        left = rng.uniform(0, 2 * np.pi, self.n_per_m.size)
-        right = left if self.p["tracks"] == "identical" else rng.uniform(0, 2 * np.pi, self.n_per_m.size)
-        self.phases = np.stack([left, right])
+
+        def track() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            n_per_m = edges[:-1] * (edges[1:] / edges[:-1]) ** rng.uniform(size=edges.size - 1)
+            phase = rng.uniform(0, 2 * np.pi, n_per_m.size)
+            return n_per_m, np.sqrt(2 * self.psd_m3(n_per_m) * np.diff(edges)), phase
+
+        left = track()
+        self.tracks = (left, left if self.p["tracks"] == "identical" else track())
         self.delay_s = self._wheelbase() / speed
 
-    def _track(self, tau: np.ndarray, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """z and dz/dt of one track. On a uniform grid, per block of B samples starting at t0:
-        z = Re(E c), c_i = A_i exp(j (w_i t0 + phi_i)), E_ji = exp(j w_i j dt) (computed once), so
-        each block is one complex matrix-vector product instead of B x N cosines."""
-        omega = 2 * np.pi * self.n_per_m * self.p["speed_m_per_s"]
-        coef = self.amp_m * np.exp(1j * phase)
+    def _track(
+        self, tau: np.ndarray, track: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """z and dz/dt of one track (n_i, A_i, phi_i). On a uniform grid, per block of B samples
+        starting at t0: z = Re(E c), c_i = A_i exp(j (w_i t0 + phi_i)), E_ji = exp(j w_i j dt)
+        (computed once), so each block is one complex matrix-vector product instead of B x N cosines."""
+        n_per_m, amp_m, phase = track
+        omega = 2 * np.pi * n_per_m * self.p["speed_m_per_s"]
+        coef = amp_m * np.exp(1j * phase)
         z = np.empty(tau.size)
         v = np.empty(tau.size)
         block = 2048
@@ -398,10 +406,11 @@ class SpectralRoad(Signal):
         return z, v
 
     def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        zfl, vfl = self._track(tau, self.phases[0])
-        zfr, vfr = self._track(tau, self.phases[1])
-        zrl, vrl = self._track(tau - self.delay_s, self.phases[0])
-        zrr, vrr = self._track(tau - self.delay_s, self.phases[1])
+        left, right = self.tracks
+        zfl, vfl = self._track(tau, left)
+        zfr, vfr = self._track(tau, right)
+        zrl, vrl = self._track(tau - self.delay_s, left)
+        zrr, vrr = self._track(tau - self.delay_s, right)
         return np.stack([zfl, zfr, zrl, zrr]), np.stack([vfl, vfr, vrl, vrr])
 
 
