@@ -1,0 +1,94 @@
+"""``rig tire fit|plot`` and ``rig diff plot``: thin commands over :mod:`rig.track` (issue 9)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rig.errors import ConfigError
+from rig.track.diff import Differential, bias_envelope, plot_bias_diagram
+from rig.track.tire import load_tire, save_tire
+from rig.track.tirefit import fit_tire, plot_tire_surface, read_tire_csv, write_fit_report
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    tire = subparsers.add_parser("tire", help="Magic Formula tyre: fit coefficients to test data, plot")
+    sub = tire.add_subparsers(dest="tire_command", metavar="SUBCOMMAND")
+    sub.required = True
+
+    p = sub.add_parser("fit", help="least-squares fit of MF-5.2 coefficients to a tyre-data CSV")
+    p.add_argument(
+        "data", metavar="DATA.csv", help="columns slip_angle_rad, fz_n, fy_n [, camber_rad, slip_ratio, fx_n]"
+    )
+    p.add_argument("-o", "--output", required=True, metavar="TIRE.yaml", help="coefficient file to write")
+    p.add_argument("--report", metavar="DIR", help="write fit_report.md and fy_surface.png here")
+    p.add_argument(
+        "--initial",
+        metavar="TIRE.yaml",
+        help="starting coefficients; its longitudinal/combined sections are kept for lateral-only data",
+    )
+    p.add_argument("--fz0", type=float, default=None, help="nominal load fz0_n, N (default: median load)")
+    p.add_argument("--name", default=None, help="tyre name in the YAML (default: output file stem)")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("plot", help="lateral-force surface of a coefficient file (seed 000 Fig 1)")
+    p.add_argument("tire", metavar="TIRE.yaml")
+    p.add_argument("-o", "--output", required=True, metavar="PNG")
+    p.add_argument("--data", metavar="DATA.csv", help="overlay these test points")
+    p.set_defaults(func=cmd_plot)
+
+    diff = subparsers.add_parser("diff", help="differential tools")
+    sub = diff.add_subparsers(dest="diff_command", metavar="SUBCOMMAND")
+    sub.required = True
+    p = sub.add_parser("plot", help="bias diagram of a differential (seed 000 Fig 2)")
+    p.add_argument("--kind", choices=("open", "locked", "lsd"), default="lsd", help="default lsd")
+    p.add_argument("--bias-ratio", type=float, default=2.0, help="torque bias ratio TBR >= 1 (default 2)")
+    p.add_argument("--preload", type=float, default=0.0, help="clutch preload, N m (default 0)")
+    p.add_argument("--max-torque", type=float, default=1000.0, help="drive-torque axis limit, N m")
+    p.add_argument("-o", "--output", required=True, metavar="PNG")
+    p.set_defaults(func=cmd_diff_plot)
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    if not out.parent.is_dir():
+        raise ConfigError(f"{out}: cannot write tyre file: directory {out.parent} does not exist")
+    data = read_tire_csv(args.data)
+    initial = load_tire(args.initial) if args.initial else None
+    result = fit_tire(data, initial=initial, fz0_n=args.fz0, name=args.name or out.stem)
+    try:
+        save_tire(
+            result.tire,
+            out,
+            header=f"Fitted by `rig tire fit` to {args.data} ({result.n_points} points), "
+            f"RMS Fy {result.rms_fy_n:.3f} N, R^2 {result.r2_fy:.6f}\n"
+            f"Coefficients: MF-5.2 (Pacejka 2006, Section 4.3.2); conventions in rig/track/tire.py.",
+        )
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot write tyre file: {err.strerror or err}") from err
+    print(result.report_markdown(), end="")
+    print(f"wrote {out}")
+    if args.report:
+        for path in write_fit_report(result, data, args.report):
+            print(f"wrote {path}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    tire = load_tire(args.tire)
+    data = read_tire_csv(args.data) if args.data else None
+    print(f"wrote {plot_tire_surface(tire, args.output, data=data)}")
+    return 0
+
+
+def cmd_diff_plot(args: argparse.Namespace) -> int:
+    if args.max_torque <= 0:
+        raise ConfigError(f"--max-torque: must be > 0 N m, got {args.max_torque!r}")
+    diff = Differential(args.kind, bias_ratio=args.bias_ratio, preload_n_m=args.preload)
+    env = bias_envelope(diff, args.max_torque)
+    print(
+        f"{diff.kind}: TBR {diff.bias_ratio:g}, preload {diff.preload_n_m:g} N m; locked while "
+        f"|T_left - T_right| <= {env.capacity_n_m:.4g} N m at {args.max_torque:g} N m drive"
+    )
+    print(f"wrote {plot_bias_diagram(diff, args.output, max_drive_torque_n_m=args.max_torque)}")
+    return 0
