@@ -80,9 +80,10 @@ def test_new_element_is_one_class_usable_from_yaml(digressive):
 
 def test_unknown_element_type_lists_valid_ones(tmp_path):
     data = yaml.safe_load((CARS / "fsae.yaml").read_text())
-    data["elements"] = [{"type": "lift_off", "corner": "fl"}]
+    data["elements"] = [{"type": "no_such_element", "corner": "fl"}]
+    # other modules (rig.diagnose.effects) register more types: match the model's own, in sorted order
     with pytest.raises(
-        Exception, match=r"unknown element type 'lift_off'; valid types: bilinear_damper, bump_stop"
+        Exception, match=r"unknown element type 'no_such_element'; valid types: .*bilinear_damper, bump_stop"
     ):
         car_from_dict(data, "fsae.yaml")
 

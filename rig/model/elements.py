@@ -16,6 +16,12 @@ A *non-linear* element implements ``force(q, qd, u, t) -> generalised force`` (s
 ``law(delta, delta_d, t)`` on one connection; the integrator evaluates all their connections in one matrix
 product. Adding an effect (bump stop, friction, digressive damper, ...) is adding ONE class here
 decorated with :func:`register_element`; car YAML files then list it under ``elements:`` by its ``type_name``.
+
+An element may also bring its own generalised coordinates: ``extra_dofs`` names them (appended after the
+wheels, in element order; elements naming the same DoF share it), and its ``kinematics(asm)`` hook, called
+before anything stamps, may add terms to how body points move (``asm.add_point_term``). M, C, K, B, the
+outputs (``<dof>``, ``_d``, ``_dd``), the Stepper, modes and FRFs then follow from the larger assembly; a
+model without such elements is unchanged. :class:`ChassisTorsion` is the example.
 """
 
 from __future__ import annotations
@@ -46,10 +52,19 @@ class Element:
     defaults: ClassVar[dict[str, float]] = {}
     #: The element attaches to corners (YAML key ``corner``: a corner, a list, ``front``/``rear``/``all``).
     per_corner: ClassVar[bool] = True
+    #: Not per corner: the element attaches to one axle (YAML key ``axle``), else to the whole car (no key).
+    per_axle: ClassVar[bool] = True
     linear: ClassVar[bool] = True
+    #: Generalised coordinates the element adds to the model (module docstring).
+    extra_dofs: ClassVar[tuple[str, ...]] = ()
+    #: Model kinds the element belongs to (None: all); :func:`rig.model.build_model` leaves it out of others.
+    kinds: ClassVar[tuple[str, ...] | None] = None
 
     def __init__(self, name: str):
         self.name = name
+
+    def kinematics(self, asm: Assembly) -> None:
+        """Called before any element stamps: add the element's DoFs to the body kinematics (default none)."""
 
     def stamp(self, asm: Assembly) -> None:
         raise NotImplementedError
@@ -336,6 +351,75 @@ class HeaveSpring(Element):
         asm.add_stiffness(d, e, self.k * len(parts) / 2)
 
 
+@register_element
+class ChassisTorsion(Element):
+    """Chassis torsional compliance: the sprung mass as a front and a rear half joined by a torsion spring
+    (the twin-roll-inertia chassis model of Deakin, Crolla, Ramirez & Hanley, "The effect of chassis
+    stiffness on race car handling balance", SAE 2000-01-3554).
+
+    The halves carry ``s I`` and ``(1 - s) I`` of the roll inertia ``I`` (``s`` = ``front_share``; 0 means
+    the static front weight fraction ``b / (a + b)``) and roll by ``phi_f``, ``phi_r``. Coordinates: the
+    inertia-weighted roll ``theta_r = s phi_f + (1 - s) phi_r`` (the model's roll DoF, so the sprung mass
+    element is unchanged) and the twist ``theta_t = phi_f - phi_r`` (extra DoF), so
+
+        phi_f = theta_r + (1 - s) theta_t,   phi_r = theta_r - s theta_t,
+        T = I theta_r'^2 / 2 + s (1 - s) I theta_t'^2 / 2,   U = k_t theta_t^2 / 2 (+ c_t on theta_t').
+
+    Between the axles the roll varies linearly with x (a uniform torsion tube; points ahead of the front
+    axle roll with the front half, behind the rear axle with the rear): a body point (x, y) moves by
+    ``y (theta_r + (w(x) - s) theta_t)``, ``w = clip((x + b) / (a + b), 0, 1)``. Heave and pitch are those
+    of the rigid body. As ``k_t -> inf``, ``theta_t -> 0`` and the modes tend to the rigid car's
+    (tests/test_model_torsion.py). Full car only.
+    """
+
+    type_name = "chassis_torsion"
+    params: ClassVar[dict[str, str]] = {
+        "k_t_n_m_per_rad": "pos",
+        "c_t_n_m_s_per_rad": "nonneg",
+        "front_share": "nonneg",
+    }
+    defaults: ClassVar[dict[str, float]] = {"c_t_n_m_s_per_rad": 0.0, "front_share": 0.0}
+    per_corner = False
+    per_axle = False
+    extra_dofs: ClassVar[tuple[str, ...]] = ("theta_t",)
+    kinds: ClassVar[tuple[str, ...] | None] = ("full7",)
+
+    def __init__(
+        self, name: str, k_t_n_m_per_rad: float, c_t_n_m_s_per_rad: float = 0.0, front_share: float = 0.0
+    ):
+        super().__init__(name)
+        self.k_t, self.c_t, self.front_share = k_t_n_m_per_rad, c_t_n_m_s_per_rad, front_share
+
+    def share(self, car: CarConfig) -> float:
+        s = self.front_share or car.b_m / car.wheelbase_m
+        if not 0.0 < s < 1.0:
+            raise ConfigError(f"{car.path}: elements.{self.name}.front_share: expected 0 < s < 1, got {s!r}")
+        return s
+
+    def kinematics(self, asm: Assembly) -> None:
+        car, s = asm.car, self.share(asm.car)
+        twist = asm.body_row("theta_t")
+
+        def term(x_m: float, y_m: float) -> np.ndarray:
+            w = min(max((x_m + car.b_m) / car.wheelbase_m, 0.0), 1.0)
+            return (y_m * (w - s)) * twist
+
+        asm.add_point_term(term)
+
+    def stamp(self, asm: Assembly) -> None:
+        s, inertia = self.share(asm.car), asm.car.roll_inertia_kg_m2 or 0.0
+        if inertia <= 0:
+            raise ConfigError(
+                f"{asm.car.path}: mass.roll_inertia_kg_m2: chassis torsion needs a roll inertia > 0"
+            )
+        row = asm.body_row("theta_t")
+        asm.add_mass(row, s * (1.0 - s) * inertia)
+        zero = np.zeros(len(asm.input_names))
+        asm.add_stiffness(row, zero, self.k_t)
+        if self.c_t:
+            asm.add_damping(row, zero, self.c_t)
+
+
 _CORNER_SETS = {"front": ("fl", "fr"), "rear": ("rl", "rr"), "all": ("fl", "fr", "rl", "rr")}
 
 
@@ -354,9 +438,9 @@ def validate_element_spec(spec: Mapping[str, Any], key: str, car: CarConfig, chk
             f"{key}.type",
             f"unknown element type {type_name!r}{hint}; valid types: {', '.join(sorted(ELEMENT_TYPES))}",
         )
-    where = "corner" if cls.per_corner else "axle"
+    where = ("corner",) if cls.per_corner else ("axle",) if cls.per_axle else ()
     required = tuple(p for p in cls.params if p not in cls.defaults)
-    chk.keys(spec, key, ("type", where, *required), ("name", *cls.defaults))
+    chk.keys(spec, key, ("type", *where, *required), ("name", *cls.defaults))
     out: dict[str, Any] = {"type": type_name}
     if "name" in spec:
         if not isinstance(spec["name"], str) or not spec["name"]:
@@ -375,7 +459,7 @@ def validate_element_spec(spec: Mapping[str, Any], key: str, car: CarConfig, chk
                 f"expected fl, fr, rl, rr, front, rear, all or a list of corners, got {raw!r}",
             )
         out["corner"] = raw if isinstance(raw, str) else list(raw)
-    else:
+    elif cls.per_axle:
         if spec["axle"] not in ("front", "rear"):
             raise chk.fail(f"{key}.axle", f"expected 'front' or 'rear', got {spec['axle']!r}")
         out["axle"] = spec["axle"]
@@ -394,6 +478,8 @@ def elements_from_spec(spec: Mapping[str, Any]) -> list[Element]:
         )
     kwargs = {**cls.defaults, **{p: spec[p] for p in cls.params if p in spec}}
     base = spec.get("name", spec["type"])
+    if not cls.per_corner and not cls.per_axle:
+        return [cls(name=base, **kwargs)]
     if not cls.per_corner:
         return [cls(name=spec.get("name", f"{base}_{spec['axle']}"), axle=spec["axle"], **kwargs)]
     raw = spec["corner"]

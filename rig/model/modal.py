@@ -6,8 +6,9 @@ Damped poles are the eigenvalues of the state matrix A (seed 000's form). A comp
 give ``wn = sqrt(l1 l2)``, ``zeta = -(l1 + l2) / (2 wn) >= 1`` and ``wd = 0``. Undamped natural frequencies
 come from ``K phi = w^2 M phi``; each damped mode is matched to an undamped one by the modal assurance
 criterion (MAC, Hungarian assignment). A mode is labelled by where its kinetic energy sits
-(``T_i = M_ii |phi_i|^2 / 2``): heave, pitch or roll when a sprung-mass coordinate dominates, else a wheel-hop
-mode (``wheel_hop_<corner>``, or ``wheel_hop_<axle>_in_phase|anti_phase`` when both wheels of an axle move).
+(``T_i = M_ii |phi_i|^2 / 2``): heave, pitch or roll when a sprung-mass coordinate dominates (``twist`` for
+the chassis twist ``theta_t``; an element's other extra DoF gives its own name), else a wheel-hop mode
+(``wheel_hop_<corner>``, or ``wheel_hop_<axle>_in_phase|anti_phase`` when both wheels of an axle move).
 Non-linear elements enter through their linearisation at static equilibrium.
 """
 
@@ -24,7 +25,7 @@ from rig.errors import ConfigError
 from rig.model.config import CarConfig
 from rig.model.model import Model, build_model
 
-_BODY_LABELS = {"z_s": "heave", "theta_p": "pitch", "theta_r": "roll"}
+_BODY_LABELS = {"z_s": "heave", "theta_p": "pitch", "theta_r": "roll", "theta_t": "twist"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,8 +90,8 @@ def _labels(shapes: list[np.ndarray], energies: np.ndarray, dofs: Sequence[str])
     """One label per mode. Modes are assigned one-to-one to the sprung-mass DoFs and to as many "wheel"
     slots as there are wheel DoFs, maximising the summed kinetic-energy fraction (a wheel slot scores a mode's
     total wheel energy, so a mode with energy spread over four wheels still counts as a wheel mode)."""
-    body = [i for i, d in enumerate(dofs) if d in _BODY_LABELS]
-    wheel = [i for i, d in enumerate(dofs) if d not in _BODY_LABELS]
+    body = [i for i, d in enumerate(dofs) if not d.startswith("z_u_")]
+    wheel = [i for i, d in enumerate(dofs) if d.startswith("z_u_")]
     score = np.hstack(
         [energies[:, body], np.repeat(energies[:, wheel].sum(axis=1, keepdims=True), len(wheel), axis=1)]
     )
@@ -98,7 +99,9 @@ def _labels(shapes: list[np.ndarray], energies: np.ndarray, dofs: Sequence[str])
     labels = [""] * len(shapes)
     for r, c in zip(rows, cols, strict=True):
         labels[r] = (
-            _BODY_LABELS[dofs[body[c]]] if c < len(body) else _wheel_label(shapes[r], energies[r], dofs)
+            _BODY_LABELS.get(dofs[body[c]], dofs[body[c]])
+            if c < len(body)
+            else _wheel_label(shapes[r], energies[r], dofs)
         )
     return labels
 

@@ -18,13 +18,16 @@ Model kinds (all assembled from the same elements, differing only in their kinem
   model with the suspension acting on the road directly.
 - ``roll4``: ``z_s, theta_r, z_u_left, z_u_right``: pitch locked, front and rear wheels of a side tied.
 - ``quarter``: ``z_s, z_u_<corner>`` with the corner's static share of the sprung mass (seed 002 eqs 6-7).
+
+Elements may add DoFs of their own (``Element.extra_dofs``, e.g. the chassis twist ``theta_t``): they come
+after the wheels, so a model without such elements keeps its DoFs, matrices and outputs.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -60,17 +63,16 @@ class StateSpace(NamedTuple):
 class Assembly:
     """What elements stamp into: kinematic rows and the M, C, K, B matrices and named outputs."""
 
-    def __init__(self, car: CarConfig, kind: str, corner: str):
+    def __init__(self, car: CarConfig, kind: str, corner: str, extra_dofs: Sequence[str] = ()):
         self.car, self.kind = car, kind
         self.has_wheel = car.front.has_wheel
-        if kind == "quarter":
-            self.groups = {corner: corner}
-        else:
-            self.groups = dict(_GROUPS[kind])
+        self.groups = _groups(kind, corner)
         self.corners = tuple(c for c in CORNERS if c in self.groups)
         group_names = tuple(dict.fromkeys(self.groups.values()))
         body = _BODY_DOFS[kind]
-        self.dof_names = body + (tuple(f"z_u_{g}" for g in group_names) if self.has_wheel else ())
+        wheels = tuple(f"z_u_{g}" for g in group_names) if self.has_wheel else ()
+        self.dof_names = body + wheels + tuple(extra_dofs)
+        self._point_terms: list[Callable[[float, float], np.ndarray]] = []
         n = len(self.dof_names)
         self._eye = np.eye(n)
         self.actuators = {} if kind == "quarter" else dict(car.actuators)
@@ -96,8 +98,16 @@ class Assembly:
         return self._eye[self.dof_names.index(dof)] if dof in self.dof_names else np.zeros(self.n)
 
     def point_row(self, x_m: float, y_m: float) -> np.ndarray:
-        """Vertical displacement of the body point (x, y): ``z_s + x theta_p + y theta_r`` (Appendix B)."""
-        return self.body_row("z_s") + x_m * self.body_row("theta_p") + y_m * self.body_row("theta_r")
+        """Vertical displacement of the body point (x, y): ``z_s + x theta_p + y theta_r`` (Appendix B),
+        plus the terms of extra DoFs (:meth:`add_point_term`)."""
+        row = self.body_row("z_s") + x_m * self.body_row("theta_p") + y_m * self.body_row("theta_r")
+        for term in self._point_terms:
+            row = row + term(x_m, y_m)
+        return row
+
+    def add_point_term(self, term: Callable[[float, float], np.ndarray]) -> None:
+        """Make body points move also by ``term(x, y) . q`` (an element's extra DoF, e.g. chassis twist)."""
+        self._point_terms.append(term)
 
     def corner_row(self, corner: str) -> np.ndarray:
         p = self.car.corner_point(corner) if not self.car.quarter_only else None
@@ -267,6 +277,11 @@ class Model:
         }
 
 
+def _groups(kind: str, corner: str) -> dict[str, str]:
+    """Corner -> wheel DoF group of the model kind (the quarter car keeps one corner)."""
+    return {corner: corner} if kind == "quarter" else dict(_GROUPS[kind])
+
+
 def _index(names: Sequence[str], name: str, what: str) -> int:
     try:
         return names.index(name)
@@ -308,17 +323,22 @@ def build_model(
         raise ConfigError(f"{car.path}: corner: expected one of {', '.join(CORNERS)}, got {corner!r}")
     if kind == "quarter" and not car.front.has_wheel:
         raise ConfigError(f"{car.path}: kind: a quarter car needs tyres and unsprung masses")
-    asm = Assembly(car, kind, corner)
-    std = standard_elements(_quarter_car(car, corner) if kind == "quarter" else car, asm.corners)
+    groups = _groups(kind, corner)
+    corners = tuple(c for c in CORNERS if c in groups)
+    std = standard_elements(_quarter_car(car, corner) if kind == "quarter" else car, corners)
     specs = list(car.elements) + (list((car.truth or {}).get("elements", [])) if include_truth else [])
     extra = [e for spec in specs for e in elements_from_spec(spec)]
     extra += [copy.copy(e) for e in elements]  # elements bind to one model: never share an instance
-    extra = [e for e in extra if getattr(e, "corner", None) in (None, *asm.corners)]
+    extra = [e for e in extra if getattr(e, "corner", None) in (None, *corners)]
+    extra = [e for e in extra if e.kinds is None or kind in e.kinds]
     all_elements = std + extra
     names = [e.name for e in all_elements]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise ConfigError(f"{car.path}: elements: duplicate element names {', '.join(dupes)}")
+    asm = Assembly(car, kind, corner, tuple(dict.fromkeys(d for e in all_elements for d in e.extra_dofs)))
+    for e in all_elements:
+        e.kinematics(asm)
     nonlinear = [e for e in all_elements if not e.linear]
     for e in all_elements:
         if e.linear:
