@@ -132,32 +132,70 @@ def test_two_hidden_effects_both_named(pair, seed):
 
 
 def test_seed000_pattern_pitch_19_percent_high():
-    """Seed 000's table: measured pitch about 19 % above the model. Hidden cause here: a front heave spring
-    sized so the truth car's pitch pole is 19 % above the nominal's; the diagnosis must name it and the
-    corrected model must reproduce the measured (circle-fit) heave, pitch and roll frequencies when the same
-    circle fit is applied to its FRFs. (The split roll mode is not reproduced: see the report.)"""
+    """Seed 000's table: measured pitch about 19 % above the model and a split roll mode (10.48/11.90 Hz
+    there, 10.88 in theory). Hidden here: a sprung pitch inertia error sized so the truth car's pitch pole is
+    19 % above the nominal's, and chassis torsional compliance with k_t drawn in 300-600 N m/deg (a soft FSAE
+    space frame; uncoupled, this car's front and rear halves would roll on their own axles at 10.45 and
+    12.05 Hz, 15 % apart, so no k_t gives the seed's 13.5 % split). The diagnosis must name both and fit
+    them within 15 %, and the corrected model must reproduce the measured table: the same circle fit (seed
+    000's method) on its FRFs and on the measured ones agrees within 3 % per mode (1.3 lines of 0.25 Hz at
+    the 11 Hz roll mode; measured: within 0.4 %), including both peaks of the split roll mode (here roll
+    11.1 Hz and chassis twist 15.6 Hz)."""
     import scipy.optimize
 
+    from rig.analysis.modal_id import circle_fit
+    from rig.diagnose.fit import State, predictions
     from rig.model import build_model
     from rig.model.modal import modes
 
     car = random_car(41)
+    k_t = float(np.random.default_rng(41).uniform(300.0, 600.0)) * 180.0 / np.pi  # N m/rad
+    torsion = ("chassis_torsion", [1.0 / k_t])
 
-    def pitch_hz(rate):
-        truth = with_truth(car, [("heave_spring_front", [rate])])
-        return next(m.wn_hz for m in modes(build_model(truth, include_truth=True)) if m.name == "pitch")
+    def poles(c, truth=True):
+        return {m.name: m.wn_hz for m in modes(build_model(c, include_truth=truth))}
 
-    target = 1.19 * pitch_hz(1e-6)
-    rate = scipy.optimize.brentq(lambda r: pitch_hz(r) - target, 1.0, 10 * car.front.wheel_rate_n_per_m)
-    d = diagnose(car, sessions(with_truth(car, [("heave_spring_front", [rate])]), car, 41))
-    assert d.named[0] == "heave_spring_front", d.named
-    rows = {r["mode"]: (r, c) for r, c in zip(d.modal["nominal"], d.modal["corrected"], strict=True)}
+    def pitch_hz(scale):
+        return poles(with_truth(car, [("pitch_inertia", [scale]), torsion]))["pitch"]
+
+    nominal_poles = poles(car, truth=False)
+    scale = scipy.optimize.brentq(lambda s: pitch_hz(s) - 1.19 * nominal_poles["pitch"], 0.6, 1.0)
+    truth = with_truth(car, [("pitch_inertia", [scale]), torsion])
+    d = diagnose(car, sessions(truth, car, 41))
+    assert sorted(d.named) == ["chassis_torsion", "pitch_inertia"], d.named
+    fitted = dict(d.final.added)
+    assert abs(fitted["pitch_inertia"][0] - scale) <= 0.15 * abs(1.0 - scale), (fitted, scale)
+    assert 1.0 / fitted["chassis_torsion"][0] == pytest.approx(k_t, rel=0.15), (fitted, k_t)
+    # the corrected model's poles are the truth car's (heave, pitch, roll and the new twist mode)
+    corrected_poles, truth_poles = poles(d.final.car, truth=False), poles(truth)
+    for mode in ("heave", "pitch", "roll", "twist"):
+        assert corrected_poles[mode] == pytest.approx(truth_poles[mode], rel=0.01), mode
+    assert "twist" not in nominal_poles
+    assert corrected_poles["pitch"] / nominal_poles["pitch"] == pytest.approx(1.19, abs=0.02)
     # like for like: the same circle fit on the model's FRFs and on the measured ones (seed 000's method)
+    rows = {r["mode"]: (r, c) for r, c in zip(d.modal["nominal"], d.modal["corrected"], strict=True)}
     for mode in ("heave", "pitch", "roll"):
         nominal, corrected = rows[mode]
         measured = corrected["fn_measured_hz"][0]
         assert abs(corrected["fn_model_fit_hz"][0] - measured) <= 0.03 * measured, (mode, corrected)
-    # seed 000's comparison: measured pitch about 19 % above the nominal model's theoretical frequency
-    nominal, corrected = rows["pitch"]
-    assert nominal["fn_measured_hz"][0] / nominal["fn_theory_hz"] == pytest.approx(1.19, abs=0.04)
-    assert corrected["fn_theory_hz"] / nominal["fn_theory_hz"] == pytest.approx(1.19, abs=0.04)
+    # seed 000's comparison: measured pitch about 19 % above the nominal model
+    nominal, _ = rows["pitch"]
+    assert nominal["fn_measured_hz"][0] / nominal["fn_model_fit_hz"][0] == pytest.approx(1.19, abs=0.04)
+    # the split roll mode: every peak of the roll session's roll FRF, circle-fitted
+    k = [m.name for m in d.meas].index("roll")
+    m = d.meas[k]
+    i = m.names.index("roll")
+
+    def roll_fits(h):
+        spec = m.specs[i]
+        kw = {"output_order": spec.shown_output_order, "input_order": spec.shown_input_order}
+        fits = circle_fit(
+            m.f_hz, h, band_hz=(5.0, 20.0), valid=m.coherence[i] >= 0.8, prominence_rel=0.02, **kw
+        )
+        return [c.fn_hz for c in fits]
+
+    measured = roll_fits(m.h[i])
+    assert len(measured) == 2 and measured[0] == pytest.approx(truth_poles["roll"], rel=0.03), measured
+    assert measured[1] == pytest.approx(truth_poles["twist"], rel=0.03), measured
+    assert len(roll_fits(predictions(State(car), d.meas)[k][i])) == 1
+    np.testing.assert_allclose(roll_fits(predictions(d.final, d.meas)[k][i]), measured, rtol=0.03)

@@ -1,12 +1,15 @@
 """``rig diagnose SESSION.mcap [MORE.mcap ...] --model CAR.yaml -o OUTDIR [--json]``.
 
-Thin CLI over rig.diagnose."""
+Thin CLI over rig.diagnose: rig sessions (with wheelpan channels) go to the FRF workflow
+(rig.diagnose.report); car logs without a road input (``rig import`` of hammer and bump tests) to the
+modal-only comparison (rig.diagnose.modal_only)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,15 +27,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from rig.diagnose.report import _jsonable, run
+    from rig.analysis.reader import read_session
+    from rig.diagnose import modal_only
+    from rig.errors import ConfigError
+
+    sessions = [read_session(p) for p in args.sessions]
+    road = [modal_only.has_road_input(s) for s in sessions]
+    if not any(road):
+        result = modal_only.run(sessions, args.model, args.outdir, max_effects=args.max_effects)
+        return _print_modal(result, args) if not args.json else _print_json(result)
+    if not all(road):
+        logs = [s.path for s, r in zip(sessions, road, strict=True) if not r]
+        raise ConfigError(
+            f"{', '.join(logs)}: no wheelpan channels (car logs) among rig sessions; diagnose car logs "
+            "(modal-only) and rig sessions (FRFs) in separate runs"
+        )
+    from rig.diagnose.report import run
 
     result = run(
         args.sessions, args.model, args.outdir, max_effects=args.max_effects, plots=not args.no_plots
     )
     if args.json:
-        json.dump(_jsonable(result), sys.stdout, indent=1)
-        sys.stdout.write("\n")
-        return 0
+        return _print_json(result)
     print(result["verdict"])
     for step in result["steps"]:
         w = step["winner"]
@@ -46,5 +62,39 @@ def _run(args: argparse.Namespace) -> int:
     print(
         f"gap {g0['gap_db']:.3f} -> {g1['gap_db']:.3f} dB, excess over noise floor {g0['excess_db']:.3f} -> "
         f"{g1['excess_db']:.3f} dB; outputs in {args.outdir}"
+    )
+    return 0
+
+
+def _print_json(result: dict[str, Any]) -> int:
+    from rig.diagnose.modal_only import jsonable
+
+    json.dump(jsonable(result), sys.stdout, indent=1)
+    sys.stdout.write("\n")
+    return 0
+
+
+def _fmt(x: float | None, spec: str = ".2f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _print_modal(result: dict[str, Any], args: argparse.Namespace) -> int:
+    print(f"{result['verdict']} (modal-only: no road input)")
+    for e in result["final_effects"]:
+        vals = ", ".join(
+            f"{p}={v:.4g}+-{sd:.2g} {u}"
+            for p, v, sd, u in zip(e["params"], e["values"], e["std"], e["units"], strict=True)
+        )
+        print(f"  {e['effect']}: {vals}")
+    print(f"  {'mode':22s} {'measured fn/zeta':>18s} {'nominal':>14s} {'corrected':>14s}")
+    for r in result["modes"]:
+        print(
+            f"  {r['mode']:22s} {_fmt(r['fn_measured_hz']):>8s} Hz {_fmt(r['zeta_measured'], '.3f'):>6s} "
+            f"{_fmt(r['fn_nominal_hz']):>7s} {_fmt(r['zeta_nominal'], '.3f'):>6s} "
+            f"{_fmt(r['fn_corrected_hz']):>7s} {_fmt(r['zeta_corrected'], '.3f'):>6s}"
+        )
+    print(
+        f"chi2 of the modal deltas {result['chi2_before']:.1f} -> {result['chi2_after']:.1f} "
+        f"({result['n_residuals']} residuals); outputs in {args.outdir}"
     )
     return 0

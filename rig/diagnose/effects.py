@@ -16,6 +16,11 @@ Element classes registered here (YAML ``type``):
   spring (a spring-rate or motion-ratio error: wheel rate = k MR^2).
 - ``unsprung_mass`` (corner; ``mass_kg``, any sign): extra unsprung mass.
 - ``tyre_damping`` (corner; ``c_n_s_per_m``, any sign): extra tyre vertical damping.
+- ``body_inertia`` (car; ``pitch_kg_m2``, ``roll_kg_m2``, any sign): extra sprung pitch/roll inertia.
+- ``aero_ride_height`` (axle; ``sensitivity_per_m``): downforce that changes with the axle's ride height
+  (bilinear in the actuator force and the body motion; non-linear element).
+- ``tyre_rate`` (corner; ``rate_n_per_m``, any sign): extra tyre vertical rate.
+- ``tyre_liftoff`` (corner; ``preload_n``): the tyre cannot pull below its static load (non-linear).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rig.model.config import CarConfig
-from rig.model.elements import AntiRollBar, ConnectionElement, Element, register_element
+from rig.model.elements import AntiRollBar, ConnectionElement, Element, NonlinearElement, register_element
 
 if TYPE_CHECKING:
     from rig.model.model import Assembly
@@ -156,7 +161,7 @@ class ParamSpec:
     unit: str
 
 
-DcForce = Callable[[CarConfig, Sequence[float], Mapping[str, tuple[float, float]]], dict[str, float]]
+DcForce = Callable[[CarConfig, Sequence[float], Any], dict[str, float]]
 
 
 @dataclass(frozen=True)
@@ -185,7 +190,22 @@ class Effect:
     travel and velocity standard deviations (at the damper) are ``stats[corner] = (sigma_x, sigma_v)``."""
     dc_force: DcForce | None = None
     """Effects with an even (asymmetric) force law: the mean force ``E[law]`` (N, at the damper, the element's
-    sign) per corner for a session's damper statistics; it jacks the car off its static ride height."""
+    sign) per corner for a session (:class:`rig.diagnose.measure.SessionFrfs`: its damper statistics or
+    recorded travels); it jacks the car off its static ride height."""
+    session: Callable[[CarConfig, Sequence[float], Any], CarConfig] | None = None
+    """Effects whose linear form depends on the session's plan (static aero load): the car for one
+    :class:`rig.diagnose.measure.SessionFrfs` (used instead of ``linearise``)."""
+    feedback: Callable[[CarConfig, Sequence[float], Any], dict[str, np.ndarray]] | None = None
+    """Non-linear effects whose force is a function of recorded signals (a bump stop of the damper travel):
+    ``damper_<c>`` (force at the damper, the element's sign) or ``tyre_<c>`` (force on the tyre connection,
+    adds to the contact load) -> N on the session's samples. The fit treats
+    it as one more measured input of the linear model (internal feedback of the outputs, Adams & Allemang
+    2000, "NIFO"): exact at any amplitude, where a statistical linearisation is not."""
+    signatures: tuple[str, ...] | None = None
+    """Data signatures that make a non-linear or plan-dependent effect a candidate (any of ``amplitude``:
+    FRFs change between amplitudes, ``jacking``: mean damper travel off the model's, ``clipping``: a
+    contact load clipped at zero, ``aero``: a session with static aero load); None: linear effects always,
+    non-linear ones by ``dc_force`` (jacking) or else amplitude dependence."""
 
     def params(self, car: CarConfig) -> tuple[ParamSpec, ...]:
         return self.bounds(car)
@@ -443,10 +463,9 @@ def _asymmetry(axle: str) -> Effect:
             lambda c, sx, sv: {"type": "suspension_damping", "c_n_s_per_m": 0.5 * (v[0] + v[1])},
         )
 
-    def dc_force(
-        car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]
-    ) -> dict[str, float]:
+    def dc_force(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, float]:
         # E[c_b v+ + c_r v-] for v ~ N(0, sigma_v^2): (c_b - c_r) sigma_v / sqrt(2 pi)
+        stats = meas.stats
         return {
             c: (v[0] - v[1]) * stats[c][1] / math.sqrt(2 * math.pi) for c in AXLE_CORNERS[axle] if c in stats
         }
@@ -516,6 +535,382 @@ def _acc_gain() -> Effect:
     )
 
 
+def _chassis_torsion() -> Effect:
+    """Chassis torsional compliance (rig.model.elements.ChassisTorsion), fitted as the twist compliance
+    ``1 / k_t`` (0 = the rigid nominal car, so the fit starts at no effect and the response is smooth)."""
+    k_min = 100.0 * 180.0 / math.pi  # N m/rad: 100 N m/deg, a very soft space frame
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {"type": "chassis_torsion", "name": name, "k_t_n_m_per_rad": 1.0 / float(v[0])}
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        if float(v[0]) <= 1e-9:  # k_t > 1e9 N m/rad: rigid
+            return car
+        return dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"chassis_torsion_{len(car.elements)}"))
+        )
+
+    return Effect(
+        name="chassis_torsion",
+        title="chassis torsional compliance (front and rear body halves joined by a torsion spring k_t)",
+        kind="linear",
+        signature=(
+            "the roll mode splits in two: an extra chassis-twist mode between roll and wheel hop (roll FRF "
+            "second peak, roll frequency slightly down); front and rear body roll differ, so the warp "
+            "(diagonal) response grows; heave and pitch unchanged"
+        ),
+        bounds=lambda car: (ParamSpec("compliance_rad_per_n_m", 0.0, 1.0 / k_min, 0.0, "rad/(N m)"),),
+        truth=lambda car, v: {"elements": [spec(v, "truth_chassis_torsion")]} if float(v[0]) > 1e-9 else {},
+        apply=apply,
+    )
+
+
+# ------------------------------------------------------------------ bump stop, inertia, aero, tyre lift-off
+
+
+def _phi(x: float) -> float:
+    return math.exp(-0.5 * x * x) / math.sqrt(2 * math.pi)
+
+
+def bump_stop_k_eq(gap_m: float, rate_n_per_m: float, sigma_x: float) -> float:
+    """Closed form of :func:`bump_stop_equivalent` for Gaussian travel ``x ~ N(0, s^2)``:
+    ``E[dF/dx] = k Q(g / s)`` (the fraction of time on the stop)."""
+    return rate_n_per_m * _q(gap_m / sigma_x) if sigma_x > 0 else 0.0
+
+
+def bump_stop_mean_force(gap_m: float, rate_n_per_m: float, sigma_x: float) -> float:
+    """``E[k max(x - g, 0)] = k (s phi(g / s) - g Q(g / s))`` for ``x ~ N(0, s^2)`` (N, pushes the car up)."""
+    if sigma_x <= 0:
+        return 0.0
+    z = gap_m / sigma_x
+    return rate_n_per_m * (sigma_x * _phi(z) - gap_m * _q(z))
+
+
+def bump_stop_equivalent(gap_m: float, rate_n_per_m: float, travel_m: np.ndarray) -> tuple[float, float]:
+    """Equivalent linearisation of a bump stop ``F = k max(x - g, 0)`` over a recorded damper travel ``x``
+    (m about static, compression positive): the least-squares rate ``E[F x'] / E[x'^2]`` (``x'`` = x minus
+    its mean; Caughey's criterion, = ``E[dF/dx]`` for Gaussian travel) and the mean force ``E[F]``. The
+    recorded travel, not a Gaussian of its RMS: the stop itself narrows the compression side."""
+    x = np.asarray(travel_m, float)
+    f = rate_n_per_m * np.maximum(x - gap_m, 0.0)
+    xc = x - np.mean(x)
+    return float(np.mean(f * xc) / max(float(np.mean(xc * xc)), 1e-30)), float(np.mean(f))
+
+
+def _bump_stop(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        k = car.corner(axle).spring_n_per_m
+        return (
+            ParamSpec("gap_m", 0.0, 0.008, 0.002, "m"),
+            ParamSpec("rate_n_per_m", 0.0, 6.0 * k, 1.5 * k, "N/m"),
+        )
+
+    def travels(meas: Any) -> dict[str, np.ndarray]:
+        return {c: meas.signals[f"damper_{c}"] for c in AXLE_CORNERS[axle] if f"damper_{c}" in meas.signals}
+
+    def feedback(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, np.ndarray]:
+        return {f"damper_{c}": v[1] * np.maximum(x - v[0], 0.0) for c, x in travels(meas).items()}
+
+    def dc_force(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, float]:
+        return {c: bump_stop_equivalent(v[0], v[1], x)[1] for c, x in travels(meas).items()}
+
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
+        return {
+            "type": "bump_stop",
+            "name": name,
+            "corner": axle,
+            "gap_m": max(float(v[0]), 0.0),
+            "rate_n_per_m": max(float(v[1]), 1e-9),
+        }
+
+    return Effect(
+        name=f"bump_stop_{axle}",
+        title=f"{axle} bump stop or packer (gap from static ride height and rate, at the damper)",
+        kind="nonlinear",
+        signature=(
+            "stiffening only in high-amplitude sessions (equivalent rate k Q(gap / sigma_x): the axle's "
+            "bounce frequency up and the FRFs differ between amplitudes), the axle's mean damper travel "
+            "pushed into rebound (E[F] = k (s phi - g Q)) with even harmonics; small-amplitude sessions "
+            "nominal"
+        ),
+        bounds=bounds,
+        truth=lambda car, v: {"elements": [spec(v, f"truth_bump_stop_{axle}")]},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"bump_stop_{axle}_{len(car.elements)}"))
+        ),
+        session=lambda car, v, meas: car,  # all of the stop's force is in ``feedback``
+        dc_force=dc_force,
+        feedback=feedback,
+        signatures=("amplitude", "jacking"),
+    )
+
+
+@register_element
+class BodyInertia(Element):
+    """Extra sprung pitch and roll inertia (kg m^2, any sign) about the CG: a car-file inertia error."""
+
+    type_name = "body_inertia"
+    params: ClassVar[dict[str, str]] = {"pitch_kg_m2": "any", "roll_kg_m2": "any"}
+    defaults: ClassVar[dict[str, float]] = {"pitch_kg_m2": 0.0, "roll_kg_m2": 0.0}
+    per_corner = False
+    per_axle = False
+
+    def __init__(self, name: str, pitch_kg_m2: float = 0.0, roll_kg_m2: float = 0.0):
+        super().__init__(name)
+        self.pitch, self.roll = pitch_kg_m2, roll_kg_m2
+
+    def stamp(self, asm: Assembly) -> None:
+        asm.add_mass(asm.body_row("theta_p"), self.pitch)
+        asm.add_mass(asm.body_row("theta_r"), self.roll)
+
+
+def _inertia(dof: str) -> Effect:
+    attr = f"{dof}_inertia_kg_m2"
+    other = "heave and roll" if dof == "pitch" else "heave and pitch"
+
+    def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
+        delta = (float(v[0]) - 1.0) * (getattr(car, attr) or 0.0)
+        return {"elements": [{"type": "body_inertia", "name": f"truth_{dof}_inertia", f"{dof}_kg_m2": delta}]}
+
+    return Effect(
+        name=f"{dof}_inertia",
+        title=f"sprung {dof} inertia error (scale on the car file's value)",
+        kind="linear",
+        signature=(
+            f"{dof} natural frequency shifted as 1/sqrt(scale) with {other} unchanged; unlike a spring or "
+            f"bar error the {dof}-input loads below resonance are unchanged and above it (the mass line) "
+            "scale with the inertia"
+        ),
+        bounds=lambda car: (ParamSpec("scale", 0.6, 1.6, 1.0, "1"),),
+        truth=truth,
+        apply=lambda car, v: dataclasses.replace(car, **{attr: (getattr(car, attr) or 0.0) * float(v[0])}),
+    )
+
+
+def axle_actuators(car: CarConfig, axle: str) -> list[str]:
+    """The car's aero actuators on ``axle`` (ahead of the CG: front)."""
+    return [a for a, p in car.actuators.items() if (p.x_m > 0) == (axle == "front")]
+
+
+@register_element
+class AeroRideHeight(NonlinearElement):
+    """Aero ride-height sensitivity of one axle: the axle's downforce ``F`` (the sum of its actuators' forces
+    ``f_<actuator>``, N, downforce positive) changes with the axle's ride height ``h`` (body point on the
+    axle's centre line minus the mean of the axle's wheelpans, m) as ``dF = -s F h`` (``s`` =
+    ``sensitivity_per_m``, the relative change per metre; ``s > 0``: more downforce lower down), applied on
+    the axle's centre line. Bilinear in force and state (exact in the time domain for any force history);
+    at a static downforce ``F0`` it is a spring ``-s F0`` on ``h``: the linearisation stamps that spring for
+    ``linear_downforce_n`` (default 0: a modal analysis without aero load)."""
+
+    type_name = "aero_ride_height"
+    params: ClassVar[dict[str, str]] = {"sensitivity_per_m": "any", "linear_downforce_n": "any"}
+    defaults: ClassVar[dict[str, float]] = {"linear_downforce_n": 0.0}
+    per_corner = False
+
+    def __init__(self, name: str, axle: str, sensitivity_per_m: float, linear_downforce_n: float = 0.0):
+        super().__init__(name)
+        self.axle, self.s, self.f_lin = axle, sensitivity_per_m, linear_downforce_n
+        self.d = self.e = np.zeros(0)
+        self.forces: list[int] = []
+
+    def _connection(self, asm: Assembly) -> None:
+        car = asm.car
+        x = car.a_m if self.axle == "front" else -car.b_m
+        corners = [c for c in AXLE_CORNERS[self.axle] if c in asm.corners]
+        self.d = asm.point_row(x, 0.0)
+        m = len(asm.input_names)
+        self.e = sum((asm.zr(c) for c in corners), np.zeros(m)) / max(len(corners), 1)
+        names = list(asm.input_names)
+        self.forces = [names.index(f"f_{a}") for a in axle_actuators(car, self.axle) if a in asm.actuators]
+
+    def bind(self, asm: Assembly) -> None:
+        self._connection(asm)
+
+    def force(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        if not self.forces:
+            return np.zeros(q.size)
+        f = float(sum(u[i] for i in self.forces))
+        return (self.s * f * float(self.d @ q - self.e @ u)) * self.d
+
+    def linearise(self, asm: Assembly) -> None:
+        self._connection(asm)
+        if self.f_lin and self.forces:
+            asm.add_stiffness(self.d, self.e, -self.s * self.f_lin)
+
+
+def _aero(axle: str) -> Effect:
+    def spec(v: Sequence[float], name: str, f_lin: float = 0.0) -> dict[str, Any]:
+        return {
+            "type": "aero_ride_height",
+            "name": name,
+            "axle": axle,
+            "sensitivity_per_m": float(v[0]),
+            "linear_downforce_n": float(f_lin),
+        }
+
+    def session(car: CarConfig, v: Sequence[float], meas: Any) -> CarConfig:
+        f0 = sum(float(meas.aero_n.get(a, 0.0)) for a in axle_actuators(car, axle))
+        return dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"lin_aero_{len(car.elements)}", f0))
+        )
+
+    return Effect(
+        name=f"aero_ride_height_{axle}",
+        title=f"{axle} aero ride-height sensitivity (relative downforce change per metre of ride height)",
+        kind="nonlinear",
+        signature=(
+            "in sessions with static aero load only: the axle's heave/pitch stiffness changed by -s F0 "
+            "(F0 = the plan's static downforce on the axle), so its bounce frequency and the static "
+            "compression under the aero load move in proportion to F0; roll and unloaded sessions nominal; "
+            "not identifiable without aero load"
+        ),
+        bounds=lambda car: (ParamSpec("sensitivity_per_m", -50.0, 80.0, 0.0, "1/m"),),
+        truth=lambda car, v: {"elements": [spec(v, f"truth_aero_{axle}")]},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, spec(v, f"aero_ride_height_{axle}_{len(car.elements)}"))
+        ),
+        session=session,
+        signatures=("aero",),
+    )
+
+
+@register_element
+class TyreRate(Element):
+    """Extra tyre vertical rate ``rate_n_per_m`` (any sign) in parallel with the corner's tyre spring."""
+
+    type_name = "tyre_rate"
+    params: ClassVar[dict[str, str]] = {"rate_n_per_m": "any"}
+
+    def __init__(self, name: str, corner: str, rate_n_per_m: float):
+        super().__init__(name)
+        self.corner, self.k = corner, rate_n_per_m
+
+    def stamp(self, asm: Assembly) -> None:
+        if asm.has_wheel:
+            d, e, _ = asm.tyre(self.corner)
+            asm.add_stiffness(d, e, self.k)
+            asm.add_output(f"f_cp_{self.corner}", oq=self.k * d, ou=-self.k * e)
+
+
+@register_element
+class TyreLiftoff(ConnectionElement):
+    """Loss of contact: the corner's tyre (its linear spring and damper) cannot pull, so its dynamic force
+    ``k delta + c delta'`` cannot go below ``-preload_n`` (the static contact load): this element adds
+    ``max(-(preload + k delta + c delta'), 0)`` on the tyre connection (and to ``f_cp_<corner>``), zero in
+    contact. Not linearised (inactive at equilibrium)."""
+
+    type_name = "tyre_liftoff"
+    params: ClassVar[dict[str, str]] = {"preload_n": "pos"}
+
+    def __init__(self, name: str, corner: str, preload_n: float):
+        super().__init__(name, corner)
+        self.preload, self.k, self.c = preload_n, 0.0, 0.0
+        self.contact_corner = corner
+
+    def bind(self, asm: Assembly) -> None:
+        self.connection = asm.tyre(self.corner)
+        cc = asm.car.corner(self.corner)
+        self.k, self.c = cc.tyre_k_n_per_m, cc.tyre_c_n_s_per_m
+
+    def law(self, delta: float, delta_d: float, t: float) -> float:
+        total = self.preload + self.k * delta + self.c * delta_d
+        return -total if total < 0.0 else 0.0
+
+
+UNLOADED_BAND = 0.03
+"""Load-cell samples within this fraction of the static load above the record's floor count as in the air."""
+CLIPPED_FRACTION = 0.005
+"""A contact load piled up at its floor this often (rig.diagnose.measure.unloaded_fraction) is clipped."""
+
+
+def car_to_key(car: CarConfig) -> tuple:
+    """A hashable identity of the car's masses and geometry (what its static corner loads depend on)."""
+    return (car.name, car.sprung_kg, car.a_m, car.b_m, *(car.corner(c).unsprung_kg for c in AXLE_CORNERS))
+
+
+def _static_loads(car: CarConfig) -> dict[str, float]:
+    from rig.model import build_model
+
+    return build_model(car, "full7").static_corner_loads_n()
+
+
+def _liftoff(axle: str) -> Effect:
+    """Tyre lift-off, parametrised by the contact preload as a fraction of the model's static corner load
+    (1: contact is lost when the total load reaches zero; less: the tyre unloads earlier, e.g. a static load
+    below the model's). What the data identify: the preload, from the level of the floor the load cell sits
+    on while the tyre is in the air (the fit compares the hypothesised floor with the recorded one through
+    the FRFs). What they cannot: the tyre's law while in the air (no contact), and, in sessions where the
+    tyre leaves the ground, a tyre rate or damping error of that corner (its contact force is taken from
+    the load cell there); a preload at which no session lifts off is not identifiable at all (the effect
+    is then not a candidate: no clipped load)."""
+
+    def preloads(car: CarConfig, v: Sequence[float]) -> dict[str, float]:
+        static = _static_loads(car)
+        return {c: max(float(v[0]), 1e-3) * static[c] for c in AXLE_CORNERS[axle] if c in static}
+
+    def spec(car: CarConfig, v: Sequence[float], name: str) -> list[dict[str, Any]]:
+        return [
+            {"type": "tyre_liftoff", "name": f"{name}_{c}", "corner": c, "preload_n": f0}
+            for c, f0 in preloads(car, v).items()
+        ]
+
+    def in_air(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, tuple[np.ndarray, float, float]]:
+        """Per corner of the axle whose load record sits on a floor in this session (rig.diagnose.measure
+        ``unloaded``): (samples on the floor, static load, hypothesised preload)."""
+        key = ("static_loads", car_to_key(car))
+        if key not in meas.cache:
+            meas.cache[key] = _static_loads(car)
+        static = meas.cache[key]
+        out = {}
+        for c in AXLE_CORNERS[axle]:
+            if meas.unloaded.get(c, 0.0) > CLIPPED_FRACTION and c in static:
+                load = np.asarray(meas.signals[f"load_{c}"], float)
+                air = load <= float(np.min(load)) + UNLOADED_BAND * static[c]
+                out[c] = (air, static[c], max(float(v[0]), 1e-3) * static[c])
+        return out
+
+    def session(car: CarConfig, v: Sequence[float], meas: Any) -> CarConfig:
+        specs: list[dict[str, Any]] = []
+        for c in in_air(car, v, meas):
+            cc, name = car.corner(c), f"lin_liftoff_{c}_{len(car.elements)}"
+            specs += [
+                {"type": "tyre_rate", "name": f"{name}_k", "corner": c, "rate_n_per_m": -cc.tyre_k_n_per_m},
+                {
+                    "type": "tyre_damping",
+                    "name": f"{name}_c",
+                    "corner": c,
+                    "c_n_s_per_m": -cc.tyre_c_n_s_per_m,
+                },
+            ]
+        return dataclasses.replace(car, elements=(*car.elements, *specs))
+
+    def feedback(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, np.ndarray]:
+        out = {}
+        for c, (air, static, f0) in in_air(car, v, meas).items():
+            out[f"tyre_{c}"] = np.where(air, -f0, np.asarray(meas.signals[f"load_{c}"], float) - static)
+        return out
+
+    return Effect(
+        name=f"tyre_liftoff_{axle}",
+        title=f"{axle} tyre lift-off (contact lost when the dynamic load reaches -preload)",
+        kind="nonlinear",
+        signature=(
+            "in sessions whose wheelpan load cells pile up at a floor (the tyre in the air: contact load "
+            "clipped, with sub-harmonics near wheel hop): the axle's tyre rate and damping fall by the time "
+            "fraction in the air (Booton: k (1 - p)), wheel-hop peak lower and softer; small-amplitude "
+            "sessions nominal. The floor gives the preload; the tyre law in the air is not observable"
+        ),
+        bounds=lambda car: (ParamSpec("preload_fraction", 0.2, 1.5, 1.0, "1"),),
+        truth=lambda car, v: {"elements": spec(car, v, f"truth_liftoff_{axle}")},
+        apply=lambda car, v: dataclasses.replace(
+            car, elements=(*car.elements, *spec(car, v, f"tyre_liftoff_{axle}_{len(car.elements)}"))
+        ),
+        session=session,
+        feedback=feedback,
+        signatures=("clipping",),
+    )
+
+
 def library() -> dict[str, Effect]:
     """All effects by name, in the issue's priority order."""
     effects = [
@@ -527,6 +922,12 @@ def library() -> dict[str, Effect]:
         *(_friction(a) for a in AXLE_CORNERS),
         *(_digressive(a) for a in AXLE_CORNERS),
         *(_asymmetry(a) for a in AXLE_CORNERS),
+        *(_bump_stop(a) for a in AXLE_CORNERS),
+        _inertia("pitch"),
+        _inertia("roll"),
+        *(_aero(a) for a in AXLE_CORNERS),
+        *(_liftoff(a) for a in AXLE_CORNERS),
+        _chassis_torsion(),
         _latency(),
         _acc_gain(),
     ]

@@ -14,6 +14,13 @@ H1 standard deviation), ``chi2 = sum r^2`` over every usable line of every sessi
 The winner (largest ``delta_BIC`` above ``BIC_MIN``) is added and every added effect is re-fitted jointly;
 the loop stops when no candidate passes, after ``max_effects``, or when the residual is at the noise floor
 (``chi2 / N <= FLOOR_CHI2`` in every session). No winner at the first step is "no significant missing effect".
+
+Non-linear and plan-dependent effects are candidates only when the data show their signature
+(``Effect.signatures``: amplitude dependence, a jacked ride height, a clipped contact load, static aero
+load); the others are listed in ``Diagnosis.not_tested`` with the data they would need. They enter the
+FRFs per session: by a statistical linearisation, by their linear form at the session's static aero load,
+or (``Effect.feedback``: bump stop, tyre lift-off) exactly, as forces computed from the recorded travels
+or loads that drive the linear model as extra measured inputs (:func:`with_feedback`).
 """
 
 from __future__ import annotations
@@ -28,8 +35,8 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from rig.diagnose.effects import EFFECTS, Effect, ParamSpec
-from rig.diagnose.measure import Gap, SessionFrfs, gap, pooled_gap, predict, predict_all, residual
+from rig.diagnose.effects import CLIPPED_FRACTION, EFFECTS, Effect, ParamSpec
+from rig.diagnose.measure import Gap, SessionFrfs, gap, input_frf, pooled_gap, predict, predict_all, residual
 from rig.model import CarConfig, build_model
 from rig.model.modal import modes
 
@@ -45,6 +52,12 @@ differences are inflated about twofold; 25 keeps the null sessions of the tests 
 FLOOR_CHI2 = 1.03
 """The residual is at the noise floor when chi2 per residual is below this (the loop stops)."""
 BANDS_HZ = ((0.5, 4.0), (4.0, 8.0), (8.0, 14.0), (14.0, 20.0))
+SIGNATURE_TEXT = {
+    "amplitude": "FRFs that change between sessions at different amplitudes",
+    "jacking": "mean damper travels off the model's static ride height",
+    "clipping": "a contact load clipped at zero (tyre lift-off)",
+    "aero": "a session with static aero load in its plan",
+}
 
 
 @dataclass
@@ -60,8 +73,11 @@ class State:
     def nonlinear(self) -> bool:
         return any(EFFECTS[n].kind == "nonlinear" for n, _ in self.added)
 
-    def linear_car(self, stats: dict[str, tuple[float, float]]) -> CarConfig:
-        """The car for one session: non-linear effects replaced by their linearisation at its amplitude."""
+    def linear_car(self, meas: SessionFrfs, *, static: bool = False) -> CarConfig:
+        """The car for one session: non-linear effects replaced by their linearisation at its amplitude
+        (or, for plan-dependent effects, their linear form at its static aero load). ``static``: for the
+        mean ride height, leaving out the dynamic forms of ``feedback`` effects (a lifted-off tyre still
+        carries its static load)."""
         if not self.nonlinear:
             return self.car
         car = self.base
@@ -69,8 +85,12 @@ class State:
             eff = EFFECTS[name]
             if eff.kind == "linear":
                 car = eff.apply(car, values)
+            elif eff.feedback is not None and static:
+                continue
+            elif eff.session is not None:
+                car = eff.session(car, values, meas)
             elif eff.kind == "nonlinear":
-                car = eff.linearise(car, values, stats)
+                car = eff.linearise(car, values, meas.stats)
         return car
 
 
@@ -92,24 +112,61 @@ def predictions(state: State, meas: Sequence[SessionFrfs]) -> list[np.ndarray]:
     """Model FRFs of every session (a non-linear effect enters through its linearisation per session)."""
     if not state.nonlinear:
         return predict_all(build_model(state.car, "full7"), meas, state.sensors)
-    return [predict(build_model(state.linear_car(m.stats), "full7"), m, state.sensors) for m in meas]
+    return [
+        predict(*with_feedback(state, build_model(state.linear_car(m), "full7"), m), state.sensors)
+        for m in meas
+    ]
+
+
+def with_feedback(state: State, model: Any, meas: SessionFrfs) -> tuple[Any, SessionFrfs]:
+    """The session's model and measurement with the ``feedback`` forces of the added effects as extra
+    measured inputs ``f_feedback_<key>`` weighted by the H1 of the force signal against the reference:
+    ``damper_<c>`` a generalised force ``-d`` along the corner's damper connection (the ``damper_x_<c>``
+    row), ``tyre_<c>`` a force up on the wheel that adds to ``f_cp_<c>``."""
+    forces: dict[str, np.ndarray] = {}
+    for name, values in state.added:
+        eff = EFFECTS[name]
+        if eff.feedback is not None:
+            for key, f in eff.feedback(state.base or state.car, values, meas).items():
+                forces[key] = forces.get(key, 0.0) + f
+    if not forces:
+        return model, meas
+    lin = model.linearised()
+    names = tuple(f"f_feedback_{k}" for k in forces)
+    cols = np.zeros((lin.B.shape[0], len(names)))
+    ou = np.zeros((lin.Ou.shape[0], len(names)))
+    for i, key in enumerate(forces):
+        kind, c = key.split("_", 1)
+        if kind == "damper":
+            cols[:, i] = -lin.Oq[lin.output_index(f"damper_x_{c}")]
+        else:
+            cols[lin.dof_names.index(f"z_u_{c}"), i] = 1.0
+            ou[lin.output_index(f"f_cp_{c}"), i] = 1.0
+    ext = dataclasses.replace(
+        lin, input_names=(*lin.input_names, *names), B=np.hstack([lin.B, cols]), Ou=np.hstack([lin.Ou, ou])
+    )
+    weights = {**meas.weights, **{n: input_frf(meas, f) for n, f in zip(names, forces.values(), strict=True)}}
+    return ext, dataclasses.replace(meas, weights=weights)
 
 
 def dc_residual(state: State, meas: SessionFrfs, model: Any) -> np.ndarray:
-    """Normalised errors of the mean damper travels: the mean forces of the even effects (``dc_force``),
-    applied quasi-statically (``K q = -sum E[law] d``), against the measured means."""
+    """Normalised errors of the mean damper travels: the session's static aero load and the mean forces of
+    the even effects (``dc_force``), applied quasi-statically to the linearised model
+    (``K q = B u_aero - sum E[law] d``), against the measured means (pots zeroed on the static car)."""
     corners = [c for c in meas.dc if f"damper_x_{c}" in model.output_names]
     forces: dict[str, float] = {}
     for name, values in state.added:
         eff = EFFECTS[name]
         if eff.dc_force is not None:
-            for c, f in eff.dc_force(state.base or state.car, values, meas.stats).items():
+            for c, f in eff.dc_force(state.base or state.car, values, meas).items():
                 forces[c] = forces.get(c, 0.0) + f
     rows = {c: model.Oq[model.output_index(f"damper_x_{c}")] for c in corners}
     pred = dict.fromkeys(corners, 0.0)
-    if forces:
-        gen = -sum(f * rows[c] for c, f in forces.items() if c in rows)
-        q = np.linalg.solve(model.K, gen)
+    aero = {a: f for a, f in meas.aero_n.items() if f"f_{a}" in model.input_names and f}
+    if forces or aero:
+        lin = model.linearised()
+        gen = lin.B @ lin.static_inputs(aero) - sum(f * rows[c] for c, f in forces.items() if c in rows)
+        q = np.linalg.solve(lin.K, gen)
         pred = {c: float(rows[c] @ q) for c in corners}
     return np.array([(pred[c] - meas.dc[c][0]) / meas.dc[c][1] for c in corners])
 
@@ -121,8 +178,13 @@ def residuals(state: State, meas: Sequence[SessionFrfs]) -> np.ndarray:
         models = [model] * len(meas)
         preds = predict_all(model, meas, state.sensors)
     else:
-        models = [build_model(state.linear_car(m.stats), "full7") for m in meas]
-        preds = [predict(mod, m, state.sensors) for mod, m in zip(models, meas, strict=True)]
+        models = [build_model(state.linear_car(m), "full7") for m in meas]
+        preds = [
+            predict(*with_feedback(state, mod, m), state.sensors) for mod, m in zip(models, meas, strict=True)
+        ]
+    statics = any(EFFECTS[n].dc_force is not None for n, _ in state.added) or any(m.aero_n for m in meas)
+    if statics and any(EFFECTS[n].feedback is not None for n, _ in state.added):
+        models = [build_model(state.linear_car(m, static=True), "full7") for m in meas]
     parts = []
     for p, m, mod in zip(preds, meas, models, strict=True):
         parts += [residual(p, m), dc_residual(state, m, mod)]
@@ -287,6 +349,8 @@ class Diagnosis:
     amplitude: list[dict[str, Any]]
     resimulated: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     meas: list[SessionFrfs] = field(repr=False, default_factory=list)
+    not_tested: dict[str, str] = field(default_factory=dict)
+    """Effects left out because no session shows the data their signature needs (effect -> why)."""
 
     @property
     def named(self) -> list[str]:
@@ -377,7 +441,7 @@ def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
                 np.allclose(np.median(a.weights[k].real), np.median(b.weights[k].real), atol=0.1)
                 for k in a.weights
                 if k in b.weights
-            )
+            ) and all(abs(a.aero_n.get(k, 0.0) - b.aero_n.get(k, 0.0)) <= 1.0 for k in {*a.aero_n, *b.aero_n})
             if not same:
                 continue
             m = a.mask & b.mask
@@ -446,9 +510,12 @@ def modal_comparison(
 def resimulate(car: CarConfig, meas: SessionFrfs, *, physics_dt_s: float = 0.001) -> np.ndarray:
     """Time-domain check of a (possibly non-linear) car: re-simulate the session's recorded wheelpan motion
     (interpolated to the physics step; velocity by ``np.gradient``) through rig.model's stepper and estimate
-    the FRFs exactly as from the measurement; returns them on the measured FRFs' lines (n_frf, freq)."""
+    the FRFs exactly as from the measurement; returns them on the measured FRFs' lines (n_frf, freq).
+    A session's static aero load is applied too, ramped in during an unrecorded lead-in (as recorded,
+    rig.diagnose.synthetic.truth_signals)."""
     from rig.analysis.synth import simulate_roles
     from rig.diagnose.measure import frfs_from_signals
+    from rig.diagnose.synthetic import aero_ramp
 
     model = build_model(car, "full7")
     sig = meas.signals
@@ -461,7 +528,15 @@ def resimulate(car: CarConfig, meas: SessionFrfs, *, physics_dt_s: float = 0.001
         if role in sig:
             u[i] = np.interp(tf, t, sig[role])
             u[model.input_names.index(f"vr_{name[3:]}")] = np.gradient(u[i], physics_dt_s)
+    aero = {a: f for a, f in meas.aero_n.items() if f"f_{a}" in model.input_names and f}
+    lead, ramp = aero_ramp(tf.size, physics_dt_s) if aero else (0, None)
+    if lead:
+        u = np.hstack([np.repeat(u[:, :1], lead, axis=1), u])
+        u[[i for i, nm in enumerate(model.input_names) if nm.startswith("vr_")], :lead] = 0.0
+        for a, f in aero.items():
+            u[model.input_index(f"f_{a}")] = f * ramp
     roles = simulate_roles(model, u, physics_dt_s, static_loads_n=model.static_corner_loads_n())
+    roles = {r: v[lead:] for r, v in roles.items()}
     step_n = round(1.0 / (meas.fs_hz * physics_dt_s))
     sampled = {r: v[::step_n] for r, v in roles.items() if r in sig}
     sim = frfs_from_signals(meas.name, sampled, meas.fs_hz, car)
@@ -526,15 +601,30 @@ def diagnose(
     steps = []
     loc = localise(state, meas)
     amp = amplitude_dependence(meas)
-    jacked = any(abs(mean) > DC_SIGMAS * se for m in meas for mean, se in m.dc.values())
+    nominal = build_model(base, "full7")
+    flags = {
+        "amplitude": any(a["amplitude_dependent"] for a in amp),
+        "jacking": any(
+            np.any(np.abs(dc_residual(State(base), m, nominal)) > DC_SIGMAS) for m in meas if m.dc
+        ),
+        "clipping": any(f > CLIPPED_FRACTION for m in meas for f in m.unloaded.values()),
+        "aero": any(abs(f) > 0 for m in meas for f in m.aero_n.values()),
+    }
+    not_tested = {}
     if effects is None:
-        # non-linear signatures: amplitude dependence (friction, digressive), a jacked ride height (asymmetry)
-        varies = any(a["amplitude_dependent"] for a in amp)
-        effects = [
-            n
-            for n, e in EFFECTS.items()
-            if e.kind != "nonlinear" or (e.dc_force is not None and jacked) or (e.dc_force is None and varies)
-        ]
+        effects = []
+        for n, e in EFFECTS.items():
+            if e.signatures is not None:
+                ok = any(flags[s] for s in e.signatures)
+            else:  # amplitude dependence (friction, digressive), a jacked ride height (asymmetry)
+                ok = e.kind != "nonlinear" or flags["jacking" if e.dc_force is not None else "amplitude"]
+            if ok:
+                effects.append(n)
+            else:
+                needs = e.signatures or ("jacking" if e.dc_force is not None else "amplitude",)
+                not_tested[n] = "not identifiable from these sessions: needs " + " or ".join(
+                    SIGNATURE_TEXT[s] for s in needs
+                )
     for _ in range(max_effects):
         if max(g.chi2 / max(g.n, 1) for g in session_gaps(state, meas)) <= FLOOR_CHI2:
             break
@@ -564,4 +654,5 @@ def diagnose(
             else {}
         ),
         meas=list(meas),
+        not_tested=not_tested,
     )

@@ -24,10 +24,13 @@ from scipy import signal
 
 from rig.analysis import compare
 from rig.analysis.frf import (
+    SAVGOL_WINDOW,
     FrfOptions,
     FrfSpec,
     convert_order,
     derived_signals,
+    differentiate,
+    differentiator_response,
     estimate_frf,
     frf_specs,
     shown_frf,
@@ -66,6 +69,13 @@ class SessionFrfs:
     dc: dict[str, tuple[float, float]] = field(default_factory=dict)
     signals: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     fs_hz: float = 0.0
+    aero_n: dict[str, float] = field(default_factory=dict)
+    """Mean commanded aero force per actuator (N, ``cmd_aero_<actuator>``): the plan's static aero load."""
+    cache: dict = field(repr=False, compare=False, default_factory=dict)
+    """Per-session work of the fit (:func:`input_frf`)."""
+    unloaded: dict[str, float] = field(default_factory=dict)
+    """Per corner with a load cell: fraction of samples piled up at the load's floor, the tyre in the air
+    (:func:`unloaded_fraction`)."""
 
     @property
     def names(self) -> list[str]:
@@ -159,7 +169,66 @@ def frfs_from_signals(
         dc={c: damper_mean(signals[f"damper_{c}"], fs_hz) for c in stats},
         signals=dict(signals),
         fs_hz=fs_hz,
+        aero_n={
+            r[len("cmd_aero_") :]: float(np.mean(v)) for r, v in signals.items() if r.startswith("cmd_aero_")
+        },
+        unloaded={
+            c: unloaded_fraction(signals[f"load_{c}"])
+            for c in compare.CORNER_INPUTS
+            if f"load_{c}" in signals
+        },
     )
+
+
+UNLOADED_LEVEL = 0.03
+"""Band (fraction of the corner's mean load) above a load record's minimum that counts as its floor (the
+load cell's noise is a few N against hundreds of N static)."""
+
+
+def unloaded_fraction(load_n: np.ndarray) -> float:
+    """Fraction of a wheelpan load-cell record (total load, N) piled up at its minimum: within a band
+    ``L = UNLOADED_LEVEL`` x its mean above the minimum, less those in the next band ``(L, 2L]`` (a smooth
+    load distribution has its minimum in a thin tail, about as sparse there as next to it; a tyre in the
+    air sits on the floor, zero total load or whatever its contact preload leaves); 0 for a tared cell."""
+    x = np.asarray(load_n, float)
+    band = UNLOADED_LEVEL * float(np.mean(x))
+    if band <= 0:
+        return 0.0
+    lo = float(np.min(x))
+    return float(np.mean(x <= lo + band) - np.mean((x > lo + band) & (x <= lo + 2 * band)))
+
+
+def input_frf(meas: SessionFrfs, values: np.ndarray, *, options: FrfOptions = DIAGNOSE_FRF) -> np.ndarray:
+    """H1 of a signal on the session's samples (e.g. a non-linear element's force computed from the recorded
+    travels) against the session's reference wheelpan, on the session's lines (like its input weights).
+
+    The same estimate as rig.analysis.frf.estimate_frf (Welch segments, window, constant detrend, the
+    differentiated input and its exact response), with the reference's segment spectra computed once per
+    session: ``H1 = sum_k conj(X_k) Y_k / sum_k |X_k|^2`` on each line (a fit evaluates it many times).
+    """
+    key = ("input_frf", options)
+    if key not in meas.cache:
+        x = np.asarray(meas.signals[meas.reference], float)
+        kw = options.welch_kwargs(meas.fs_hz, x.size)
+        nperseg, noverlap = kw["nperseg"], kw["noverlap"]
+        q = options.differentiate_input
+        xq = differentiate(x, meas.fs_hz, q) if q and x.size > SAVGOL_WINDOW else x
+        idx = np.arange(0, x.size - nperseg + 1, nperseg - noverlap)[:, None] + np.arange(nperseg)
+        win = signal.get_window(options.window, nperseg)
+        f = np.fft.rfftfreq(nperseg, 1.0 / meas.fs_hz)
+        lines = np.searchsorted(f, meas.f_hz - 1e-9)
+        resp = differentiator_response(f[lines], meas.fs_hz, q) if xq is not x else np.ones(lines.size)
+
+        def spectra(v: np.ndarray) -> np.ndarray:
+            seg = v[idx]
+            if options.detrend == "constant":
+                seg = seg - seg.mean(axis=-1, keepdims=True)
+            return np.fft.rfft(seg * win, axis=-1)[:, lines]
+
+        xs = spectra(xq)
+        meas.cache[key] = (spectra, np.conj(xs), resp / np.sum(np.abs(xs) ** 2, axis=0))
+    spectra, xc, norm = meas.cache[key]
+    return np.sum(xc * spectra(np.asarray(values, float)), axis=0) * norm
 
 
 def damper_stats(

@@ -51,6 +51,7 @@ def summary(d: Diagnosis) -> dict[str, Any]:
         "frf_table": d.frf_table,
         "amplitude_dependence": d.amplitude,
         "time_domain_resimulation": d.resimulated,
+        "not_tested": d.not_tested,
     }
 
 
@@ -119,6 +120,9 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
             f"{_fmt(a.get('fn_model_fit_hz', []))} | {_fmt(b.get('fn_model_fit_hz', []))} | "
             f"{_fmt(a['fn_measured_hz'])} | {_fmt(a['zeta'])} |"
         )
+    if d.not_tested:
+        lines += ["", "## Effects not tested (the sessions lack the data their signature needs)", ""]
+        lines += [f"- {name}: {why}" for name, why in d.not_tested.items()]
     lines += ["", *(f"![]({p})" for p in images), ""]
     return "\n".join(lines)
 

@@ -32,6 +32,7 @@ DEFAULT_NOISE = {
     "wheelpan": 0.0,
 }
 """Sensor noise standard deviations by role family (SI), a few DBC LSBs each."""
+AERO_LEAD_S = 4.0
 
 
 def truth_signals(
@@ -44,16 +45,28 @@ def truth_signals(
     noise: Mapping[str, float] | None = None,
     physics_dt_s: float = 0.001,
     sample_dt_s: float = 0.005,
+    aero_n: Mapping[str, float] | None = None,
 ) -> tuple[dict[str, np.ndarray], float]:
-    """Role signals (SI, at ``sample_dt_s``) of the truth car under a ``heave|pitch|roll|<corner>`` input."""
+    """Role signals (SI, at ``sample_dt_s``) of the truth car under a ``heave|pitch|roll|<corner>`` input.
+
+    ``aero_n``: a static aero load (actuator -> N, downforce positive) held through the session, recorded as
+    ``cmd_aero_<actuator>``; it is ramped in (half cosine) during an unrecorded ``AERO_LEAD_S`` lead-in so
+    that the recording starts settled on the loaded ride height.
+    """
     model = build_model(car, "full7", include_truth=True)
     n = round(duration_s / physics_dt_s)
+    lead, ramp = aero_ramp(n, physics_dt_s) if aero_n else (0, np.ones(n))
     exc = excitation(kind, n, physics_dt_s, car=car, seed=seed, velocity_rms_m_per_s=velocity_rms_m_per_s)
-    u = np.zeros((len(model.input_names), n))
+    u = np.zeros((len(model.input_names), lead + n))
     for i, name in enumerate(model.input_names):
         if name in exc:
-            u[i] = exc[name]
+            u[i, lead:] = exc[name]
+    for name, force in (aero_n or {}).items():
+        u[model.input_index(f"f_{name}")] = force * ramp
     roles = simulate_roles(model, u, physics_dt_s, static_loads_n=model.static_corner_loads_n())
+    roles = {r: v[lead:] for r, v in roles.items()}
+    for name, force in (aero_n or {}).items():
+        roles[f"cmd_aero_{name}"] = np.full(n, float(force))
     imps = car_imperfections(car, {})
     sd = {**DEFAULT_NOISE, **(noise or {})}
     rng = np.random.default_rng(seed + 7919)
@@ -72,6 +85,15 @@ def truth_signals(
             y = y + noise_sd * rng.standard_normal(y.size)
         out[role] = y
     return out, 1.0 / sample_dt_s
+
+
+def aero_ramp(n: int, physics_dt_s: float) -> tuple[int, np.ndarray]:
+    """(lead-in samples, force profile over lead-in + ``n``): a half-cosine ramp over the first half of the
+    ``AERO_LEAD_S`` lead-in, then held, so a static aero load starts settled."""
+    lead = round(AERO_LEAD_S / physics_dt_s)
+    ramp = np.ones(lead + n)
+    ramp[: lead // 2] = 0.5 - 0.5 * np.cos(np.pi * np.arange(lead // 2) / max(lead // 2, 1))
+    return lead, ramp
 
 
 def nominal_yaml(car: CarConfig) -> bytes:
