@@ -68,3 +68,28 @@ actuators:
   aero_front: {x_m: 0.811, y_m: 0.0}
   aero_rear_left: {x_m: -0.719, y_m: 0.3}
   aero_rear_right: {x_m: -0.719, y_m: -0.3}
+# Track-model sections (issue 9; read by rig.track.vehicle, ignored by the ride model). Representative
+# FSAE values (assumptions, not a measured car): whole-car yaw inertia ~110 kg m^2 with driver (Milliken
+# RCVD ch. 5 scaling, k_z ~ 0.63 m); 10-inch wheels (18-inch tyres, rolling radius 0.228 m), spin inertia
+# 0.3 kg m^2 per wheel (rear includes its driveline share); an undertray + wings package CL.A 2.5 m^2,
+# CD.A 1.2 m^2, 48 % front; ~60 kW at the wheels, 700 N m wheel torque limit; Drexler-type LSD.
+vehicle:
+  yaw_inertia_kg_m2: 110.0
+  wheel_radius_m: 0.228
+  wheel_inertia_kg_m2: 0.3
+  rolling_resistance: 0.015
+  aero:
+    cl_area_m2: 2.5
+    cd_area_m2: 1.2
+    front_fraction: 0.48
+    cp_height_m: 0.35
+driveline:
+  driven_axle: rear
+  differential: {kind: lsd, bias_ratio: 2.5, preload_n_m: 20.0}
+  max_drive_torque_n_m: 700.0
+  max_power_w: 60000.0
+  max_brake_torque_n_m: 1800.0
+  brake_front_fraction: 0.62
+tires:
+  front: {file: ../tires/fsae_10in.yaml}
+  rear: {file: ../tires/fsae_10in.yaml}

@@ -24,6 +24,7 @@ _COMMAND_MODULES = (
     "rig.cli.study",
     "rig.cli.diagnose",
     "rig.cli.tire",
+    "rig.cli.track",
 )
 
 

@@ -582,3 +582,52 @@ class RollMoment(AeroSignal):
         d_force = -self.p["moment_nm"] / (y[1] - y[2])
         pattern = np.array([0.0, d_force, -d_force])[:, None]
         return pattern * np.ones(tau.size), np.zeros((3, tau.size))
+
+
+class AeroReplay(AeroSignal):
+    """Replay of an aero/inertial drive file (``rig track``): CSV header ``t_s`` + one column per actuator.
+
+    The columns are named as the car's actuators (default ``aero_front,aero_rear_left,aero_rear_right``),
+    forces in N, downforce positive; PCHIP interpolation between samples gives force and rate; ``scale``
+    multiplies every force (to bring a lap inside the actuator limits).
+    """
+
+    name = "aero_replay"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "file": Param(str),
+        "scale": Param(default=1.0),
+    }
+
+    def _setup(self) -> None:
+        path = Path(self.p["file"])
+        if not path.is_absolute():
+            path = Path(self.source).parent / path
+        wanted = ("t_s", *self.geometry.aero_names)
+        try:
+            with path.open(newline="") as f:
+                rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+        except OSError as err:
+            raise self._fail("file", f"cannot read aero drive file {path}: {err.strerror}") from err
+        header = [h.strip() for h in rows[0]] if rows else []
+        missing = [c for c in wanted if c not in header]
+        if missing:
+            raise self._fail(
+                "file", f"{path}: header must name {','.join(wanted)}, missing {','.join(missing)}"
+            )
+        cols = [header.index(c) for c in wanted]
+        try:
+            data = np.array([[float(r[c]) for c in cols] for r in rows[1:]], dtype=float)
+        except (ValueError, IndexError) as err:
+            raise self._fail("file", f"{path}: non-numeric or short row: {err}") from err
+        if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0) or not np.isfinite(data).all():
+            raise self._fail("file", f"{path}: need >= 2 rows of finite values with increasing t_s")
+        self.t0_s = float(data[0, 0])
+        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, data[:, 1:] * self.p["scale"], axis=0)
+        self._duration_s = float(data[-1, 0] - self.t0_s)
+
+    @property
+    def duration_s(self) -> float:
+        return self._duration_s
+
+    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.spline(tau).T, self.spline(tau, 1).T

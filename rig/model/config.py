@@ -40,6 +40,7 @@ _CORNER_KEYS = {
     "unsprung_kg": "pos",
 }
 _OPTIONAL_TOP = ("name", "description", "kind", "elements", "truth")
+_TRACK_SECTIONS = ("vehicle", "driveline", "tires")  # parsed by rig.track.vehicle, ignored by the ride model
 _REQUIRED_FULL = ("mass", "geometry", "corners")
 _OPTIONAL_FULL = ("arb", "actuators", "sensors")
 _REQUIRED_QUARTER = ("mass", "corner")
@@ -268,7 +269,7 @@ def car_from_dict(data: Any, path: str = "<memory>") -> CarConfig:
     if quarter_file:
         chk.keys(data, "", _REQUIRED_QUARTER, _OPTIONAL_TOP)
     else:
-        chk.keys(data, "", _REQUIRED_FULL, _OPTIONAL_TOP + _OPTIONAL_FULL)
+        chk.keys(data, "", _REQUIRED_FULL, _OPTIONAL_TOP + _OPTIONAL_FULL + _TRACK_SECTIONS)
     kinds = _parse_kinds(chk, data.get("kind"), quarter_file)
     name = str(data.get("name", Path(path).stem))
     description = str(data.get("description", ""))
