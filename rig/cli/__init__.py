@@ -23,6 +23,7 @@ _COMMAND_MODULES = (
     "rig.cli.io",
     "rig.cli.study",
     "rig.cli.diagnose",
+    "rig.cli.iterate",
     "rig.cli.tire",
     "rig.cli.track",
 )
