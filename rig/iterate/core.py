@@ -122,6 +122,7 @@ class _Loop:
         self.responses: dict[int, Response] = {}
         self.info: dict[str, Any] = {}
         self.limits = Limits.from_rig(runner.rig)
+        self.replay: Drive | None = None  # the plain replay (iteration 0), when the target has wheelpans
 
     # -- one run ---------------------------------------------------------------------------------
     def _run(self, k: int, label: str, drive: Drive) -> IterationRecord:
@@ -210,7 +211,8 @@ class _Loop:
             except PlanError as err:
                 self.info["baseline"] = f"plain replay not run: {err}"
             else:
-                self._run(0, "replay", Drive(self.fs, replay))
+                self.replay = Drive(self.fs, replay)
+                self._run(0, "replay", self.replay)
                 self.info["baseline"] = "plain replay of the target's wheelpan feedback (iteration 0)"
         strategy = _TimeStrategy(self) if opts.mode == "time" else _PsdStrategy(self)
         drive = strategy.first()
@@ -366,7 +368,13 @@ class _TimeStrategy:
         return replace(drive, position_m=drive.position_m * scale)
 
     def first(self) -> Drive:
+        """``D_1 = gain W H^+ T``, plus, outside the band (where H^+ is not trusted and the updates
+        do not reach), the plain replay's content ``(1 - W) D_replay`` when there is one."""
         d = twr.drive_update(self.model, self.loop.t_ext, gain=self.loop.opts.gain, fs_hz=self.loop.fs)
+        if self.loop.replay is not None:
+            replay = self.loop.replay.position_m
+            outside = np.fft.rfft(replay, axis=-1) * (1.0 - self.model.weight)
+            d = d + np.fft.irfft(outside, n=replay.shape[-1], axis=-1)
         return Drive(self.loop.fs, d * self.taper)
 
     def next(self, k: int, drive: Drive, resp: Response) -> Drive:

@@ -14,7 +14,8 @@
    ``1 / RMS(target channel)`` (:func:`tikhonov_inverse`), so dampers (m) and accelerometers
    (m/s^2) count by their relative error; more channels than wheelpans give the least-squares fit.
 3. Update in the frequency domain: ``D_{k+1} = D_k + gain * W(f) H^+(f) (T(f) - Y_k(f))`` with
-   ``W`` the band mask of :func:`rig.iterate.report.band_weight`; ``D_1 = gain W H^+ T``. The drive
+   ``W`` the band mask of :func:`rig.iterate.report.band_weight`; ``D_1 = gain W H^+ T`` (plus the plain
+   replay's content outside the band, ``(1 - W) D_replay``, when the target has wheelpans). The drive
    is brought back to time and tapered to rest over the outer half of each pad
    (:func:`rest_taper`), so it starts and ends at zero.
 """
