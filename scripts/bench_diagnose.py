@@ -1,55 +1,135 @@
-"""Benchmark: ``rig diagnose`` (read MCAP, FRFs, loop, outputs with plots) on 60 s sessions at 200 Hz.
+"""Benchmark: ``rig diagnose`` (rig.diagnose.diagnose_sessions: read MCAP, FRFs, loop, outputs with plots) on
+60 s sessions at 200 Hz against issue 7's target (a 60 s session diagnosed in <= 60 s on this 2-core machine).
 
-Cases: ``linear`` (heave, pitch, roll sessions; hidden front anti-roll-bar error) and ``friction`` (heave at
-two amplitudes + pitch; hidden rear friction: the non-linear path with per-session linearisation and the
-time-domain re-simulation check). Prints one JSON object with where the time goes. Baseline in the same
-process: one nominal-model residual evaluation over the sessions (``ratio`` = diagnosis / residual time).
+Cases: ``linear`` (heave, pitch, roll sessions; hidden front anti-roll-bar error), ``friction`` (heave at two
+amplitudes + pitch; hidden rear friction: the non-linear path with per-session linearisation and the
+time-domain re-simulation check) and ``road`` (one 60 s ISO 8608 class B random road, configs/tests/
+random_road.yaml's road with the rear replaying the front; hidden rear anti-roll bar: the reduced-rank
+multi-input path). Prints one JSON object: per case the stages of the run (``timing_s``: read, frf,
+diagnose, outputs, total), per 60 s session, and where the diagnosis and output time goes (``profile_s``:
+cumulative seconds of the main functions in a second, cProfiled run, profiler overhead included).
+Baseline in the same process: one nominal-model residual evaluation over the sessions
+(``ratio`` = diagnosis / residual time).
 """
 
+import cProfile
 import json
+import pstats
 import tempfile
 import time
 from pathlib import Path
 
 from rig.analysis.reader import read_session
+from rig.analysis.synth import write_session
+from rig.controller.plans import geometry_from_car, plan_from_mapping
+from rig.diagnose import diagnose_sessions
 from rig.diagnose.effects import with_truth
 from rig.diagnose.fit import State, residuals
 from rig.diagnose.measure import frfs_from_session
-from rig.diagnose.report import run
-from rig.diagnose.synthetic import write_truth_session
+from rig.diagnose.synthetic import nominal_yaml, truth_signals, write_truth_session
 from rig.model import load_car
 
+SESSION_S = 60.0
+TARGET_S_PER_SESSION = 60.0
 CASES = {
     "linear": ([("arb_front", [70000.0])], (("heave", 0.03), ("pitch", 0.03), ("roll", 0.06))),
     "friction": ([("friction_rear", [30.0])], (("heave", 0.015), ("heave", 0.045), ("pitch", 0.03))),
+    "road": ([("arb_rear", [45000.0])], (("road", 0.0),)),
 }
+PROFILED = {
+    ("rig/analysis/reader.py", "read_session"): "read",
+    ("rig/diagnose/measure.py", "frfs_from_signals"): "frf",
+    ("rig/diagnose/fit.py", "step"): "diagnose: hypothesise/fit/rank steps",
+    ("rig/diagnose/fit.py", "revisit"): "diagnose: revisit",
+    ("rig/diagnose/fit.py", "localise"): "diagnose: localise",
+    ("rig/diagnose/fit.py", "modal_comparison"): "diagnose: modal comparison",
+    ("rig/diagnose/fit.py", "resimulated_gaps"): "diagnose: time-domain re-simulation",
+    ("rig/diagnose/report.py", "plot_overlays"): "outputs: overlay plots",
+}
+
+
+def road_session(path: Path, truth, car) -> Path:
+    """A 60 s random-road session (rig.controller.plans road rendered at the 1 kHz physics step)."""
+    road = {
+        "type": "iso8608_road",
+        "road_class": "B",
+        "speed_m_per_s": 20.0,
+        "duration_s": SESSION_S,
+        "f_min_hz": 0.5,
+        "f_max_hz": 25.0,
+        "seed": 8608,
+        "components": 2000,
+    }
+    plan = plan_from_mapping(
+        {"name": "road", "ramp_in_s": 1.0, "ramp_out_s": 1.0, "wheelpan": [road]},
+        source="random_road.yaml",
+        geometry=geometry_from_car(car),
+    )
+    traj = plan.render(1000.0)
+    inputs = {}
+    for k, c in enumerate(("fl", "fr", "rl", "rr")):
+        inputs[f"zr_{c}"], inputs[f"vr_{c}"] = traj.position_m[k], traj.velocity_m_per_s[k]
+    signals, _ = truth_signals(truth, "road", inputs=inputs, seed=1)
+    meta = {"car_name": car.name, "plan_name": "random_road", "physics_dt_s": "0.001"}
+    return write_session(path, signals, metadata=meta, attachments={"car.yaml": nominal_yaml(truth)})
+
+
+def profile(paths: list[Path], car, outdir: Path) -> dict[str, float]:
+    """Cumulative seconds per stage (PROFILED) of a cProfiled run; outermost calls only (the FRFs of the
+    time-domain re-simulation count there)."""
+    prof = cProfile.Profile()
+    prof.enable()
+    diagnose_sessions(paths, car, outdir, plots=True)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    out = dict.fromkeys(PROFILED.values(), 0.0)
+    for (path, _, name), (_, _, _, _, callers) in stats.items():
+        key = next((k for k in PROFILED if path.endswith(k[0]) and name == k[1]), None)
+        if key:
+            out[PROFILED[key]] += sum(
+                edge[3] for c, edge in callers.items() if c[2] not in (name, "resimulate", "resimulated_gaps")
+            )
+    return {k: round(v, 2) for k, v in out.items()}
 
 
 def main() -> None:
     car = load_car("configs/cars/fsae.yaml")
-    out = {"session_s": 60.0, "fs_hz": 200.0}
+    out = {"session_s": SESSION_S, "fs_hz": 200.0, "target_s_per_session": TARGET_S_PER_SESSION}
     with tempfile.TemporaryDirectory() as tmp:
         for case, (hidden, sessions) in CASES.items():
             truth = with_truth(car, hidden)
             t0 = time.perf_counter()
             paths = [
-                write_truth_session(
-                    Path(tmp) / f"{case}_{i}.mcap", truth, k, duration_s=60.0, seed=i, velocity_rms_m_per_s=v
+                road_session(Path(tmp) / f"{case}_{i}.mcap", truth, car)
+                if kind == "road"
+                else write_truth_session(
+                    Path(tmp) / f"{case}_{i}.mcap",
+                    truth,
+                    kind,
+                    duration_s=SESSION_S,
+                    seed=i,
+                    velocity_rms_m_per_s=v,
                 )
-                for i, (k, v) in enumerate(sessions)
+                for i, (kind, v) in enumerate(sessions)
             ]
             t_write = time.perf_counter() - t0
-            result = run(paths, car, Path(tmp) / case, plots=True)
+            result = diagnose_sessions(paths, car, Path(tmp) / case, plots=True)
             meas = [frfs_from_session(read_session(p), car) for p in paths]
             t1 = time.perf_counter()
             residuals(State(car), meas)
             t_res = time.perf_counter() - t1
+            total = result["timing_s"]["total"]
             out[case] = {
                 "sessions": len(paths),
+                "route": result["route"],
+                "multi_input": [list(m.inputs) for m in meas],
                 "verdict": result["verdict"],
                 "fitted": result["final_effects"],
                 "write_sessions_s": round(t_write, 2),
                 "timing_s": {k: round(v, 2) for k, v in result["timing_s"].items()},
+                "total_s_per_session": round(total / len(paths), 2),
+                "within_target": total / len(paths) <= TARGET_S_PER_SESSION,
+                "profile_s": profile(paths, car, Path(tmp) / f"{case}_profiled"),
                 "residual_eval_s": round(t_res, 4),
                 "ratio_diagnose_to_residual": round(result["timing_s"]["diagnose"] / t_res, 1),
             }

@@ -568,3 +568,23 @@ def estimate_mimo_frf(
         cond_max=float(cond_max),
         combinations=combos,
     )
+
+
+def independent_inputs(
+    x: np.ndarray, names: Sequence[str], fs_hz: float, options: FrfOptions, in_band: np.ndarray
+) -> tuple[list[str], list[str]]:
+    """Reduced-rank input selection for :func:`estimate_mimo_frf`: a greedy well-conditioned subset of the
+    inputs ``x`` (inputs, time) named ``names``. An input joins when the band-median (``in_band``: mask of
+    the Welch lines) condition number of the subset's input coherence matrix stays within
+    ``INPUT_COND_MAX``. Inputs driven at least half as hard as the strongest come first in their given
+    order (a road keeps its front wheelpans), then the rest. Returns (selected, dependent) names."""
+    spread = np.std(x, axis=-1)
+    order = sorted(range(len(names)), key=lambda i: (bool(spread[i] < 0.5 * spread.max()), i))
+    keep = [order[0]]
+    for i in order[1:]:
+        trial = [*keep, i]
+        probe = estimate_mimo_frf(x[trial], x[trial[:1]], fs_hz, options=options)
+        if np.median(probe.condition[in_band]) <= probe.cond_max:
+            keep = trial
+    keep.sort()
+    return [names[i] for i in keep], [w for i, w in enumerate(names) if i not in keep]

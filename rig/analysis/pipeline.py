@@ -31,6 +31,7 @@ from rig.analysis.frf import (
     estimate_frf,
     estimate_mimo_frf,
     frf_specs,
+    independent_inputs,
     inputs_fully_coherent,
     shown_frf,
 )
@@ -287,7 +288,7 @@ def _mimo(
 
     Reduced rank: when some wheelpans are (nearly) linear functions of others, e.g. a road whose
     rear axle replays the front one wheelbase / speed later, the full input matrix is singular on
-    every line. :func:`_independent_inputs` then keeps a well-conditioned subset and expresses the
+    every line. rig.analysis.frf.independent_inputs then keeps a well-conditioned subset and expresses the
     others through their measured transfer ``T`` from it (``x_dep = T x_sel``); each FRF is then the
     response per unit selected input with the dependent inputs moving as they did, and the model
     overlay is the model driven the same way (``H_model [I; T]``). Also returns, per input or
@@ -301,7 +302,7 @@ def _mimo(
     in_band = (f_probe >= band[0]) & (f_probe <= band[1])
     selected, dependent = wheels, []
     if np.median(probe.condition[in_band]) > probe.cond_max:
-        selected, dependent = _independent_inputs(x_all, wheels, fs_hz, fo, in_band)
+        selected, dependent = independent_inputs(x_all, wheels, fs_hz, fo, in_band)
     x = np.stack([sig[r] for r in selected])
     transfer: dict[str, np.ndarray] = {}
     dep_info: dict[str, Any] = {}
@@ -394,24 +395,6 @@ def _mimo(
         "condition_median_in_band": float(np.median(cond_band)) if cond_band.size else float("nan"),
     }
     return est.frfs, info, model_weights
-
-
-def _independent_inputs(
-    x: np.ndarray, wheels: list[str], fs_hz: float, fo: FrfOptions, in_band: np.ndarray
-) -> tuple[list[str], list[str]]:
-    """Greedy well-conditioned subset: an input joins when the band-median condition number of the
-    subset's input coherence matrix stays within ``cond_max``. Inputs driven at least half as hard as
-    the strongest come first in corner order (a road keeps its front wheelpans), then the rest."""
-    spread = np.std(x, axis=-1)
-    order = sorted(range(len(wheels)), key=lambda i: (bool(spread[i] < 0.5 * spread.max()), i))
-    keep = [order[0]]
-    for i in order[1:]:
-        trial = [*keep, i]
-        probe = estimate_mimo_frf(x[trial], x[trial[:1]], fs_hz, options=fo)
-        if np.median(probe.condition[in_band]) <= probe.cond_max:
-            keep = trial
-    keep.sort()
-    return [wheels[i] for i in keep], [w for i, w in enumerate(wheels) if i not in keep]
 
 
 def _spans_new_direction(u: np.ndarray, others: Any, tol: float = 1e-6) -> bool:

@@ -1,8 +1,8 @@
 """``rig diagnose SESSION.mcap [MORE.mcap ...] --model CAR.yaml -o OUTDIR [--json]``.
 
-Thin CLI over rig.diagnose: rig sessions (with wheelpan channels) go to the FRF workflow
-(rig.diagnose.report); car logs without a road input (``rig import`` of hammer and bump tests) to the
-modal-only comparison (rig.diagnose.modal_only)."""
+Thin CLI over :func:`rig.diagnose.diagnose_sessions`, which routes rig sessions (with wheelpan channels) to
+the FRF workflow and car logs without a road input (``rig import`` of hammer and bump tests) to the
+modal-only comparison."""
 
 from __future__ import annotations
 
@@ -27,28 +27,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from rig.analysis.reader import read_session
-    from rig.diagnose import modal_only
-    from rig.errors import ConfigError
+    from rig.diagnose import diagnose_sessions
 
-    sessions = [read_session(p) for p in args.sessions]
-    road = [modal_only.has_road_input(s) for s in sessions]
-    if not any(road):
-        result = modal_only.run(sessions, args.model, args.outdir, max_effects=args.max_effects)
-        return _print_modal(result, args) if not args.json else _print_json(result)
-    if not all(road):
-        logs = [s.path for s, r in zip(sessions, road, strict=True) if not r]
-        raise ConfigError(
-            f"{', '.join(logs)}: no wheelpan channels (car logs) among rig sessions; diagnose car logs "
-            "(modal-only) and rig sessions (FRFs) in separate runs"
-        )
-    from rig.diagnose.report import run
-
-    result = run(
+    result = diagnose_sessions(
         args.sessions, args.model, args.outdir, max_effects=args.max_effects, plots=not args.no_plots
     )
     if args.json:
         return _print_json(result)
+    if result["route"] == "modal_only":
+        return _print_modal(result, args)
     print(result["verdict"])
     for step in result["steps"]:
         w = step["winner"]

@@ -626,7 +626,12 @@ def diagnose(
                     SIGNATURE_TEXT[s] for s in needs
                 )
     for _ in range(max_effects):
-        if max(g.chi2 / max(g.n, 1) for g in session_gaps(state, meas)) <= FLOOR_CHI2:
+        # a multi-input session's sigma is an upper bound (rig.diagnose.measure): chi2 / N below 1 there
+        # is no evidence of the floor, the BIC decides
+        floor = [
+            g.chi2 / max(g.n, 1) for g, m in zip(session_gaps(state, meas), meas, strict=True) if not m.inputs
+        ]
+        if floor and max(floor) <= FLOOR_CHI2:
             break
         res = step(base, state, meas, effects=effects)
         if res.winner is None:

@@ -12,12 +12,35 @@ with ``n_d`` the number of independent averages: Welch blocks overlapping by 75 
 not independent; their variance is that of ``n_d ~= 0.53 n_avg`` blocks (Welch 1967; checked on the null
 sessions of tests/test_diagnose_workflow.py, where the normalised residual of the true model has unit
 variance). A floor ``sigma_min`` stands for what the estimator cannot resolve (leakage, quantisation).
+
+Road sessions: when the moving wheelpans are not fully coherent with each other (independent left and
+right tracks, rig.analysis.frf.inputs_fully_coherent), a single-input H1 against one of them blames the
+others' share on noise and the model comparison loses what the diagnosis looks for. Then the FRFs are the
+multi-input H1 (rig.analysis.frf.estimate_mimo_frf) over a well-conditioned subset of the wheelpans
+(rig.analysis.frf.independent_inputs, as in the session analysis: a road whose rear axle replays the
+front keeps FL and FR), one row per (FRF, selected input) named ``<frf>/<corner>``: the response per unit
+of that input, the other selected inputs held still and the dependent ones moving through their measured
+transfer ``T`` (``x_dep = T x_sel``), so the model twin is the model driven the same way,
+``H_model [I; T]`` (the row's input weights). Noise floor: with the residual (uncorrelated) output
+spectrum ``G_nn = (1 - gamma^2_y:x) G_yy`` from the multiple coherence, the partial FRF ``H_j`` has the
+complex variance ``G_nn [G_xx^-1]_jj / n_d`` (Bendat & Piersol ch. 7, ``n_d - q + 1`` degrees of
+freedom for ``q`` inputs), so
+
+    sigma_j = sqrt(G_nn [G_xx^-1]_jj / (2 (n_d - q + 1) |H_j|^2)),
+
+which is the single-input formula for ``q = 1``. Each row's ``coherence`` is the equivalent single-input
+coherence ``1 / (1 + 2 (n_d - q + 1) sigma_j^2)`` (masks and weights as for a single input: a weak cross
+term, e.g. a right wheel's response to the left input, falls out). This sigma is an upper bound: on the
+null road sessions of tests/test_diagnose_road.py the true model's chi2 per residual is 0.2-0.6 (0.4-0.5
+with only the front wheelpans driven, full rank; a single-input heave session at the road's 0.11 m/s RMS
+gives 0.56-0.79), the unexplained ``1 - gamma^2`` holding more than the sensor noise at these input
+levels; rig.diagnose.fit therefore does not read chi2 / N below 1 of such a session as the noise floor.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import signal
@@ -32,7 +55,10 @@ from rig.analysis.frf import (
     differentiate,
     differentiator_response,
     estimate_frf,
+    estimate_mimo_frf,
     frf_specs,
+    independent_inputs,
+    inputs_fully_coherent,
     shown_frf,
 )
 from rig.analysis.pipeline import body_geometry
@@ -40,6 +66,7 @@ from rig.analysis.reader import Session
 from rig.diagnose.effects import sensor_factor
 from rig.errors import ConfigError
 from rig.model import CarConfig, Model
+from rig.model.frf import NAMED_INPUTS
 from rig.model.frf import frf as model_frf
 
 FIT_FRFS = ("heave", "pitch", "roll", "unsprung_", "cp_load_", "damper_vel_")
@@ -52,7 +79,8 @@ DIAGNOSE_FRF = FrfOptions(block_s=4.0, f_min_hz=0.75, f_max_hz=20.0, coherence_m
 
 @dataclass
 class SessionFrfs:
-    """One session's measured FRFs (``h``, ``coherence``, ``sigma``: (n_frf, freq)) and input weights."""
+    """One session's measured FRFs (``h``, ``coherence``, ``sigma``: (n_frf, freq)) and input weights
+    (model input -> ``(freq,)``, or ``(n_frf, freq)`` per row for a multi-input estimate)."""
 
     name: str
     f_hz: np.ndarray
@@ -76,6 +104,13 @@ class SessionFrfs:
     unloaded: dict[str, float] = field(default_factory=dict)
     """Per corner with a load cell: fraction of samples piled up at the load's floor, the tyre in the air
     (:func:`unloaded_fraction`)."""
+    inputs: tuple[str, ...] = ()
+    """Multi-input estimate (module docstring): the selected wheelpan roles, the FRFs' columns; () for a
+    single-input estimate against ``reference``."""
+    row_input: tuple[int, ...] = ()
+    """Multi-input estimate: per FRF row, its column (index into ``inputs``)."""
+    dependent: tuple[str, ...] = ()
+    """Multi-input estimate: the wheelpan roles that follow the selected ones (``T``)."""
 
     @property
     def names(self) -> list[str]:
@@ -100,8 +135,12 @@ def frfs_from_signals(
     *,
     options: FrfOptions = DIAGNOSE_FRF,
     coherence_fit_min: float = 0.5,
+    multi_input: bool = True,
 ) -> SessionFrfs:
-    """Measured FRFs of one session from role-keyed signals on one time grid (module docstring)."""
+    """Measured FRFs of one session from role-keyed signals on one time grid (module docstring).
+
+    ``multi_input=False``: the single-input estimate against the most driven wheelpan even when the
+    wheelpans are not coherent (what a road session gave before the multi-input path)."""
     inputs = _input_roles(list(signals))
     if not inputs:
         raise ConfigError(f"{name}: no wheelpan input channels (wheelpan_<c> or cmd_wheelpan_<c>)")
@@ -115,36 +154,56 @@ def frfs_from_signals(
     derived = derived_signals(outputs, body_geometry(car))
     specs = [s for s in frf_specs(list(derived)) if s.name.startswith(FIT_FRFS)]
     channels = sorted({s.channel for s in specs})
-    frfs = estimate_frf(
-        signals[reference][None],
-        np.stack([derived[c] for c in channels]),
-        fs_hz,
-        options=options,
-        input_names=[reference],
-        output_names=channels,
-        input_orders=[0],
-        output_orders=[2 if c.endswith("_acc") or c.startswith("acc_") else 0 for c in channels],
-    )
+    y = np.stack([derived[c] for c in channels])
+    orders = [2 if c.endswith("_acc") or c.startswith("acc_") else 0 for c in channels]
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
-    wset = estimate_frf(
-        signals[reference][None],
-        np.stack([signals[r] for r in excited]),
-        fs_hz,
-        options=options,
-        input_names=[reference],
-        output_names=excited,
-    )
-    weights = {inputs[r]: wset.h1[i, 0] for i, r in enumerate(excited)}
-    f = frfs.f_hz
-    h = np.stack([shown_frf(frfs, s, reference) for s in specs])
-    coh = np.stack([frfs.coherence[frfs.index(s.channel, reference)] for s in specs])
-    n_d = max(OVERLAP_EFFICIENCY * frfs.n_averages, 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sigma = np.sqrt((1 - coh) / (2 * n_d * np.maximum(coh, 1e-12)))
-    sigma = np.hypot(sigma, SIGMA_MIN)
-    band = (f >= options.f_min_hz) & (f <= options.f_max_hz)
+    band_hz = (options.f_min_hz, options.f_max_hz)
+    selected, dependent = road_inputs(signals, excited, fs_hz, options=options) if multi_input else ([], [])
+    row_input: list[int] = []
+    if selected:
+        f, specs, h, coh, sigma, weights, n_avg, row_input = _mimo_rows(
+            signals,
+            y,
+            channels,
+            orders,
+            specs,
+            {r: inputs[r] for r in excited},
+            selected,
+            dependent,
+            fs_hz,
+            options,
+        )
+    else:
+        frfs = estimate_frf(
+            signals[reference][None],
+            y,
+            fs_hz,
+            options=options,
+            input_names=[reference],
+            output_names=channels,
+            input_orders=[0],
+            output_orders=orders,
+        )
+        wset = estimate_frf(
+            signals[reference][None],
+            np.stack([signals[r] for r in excited]),
+            fs_hz,
+            options=options,
+            input_names=[reference],
+            output_names=excited,
+        )
+        weights = {inputs[r]: wset.h1[i, 0] for i, r in enumerate(excited)}
+        f = frfs.f_hz
+        h = np.stack([shown_frf(frfs, s, reference) for s in specs])
+        coh = np.stack([frfs.coherence[frfs.index(s.channel, reference)] for s in specs])
+        n_avg = frfs.n_averages
+        n_d = max(OVERLAP_EFFICIENCY * n_avg, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sigma = np.sqrt((1 - coh) / (2 * n_d * np.maximum(coh, 1e-12)))
+        sigma = np.hypot(sigma, SIGMA_MIN)
+    band = (f >= band_hz[0]) & (f <= band_hz[1])
     f, h, coh, sigma = f[band], h[:, band], coh[:, band], sigma[:, band]
-    weights = {k: v[band] for k, v in weights.items()}
+    weights = {k: v[..., band] for k, v in weights.items()}
     excited_frf = np.median(coh, axis=-1) >= EXCITED_COHERENCE
     mask = excited_frf[:, None] & (coh >= coherence_fit_min) & np.isfinite(h) & (np.abs(h) > 0)
     vel = np.gradient(signals[reference], 1.0 / fs_hz)
@@ -162,8 +221,8 @@ def frfs_from_signals(
         sigma=sigma,
         mask=mask,
         weights=weights,
-        reference=reference,
-        n_averages=frfs.n_averages,
+        reference=selected[0] if selected else reference,
+        n_averages=n_avg,
         input_rms_m_per_s=float(np.std(vel)),
         stats=stats,
         dc={c: damper_mean(signals[f"damper_{c}"], fs_hz) for c in stats},
@@ -177,7 +236,100 @@ def frfs_from_signals(
             for c in compare.CORNER_INPUTS
             if f"load_{c}" in signals
         },
+        inputs=tuple(selected),
+        row_input=tuple(row_input),
+        dependent=tuple(dependent),
     )
+
+
+def road_inputs(
+    signals: Mapping[str, np.ndarray],
+    wheels: Sequence[str],
+    fs_hz: float,
+    *,
+    options: FrfOptions = DIAGNOSE_FRF,
+) -> tuple[list[str], list[str]]:
+    """The multi-input selection of the session analysis (rig.analysis.pipeline): ``([], [])`` when fewer
+    than two wheelpans move or every pair is coherent (a heave, pitch or roll test: single input);
+    otherwise (selected, dependent) wheelpan roles, the full set when its input matrix is well conditioned,
+    else the subset of rig.analysis.frf.independent_inputs."""
+    if len(wheels) < 2:
+        return [], []
+    x = np.stack([np.asarray(signals[r], float) for r in wheels])
+    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=options)
+    f = probe.frfs.f_hz
+    band = (options.f_min_hz, options.f_max_hz)
+    if inputs_fully_coherent(probe.input_coherence, f, band_hz=band)[0]:
+        return [], []
+    in_band = (f >= band[0]) & (f <= band[1])
+    if np.median(probe.condition[in_band]) <= probe.cond_max:
+        return list(wheels), []
+    return independent_inputs(x, list(wheels), fs_hz, options, in_band)
+
+
+def _mimo_rows(
+    signals: Mapping[str, np.ndarray],
+    y: np.ndarray,
+    channels: list[str],
+    orders: list[int],
+    specs: list[FrfSpec],
+    corner_of: Mapping[str, str],
+    selected: list[str],
+    dependent: list[str],
+    fs_hz: float,
+    options: FrfOptions,
+) -> tuple:
+    """Multi-input rows (module docstring): frequencies, row specs, FRFs, equivalent coherence, sigma,
+    per-row model input weights ``[I; T]``, number of averages, each row's column."""
+    x = np.stack([np.asarray(signals[r], float) for r in selected])
+    q = len(selected)
+    est = estimate_mimo_frf(
+        x,
+        y,
+        fs_hz,
+        options=options,
+        input_names=selected,
+        output_names=channels,
+        input_orders=[0] * q,
+        output_orders=orders,
+    )
+    frfs = est.frfs
+    f = frfs.f_hz
+    n_avg = frfs.n_averages
+    dof = max(OVERLAP_EFFICIENCY * n_avg - q + 1, 1.0)
+    diff = options.differentiate_input and x.shape[-1] > SAVGOL_WINDOW
+    resp = differentiator_response(f, fs_hz, options.differentiate_input) if diff else np.ones(f.size)
+    ginv = np.full((q, f.size), np.nan)
+    gm = np.moveaxis(est.g_xx_matrix[:, :, est.valid], -1, 0)
+    ginv[:, est.valid] = np.real(np.einsum("fii->if", np.linalg.inv(gm)))
+    g_nn = (1.0 - est.multiple_coherence) * frfs.g_yy  # (out, freq)
+    transfer = np.zeros((len(dependent), q, f.size), complex)
+    if dependent:
+        xd = np.stack([np.asarray(signals[r], float) for r in dependent])
+        transfer = estimate_mimo_frf(x, xd, fs_hz, options=options).frfs.h1[:, :q]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # |H_j| in the differentiated input's units, like G_xx
+        var = g_nn[:, None, :] * ginv[None] * np.abs(resp) ** 2 / np.abs(frfs.h1[:, :q]) ** 2
+        sig_raw = np.sqrt(var / (2 * dof))
+        coh_eq = np.nan_to_num(1.0 / (1.0 + 2 * dof * sig_raw**2), nan=0.0)
+    rows, h, coh, sigma, row_input = [], [], [], [], []
+    weights: dict[str, list[np.ndarray]] = {corner_of[r]: [] for r in (*selected, *dependent)}
+    for j, ref in enumerate(selected):
+        for s in specs:
+            o = channels.index(s.channel)
+            rows.append(
+                replace(s, name=f"{s.name}/{ref.rsplit('_', 1)[-1]}", label=f"{s.label} (multi-input)")
+            )
+            h.append(shown_frf(frfs, s, ref))
+            coh.append(coh_eq[o, j])
+            sigma.append(np.hypot(sig_raw[o, j], SIGMA_MIN))
+            row_input.append(j)
+            for k, r in enumerate(selected):
+                weights[corner_of[r]].append(np.full(f.size, 1.0 if k == j else 0.0, complex))
+            for d, r in enumerate(dependent):
+                weights[corner_of[r]].append(transfer[d, j])
+    w = {k: np.stack(v) for k, v in weights.items()}
+    return f, rows, np.stack(h), np.stack(coh), np.stack(sigma), w, n_avg, row_input
 
 
 UNLOADED_LEVEL = 0.03
@@ -200,35 +352,44 @@ def unloaded_fraction(load_n: np.ndarray) -> float:
 
 def input_frf(meas: SessionFrfs, values: np.ndarray, *, options: FrfOptions = DIAGNOSE_FRF) -> np.ndarray:
     """H1 of a signal on the session's samples (e.g. a non-linear element's force computed from the recorded
-    travels) against the session's reference wheelpan, on the session's lines (like its input weights).
+    travels) against the session's reference wheelpan, on the session's lines (like its input weights);
+    for a multi-input session the partial FRF against each row's column, ``(n_frf, freq)``.
 
-    The same estimate as rig.analysis.frf.estimate_frf (Welch segments, window, constant detrend, the
-    differentiated input and its exact response), with the reference's segment spectra computed once per
-    session: ``H1 = sum_k conj(X_k) Y_k / sum_k |X_k|^2`` on each line (a fit evaluates it many times).
+    The same estimate as rig.analysis.frf.estimate_frf / estimate_mimo_frf (Welch segments, window,
+    constant detrend, the differentiated input and its exact response), with the inputs' segment spectra
+    computed once per session: ``H1 = sum_k conj(X_k) Y_k / sum_k |X_k|^2`` on each line, or
+    ``H^T = G_xx^-1 G_xy`` for several inputs (a fit evaluates it many times).
     """
     key = ("input_frf", options)
     if key not in meas.cache:
-        x = np.asarray(meas.signals[meas.reference], float)
-        kw = options.welch_kwargs(meas.fs_hz, x.size)
+        roles = list(meas.inputs) or [meas.reference]
+        x = np.stack([np.asarray(meas.signals[r], float) for r in roles])
+        kw = options.welch_kwargs(meas.fs_hz, x.shape[-1])
         nperseg, noverlap = kw["nperseg"], kw["noverlap"]
         q = options.differentiate_input
-        xq = differentiate(x, meas.fs_hz, q) if q and x.size > SAVGOL_WINDOW else x
-        idx = np.arange(0, x.size - nperseg + 1, nperseg - noverlap)[:, None] + np.arange(nperseg)
+        diff = bool(q) and x.shape[-1] > SAVGOL_WINDOW
+        xq = differentiate(x, meas.fs_hz, q) if diff else x
+        idx = np.arange(0, x.shape[-1] - nperseg + 1, nperseg - noverlap)[:, None] + np.arange(nperseg)
         win = signal.get_window(options.window, nperseg)
         f = np.fft.rfftfreq(nperseg, 1.0 / meas.fs_hz)
         lines = np.searchsorted(f, meas.f_hz - 1e-9)
-        resp = differentiator_response(f[lines], meas.fs_hz, q) if xq is not x else np.ones(lines.size)
+        resp = differentiator_response(f[lines], meas.fs_hz, q) if diff else np.ones(lines.size)
 
         def spectra(v: np.ndarray) -> np.ndarray:
-            seg = v[idx]
+            seg = v[..., idx]
             if options.detrend == "constant":
                 seg = seg - seg.mean(axis=-1, keepdims=True)
-            return np.fft.rfft(seg * win, axis=-1)[:, lines]
+            return np.fft.rfft(seg * win, axis=-1)[..., lines]
 
-        xs = spectra(xq)
-        meas.cache[key] = (spectra, np.conj(xs), resp / np.sum(np.abs(xs) ** 2, axis=0))
-    spectra, xc, norm = meas.cache[key]
-    return np.sum(xc * spectra(np.asarray(values, float)), axis=0) * norm
+        xc = np.conj(spectra(xq))  # (inputs, segments, lines)
+        g = np.einsum("isf,ksf->fik", xc, np.conj(xc))  # G_xx[i, k] = sum conj(X_i) X_k
+        ginv = np.linalg.pinv(g) * resp[:, None, None]
+        pick = np.asarray(meas.row_input, int) if meas.inputs else None
+        meas.cache[key] = (spectra, xc, ginv, pick)
+    spectra, xc, ginv, pick = meas.cache[key]
+    g_xy = np.einsum("isf,sf->fi", xc, spectra(np.asarray(values, float)))
+    h = np.einsum("fji,fi->jf", ginv, g_xy)  # (inputs, lines)
+    return h[0] if pick is None else h[pick]
 
 
 def damper_stats(
@@ -269,39 +430,44 @@ def predict(
     *,
     h: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds.
+    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds:
+    ``sum_c H_yc w_c`` over the model inputs ``c`` of the session's (per-row) input weights.
 
-    ``h``: the model's corner FRFs (:data:`CORNER_FRF_OUTPUTS` x FL..RR x the session's lines), when
-    already computed for another session on the same lines.
+    ``h``: the model's corner FRFs (:func:`model_outputs` x FL..RR x the session's lines), when already
+    computed for another session on the same lines (only for weights on the wheelpans alone).
     """
-    pred = compare.model_frfs(model, meas.f_hz, meas.specs, meas.weights) if h is None else _weighted(h, meas)
+    outputs = model_outputs(meas)
+    if h is None or any(k not in CORNER_INPUTS for k in meas.weights):
+        inputs = [k for k in meas.weights if k in NAMED_INPUTS or k in model.input_names]
+        h = model_frf(model, meas.f_hz, inputs=inputs, outputs=outputs)
+    else:
+        inputs = list(CORNER_INPUTS)
+    n, nf = len(meas.specs), meas.f_hz.size
+    w = np.stack([np.broadcast_to(np.asarray(meas.weights.get(k, 0.0)), (n, nf)) for k in inputs])
+    rows = [outputs.index(s.model_output) for s in meas.specs]
+    eff = np.einsum("rif,irf->rf", h[rows], w)
     out = np.empty_like(meas.h)
     for i, s in enumerate(meas.specs):
-        out[i] = pred[s.name] * sensor_factor(sensors or {}, s.channel, meas.f_hz)
+        out[i] = convert_order(
+            eff[i],
+            meas.f_hz,
+            output_shift=s.shown_output_order - s.model_order,
+            input_shift=s.shown_input_order,
+        ) * sensor_factor(sensors or {}, s.channel, meas.f_hz)
     return out
 
 
 CORNER_INPUTS = tuple(compare.CORNER_INPUTS.values())
 
 
+def model_outputs(meas: SessionFrfs) -> list[str]:
+    """The model outputs of the session's FRFs, each once, in row order."""
+    return list(dict.fromkeys(s.model_output for s in meas.specs))
+
+
 def corner_frfs(model: Model, f_hz: np.ndarray, outputs: Sequence[str]) -> np.ndarray:
     """Model FRFs of ``outputs`` for each wheelpan alone (outputs, FL..RR, freq)."""
     return model_frf(model, f_hz, inputs=list(CORNER_INPUTS), outputs=list(outputs))
-
-
-def _weighted(h: np.ndarray, meas: SessionFrfs) -> dict[str, np.ndarray]:
-    """rig.analysis.compare.model_frfs from precomputed corner FRFs (outputs in ``meas.specs`` order)."""
-    w = np.stack([np.asarray(meas.weights.get(k, np.zeros(meas.f_hz.size))) for k in CORNER_INPUTS])
-    eff = np.einsum("oif,if->of", h, w)
-    return {
-        s.name: convert_order(
-            eff[i],
-            meas.f_hz,
-            output_shift=s.shown_output_order - s.model_order,
-            input_shift=s.shown_input_order,
-        )
-        for i, s in enumerate(meas.specs)
-    }
 
 
 def predict_all(
@@ -312,9 +478,10 @@ def predict_all(
     cache: dict[tuple, np.ndarray] = {}
     out = []
     for m in meas:
-        key = (m.f_hz.size, float(m.f_hz[0]), float(m.f_hz[-1]), tuple(s.model_output for s in m.specs))
+        outputs = model_outputs(m)
+        key = (m.f_hz.size, float(m.f_hz[0]), float(m.f_hz[-1]), tuple(outputs))
         if key not in cache:
-            cache[key] = corner_frfs(model, m.f_hz, [s.model_output for s in m.specs])
+            cache[key] = corner_frfs(model, m.f_hz, outputs)
         out.append(predict(model, m, sensors, h=cache[key]))
     return out
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from rig.analysis.reader import read_session
+from rig.analysis.reader import Session, read_session
 from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
 from rig.diagnose.measure import frfs_from_session
 from rig.model import CarConfig, load_car, save_car
@@ -138,7 +138,7 @@ def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
     after = predictions(d.final, d.meas)
     out = []
     for k, (m, pb, pa) in enumerate(zip(d.meas, before, after, strict=True)):
-        rows = [i for i, n in enumerate(m.names) if n in PLOT_FRFS and m.mask[i].any()]
+        rows = [i for i, n in enumerate(m.names) if n.split("/")[0] in PLOT_FRFS and m.mask[i].any()]
         if not rows:
             continue
         fig, axes = plt.subplots(len(rows), 1, figsize=(7, 2.2 * len(rows)), squeeze=False)
@@ -199,21 +199,30 @@ def _jsonable(obj: Any) -> Any:
 
 
 def run(
-    sessions: Sequence[str | Path],
+    sessions: Sequence[Session | str | Path],
     car: CarConfig | str | Path,
     outdir: str | Path,
     *,
     max_effects: int = 3,
     plots: bool = True,
 ) -> dict[str, Any]:
-    """Read the sessions, diagnose against the nominal ``car``, write the outputs; adds ``timing_s``."""
+    """Read the sessions (paths or read sessions), diagnose against the nominal ``car``, write the outputs;
+    adds ``timing_s`` (read, FRFs, diagnosis, outputs, total)."""
     t0 = time.perf_counter()
     base = car if isinstance(car, CarConfig) else load_car(car)
-    meas = [frfs_from_session(read_session(p), base) for p in sessions]
+    read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
     t1 = time.perf_counter()
-    d = diagnose(base, meas, max_effects=max_effects)
+    meas = [frfs_from_session(s, base) for s in read]
     t2 = time.perf_counter()
-    result = write_outputs(d, outdir, plots=plots)
+    d = diagnose(base, meas, max_effects=max_effects)
     t3 = time.perf_counter()
-    result["timing_s"] = {"read_and_frf": t1 - t0, "diagnose": t2 - t1, "outputs": t3 - t2, "total": t3 - t0}
+    result = write_outputs(d, outdir, plots=plots)
+    t4 = time.perf_counter()
+    result["timing_s"] = {
+        "read": t1 - t0,
+        "frf": t2 - t1,
+        "diagnose": t3 - t2,
+        "outputs": t4 - t3,
+        "total": t4 - t0,
+    }
     return result

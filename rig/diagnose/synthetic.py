@@ -46,17 +46,25 @@ def truth_signals(
     physics_dt_s: float = 0.001,
     sample_dt_s: float = 0.005,
     aero_n: Mapping[str, float] | None = None,
+    inputs: Mapping[str, np.ndarray] | None = None,
 ) -> tuple[dict[str, np.ndarray], float]:
     """Role signals (SI, at ``sample_dt_s``) of the truth car under a ``heave|pitch|roll|<corner>`` input.
+
+    ``inputs``: instead of that random input, given model inputs (``zr_<c>``, ``vr_<c>`` -> values at the
+    physics step, e.g. a rendered road plan); ``duration_s`` is then their length.
 
     ``aero_n``: a static aero load (actuator -> N, downforce positive) held through the session, recorded as
     ``cmd_aero_<actuator>``; it is ramped in (half cosine) during an unrecorded ``AERO_LEAD_S`` lead-in so
     that the recording starts settled on the loaded ride height.
     """
     model = build_model(car, "full7", include_truth=True)
-    n = round(duration_s / physics_dt_s)
+    if inputs is None:
+        n = round(duration_s / physics_dt_s)
+        exc = excitation(kind, n, physics_dt_s, car=car, seed=seed, velocity_rms_m_per_s=velocity_rms_m_per_s)
+    else:
+        exc = {k: np.asarray(v, float) for k, v in inputs.items()}
+        n = next(iter(exc.values())).size
     lead, ramp = aero_ramp(n, physics_dt_s) if aero_n else (0, np.ones(n))
-    exc = excitation(kind, n, physics_dt_s, car=car, seed=seed, velocity_rms_m_per_s=velocity_rms_m_per_s)
     u = np.zeros((len(model.input_names), lead + n))
     for i, name in enumerate(model.input_names):
         if name in exc:
