@@ -81,11 +81,12 @@ def test_new_element_is_one_class_usable_from_yaml(digressive):
 def test_unknown_element_type_lists_valid_ones(tmp_path):
     data = yaml.safe_load((CARS / "fsae.yaml").read_text())
     data["elements"] = [{"type": "no_such_element", "corner": "fl"}]
-    # other modules (rig.diagnose.effects) register more types: match the model's own, in sorted order
-    with pytest.raises(
-        Exception, match=r"unknown element type 'no_such_element'; valid types: .*bilinear_damper, bump_stop"
-    ):
+    with pytest.raises(Exception, match=r"unknown element type 'no_such_element'; valid types: ") as err:
         car_from_dict(data, "fsae.yaml")
+    # other modules (rig.diagnose.effects) register more types; the model's own are always listed, sorted
+    listed = str(err.value).split("valid types: ")[1].split(", ")
+    assert listed == sorted(listed)
+    assert {"bilinear_damper", "bump_stop", "chassis_torsion", "friction", "heave_spring"} <= set(listed)
 
 
 def test_bump_stop_force_law_at_the_damper():
