@@ -313,59 +313,64 @@ class _Loop:
         return result
 
 
+def _frf_run(loop: _Loop, band_hz: tuple[float, float]) -> tuple[Drive, Response]:
+    """The broadband run both modes learn the rig-plus-car FRF from: an independent random drive per
+    wheelpan over ``band_hz`` (rig.iterate.twr.broadband_drive), within 40 % of the stroke and
+    acceleration limits, through the same runner as every iteration."""
+    opts = loop.opts
+    n_frf = max(round(opts.frf_s * loop.fs), loop.n_ext)
+    drive = twr.broadband_drive(
+        n_frf, loop.fs, band_hz=band_hz, v_rms_m_per_s=opts.frf_v_rms_m_per_s, ramp_s=0.5, seed=opts.seed
+    )
+    lim = loop.limits
+    x = np.abs(drive.position_m).max()
+    a = np.abs(
+        np.gradient(np.gradient(drive.position_m, 1 / drive.fs_hz, axis=-1), 1 / drive.fs_hz, axis=-1)
+    ).max()
+    scale = min(1.0, 0.4 * lim.stroke_m / x, 0.4 * lim.acceleration_m_per_s2 / a)
+    drive = replace(drive, position_m=drive.position_m * scale)
+    loop._check(drive, "frf")
+    t0 = time.monotonic()
+    resp = loop.runner.run(drive, loop.outdir / "runs" / "frf", label="frf")
+    loop.info["frf"] = {"duration_s": n_frf / loop.fs, "wall_s": time.monotonic() - t0, "reg": opts.reg}
+    return drive, resp
+
+
+def _frf_model(
+    loop: _Loop, drive: Drive, resp: Response, *, n_grid: int, band_hz: tuple[float, float]
+) -> Any:
+    """:func:`rig.iterate.twr.estimate_model` of the FRF run on an ``n_grid`` Fourier grid, its
+    conditioning logged."""
+    target = loop.target.values
+    model = twr.estimate_model(
+        drive,
+        resp,
+        n_grid=n_grid,
+        band_hz=band_hz,
+        block_s=loop.opts.frf_block_s,
+        reg=loop.opts.reg,
+        channel_scale=1.0 / np.sqrt(np.mean(target**2, axis=-1)),
+    )
+    band = model.weight >= 1.0
+    loop.info["frf"]["condition_median"] = float(np.median(model.condition[band]))
+    loop.info["frf"]["multiple_coherence_median"] = {
+        c: float(np.median(model.coherence[i, band])) for i, c in enumerate(loop.target.channels)
+    }
+    loop.log(
+        f"frf: {loop.info['frf']['duration_s']:.1f} s broadband run, "
+        f"input condition median {loop.info['frf']['condition_median']:.2f}"
+    )
+    return model
+
+
 class _TimeStrategy:
     """FRF run, then D_1 = gain W H^+ T and D_{k+1} = D_k + gain W H^+ (T - Y_k) (rig.iterate.twr)."""
 
     def __init__(self, loop: _Loop) -> None:
-        opts = loop.opts
         self.loop = loop
-        n_frf = max(round(opts.frf_s * loop.fs), loop.n_ext)
-        frf_drive = twr.broadband_drive(
-            n_frf,
-            loop.fs,
-            band_hz=opts.band_hz,
-            v_rms_m_per_s=opts.frf_v_rms_m_per_s,
-            ramp_s=0.5,
-            seed=opts.seed,
-        )
-        frf_drive = self._fit(frf_drive)
-        loop._check(frf_drive, "frf")
-        t0 = time.monotonic()
-        resp = loop.runner.run(frf_drive, loop.outdir / "runs" / "frf", label="frf")
-        self.model = twr.estimate_model(
-            frf_drive,
-            resp,
-            n_grid=loop.n_ext,
-            band_hz=opts.band_hz,
-            block_s=opts.frf_block_s,
-            reg=opts.reg,
-            channel_scale=1.0 / np.sqrt(np.mean(loop.target.values**2, axis=-1)),
-        )
-        band = self.model.weight >= 1.0
-        loop.info["frf"] = {
-            "duration_s": n_frf / loop.fs,
-            "wall_s": time.monotonic() - t0,
-            "condition_median": float(np.median(self.model.condition[band])),
-            "multiple_coherence_median": {
-                c: float(np.median(self.model.coherence[i, band])) for i, c in enumerate(loop.target.channels)
-            },
-            "reg": opts.reg,
-        }
-        loop.log(
-            f"frf: {n_frf / loop.fs:.1f} s broadband run, "
-            f"input condition median {loop.info['frf']['condition_median']:.2f}"
-        )
+        drive, resp = _frf_run(loop, loop.opts.band_hz)
+        self.model = _frf_model(loop, drive, resp, n_grid=loop.n_ext, band_hz=loop.opts.band_hz)
         self.taper = twr.rest_taper(loop.n_ext, loop.ramp)
-
-    def _fit(self, drive: Drive) -> Drive:
-        """Keep the broadband run within 40 % of the stroke and acceleration limits."""
-        lim = self.loop.limits
-        x = np.abs(drive.position_m).max()
-        a = np.abs(
-            np.gradient(np.gradient(drive.position_m, 1 / drive.fs_hz, axis=-1), 1 / drive.fs_hz, axis=-1)
-        ).max()
-        scale = min(1.0, 0.4 * lim.stroke_m / x, 0.4 * lim.acceleration_m_per_s2 / a)
-        return replace(drive, position_m=drive.position_m * scale)
 
     def first(self) -> Drive:
         """``D_1 = gain W H^+ T``, plus, outside the band (where H^+ is not trusted and the updates
@@ -386,7 +391,8 @@ class _TimeStrategy:
 
 
 class _PsdStrategy:
-    """Band-gain multisines; the first run teaches the shares (rig.iterate.psd)."""
+    """FRF run over the psd bands; the first drive is the inverse-filtered target with unit band
+    gains, then multiplicative band updates (rig.iterate.psd)."""
 
     def __init__(self, loop: _Loop) -> None:
         opts = loop.opts
@@ -403,6 +409,13 @@ class _PsdStrategy:
         self.target_bands = psd_mode.band_psd(
             loop.target.values, loop.fs, nperseg=loop.nperseg, bands=self.shaper.bands, window=psd_mode.WINDOW
         )
+        bands = self.shaper.bands
+        band_hz = (float(bands[0, 0]), float(bands[2, -1]))
+        drive, resp = _frf_run(loop, band_hz)
+        self.shaper.learn(drive, resp.values, nperseg=min(drive.n, round(opts.frf_block_s * loop.fs)))
+        model = _frf_model(loop, drive, resp, n_grid=self.shaper.n_period, band_hz=band_hz)
+        target = loop.target.values - loop.target.values.mean(axis=-1, keepdims=True)
+        self.shaper.set_shape(np.einsum("icf,cf->if", model.h_inv, np.fft.rfft(target, axis=-1)))
 
     def first(self) -> Drive:
         return self.shaper.drive()
@@ -410,10 +423,6 @@ class _PsdStrategy:
     def next(self, k: int, drive: Drive, resp: Response) -> Drive:
         loop = self.loop
         y = resp.values[:, loop.window]
-        if self.shaper.shares is None:
-            self.shaper.learn(
-                drive, resp.values, nperseg=min(loop.n_ext, round(loop.opts.frf_block_s * loop.fs))
-            )
         measured = psd_mode.band_psd(
             y - y.mean(axis=-1, keepdims=True),
             loop.fs,

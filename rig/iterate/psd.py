@@ -9,6 +9,14 @@ periodic over the target window (:class:`PsdShaper`), so the response's band PSD
 boxcar window over the target window (exact for one period), hold only their own band's lines. The
 target's band PSDs come from the same estimator.
 
+Shape: a broadband run with an independent random drive per wheelpan (the time mode's FRF run)
+gives the MIMO H1 ``H`` (:func:`rig.iterate.twr.estimate_model`) and the shares below; the first
+drive is the inverse-filtered target ``H^+ T`` on the period's lines (:meth:`PsdShaper.set_shape`),
+so the drive's cross-spectra, not only its band levels, follow the target's (a road target's rear
+wheelpans replay the front; with independent phases per wheelpan the dampers' PSDs cannot all be
+matched). The band gains then act on that shape. (A multisine with independent phases on the
+same lines for all four wheelpans cannot give H: per line its inputs are coherent.)
+
 Update, multiplicative per band: with measured band PSDs ``R_i`` (channel i) and targets ``T_i``,
 the shares ``w_ij`` of wheelpan j in channel i's band power come from the MIMO H1 of the first run
 (four independent random phases) and the current drive band PSDs ``s_j``:
@@ -111,6 +119,14 @@ class PsdShaper:
             log_r = np.linalg.solve(w.T @ w + (mu + 1e-12) * np.eye(4), w.T @ log_ratio)
             r = np.clip(np.exp(log_r), *R_CLIP)
             self.gains[:, b] *= r ** (gain / 2)
+
+    def set_shape(self, spectrum: np.ndarray) -> None:
+        """Start the band gains (reset to 1) from a drive spectrum ``(4, lines)`` on the period's
+        lines, e.g. the inverse-filtered target ``H^+ T``: its phases carry the target's coherence
+        between wheelpans (a road's rear replays its front), which independent phases cannot."""
+        on = self.base > 0
+        self.phase = np.where(on, spectrum / np.where(on, self.base, 1.0), 0.0)
+        self.gains[:] = 1.0
 
     def scaled(self, factor: float) -> None:
         self.gains *= factor
