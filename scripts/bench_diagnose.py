@@ -21,12 +21,11 @@ from pathlib import Path
 
 from rig.analysis.reader import read_session
 from rig.analysis.synth import write_session
-from rig.controller.plans import geometry_from_car, plan_from_mapping
 from rig.diagnose import diagnose_sessions
 from rig.diagnose.effects import with_truth
 from rig.diagnose.fit import State, residuals
 from rig.diagnose.measure import frfs_from_session
-from rig.diagnose.synthetic import nominal_yaml, truth_signals, write_truth_session
+from rig.diagnose.synthetic import nominal_yaml, road_inputs, truth_signals, write_truth_session
 from rig.model import load_car
 
 SESSION_S = 60.0
@@ -50,25 +49,7 @@ PROFILED = {
 
 def road_session(path: Path, truth, car) -> Path:
     """A 60 s random-road session (rig.controller.plans road rendered at the 1 kHz physics step)."""
-    road = {
-        "type": "iso8608_road",
-        "road_class": "B",
-        "speed_m_per_s": 20.0,
-        "duration_s": SESSION_S,
-        "f_min_hz": 0.5,
-        "f_max_hz": 25.0,
-        "seed": 8608,
-        "components": 2000,
-    }
-    plan = plan_from_mapping(
-        {"name": "road", "ramp_in_s": 1.0, "ramp_out_s": 1.0, "wheelpan": [road]},
-        source="random_road.yaml",
-        geometry=geometry_from_car(car),
-    )
-    traj = plan.render(1000.0)
-    inputs = {}
-    for k, c in enumerate(("fl", "fr", "rl", "rr")):
-        inputs[f"zr_{c}"], inputs[f"vr_{c}"] = traj.position_m[k], traj.velocity_m_per_s[k]
+    inputs = road_inputs(car, duration_s=SESSION_S, seed=8608)
     signals, _ = truth_signals(truth, "road", inputs=inputs, seed=1)
     meta = {"car_name": car.name, "plan_name": "random_road", "physics_dt_s": "0.001"}
     return write_session(path, signals, metadata=meta, attachments={"car.yaml": nominal_yaml(truth)})

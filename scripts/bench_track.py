@@ -8,7 +8,7 @@ double-track model coupled to the 7-DoF at 1 kHz: seconds of simulation per seco
   stepper the car daemon runs), and ``advance`` + the six output rows the coupling reads;
 - ``tyres``: four tabulated Magic Formula evaluations per step (and one direct ``PacejkaTire.forces``
   call, for scale);
-- ``differential``: one ``Differential.split`` per step;
+- ``differential``: one ``Differential.split_floats`` per step (what the loop calls);
 - ``driver``: the path-following steer/speed command per step;
 - the rest (planar dynamics, wheel spin, loads, recording) is the difference.
 
@@ -95,7 +95,7 @@ def main() -> None:
             fn(a, k, z)
             fn(a, k, z)
 
-    split = vehicle.differential.split
+    split = vehicle.differential.split_floats
     drive = result["drive_torque_n_m"][0].tolist()
 
     def differential() -> None:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_diagnose_workflow import hidden_value, random_car
 
-from rig.controller.plans import geometry_from_car, plan_from_mapping
+from rig.diagnose import synthetic
 from rig.diagnose.effects import with_truth
 from rig.diagnose.fit import diagnose, realise, residuals
 from rig.diagnose.measure import frfs_from_signals
@@ -25,27 +25,7 @@ SPEED_M_PER_S = 20.0
 
 def road_inputs(car, seed: int) -> dict[str, np.ndarray]:
     """The random_road plan's road (30 s, its own seed) rendered at the 1 kHz physics step."""
-    road = {
-        "type": "iso8608_road",
-        "road_class": "B",
-        "speed_m_per_s": SPEED_M_PER_S,
-        "duration_s": DURATION_S,
-        "f_min_hz": 0.5,
-        "f_max_hz": 25.0,
-        "seed": seed,
-        "components": 2000,
-    }
-    plan = plan_from_mapping(
-        {"name": "road", "ramp_in_s": 1.0, "ramp_out_s": 1.0, "wheelpan": [road]},
-        source="road.yaml",
-        geometry=geometry_from_car(car),
-    )
-    traj = plan.render(1000.0)
-    out = {}
-    for k, c in enumerate(("fl", "fr", "rl", "rr")):
-        out[f"zr_{c}"] = traj.position_m[k]
-        out[f"vr_{c}"] = traj.velocity_m_per_s[k]
-    return out
+    return synthetic.road_inputs(car, duration_s=DURATION_S, seed=seed, speed_m_per_s=SPEED_M_PER_S)
 
 
 def road_session(truth, nominal, seed: int):

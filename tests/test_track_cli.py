@@ -29,6 +29,11 @@ def _short_sine(tmp_path: Path) -> Path:
     return path
 
 
+def _track(manoeuvre: Path, out: Path, *options: str, car: str = FSAE) -> int:
+    """``rig track MANOEUVRE --car CAR -o OUT [options]`` in process; the exit code."""
+    return main(["track", str(manoeuvre), "--car", car, "-o", str(out), *options])
+
+
 def test_rig_track_writes_histories_plots_and_a_valid_drive_plan(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(
@@ -68,38 +73,14 @@ def test_rig_track_writes_histories_plots_and_a_valid_drive_plan(tmp_path):
 def test_rig_track_warns_and_suggests_a_scale_when_the_rig_is_too_small(tmp_path, capsys):
     rig = tmp_path / "rig.yaml"
     rig.write_text("rig:\n  aero: {force_min_n: -300.0, force_max_n: 300.0}\n")
-    code = main(
-        [
-            "track",
-            str(_short_sine(tmp_path)),
-            "--car",
-            FSAE,
-            "-o",
-            str(tmp_path / "o"),
-            "--rig",
-            str(rig),
-            "--no-plots",
-        ]
-    )
+    code = _track(_short_sine(tmp_path), tmp_path / "o", "--rig", str(rig), "--no-plots")
     err = capsys.readouterr().err
     assert code == 1
     assert "exceeds the rig's limits" in err and "--aero-scale" in err
     scale = float(err.split("--aero-scale ")[1].split()[0])
     assert 0.0 < scale < 1.0
-    code = main(
-        [
-            "track",
-            str(_short_sine(tmp_path)),
-            "--car",
-            FSAE,
-            "-o",
-            str(tmp_path / "o2"),
-            "--rig",
-            str(rig),
-            "--no-plots",
-            "--aero-scale",
-            str(scale),
-        ]
+    code = _track(
+        _short_sine(tmp_path), tmp_path / "o2", "--rig", str(rig), "--no-plots", "--aero-scale", str(scale)
     )
     assert code == 0
 
@@ -129,7 +110,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, trace, manoeuvre, mat
     (tmp_path / "lap.csv").write_text(trace)
     path = tmp_path / "lap.yaml"
     path.write_text(yaml.safe_dump({"type": "lap", "trace": "lap.csv", **manoeuvre}))
-    code = main(["track", str(path), "--car", FSAE, "-o", str(tmp_path / "out"), "--no-plots"])
+    code = _track(path, tmp_path / "out", "--no-plots")
     err = capsys.readouterr().err
     assert code == 2
     lines = err.strip().splitlines()
@@ -138,6 +119,6 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, trace, manoeuvre, mat
 
 def test_car_without_track_sections_is_a_one_line_error(tmp_path, capsys):
     car = ROOT / "configs" / "cars" / "champcar_street.yaml"
-    code = main(["track", str(_short_sine(tmp_path)), "--car", str(car), "-o", str(tmp_path / "o")])
+    code = _track(_short_sine(tmp_path), tmp_path / "o", car=str(car))
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.count("\n") == 0 and "missing section (needed by rig track)" in err

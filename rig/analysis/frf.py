@@ -173,6 +173,23 @@ def differentiator_response(f_hz: np.ndarray, fs_hz: float, order: int) -> np.nd
     return np.exp(-2j * np.pi * np.outer(np.asarray(f_hz, dtype=float), k) / fs_hz) @ c
 
 
+def _prepare(
+    x: np.ndarray, y: np.ndarray, fs_hz: float, opts: FrfOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """Checked 2-D ``x``, ``y``; the input differentiated ``opts.differentiate_input`` times (``xq``,
+    ``x`` itself when not); the Welch keyword arguments. Shared by both FRF estimators."""
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    if x.shape[-1] != y.shape[-1]:
+        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
+    n = x.shape[-1]
+    if n < 8:
+        raise ConfigError(f"FRF needs at least 8 samples, got {n}")
+    q = opts.differentiate_input
+    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
+    return x, y, xq, opts.welch_kwargs(fs_hz, n)
+
+
 def estimate_frf(
     x: np.ndarray,
     y: np.ndarray,
@@ -200,18 +217,8 @@ def estimate_frf(
     coherence is that of the differentiated pair. q = 0 gives the textbook estimate.
     """
     opts = options or FrfOptions()
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    y = np.atleast_2d(np.asarray(y, dtype=float))
-    if x.shape[-1] != y.shape[-1]:
-        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
-    n = x.shape[-1]
-    nperseg = opts.block_length(fs_hz, n)
-    if n < 8:
-        raise ConfigError(f"FRF needs at least 8 samples, got {n}")
-    kw = opts.welch_kwargs(fs_hz, n)
-    noverlap = kw["noverlap"]
-    q = opts.differentiate_input
-    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
+    x, y, xq, kw = _prepare(x, y, fs_hz, opts)
+    n, nperseg, noverlap, q = x.shape[-1], kw["nperseg"], kw["noverlap"], opts.differentiate_input
     f_hz, g_xx = signal.welch(xq, **kw)
     _, g_yy = signal.welch(y, **kw)
     _, g_xy = signal.csd(xq[None, :, :], y[:, None, :], **kw)
@@ -489,23 +496,13 @@ def estimate_mimo_frf(
     :func:`estimate_frf` and the FRFs corrected by the differentiator's response.
     """
     opts = options or FrfOptions()
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    y = np.atleast_2d(np.asarray(y, dtype=float))
-    if x.shape[-1] != y.shape[-1]:
-        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
-    n = x.shape[-1]
-    if n < 8:
-        raise ConfigError(f"FRF needs at least 8 samples, got {n}")
-    n_in = x.shape[0]
+    x, y, xq, kw = _prepare(x, y, fs_hz, opts)
+    n, n_in = x.shape[-1], x.shape[0]
     combos = {k: np.asarray(v, dtype=complex) for k, v in (combinations or {}).items()}
     for name, u in combos.items():
         if u.shape != (n_in,):
             raise ConfigError(f"MIMO combination {name!r}: expected {n_in} weights, got shape {u.shape}")
-    nperseg = opts.block_length(fs_hz, n)
-    kw = opts.welch_kwargs(fs_hz, n)
-    noverlap = kw["noverlap"]
-    q = opts.differentiate_input
-    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
+    nperseg, noverlap, q = kw["nperseg"], kw["noverlap"], opts.differentiate_input
     f_hz, g_xx = signal.csd(xq[:, None, :], xq[None, :, :], **kw)  # (in, in, F)
     _, g_yy = signal.welch(y, **kw)
     _, g_xy = signal.csd(xq[:, None, :], y[None, :, :], **kw)  # (in, out, F)

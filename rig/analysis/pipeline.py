@@ -12,7 +12,7 @@ while the plan runs) does not cut the record.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -123,14 +123,21 @@ def body_geometry(car: CarConfig) -> BodyGeometry | None:
     return BodyGeometry(a_m=a, b_m=b, track_front_m=tf, track_rear_m=tr)
 
 
+def wheelpan_inputs(roles: Iterable[str]) -> dict[str, str]:
+    """Wheelpan input role -> model input name (FL..RR), the position feedback ``wheelpan_<c>`` preferred
+    to the command ``cmd_wheelpan_<c>``; shared with rig.diagnose.measure."""
+    present = set(roles)
+    out = {}
+    for c, name in compare.CORNER_INPUTS.items():
+        role = next((r for r in (f"wheelpan_{c}", f"cmd_wheelpan_{c}") if r in present), None)
+        if role:
+            out[role] = name
+    return out
+
+
 def _inputs(session: Session) -> dict[str, str]:
     """Input role -> model input name (FL..RR wheelpans, f_<actuator>)."""
-    out = {}
-    for c in CORNERS:
-        for role in (f"wheelpan_{c}", f"cmd_wheelpan_{c}"):
-            if role in session.channels:
-                out[role] = compare.CORNER_INPUTS[c]
-                break
+    out = wheelpan_inputs(session.channels)
     for role in session.channels:
         if role.startswith("cmd_aero_"):
             out[role] = "f_" + role[len("cmd_aero_") :]
@@ -220,15 +227,7 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         output_orders=output_orders,
     )
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
-    weights_set = estimate_frf(
-        sig[reference][None],
-        np.stack([sig[r] for r in excited]),
-        fs_hz,
-        options=fo,
-        input_names=[reference],
-        output_names=excited,
-    )
-    weights = {inputs[r]: weights_set.h1[i, 0] for i, r in enumerate(excited)}
+    weights = input_weights(sig, reference, {r: inputs[r] for r in excited}, fs_hz, options=fo)
     specs = frf_specs(names, input_quantity=quantity)
     shown = {s.name: shown_frf(frfs, s, reference) for s in specs}
     coh = {s.name: frfs.coherence[frfs.index(s.channel, reference)] for s in specs}
@@ -269,6 +268,58 @@ def _frf_summary(
     }
 
 
+def input_weights(
+    signals: Mapping[str, np.ndarray],
+    reference: str,
+    model_input_of: Mapping[str, str],
+    fs_hz: float,
+    *,
+    options: FrfOptions,
+) -> dict[str, np.ndarray]:
+    """Single-input weights ``G_rc / G_rr`` (the H1 of each moving input role against ``reference``),
+    keyed by model input (``model_input_of``: role -> model input), so the model prediction is
+    ``sum_c H_yc w_c`` (rig.analysis.compare); shared with rig.diagnose.measure."""
+    roles = list(model_input_of)
+    est = estimate_frf(
+        signals[reference][None],
+        np.stack([signals[r] for r in roles]),
+        fs_hz,
+        options=options,
+        input_names=[reference],
+        output_names=roles,
+    )
+    return {model_input_of[r]: est.h1[i, 0] for i, r in enumerate(roles)}
+
+
+def road_inputs(
+    signals: Mapping[str, np.ndarray],
+    wheels: Sequence[str],
+    fs_hz: float,
+    *,
+    options: FrfOptions,
+) -> tuple[list[str], list[str], float]:
+    """The multi-input selection over the moving wheelpan roles ``wheels`` (shared by the session analysis
+    and rig.diagnose.measure): ``([], [], low)`` when fewer than two move or every pair is coherent (a
+    heave, pitch or roll test: single input); otherwise ``(selected, dependent, low)``, the full set when
+    its input matrix is well conditioned over the band of ``options``, else the subset of
+    rig.analysis.frf.independent_inputs. ``low``: the lowest pair median ordinary coherence in band
+    (NaN for fewer than two wheelpans)."""
+    if len(wheels) < 2:
+        return [], [], float("nan")
+    x = np.stack([np.asarray(signals[r], float) for r in wheels])
+    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=options)
+    f = probe.frfs.f_hz
+    band = (options.f_min_hz, options.f_max_hz)
+    coherent, low = inputs_fully_coherent(probe.input_coherence, f, band_hz=band)
+    if coherent:
+        return [], [], low
+    in_band = (f >= band[0]) & (f <= band[1])
+    if np.median(probe.condition[in_band]) <= probe.cond_max:
+        return list(wheels), [], low
+    selected, dependent = independent_inputs(x, list(wheels), fs_hz, options, in_band)
+    return selected, dependent, low
+
+
 def _mimo(
     sig: dict[str, np.ndarray],
     wheels: list[str],
@@ -293,21 +344,15 @@ def _mimo(
     response per unit selected input with the dependent inputs moving as they did, and the model
     overlay is the model driven the same way (``H_model [I; T]``). Also returns, per input or
     combination, the model input weights (``FL`` .. ``RR`` -> ``(freq,)``) that reproduce it."""
-    x_all = np.stack([sig[r] for r in wheels])
-    probe = estimate_mimo_frf(x_all, x_all[:1], fs_hz, options=fo)
-    coherent, low = inputs_fully_coherent(probe.input_coherence, probe.frfs.f_hz, band_hz=band)
-    if coherent:
+    selected, dependent, low = road_inputs(sig, wheels, fs_hz, options=fo)
+    if not selected:
         return None
-    f_probe = probe.frfs.f_hz
-    in_band = (f_probe >= band[0]) & (f_probe <= band[1])
-    selected, dependent = wheels, []
-    if np.median(probe.condition[in_band]) > probe.cond_max:
-        selected, dependent = independent_inputs(x_all, wheels, fs_hz, fo, in_band)
     x = np.stack([sig[r] for r in selected])
     transfer: dict[str, np.ndarray] = {}
     dep_info: dict[str, Any] = {}
     if dependent:
         dep = estimate_mimo_frf(x, np.stack([sig[r] for r in dependent]), fs_hz, options=fo)
+        in_band = (dep.frfs.f_hz >= band[0]) & (dep.frfs.f_hz <= band[1])
         for i, r in enumerate(dependent):
             transfer[r] = dep.frfs.h1[i, : len(selected)]  # (selected, freq)
             dep_info[r] = float(np.median(dep.multiple_coherence[i, in_band]))

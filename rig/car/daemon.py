@@ -172,6 +172,7 @@ class CommandBuffer:
         self.has_rates = rates
         self.values = np.zeros((self.SIZE, width))
         self.rates = np.zeros((self.SIZE, width))
+        self._still = np.zeros(width)  # the rate while holding the last sample (read-only)
         self.reset()
 
     def reset(self) -> None:
@@ -197,7 +198,7 @@ class CommandBuffer:
         s = (t_s - self.delay_s - self.t0) / self.period_s
         oldest = max(0, self.seq - self.SIZE + 2)
         if s >= self.seq:
-            return self.values[self.seq % self.SIZE], np.zeros_like(self.values[0])
+            return self.values[self.seq % self.SIZE], self._still
         s = max(s, float(oldest))
         i = int(s)
         u = s - i
@@ -410,8 +411,8 @@ class SensorBank:
         self.physics = physics
         self.codec = codec
         self.rng = np.random.default_rng(seed)
-        self.source = np.zeros(n_y + 4 + len(physics.actuator_names) + 1)
-        self._zero = self.source.size - 1
+        n_sources = n_y + 4 + len(physics.actuator_names) + 1
+        self._zero = n_sources - 1
         self.unmodelled: list[str] = []
         self.messages: list[_SensorMessage] = []
         dt = physics.dt_s
@@ -448,7 +449,7 @@ class SensorBank:
                 )
             self.messages.append(entry)
         self.depth = max_delay + 1
-        self.history = np.zeros((self.depth, self.source.size))
+        self.history = np.zeros((self.depth, n_sources))
 
     def _source(
         self, role: str, outputs: Mapping[str, int], n_y: int, physics: CarPhysics
@@ -474,11 +475,10 @@ class SensorBank:
         """Store this step's sources in the latency line."""
         physics = self.physics
         n_y = physics.y.size
-        src = self.source
-        src[:n_y] = physics.y
-        src[n_y : n_y + 4] = physics.wheelpans.value
-        src[n_y + 4 : self._zero] = physics.aero.value
-        self.history[k % self.depth] = src
+        row = self.history[k % self.depth]  # written in place; its last (zero) source stays 0
+        row[:n_y] = physics.y
+        row[n_y : n_y + 4] = physics.wheelpans.value
+        row[n_y + 4 : self._zero] = physics.aero.value
 
     def frames(self, k: int) -> list[can.Message]:
         """Every sensor frame sampled at step ``k`` (sample index k / decimation), encoded now."""

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from rig.errors import ConfigError
-from rig.track.diff import Differential, bias_envelope, plot_bias_diagram
+from rig.track.diff import Differential, plot_bias_diagram
 from rig.track.tire import load_tire, save_tire
 from rig.track.tirefit import fit_tire, plot_tire_surface, read_tire_csv, write_fit_report
 
@@ -85,10 +85,9 @@ def cmd_diff_plot(args: argparse.Namespace) -> int:
     if args.max_torque <= 0:
         raise ConfigError(f"--max-torque: must be > 0 N m, got {args.max_torque!r}")
     diff = Differential(args.kind, bias_ratio=args.bias_ratio, preload_n_m=args.preload)
-    env = bias_envelope(diff, args.max_torque)
     print(
         f"{diff.kind}: TBR {diff.bias_ratio:g}, preload {diff.preload_n_m:g} N m; locked while "
-        f"|T_left - T_right| <= {env.capacity_n_m:.4g} N m at {args.max_torque:g} N m drive"
+        f"|T_left - T_right| <= {diff.capacity_n_m(args.max_torque):.4g} N m at {args.max_torque:g} N m drive"
     )
     print(f"wrote {plot_bias_diagram(diff, args.output, max_drive_torque_n_m=args.max_torque)}")
     return 0

@@ -442,7 +442,46 @@ class WongRoad(SpectralRoad):
         return self.p["csp"] * n_per_m ** -self.p["waviness"]
 
 
-class Replay(Signal):
+class _DriveFile:
+    """Shared reader of the drive-file signals (:class:`Replay`, :class:`AeroReplay`): a CSV with a
+    header naming ``t_s`` and the channels (``#`` lines and blank rows skipped), played by PCHIP
+    interpolation (value and rate between samples) from its first time stamp."""
+
+    def _load_drive(self: Any, wanted: tuple[str, ...], *, gain: float, what: str) -> None:
+        path = Path(self.p["file"])
+        if not path.is_absolute():
+            path = Path(self.source).parent / path
+        try:
+            with path.open(newline="") as f:
+                rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+        except OSError as err:
+            raise self._fail("file", f"cannot read {what} {path}: {err.strerror}") from err
+        header = [h.strip() for h in rows[0]] if rows else []
+        missing = [c for c in wanted if c not in header]
+        if missing:
+            raise self._fail(
+                "file", f"{path}: header must name {','.join(wanted)}, missing {','.join(missing)}"
+            )
+        cols = [header.index(c) for c in wanted]
+        try:
+            data = np.array([[float(r[c]) for c in cols] for r in rows[1:]], dtype=float)
+        except (ValueError, IndexError) as err:
+            raise self._fail("file", f"{path}: non-numeric or short row: {err}") from err
+        if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0) or not np.isfinite(data).all():
+            raise self._fail("file", f"{path}: need >= 2 rows of finite values with increasing t_s")
+        self.t0_s = float(data[0, 0])
+        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, data[:, 1:] * gain, axis=0)
+        self._duration_s = float(data[-1, 0] - self.t0_s)
+
+    @property
+    def duration_s(self) -> float:
+        return self._duration_s
+
+    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.spline(tau).T, self.spline(tau, 1).T
+
+
+class Replay(_DriveFile, Signal):
     """Replay of a wheelpan drive file: CSV with a header ``t_s,fl,fr,rl,rr`` (metres, or ``units: mm``).
 
     Shape-preserving cubic (PCHIP) interpolation gives displacement and velocity between samples.
@@ -457,38 +496,8 @@ class Replay(Signal):
     }
 
     def _setup(self) -> None:
-        path = Path(self.p["file"])
-        if not path.is_absolute():
-            path = Path(self.source).parent / path
-        try:
-            with path.open(newline="") as f:
-                rows = list(csv.reader(f))
-        except OSError as err:
-            raise self._fail("file", f"cannot read drive file {path}: {err.strerror}") from err
-        header = [h.strip() for h in rows[0]] if rows else []
-        wanted = ("t_s", *CORNERS)
-        missing = [c for c in wanted if c not in header]
-        if missing:
-            raise self._fail(
-                "file", f"{path}: header must name {','.join(wanted)}, missing {','.join(missing)}"
-            )
-        try:
-            data = np.array([[float(r[header.index(c)]) for c in wanted] for r in rows[1:] if r], dtype=float)
-        except (ValueError, IndexError) as err:
-            raise self._fail("file", f"{path}: non-numeric or short row: {err}") from err
-        if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0) or not np.isfinite(data).all():
-            raise self._fail("file", f"{path}: need >= 2 rows of finite values with increasing t_s")
         gain = self.p["scale"] * (1e-3 if self.p["units"] == "mm" else 1.0)
-        self.t0_s = float(data[0, 0])
-        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, data[:, 1:] * gain, axis=0)
-        self._duration_s = float(data[-1, 0] - self.t0_s)
-
-    @property
-    def duration_s(self) -> float:
-        return self._duration_s
-
-    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.spline(tau).T, self.spline(tau, 1).T
+        self._load_drive(("t_s", *CORNERS), gain=gain, what="drive file")
 
 
 class AeroSignal(Signal):
@@ -584,7 +593,7 @@ class RollMoment(AeroSignal):
         return pattern * np.ones(tau.size), np.zeros((3, tau.size))
 
 
-class AeroReplay(AeroSignal):
+class AeroReplay(_DriveFile, AeroSignal):
     """Replay of an aero/inertial drive file (``rig track``): CSV header ``t_s`` + one column per actuator.
 
     The columns are named as the car's actuators (default ``aero_front,aero_rear_left,aero_rear_right``),
@@ -599,35 +608,4 @@ class AeroReplay(AeroSignal):
     }
 
     def _setup(self) -> None:
-        path = Path(self.p["file"])
-        if not path.is_absolute():
-            path = Path(self.source).parent / path
-        wanted = ("t_s", *self.geometry.aero_names)
-        try:
-            with path.open(newline="") as f:
-                rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
-        except OSError as err:
-            raise self._fail("file", f"cannot read aero drive file {path}: {err.strerror}") from err
-        header = [h.strip() for h in rows[0]] if rows else []
-        missing = [c for c in wanted if c not in header]
-        if missing:
-            raise self._fail(
-                "file", f"{path}: header must name {','.join(wanted)}, missing {','.join(missing)}"
-            )
-        cols = [header.index(c) for c in wanted]
-        try:
-            data = np.array([[float(r[c]) for c in cols] for r in rows[1:]], dtype=float)
-        except (ValueError, IndexError) as err:
-            raise self._fail("file", f"{path}: non-numeric or short row: {err}") from err
-        if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0) or not np.isfinite(data).all():
-            raise self._fail("file", f"{path}: need >= 2 rows of finite values with increasing t_s")
-        self.t0_s = float(data[0, 0])
-        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, data[:, 1:] * self.p["scale"], axis=0)
-        self._duration_s = float(data[-1, 0] - self.t0_s)
-
-    @property
-    def duration_s(self) -> float:
-        return self._duration_s
-
-    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.spline(tau).T, self.spline(tau, 1).T
+        self._load_drive(("t_s", *self.geometry.aero_names), gain=self.p["scale"], what="aero drive file")

@@ -211,8 +211,7 @@ def run_logger(
         msg = bus.recv(timeout=drain_quiet_s)
         if msg is None:
             break
-        recorder.record(msg, time.time_ns())
-        recorder.maybe_flush()
+        recorder.record(msg, time.time_ns())  # record() flushes when due
         if msg.timestamp >= stopped_at:  # relayed after the stop: the backlog is recorded
             break
     return recorder.stats

@@ -340,15 +340,6 @@ def _tyre_damping(axle: str) -> Effect:
     )
 
 
-_GAUSS_U = np.linspace(-12.0, 12.0, 2401)
-
-
-def _gauss_mean(fn: Callable[[np.ndarray], np.ndarray], sigma: float) -> float:
-    """``E[fn(v)]`` for ``v ~ N(0, sigma^2)`` (trapezoid rule on +-12 sigma)."""
-    v = sigma * _GAUSS_U
-    return float(np.trapezoid(fn(v) * np.exp(-0.5 * _GAUSS_U**2), _GAUSS_U) / math.sqrt(2 * math.pi))
-
-
 def friction_c_eq(force_n: float, smoothing_m_per_s: float, sigma_v: float) -> float:
     """Statistical (Booton) linearisation of ``F tanh(v / v0)`` under Gaussian velocity: ``E[dF/dv]``."""
     v0 = smoothing_m_per_s

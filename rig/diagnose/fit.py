@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -213,22 +213,20 @@ class Candidate:
         return d
 
 
-def _scale(specs: Sequence[ParamSpec]) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.array([p.lo for p in specs])
-    return lo, np.array([p.hi for p in specs]) - lo
-
-
-def fit_effects(
+def bounded_fit(
     base: CarConfig,
-    fixed: Sequence[tuple[str, Sequence[float]]],
     free: Sequence[tuple[str, Sequence[float]]],
-    meas: Sequence[SessionFrfs],
+    fun: Callable[[list[tuple[str, list[float]]]], np.ndarray],
+    **least_squares: Any,
 ) -> tuple[list[list[float]], list[list[float]], float, int]:
-    """Least-squares fit of the ``free`` effects' values (from their given starts) on top of ``base`` +
-    ``fixed``; returns (values, std per effect, chi2, N)."""
+    """Bounded least squares of the ``free`` effects' values (normalised to their bounds, from their
+    given starts) on the residuals ``fun(free effects)`` (scipy.optimize.least_squares with the options
+    ``least_squares``); returns (values, std per effect, chi2, N), the std from the Jacobian scaled by
+    ``max(chi2 / (N - k), 1)``. Shared by the FRF fit and the modal-only fit."""
     specs = [list(EFFECTS[n].params(base)) for n, _ in free]
     flat = [p for s in specs for p in s]
-    lo, span = _scale(flat)
+    lo = np.array([p.lo for p in flat])
+    span = np.array([p.hi for p in flat]) - lo
     span = np.where(span > 0, span, 1.0)
     x0 = np.clip((np.concatenate([np.asarray(v, float) for _, v in free]) - lo) / span, 0.0, 1.0)
 
@@ -239,10 +237,7 @@ def fit_effects(
             i += len(s)
         return out
 
-    def fun(x: np.ndarray) -> np.ndarray:
-        return residuals(realise(base, [*fixed, *unpack(x)]), meas)
-
-    res = scipy.optimize.least_squares(fun, x0, bounds=(0.0, 1.0), diff_step=1e-4, x_scale=0.1, max_nfev=40)
+    res = scipy.optimize.least_squares(lambda x: fun(unpack(x)), x0, bounds=(0.0, 1.0), **least_squares)
     chi2, n, k = float(res.fun @ res.fun), res.fun.size, x0.size
     try:
         cov = np.linalg.inv(res.jac.T @ res.jac) * max(chi2 / max(n - k, 1), 1.0)
@@ -257,24 +252,51 @@ def fit_effects(
     return [v for _, v in values], std, chi2, n
 
 
-def scan(state: State, base: CarConfig, name: str, meas: Sequence[SessionFrfs]) -> tuple[list[float], float]:
-    """Hypothesis test by a grid over the bounds (one-parameter effects; more: the start values)."""
-    specs = EFFECTS[name].params(base)
+def grid_scan(
+    specs: Sequence[ParamSpec], chi2: Callable[[list[float]], float], *, n_single: int, n_multi: int
+) -> tuple[list[float], float]:
+    """Best point of a grid over the parameters' bounds (``n_single`` points for one parameter,
+    ``n_multi`` per parameter for more, each axis plus its start) by ``chi2(point)``; shared by both
+    fits."""
     axes = [
-        np.unique(np.append(np.linspace(p.lo, p.hi, GRID if len(specs) == 1 else GRID_2D), p.start))
+        np.unique(np.append(np.linspace(p.lo, p.hi, n_single if len(specs) == 1 else n_multi), p.start))
         for p in specs
     ]
     best: tuple[list[float], float] = ([p.start for p in specs], math.inf)
     for point in itertools.product(*axes):
-        r = residuals(realise(base, [*state.added, (name, [float(g) for g in point])]), meas)
-        c = float(r @ r)
+        values = [float(g) for g in point]
+        c = chi2(values)
         if c < best[1]:
-            best = ([float(g) for g in point], c)
+            best = (values, c)
     return best
 
 
-def effect_params(base: CarConfig, name: str) -> list[ParamSpec]:
-    return list(EFFECTS[name].params(base))
+def fit_effects(
+    base: CarConfig,
+    fixed: Sequence[tuple[str, Sequence[float]]],
+    free: Sequence[tuple[str, Sequence[float]]],
+    meas: Sequence[SessionFrfs],
+) -> tuple[list[list[float]], list[list[float]], float, int]:
+    """Least-squares fit of the ``free`` effects' values (from their given starts) on top of ``base`` +
+    ``fixed``; returns (values, std per effect, chi2, N)."""
+    return bounded_fit(
+        base,
+        free,
+        lambda added: residuals(realise(base, [*fixed, *added]), meas),
+        diff_step=1e-4,
+        x_scale=0.1,
+        max_nfev=40,
+    )
+
+
+def scan(state: State, base: CarConfig, name: str, meas: Sequence[SessionFrfs]) -> tuple[list[float], float]:
+    """Hypothesis test by a grid over the bounds (one-parameter effects; more: the start values)."""
+
+    def chi2(values: list[float]) -> float:
+        r = residuals(realise(base, [*state.added, (name, values)]), meas)
+        return float(r @ r)
+
+    return grid_scan(EFFECTS[name].params(base), chi2, n_single=GRID, n_multi=GRID_2D)
 
 
 @dataclass
@@ -334,6 +356,11 @@ def step(
     return StepResult(cands, winner, new, g0, pooled_gap(predictions(new, meas), meas))
 
 
+def verdict(named: Sequence[str]) -> str:
+    """The one-line verdict of a diagnosis (FRF or modal-only) that named the effects ``named``."""
+    return "missing effect(s): " + ", ".join(named) if named else "no significant missing effect"
+
+
 @dataclass
 class Diagnosis:
     """The whole workflow's result (see :func:`diagnose`)."""
@@ -358,9 +385,7 @@ class Diagnosis:
 
     @property
     def verdict(self) -> str:
-        if not self.named:
-            return "no significant missing effect"
-        return "missing effect(s): " + ", ".join(self.named)
+        return verdict(self.named)
 
     @property
     def excess_reduction(self) -> float:

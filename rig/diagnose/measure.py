@@ -57,11 +57,9 @@ from rig.analysis.frf import (
     estimate_frf,
     estimate_mimo_frf,
     frf_specs,
-    independent_inputs,
-    inputs_fully_coherent,
     shown_frf,
 )
-from rig.analysis.pipeline import body_geometry
+from rig.analysis.pipeline import body_geometry, input_weights, road_inputs, wheelpan_inputs
 from rig.analysis.reader import Session
 from rig.diagnose.effects import sensor_factor
 from rig.errors import ConfigError
@@ -117,16 +115,6 @@ class SessionFrfs:
         return [s.name for s in self.specs]
 
 
-def _input_roles(roles: Sequence[str]) -> dict[str, str]:
-    out = {}
-    for c, name in compare.CORNER_INPUTS.items():
-        for role in (f"wheelpan_{c}", f"cmd_wheelpan_{c}"):
-            if role in roles:
-                out[role] = name
-                break
-    return out
-
-
 def frfs_from_signals(
     name: str,
     signals: Mapping[str, np.ndarray],
@@ -141,7 +129,7 @@ def frfs_from_signals(
 
     ``multi_input=False``: the single-input estimate against the most driven wheelpan even when the
     wheelpans are not coherent (what a road session gave before the multi-input path)."""
-    inputs = _input_roles(list(signals))
+    inputs = wheelpan_inputs(signals)
     if not inputs:
         raise ConfigError(f"{name}: no wheelpan input channels (wheelpan_<c> or cmd_wheelpan_<c>)")
     spread = {r: float(np.std(signals[r])) for r in inputs}
@@ -157,8 +145,11 @@ def frfs_from_signals(
     y = np.stack([derived[c] for c in channels])
     orders = [2 if c.endswith("_acc") or c.startswith("acc_") else 0 for c in channels]
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
+    model_input_of = {r: inputs[r] for r in excited}
     band_hz = (options.f_min_hz, options.f_max_hz)
-    selected, dependent = road_inputs(signals, excited, fs_hz, options=options) if multi_input else ([], [])
+    selected, dependent, _ = (
+        road_inputs(signals, excited, fs_hz, options=options) if multi_input else ([], [], 0.0)
+    )
     row_input: list[int] = []
     if selected:
         f, specs, h, coh, sigma, weights, n_avg, row_input = _mimo_rows(
@@ -167,7 +158,7 @@ def frfs_from_signals(
             channels,
             orders,
             specs,
-            {r: inputs[r] for r in excited},
+            model_input_of,
             selected,
             dependent,
             fs_hz,
@@ -184,15 +175,7 @@ def frfs_from_signals(
             input_orders=[0],
             output_orders=orders,
         )
-        wset = estimate_frf(
-            signals[reference][None],
-            np.stack([signals[r] for r in excited]),
-            fs_hz,
-            options=options,
-            input_names=[reference],
-            output_names=excited,
-        )
-        weights = {inputs[r]: wset.h1[i, 0] for i, r in enumerate(excited)}
+        weights = input_weights(signals, reference, model_input_of, fs_hz, options=options)
         f = frfs.f_hz
         h = np.stack([shown_frf(frfs, s, reference) for s in specs])
         coh = np.stack([frfs.coherence[frfs.index(s.channel, reference)] for s in specs])
@@ -240,31 +223,6 @@ def frfs_from_signals(
         row_input=tuple(row_input),
         dependent=tuple(dependent),
     )
-
-
-def road_inputs(
-    signals: Mapping[str, np.ndarray],
-    wheels: Sequence[str],
-    fs_hz: float,
-    *,
-    options: FrfOptions = DIAGNOSE_FRF,
-) -> tuple[list[str], list[str]]:
-    """The multi-input selection of the session analysis (rig.analysis.pipeline): ``([], [])`` when fewer
-    than two wheelpans move or every pair is coherent (a heave, pitch or roll test: single input);
-    otherwise (selected, dependent) wheelpan roles, the full set when its input matrix is well conditioned,
-    else the subset of rig.analysis.frf.independent_inputs."""
-    if len(wheels) < 2:
-        return [], []
-    x = np.stack([np.asarray(signals[r], float) for r in wheels])
-    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=options)
-    f = probe.frfs.f_hz
-    band = (options.f_min_hz, options.f_max_hz)
-    if inputs_fully_coherent(probe.input_coherence, f, band_hz=band)[0]:
-        return [], []
-    in_band = (f >= band[0]) & (f <= band[1])
-    if np.median(probe.condition[in_band]) <= probe.cond_max:
-        return list(wheels), []
-    return independent_inputs(x, list(wheels), fs_hz, options, in_band)
 
 
 def _mimo_rows(

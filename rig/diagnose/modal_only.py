@@ -35,7 +35,6 @@ log ratio. Checked by tests/test_diagnose_modal_only.py: the nominal model on it
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
 import math
 import time
@@ -49,8 +48,9 @@ import scipy.optimize
 
 from rig.analysis.output_only import OutputOnlyOptions, StablePole, identify
 from rig.analysis.reader import Session, read_session
+from rig.analysis.report import jsonable
 from rig.diagnose.effects import EFFECTS
-from rig.diagnose.fit import realise
+from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model, load_car, save_car
 from rig.model.modal import modes
@@ -291,49 +291,15 @@ class _Problem:
         self, fixed: Sequence[tuple[str, Sequence[float]]], free: Sequence[tuple[str, Sequence[float]]]
     ) -> Fit:
         """Bounded least squares of the ``free`` effects' values (normalised to their bounds)."""
-        specs = [list(EFFECTS[n].params(self.base)) for n, _ in free]
-        flat = [p for s in specs for p in s]
-        lo = np.array([p.lo for p in flat])
-        span = np.array([p.hi - p.lo for p in flat])
-        span = np.where(span > 0, span, 1.0)
-        x0 = np.clip((np.concatenate([np.asarray(v, float) for _, v in free]) - lo) / span, 0.0, 1.0)
-
-        def unpack(x: np.ndarray) -> list[tuple[str, list[float]]]:
-            v, out, i = lo + x * span, [], 0
-            for (name, _), s in zip(free, specs, strict=True):
-                out.append((name, [float(a) for a in v[i : i + len(s)]]))
-                i += len(s)
-            return out
-
-        res = scipy.optimize.least_squares(
-            lambda x: self.residuals([*fixed, *unpack(x)]), x0, bounds=(0.0, 1.0), diff_step=1e-3, max_nfev=60
+        values, std, chi2, _ = bounded_fit(
+            self.base, free, lambda added: self.residuals([*fixed, *added]), diff_step=1e-3, max_nfev=60
         )
-        chi2, n = float(res.fun @ res.fun), res.fun.size
-        try:
-            cov = np.linalg.inv(res.jac.T @ res.jac) * max(chi2 / max(n - x0.size, 1), 1.0)
-            std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        except np.linalg.LinAlgError:
-            std_x = np.full(x0.size, np.inf)
-        values = unpack(res.x)
-        std, i = [], 0
-        for s in specs:
-            std.append([float(a) for a in std_x[i : i + len(s)] * span[i : i + len(s)]])
-            i += len(s)
-        return Fit([n for n, _ in free], [v for _, v in values], std, chi2)
+        return Fit([n for n, _ in free], values, std, chi2)
 
     def scan(self, added: Sequence[tuple[str, Sequence[float]]], name: str) -> tuple[list[float], float]:
         """Best point of a grid over the effect's bounds (``GRID`` per parameter, plus its start)."""
         specs = EFFECTS[name].params(self.base)
-        axes = [
-            np.unique(np.append(np.linspace(p.lo, p.hi, GRID if len(specs) == 1 else 3), p.start))
-            for p in specs
-        ]
-        best: tuple[list[float], float] = ([p.start for p in specs], math.inf)
-        for point in itertools.product(*axes):
-            c = self.chi2([*added, (name, [float(g) for g in point])])
-            if c < best[1]:
-                best = ([float(g) for g in point], c)
-        return best
+        return grid_scan(specs, lambda v: self.chi2([*added, (name, v)]), n_single=GRID, n_multi=3)
 
 
 def linear_effects() -> list[str]:
@@ -363,9 +329,7 @@ class ModalDiagnosis:
 
     @property
     def verdict(self) -> str:
-        if not self.named:
-            return "no significant missing effect"
-        return "missing effect(s): " + ", ".join(self.named)
+        return verdict(self.named)
 
 
 def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -> list[dict[str, Any]]:
@@ -535,19 +499,6 @@ def markdown(d: ModalDiagnosis) -> str:
         )
     lines += ["", *(f"- {n}" for n in d.notes), ""]
     return "\n".join(lines)
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars as Python numbers and non-finite floats as None (for json.dump)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def run(

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
+from rig.analysis.report import jsonable
 from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
 from rig.diagnose.measure import frfs_from_session
 from rig.model import CarConfig, load_car, save_car
@@ -182,20 +183,8 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> di
     (out / "report.md").write_text(markdown(d, images))
     result = summary(d)
     result["files"] = [*files, str(out / "report.md"), *(str(out / p) for p in images)]
-    (out / "diagnosis.json").write_text(json.dumps(_jsonable(result), indent=1))
+    (out / "diagnosis.json").write_text(json.dumps(jsonable(result), indent=1))
     return result
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def run(

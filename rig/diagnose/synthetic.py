@@ -20,6 +20,7 @@ import yaml
 
 from rig.analysis.synth import excitation, simulate_roles, write_session
 from rig.car.daemon import car_imperfections, imperfection_for
+from rig.controller.plans import geometry_from_car, plan_from_mapping
 from rig.model import CarConfig, build_model, car_to_dict
 from rig.model.config import _plain
 
@@ -93,6 +94,34 @@ def truth_signals(
             y = y + noise_sd * rng.standard_normal(y.size)
         out[role] = y
     return out, 1.0 / sample_dt_s
+
+
+def road_inputs(
+    car: CarConfig, *, duration_s: float, seed: int, speed_m_per_s: float = 20.0, physics_dt_s: float = 0.001
+) -> dict[str, np.ndarray]:
+    """Model inputs (``zr_<c>``, ``vr_<c>``) of configs/tests/random_road.yaml's road (ISO 8608 class B,
+    0.5-25 Hz, the rear replaying the front; its own ``seed``) rendered at the physics step, for the
+    ``inputs`` of :func:`truth_signals`."""
+    road = {
+        "type": "iso8608_road",
+        "road_class": "B",
+        "speed_m_per_s": speed_m_per_s,
+        "duration_s": duration_s,
+        "f_min_hz": 0.5,
+        "f_max_hz": 25.0,
+        "seed": seed,
+        "components": 2000,
+    }
+    plan = plan_from_mapping(
+        {"name": "road", "ramp_in_s": 1.0, "ramp_out_s": 1.0, "wheelpan": [road]},
+        source="random_road.yaml",
+        geometry=geometry_from_car(car),
+    )
+    traj = plan.render(1.0 / physics_dt_s)
+    out = {}
+    for k, c in enumerate(("fl", "fr", "rl", "rr")):
+        out[f"zr_{c}"], out[f"vr_{c}"] = traj.position_m[k], traj.velocity_m_per_s[k]
+    return out
 
 
 def aero_ramp(n: int, physics_dt_s: float) -> tuple[int, np.ndarray]:

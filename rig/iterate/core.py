@@ -98,7 +98,6 @@ def buffered_rig(rig: str | None, outdir: Path, buffer_s: float, log: Callable[[
         + yaml.safe_dump(raw, sort_keys=False)
     )
     log(f"drives play through a {buffer_s:g} s command buffer: {path}")
-    load_rig_file(str(path))
     return str(path)
 
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from rig.analysis.frf import FrfOptions, estimate_mimo_frf
-from rig.iterate.report import band_psd, third_octave_bands
+from rig.iterate.report import band_mean, band_psd, third_octave_bands
 from rig.iterate.runner import Drive
 from rig.iterate.twr import rest_taper
 
@@ -88,18 +88,8 @@ class PsdShaper:
         """|H|^2 band means (channels, 4, bands) from one run's MIMO H1 (first run)."""
         opts = FrfOptions(nperseg=nperseg, f_min_hz=self.bands[0, 0], f_max_hz=self.bands[2, -1])
         mimo = estimate_mimo_frf(drive.position_m, response, self.fs_hz, options=opts)
-        f, h2 = mimo.frfs.f_hz, np.abs(np.nan_to_num(mimo.frfs.h1[:, :4, :], nan=0.0)) ** 2
-        out = np.empty((h2.shape[0], 4, self.bands.shape[1]))
-        for b in range(self.bands.shape[1]):
-            sel = (f >= self.bands[0, b]) & (f < self.bands[2, b])
-            out[:, :, b] = (
-                h2[:, :, sel].mean(axis=-1)
-                if sel.any()
-                else [
-                    [np.interp(self.bands[1, b], f, h2[i, j]) for j in range(4)] for i in range(h2.shape[0])
-                ]
-            )
-        self.shares = out
+        h2 = np.abs(np.nan_to_num(mimo.frfs.h1[:, :4, :], nan=0.0)) ** 2
+        self.shares = band_mean(mimo.frfs.f_hz, h2, self.bands)
 
     def update(
         self, drive: Drive, measured: np.ndarray, target: np.ndarray, *, gain: float, nperseg: int

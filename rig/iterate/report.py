@@ -179,13 +179,20 @@ def band_psd(
     takes the PSD interpolated at its centre."""
     bands = third_octave_bands() if bands is None else bands
     f, pxx = signal.welch(x, fs=fs_hz, window=window, nperseg=min(nperseg, x.shape[-1]), detrend="constant")
-    out = np.empty((x.shape[0], bands.shape[1]))
+    return band_mean(f, pxx, bands)
+
+
+def band_mean(f_hz: np.ndarray, x: np.ndarray, bands: np.ndarray) -> np.ndarray:
+    """Mean of ``x`` (..., freq) over the lines of each band (``bands`` (3, bands), lower edge
+    inclusive); a band with no line takes ``x`` interpolated at its centre: (..., bands)."""
+    out = np.empty((*x.shape[:-1], bands.shape[1]))
     for b in range(bands.shape[1]):
-        sel = (f >= bands[0, b]) & (f < bands[2, b])
+        sel = (f_hz >= bands[0, b]) & (f_hz < bands[2, b])
         if sel.any():
-            out[:, b] = pxx[:, sel].mean(axis=-1)
+            out[..., b] = x[..., sel].mean(axis=-1)
         else:
-            out[:, b] = [np.interp(bands[1, b], f, p) for p in pxx]
+            rows = x.reshape(-1, x.shape[-1])
+            out[..., b] = np.array([np.interp(bands[1, b], f_hz, r) for r in rows]).reshape(x.shape[:-1])
     return out
 
 

@@ -119,9 +119,14 @@ def write_drive(drive: Drive, directory: Path, *, name: str = "iterate_drive", d
     return path
 
 
+def command_cycle_s(codec: Codec) -> float:
+    """The wheelpan command period the controller streams at (DBC cycle time of RigWheelpanCmdFL)."""
+    return (codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0
+
+
 def check_plan(plan_path: Path, *, car_path: str, rig: RigSpec, codec: Codec) -> Any:
     """The controller's load + render + limit check; returns the rendered trajectory."""
-    cycle_s = (codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0
+    cycle_s = command_cycle_s(codec)
     _, traj, _ = prepare_plan(plan_path, car=load_car(car_path), rig=rig, rate_hz=None, cycle_s=cycle_s)
     return traj
 
@@ -260,7 +265,7 @@ class _RunnerBase:
     def check_unlimited(self, plan_path: Path) -> Any:
         """The plan rendered as the controller would, without the limit check."""
         plan = load_plan(plan_path, geometry=geometry_from_car(load_car(self.car_path)))
-        return plan.render(plan.rate_hz or 1000.0 / (self.codec.message("RigWheelpanCmdFL").cycle_time or 5))
+        return plan.render(plan.rate_hz or 1.0 / command_cycle_s(self.codec))
 
 
 class SessionRunner(_RunnerBase):

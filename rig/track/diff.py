@@ -39,6 +39,17 @@ ArrayLike = float | np.ndarray
 KINDS = ("open", "locked", "lsd")
 
 
+_LOWER_BOUNDS = {"bias_ratio": 1.0, "preload_n_m": 0.0}
+
+
+def _number_problem(name: str, value: Any) -> str | None:
+    """What is wrong with ``value`` for the lsd parameter ``name`` (None when it is valid)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return f"expected a finite number, got {value!r}"
+    low = _LOWER_BOUNDS[name]
+    return f"must be >= {low:g}, got {value!r}" if value < low else None
+
+
 @dataclasses.dataclass(frozen=True)
 class DiffSplit:
     """Wheel torques (N m) and whether the differential is locked (wheel speeds held equal)."""
@@ -77,12 +88,10 @@ class Differential:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ConfigError(f"Differential: kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
-        for name, low in (("bias_ratio", 1.0), ("preload_n_m", 0.0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ConfigError(f"Differential: {name}: expected a finite number, got {value!r}")
-            if value < low:
-                raise ConfigError(f"Differential: {name}: must be >= {low:g}, got {value!r}")
+        for name in _LOWER_BOUNDS:
+            problem = _number_problem(name, getattr(self, name))
+            if problem:
+                raise ConfigError(f"Differential: {name}: {problem}")
 
     @property
     def transfer_fraction(self) -> float:
@@ -101,20 +110,23 @@ class Differential:
             return math.inf + 0.0 * np.abs(drive_torque_n_m)
         return self.preload_n_m + self.transfer_fraction * np.abs(drive_torque_n_m)
 
+    def split_floats(self, drive_torque_n_m: float, locking_torque_n_m: float) -> tuple[float, float, bool]:
+        """Scalar :meth:`split` as a plain ``(T_left, T_right, locked)`` tuple (the vehicle loop calls it)."""
+        t, need = float(drive_torque_n_m), float(locking_torque_n_m)
+        if self.kind == "open":
+            dt, locked = 0.0, False
+        elif self.kind == "locked":
+            dt, locked = need, True
+        else:
+            cap = self.preload_n_m + self.transfer_fraction * abs(t)
+            locked = abs(need) <= cap
+            dt = need if locked else math.copysign(cap, need)
+        return 0.5 * (t + dt), 0.5 * (t - dt), locked
+
     def split(self, drive_torque_n_m: ArrayLike, locking_torque_n_m: ArrayLike) -> DiffSplit:
         """Left/right torques for the total ``drive_torque_n_m`` and the required ``locking_torque_n_m``."""
-        scalar = isinstance(drive_torque_n_m, int | float) and isinstance(locking_torque_n_m, int | float)
-        if scalar:
-            t, need = float(drive_torque_n_m), float(locking_torque_n_m)
-            if self.kind == "open":
-                dt, locked = 0.0, False
-            elif self.kind == "locked":
-                dt, locked = need, True
-            else:
-                cap = self.preload_n_m + self.transfer_fraction * abs(t)
-                locked = abs(need) <= cap
-                dt = need if locked else math.copysign(cap, need)
-            return DiffSplit(0.5 * (t + dt), 0.5 * (t - dt), locked)
+        if isinstance(drive_torque_n_m, int | float) and isinstance(locking_torque_n_m, int | float):
+            return DiffSplit(*self.split_floats(drive_torque_n_m, locking_torque_n_m))
         t, need = np.broadcast_arrays(
             np.asarray(drive_torque_n_m, float), np.asarray(locking_torque_n_m, float)
         )
@@ -140,7 +152,7 @@ def bias_envelope(diff: Differential, drive_torque_n_m: ArrayLike) -> BiasEnvelo
         high = 0.5 * (np.abs(t) + cap)
         low = 0.5 * (np.abs(t) - cap)
         ratio = np.where(low > 0, high / np.where(low > 0, low, 1.0), np.inf)
-    return BiasEnvelope(t, cap, np.sign(t) * high, np.sign(t) * low, ratio)
+        return BiasEnvelope(t, cap, np.sign(t) * high, np.sign(t) * low, ratio)
 
 
 def plot_bias_diagram(
@@ -229,13 +241,11 @@ def differential_from_mapping(raw: Any, source: str, *, key: str = "driveline.di
     if "bias_ratio" not in raw:
         raise ConfigError(f"{source}: {key}.bias_ratio: missing required key for kind lsd")
     values: dict[str, float] = {}
-    for name, low in (("bias_ratio", 1.0), ("preload_n_m", 0.0)):
+    for name in _LOWER_BOUNDS:
         if name not in raw:
             continue
-        value = raw[name]
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise ConfigError(f"{source}: {key}.{name}: expected a finite number, got {value!r}")
-        if value < low:
-            raise ConfigError(f"{source}: {key}.{name}: must be >= {low:g}, got {value!r}")
-        values[name] = float(value)
+        problem = _number_problem(name, raw[name])
+        if problem:
+            raise ConfigError(f"{source}: {key}.{name}: {problem}")
+        values[name] = float(raw[name])
     return Differential("lsd", **values)

@@ -39,17 +39,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from rig.controller.schema import Param, check_mapping
 from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.errors import ConfigError
 from rig.model.model import G_M_PER_S2
+from rig.track.tire import read_yaml
 from rig.track.vehicle import CoupledVehicle, TrackResult, VehicleConfig
 
 TYPES = ("constant_radius", "step_steer", "sine_steer", "lap")
 MAX_SPEED_M_PER_S = 120.0
 MAX_CURVATURE_PER_M = 0.5  # a 2 m radius: tighter than any car's turning circle
+PATH_DS_M = 0.25  # sampling of the reference path (constant radius, lap)
 
 _COMMON = {
     "name": Param(str, default=None),
@@ -123,14 +124,7 @@ class Manoeuvre:
 
 def load_manoeuvre(path: str | Path) -> Manoeuvre:
     """Read and validate a manoeuvre YAML (module docstring); one-line ConfigError on any problem."""
-    source = str(path)
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except OSError as err:
-        raise ConfigError(f"{source}: cannot read manoeuvre: {err.strerror or err}") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{source}: malformed YAML: {str(err).splitlines()[0]}") from err
-    return manoeuvre_from_mapping(raw, source=source)
+    return manoeuvre_from_mapping(read_yaml(path, what="manoeuvre"), source=str(path))
 
 
 def manoeuvre_from_mapping(raw: Any, *, source: str = "<memory>") -> Manoeuvre:
@@ -491,6 +485,7 @@ def road_function(
 def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle) -> TrackResult:
     """Run ``manoeuvre`` on the coupled model; ConfigError (one line) for a lap the car cannot hold."""
     veh = vehicle if isinstance(vehicle, CoupledVehicle) else CoupledVehicle(vehicle, dt_s=manoeuvre.dt_s)
+    ds = PATH_DS_M
     p = manoeuvre.p
     big_l = veh.wheelbase_m
     k_us = veh.understeer_gradient_rad()
@@ -509,7 +504,6 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
             p["duration_s"],
         )
         length = max(v0, v1) * duration * 1.2 + 50.0
-        ds = 0.25
         kappa = 1.0 / p["radius_m"]
         path = Path2D.from_curvature(np.full(int(length / ds) + 2, kappa), ds)
         ramp = max(duration - settle, 1e-9)
@@ -526,7 +520,6 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
     else:
         trace = load_trace(p["trace"], max_gap_m=p["max_gap_m"])
         check_trace_feasible(trace, veh)
-        ds = 0.25
         grid = np.arange(0.0, trace.distance_m[-1] + ds, ds)
         kappa_g = np.interp(grid, trace.distance_m, trace.curvature_per_m)
         speed_g = np.interp(grid, trace.distance_m, trace.speed_m_per_s)

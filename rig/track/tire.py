@@ -83,6 +83,11 @@ def _all_scalar(*values: Any) -> bool:
     return all(isinstance(v, int | float) for v in values)
 
 
+def _load(fz_n: ArrayLike) -> ArrayLike:
+    """``max(Fz, 0)``: a Python float for a scalar, an array otherwise."""
+    return max(fz_n, 0.0) if _all_scalar(fz_n) else np.maximum(fz_n, 0.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class LinearTire:
     """Linear tyre with explicit load sensitivity: stiffness per unit load.
@@ -134,11 +139,11 @@ class LinearTire:
 
     def cornering_stiffness_n_per_rad(self, fz_n: ArrayLike) -> ArrayLike:
         """``c_alpha_n_per_rad_per_n * max(Fz, 0)``."""
-        return self.c_alpha_n_per_rad_per_n * (max(fz_n, 0.0) if _all_scalar(fz_n) else np.maximum(fz_n, 0.0))
+        return self.c_alpha_n_per_rad_per_n * _load(fz_n)
 
     def longitudinal_stiffness_n(self, fz_n: ArrayLike) -> ArrayLike:
         """``c_kappa_per_n * max(Fz, 0)``."""
-        return self.c_kappa_per_n * (max(fz_n, 0.0) if _all_scalar(fz_n) else np.maximum(fz_n, 0.0))
+        return self.c_kappa_per_n * _load(fz_n)
 
 
 # --- Magic Formula coefficient sets (MF-5.2 names, Pacejka 2006 Section 4.3.2) ---------------------------
@@ -456,21 +461,25 @@ def tire_from_mapping(raw: Any, source: str = "<memory>") -> PacejkaTire:
     return PacejkaTire(fz0_n=fz0, name=name, **sections)
 
 
-def load_tire(path: str | Path) -> PacejkaTire:
-    """Read and validate a Magic Formula coefficient YAML file (e.g. ``configs/tires/fsae_10in.yaml``)."""
+def read_yaml(path: str | Path, *, what: str) -> Any:
+    """Parsed YAML of ``path``; one-line ConfigError ``cannot read {what}`` or ``malformed YAML: line ...``"""
     p = str(path)
     try:
         text = Path(path).read_text()
     except OSError as err:
-        raise ConfigError(f"{p}: cannot read tyre file: {err.strerror or err}") from err
+        raise ConfigError(f"{p}: cannot read {what}: {err.strerror or err}") from err
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f"line {mark.line + 1} column {mark.column + 1}: " if mark is not None else ""
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         raise ConfigError(f"{p}: malformed YAML: {where}{problem}") from err
-    tire = tire_from_mapping(data, p)
+
+
+def load_tire(path: str | Path) -> PacejkaTire:
+    """Read and validate a Magic Formula coefficient YAML file (e.g. ``configs/tires/fsae_10in.yaml``)."""
+    tire = tire_from_mapping(read_yaml(path, what="tyre file"), str(path))
     return tire if tire.name else dataclasses.replace(tire, name=Path(path).stem)
 
 

@@ -48,6 +48,7 @@ microseconds, while :class:`rig.track.tire.LinearTire` is evaluated exactly.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -55,7 +56,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import yaml
 
 from rig.controller.schema import Param, check_mapping
 from rig.errors import ConfigError
@@ -63,7 +63,7 @@ from rig.model import CarConfig, build_model, car_from_dict
 from rig.model.model import G_M_PER_S2
 from rig.model.simulate import Stepper
 from rig.track.diff import Differential, differential_from_mapping
-from rig.track.tire import LinearTire, Tire, load_tire, tire_from_mapping
+from rig.track.tire import LinearTire, Tire, load_tire, read_yaml, tire_from_mapping
 
 CORNERS = ("fl", "fr", "rl", "rr")
 V_MIN_M_PER_S = 1.0  # floor of |v_x| in slip and wheel-spin terms (the manoeuvres never stop)
@@ -129,22 +129,17 @@ class VehicleConfig:
     @property
     def cg_height_m(self) -> float:
         if self.car.cg_height_m is None:
-            raise ConfigError(
-                f"{self.source}: geometry.cg_height_m: needed by the track model (load transfer)"
-            )
+            raise _no_cg_height(self.source)
         return self.car.cg_height_m
+
+
+def _no_cg_height(source: str) -> ConfigError:
+    return ConfigError(f"{source}: geometry.cg_height_m: needed by the track model (load transfer)")
 
 
 def load_vehicle(path: str | Path) -> VehicleConfig:
     """Read a car YAML with ``vehicle:``, ``driveline:`` and ``tires:`` sections (one-line ConfigErrors)."""
-    p = str(path)
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except OSError as err:
-        raise ConfigError(f"{p}: cannot read car file: {err.strerror or err}") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{p}: malformed YAML: {str(err).splitlines()[0]}") from err
-    return vehicle_from_mapping(raw, source=p)
+    return vehicle_from_mapping(read_yaml(path, what="car file"), source=str(path))
 
 
 def vehicle_from_mapping(raw: Any, *, source: str = "<memory>") -> VehicleConfig:
@@ -172,7 +167,7 @@ def vehicle_from_mapping(raw: Any, *, source: str = "<memory>") -> VehicleConfig
             raise ConfigError(f"{source}: tires.{key}: unknown key; valid keys: front, rear")
     tire = {k: _tire(tires.get(k), source=source, key=f"tires.{k}") for k in _TIRE_KEYS}
     if car.cg_height_m is None:
-        raise ConfigError(f"{source}: geometry.cg_height_m: needed by the track model (load transfer)")
+        raise _no_cg_height(source)
     return VehicleConfig(
         car=car,
         aero=AeroConfig(**aero),
@@ -505,15 +500,19 @@ class CoupledVehicle:
         aero = self.vehicle.aero
         return 0.5 * aero.rho_kg_per_m3 * aero.cl_area_m2 * speed_m_per_s**2
 
-    def lateral_capacity_m_per_s2(self, speed_m_per_s: float) -> float:
-        """Rough steady lateral limit: the lesser axle peak friction x (weight + downforce) / mass."""
+    @functools.cached_property
+    def _peak_mu(self) -> float:
+        """The lesser axle peak friction at the static loads (the tyre sweep runs once per vehicle)."""
         sl = self.static_loads_n
-        mu = min(
+        return min(
             peak_friction(self.vehicle.tire_front, (sl["fl"] + sl["fr"]) / 2),
             peak_friction(self.vehicle.tire_rear, (sl["rl"] + sl["rr"]) / 2),
         )
+
+    def lateral_capacity_m_per_s2(self, speed_m_per_s: float) -> float:
+        """Rough steady lateral limit: the lesser axle peak friction x (weight + downforce) / mass."""
         weight = self.mass_kg * G_M_PER_S2
-        return mu * (weight + self.downforce_n(speed_m_per_s)) / self.mass_kg
+        return self._peak_mu * (weight + self.downforce_n(speed_m_per_s)) / self.mass_kg
 
     def actuator_forces(self, f_heave_n: float, m_pitch_n_m: float, m_roll_n_m: float) -> np.ndarray:
         """The three actuator forces (N, down positive) that apply these body loads (module docstring)."""
@@ -553,11 +552,11 @@ class CoupledVehicle:
         kx0, kx1, kx2, kx3 = kx
         rear_driven = veh.driven_axle == "rear"
         bs_f, bs_r = veh.brake_front_fraction / 2, (1 - veh.brake_front_fraction) / 2
-        rr2, vmin = rad * rad, V_MIN_M_PER_S
+        g, vmin = dt * (rad * rad), V_MIN_M_PER_S  # g: dt R^2 of the implicit wheel-spin term
         t_max, p_max, tb_max = veh.max_drive_torque_n_m, veh.max_power_w, veh.max_brake_torque_n_m
         p_max_r = math.inf if p_max is None else p_max * rad
         sqrt = math.sqrt
-        split = veh.differential.split
+        split = veh.differential.split_floats
         kp, ki = self.kp_per_s, self.ki_per_s2
         advance, out_rows = self.stepper.advance, self.coupling_rows
         dot = np.dot
@@ -572,13 +571,9 @@ class CoupledVehicle:
         speed0 = math.hypot(vx, vy)
         # driven wheels start at the slip that balances drag and rolling resistance
         resist = q_cd * speed0 * speed0 + crr * sum(static)
-        k_drive = sum(kx[i] * static[i] for i in ((2, 3) if veh.driven_axle == "rear" else (0, 1)))
+        k_drive = sum(kx[i] * static[i] for i in ((2, 3) if rear_driven else (0, 1)))
         drive_slip = 1.0 + resist / k_drive
-        slip0 = (
-            (1.0, 1.0, drive_slip, drive_slip)
-            if veh.driven_axle == "rear"
-            else (drive_slip, drive_slip, 1.0, 1.0)
-        )
+        slip0 = (1.0, 1.0, drive_slip, drive_slip) if rear_driven else (drive_slip, drive_slip, 1.0, 1.0)
         omega = (vx / rad,) * 4
         down0 = q_cl * speed0 * speed0
         mp0 = m * ax * h + q_cd * speed0 * speed0 * h_cp - down0 * x_cp
@@ -673,7 +668,6 @@ class CoupledVehicle:
             sfy = fyb0 + fyb1 + fy2 + fy3
             mz = xf * (fyb0 + fyb1) + xr * (fy2 + fy3) - yl_f * fxb0 - yr_f * fxb1 - yl_r * fx2 - yr_r * fx3
             # wheel spin: linearly implicit update; the differential splits the drive torque
-            g = dt * rr2
             j0 = jw + g * kx0 * z0 / av0
             j1 = jw + g * kx1 * z1 / av1
             j2 = jw + g * kx2 * z2 / av2
@@ -684,16 +678,14 @@ class CoupledVehicle:
                 base_l = w2 + dt * (half - tb2 - rad * fx2) / j2
                 base_r = w3 + dt * (half - tb3 - rad * fx3) / j3
                 locking = 2.0 * (base_r - base_l) / (dt / j2 + dt / j3)
-                sp = split(t_drive, locking)
-                t_l, t_r = sp.t_left_n_m, sp.t_right_n_m
+                t_l, t_r, locked = split(t_drive, locking)
                 d0 = d1 = 0.0
                 d2, d3 = t_l, t_r
             else:
                 base_l = w0 + dt * (half - tb0 - rad * fx0) / j0
                 base_r = w1 + dt * (half - tb1 - rad * fx1) / j1
                 locking = 2.0 * (base_r - base_l) / (dt / j0 + dt / j1)
-                sp = split(t_drive, locking)
-                t_l, t_r = sp.t_left_n_m, sp.t_right_n_m
+                t_l, t_r, locked = split(t_drive, locking)
                 d0, d1 = t_l, t_r
                 d2 = d3 = 0.0
             w0 += dt * (d0 - tb0 - rad * fx0) / j0
@@ -725,7 +717,7 @@ class CoupledVehicle:
                     t_brake,
                     t_l,
                     t_r,
-                    1.0 if sp.locked else 0.0,
+                    1.0 if locked else 0.0,
                     down,
                     drag,
                     th_p,
