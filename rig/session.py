@@ -30,8 +30,9 @@ from typing import IO, Any
 from rig.analysis.report import process_session
 from rig.can import Codec, load_database
 from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
-from rig.car.daemon import load_rig_file
 from rig.controller.plans import prepare_plan
+from rig.core.procs import stop_process
+from rig.core.rigspec import load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
 
@@ -109,20 +110,9 @@ class _Child:
         lines = [ln for ln in self.log_path.read_text().splitlines() if ln.strip()]
         return lines[-1] if lines else "no output"
 
-    def stop(self, timeout_s: float = 5.0) -> int | None:
+    def stop(self, timeout_s: float = 5.0) -> int:
         """SIGINT, then SIGTERM, then SIGKILL (to the whole group) until it exits."""
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if self.proc.poll() is not None:
-                break
-            try:
-                os.killpg(self.proc.pid, sig) if sig == signal.SIGKILL else self.proc.send_signal(sig)
-            except ProcessLookupError:
-                break
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                continue
-        code = self.proc.wait()
+        code = stop_process(self.proc, timeout_s=timeout_s, group=True)
         self.ready_path.unlink(missing_ok=True)
         self._log.close()
         return code
@@ -147,7 +137,7 @@ def run_session(
         car=car,
         rig=rig,
         rate_hz=None,
-        cycle_s=(codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0,
+        cycle_s=codec.command_cycle_s,
     )
     outdir = options.outdir
     outdir.mkdir(parents=True, exist_ok=True)

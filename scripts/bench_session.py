@@ -32,9 +32,9 @@ import yaml
 
 from rig.can import Codec
 from rig.can.bus import free_port, open_bus, port_accepts, remote_channel
-from rig.can.roles import SENSOR_MESSAGES
-from rig.car.pacing import Pacer
-from rig.controller.streamer import Command, send_control
+from rig.controller.streamer import send_control
+from rig.core.pacing import Pacer
+from rig.core.protocol import SENSOR_MESSAGES, Command
 from rig.daq.logger import read_stats
 
 ROOT = Path(__file__).resolve().parents[1]

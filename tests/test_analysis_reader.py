@@ -9,8 +9,8 @@ import pytest
 
 from rig.analysis.reader import read_session
 from rig.analysis.synth import write_session
-from rig.can.roles import ROLES
 from rig.cli import main
+from rig.core.protocol import ROLES
 from rig.errors import SessionReadError
 
 N = 1200  # 6 s at the default 200 Hz

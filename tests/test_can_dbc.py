@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rig.can import DEFAULT_DBC, FD_DBC, load_database
-from rig.can.roles import (
+from rig.core.protocol import (
     COMMAND_MESSAGES,
     HEADER_SIGNALS,
     ROLES,

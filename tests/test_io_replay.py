@@ -17,9 +17,10 @@ import pytest
 
 from rig.analysis.synth import write_session
 from rig.can import load_database
-from rig.can.bus import free_port, remote_channel, start_bridge, stop_process
-from rig.car.pacing import Pacer
+from rig.can.bus import free_port, remote_channel, start_bridge
 from rig.cli import main
+from rig.core.pacing import Pacer
+from rig.core.procs import stop_process
 from rig.errors import ConfigError, SessionReadError
 from rig.io.frames import Warnings
 from rig.io.replay import load_frames, parse_ids, replay, write_log

@@ -107,7 +107,7 @@ def test_target_beyond_the_limits_stops_cleanly_with_the_best_drive(unreachable,
     assert "stopped without converging" in captured.err and "stroke limit" in captured.err
     # the best drive is on disk, within the tight rig's limits (the controller's own check passes)
     from rig.can import Codec, load_database
-    from rig.car.daemon import load_rig_file
+    from rig.core.rigspec import load_rig_file
 
     plan = Path(summary["files"]["plan"])
     traj = check_plan(plan, car_path=CAR, rig=load_rig_file(TIGHT_RIG).rig, codec=Codec(load_database()))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from rig.can import Codec, load_database
-from rig.car.daemon import load_rig_file
+from rig.core.rigspec import load_rig_file
 from rig.iterate import IterateOptions, SessionRunner, run_iterate
 from rig.iterate.report import band_limit
 from rig.iterate.runner import check_plan, fractional_shift

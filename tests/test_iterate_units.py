@@ -148,7 +148,7 @@ def test_in_process_dbc_quantisation_equals_a_codec_round_trip():
 def test_drives_play_through_a_command_buffer_unless_the_rig_has_one(tmp_path):
     """A rig file without a command buffer (the default rig) is copied with one; a rig file that has
     one, or a zero request, is used as it is."""
-    from rig.car.daemon import load_rig_file
+    from rig.core.rigspec import load_rig_file
     from rig.iterate.core import buffered_rig
 
     lines: list[str] = []

@@ -10,11 +10,13 @@ import pytest
 import yaml
 
 from rig.can import Codec, load_database
-from rig.car.actuators import RigSpec, ServoBank, rig_spec_from_mapping
-from rig.car.daemon import CarDaemon, Imperfection, car_imperfections, load_rig_file
-from rig.car.pacing import Pacer
+from rig.car.actuators import ServoBank
+from rig.car.daemon import CarDaemon
 from rig.controller.plans import load_plan
-from rig.controller.streamer import Command, State
+from rig.core.pacing import Pacer
+from rig.core.protocol import Command, State
+from rig.core.rigspec import RigSpec, load_rig_file, rig_spec_from_mapping
+from rig.core.sensors import Imperfection, car_imperfections
 from rig.errors import ConfigError
 from rig.model import car_from_dict, load_car
 from rig.model.simulate import Stepper, simulate

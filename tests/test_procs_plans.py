@@ -9,9 +9,9 @@ import pytest
 import yaml
 from scipy.signal import welch
 
-from rig.car.actuators import RigSpec
 from rig.controller.plans import Limits, check_limits, load_plan, plan_from_mapping, sweep_report
 from rig.controller.signals import ISO8608_GD_N0_M3, Geometry, make_signal
+from rig.core.rigspec import RigSpec
 from rig.errors import PlanError
 
 ROOT = Path(__file__).resolve().parents[1]

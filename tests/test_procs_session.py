@@ -20,8 +20,9 @@ import pytest
 import yaml
 from mcap.reader import NonSeekingReader, make_reader
 
-from rig.can.bus import free_port, remote_channel, start_bridge, stop_process
+from rig.can.bus import free_port, remote_channel, start_bridge
 from rig.controller.plans import load_plan
+from rig.core.procs import stop_process
 from rig.daq import format as fmt
 from rig.model import build_model, load_car
 from rig.model.simulate import simulate

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-from rig.car.actuators import RigSpec
 from rig.cli import main
 from rig.controller.plans import prepare_plan
+from rig.core.rigspec import RigSpec
 from rig.model import load_car
 
 ROOT = Path(__file__).resolve().parents[1]

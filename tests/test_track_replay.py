@@ -11,13 +11,14 @@ import pytest
 import yaml
 
 from rig.analysis.reader import read_session
-from rig.car.actuators import AeroSpec, RigSpec
 from rig.controller.plans import geometry_from_car, load_plan
+from rig.core.corners import CORNERS
+from rig.core.rigspec import AeroSpec, RigSpec
 from rig.model import load_car
 from rig.session import SessionOptions, run_session
 from rig.track.drive import check_drive_plan, read_drive_csv, write_drive_files
 from rig.track.manoeuvre import manoeuvre_from_mapping, run_manoeuvre
-from rig.track.vehicle import CORNERS, load_vehicle
+from rig.track.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 FSAE = ROOT / "configs" / "cars" / "fsae.yaml"

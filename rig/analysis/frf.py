@@ -31,9 +31,9 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 
-CORNERS = ("fl", "fr", "rl", "rr")
 KIND_ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
 
 

@@ -47,9 +47,10 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from rig.analysis.frf import CORNERS, FrfSet
+from rig.analysis.frf import FrfSet
 from rig.analysis.modal_id import DecayFit, fit_decay
 from rig.analysis.reader import Session
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model
 from rig.model.modal import Mode, modes

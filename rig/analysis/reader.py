@@ -44,7 +44,7 @@ from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
 from zstandard import ZstdError
 
-from rig.can.roles import ROLES
+from rig.core.protocol import ROLES
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW
 from rig.errors import ConfigError, SessionReadError
 

@@ -19,7 +19,8 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from rig.can.codec import Codec
-from rig.can.roles import ROLES, VELOCITY_FEEDFORWARD
+from rig.core.corners import CORNERS
+from rig.core.protocol import ROLES, VELOCITY_FEEDFORWARD
 from rig.daq.format import (
     META_SESSION,
     META_STATS,
@@ -214,7 +215,7 @@ def simulate_roles(
         if name in out_ix:
             roles[role] = y[out_ix[name]]
     roles["gyro_yaw"] = np.zeros(y.shape[-1])
-    for c in ("fl", "fr", "rl", "rr"):
+    for c in CORNERS:
         if f"acc_u_{c}" in out_ix:
             roles[f"acc_unsprung_{c}"] = y[out_ix[f"acc_u_{c}"]]
         if f"f_cp_{c}" in out_ix:
@@ -263,12 +264,12 @@ def excitation(
     vel = fade * vel + fade_rate * base
     base = fade * base
     weights = {
-        "heave": dict.fromkeys(("fl", "fr", "rl", "rr"), 1.0),
+        "heave": dict.fromkeys(CORNERS, 1.0),
         "pitch": {"fl": car.a_m, "fr": car.a_m, "rl": -car.b_m, "rr": -car.b_m},
         "roll": {"fl": 0.5, "fr": -0.5, "rl": 0.5, "rr": -0.5},
     }.get(kind, {kind: 1.0})
     out = {}
-    for c in ("fl", "fr", "rl", "rr"):
+    for c in CORNERS:
         w = weights.get(c, 0.0)
         out[f"zr_{c}"] = w * base
         out[f"vr_{c}"] = w * vel

@@ -2,14 +2,13 @@
 
 * :func:`load_database`, :class:`Codec` (SI dict <-> ``can.Message`` with counter + checksum),
   :class:`Decoded`, :class:`Status`, :class:`FrameStats` (:mod:`rig.can.codec`);
-* signal roles (:mod:`rig.can.roles`);
 * :func:`add_bus_arguments`, :func:`open_bus`, :func:`close_bus`, :data:`BUS_LOST`,
-  :func:`start_bridge`, :func:`stop_process` (:mod:`rig.can.bus`) and the bridge server
+  :func:`start_bridge` (:mod:`rig.can.bus`) and the bridge server
   (:mod:`rig.can.bridge`, ``rig bus serve``);
 * :func:`bus_load` (:mod:`rig.can.busload`).
 """
 
-from rig.can.bus import BUS_LOST, add_bus_arguments, close_bus, open_bus, start_bridge, stop_process
+from rig.can.bus import BUS_LOST, add_bus_arguments, close_bus, open_bus, start_bridge
 from rig.can.busload import bus_load
 from rig.can.codec import (
     DEFAULT_DBC,
@@ -37,5 +36,4 @@ __all__ = [
     "load_database",
     "open_bus",
     "start_bridge",
-    "stop_process",
 ]

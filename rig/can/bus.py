@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -33,6 +32,7 @@ import can.cli
 import can.util
 from can_remote.websocket import WebsocketClosed
 
+from rig.core.procs import stop_process
 from rig.errors import BusError
 
 DEFAULT_HOST = "127.0.0.1"
@@ -211,14 +211,3 @@ def start_bridge(
     raise BusError(f"CAN bridge on {host}:{port} did not accept connections within {timeout_s:g} s")
 
 
-def stop_process(proc: subprocess.Popen, *, timeout_s: float = 5.0) -> int:
-    """Stop a child process: SIGINT, then SIGTERM, then SIGKILL, each after ``timeout_s``; its exit code."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if proc.poll() is not None:
-            break
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            continue
-    return proc.wait()

@@ -34,6 +34,7 @@ from cantools.database.can import Database
 from cantools.database.can import Message as DbcMessage
 
 from rig.can.checksum import frame_checksum
+from rig.core.protocol import DEFAULT_COMMAND_CYCLE_MS, WHEELPAN_COMMANDS
 from rig.errors import CodecError, ConfigError
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
@@ -217,6 +218,15 @@ class Codec:
     def message(self, name: str) -> DbcMessage:
         """The cantools message called ``name`` (CodecError if unknown)."""
         return self._lookup(name).message
+
+    def cycle_s(self, name: str, *, default_ms: float) -> float:
+        """The DBC cycle time (``GenMsgCycleTime``) of message ``name`` in s; ``default_ms`` without one."""
+        return (self.message(name).cycle_time or default_ms) / 1000.0
+
+    @property
+    def command_cycle_s(self) -> float:
+        """The wheelpan command cycle: the controller's default streaming period."""
+        return self.cycle_s(WHEELPAN_COMMANDS[0], default_ms=DEFAULT_COMMAND_CYCLE_MS)
 
     def _lookup(self, name: str) -> _Spec:
         try:

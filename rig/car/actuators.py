@@ -12,102 +12,10 @@ what the hardware achieved, not what was commanded.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
-
 import numpy as np
 from scipy.linalg import expm
 
-from rig.controller.schema import Param, check_mapping
-from rig.errors import ConfigError
-
-
-@dataclass(frozen=True)
-class WheelpanSpec:
-    """Wheelpan actuator: stroke +-``stroke_m`` about neutral, limits, servo bandwidth and damping."""
-
-    stroke_m: float = 0.05
-    velocity_m_per_s: float = 1.0
-    acceleration_m_per_s2: float = 150.0
-    bandwidth_hz: float = 40.0
-    damping: float = 0.7
-    feed_forward: bool = True
-
-
-@dataclass(frozen=True)
-class AeroSpec:
-    """Aero/inertial actuator force loop: range, rate limit and dynamics (order 1 or 2)."""
-
-    force_min_n: float = -10000.0
-    force_max_n: float = 10000.0
-    rate_n_per_s: float = 200000.0
-    order: int = 2
-    bandwidth_hz: float = 20.0
-    damping: float = 0.7
-
-
-@dataclass(frozen=True)
-class RigSpec:
-    """The rig hardware the car sits on: actuators and the safety timing.
-
-    ``watchdog_s``: no command frame for this long while running (or no RigHeartbeat for
-    ``heartbeat_timeout_s``) -> fault and ramp to neutral over ``neutral_ramp_s``; a stop ramps over
-    ``neutral_ramp_s`` too, an e-stop over ``estop_ramp_s``. ``command_buffer_s`` > 0 plays the
-    command frames back through a jitter buffer of that delay (exact waveform, fixed latency);
-    0 follows each frame at once with a second-order hold (lowest latency).
-    """
-
-    wheelpan: WheelpanSpec = field(default_factory=WheelpanSpec)
-    aero: AeroSpec = field(default_factory=AeroSpec)
-    watchdog_s: float = 0.25
-    heartbeat_timeout_s: float = 0.5
-    command_buffer_s: float = 0.0
-    neutral_ramp_s: float = 0.5
-    estop_ramp_s: float = 0.1
-
-
-_WHEELPAN_PARAMS = {
-    "stroke_m": Param(default=WheelpanSpec.stroke_m, positive=True),
-    "velocity_m_per_s": Param(default=WheelpanSpec.velocity_m_per_s, positive=True),
-    "acceleration_m_per_s2": Param(default=WheelpanSpec.acceleration_m_per_s2, positive=True),
-    "bandwidth_hz": Param(default=WheelpanSpec.bandwidth_hz, positive=True),
-    "damping": Param(default=WheelpanSpec.damping, positive=True),
-    "feed_forward": Param(bool, default=WheelpanSpec.feed_forward),
-}
-_AERO_PARAMS = {
-    "force_min_n": Param(default=AeroSpec.force_min_n),
-    "force_max_n": Param(default=AeroSpec.force_max_n),
-    "rate_n_per_s": Param(default=AeroSpec.rate_n_per_s, positive=True),
-    "order": Param(int, default=AeroSpec.order, min=1, max=2),
-    "bandwidth_hz": Param(default=AeroSpec.bandwidth_hz, positive=True),
-    "damping": Param(default=AeroSpec.damping, positive=True),
-}
-_RIG_PARAMS = {
-    "wheelpan": Param(dict, default=None),
-    "aero": Param(dict, default=None),
-    "watchdog_s": Param(default=RigSpec.watchdog_s, positive=True),
-    "heartbeat_timeout_s": Param(default=RigSpec.heartbeat_timeout_s, positive=True),
-    "command_buffer_s": Param(default=RigSpec.command_buffer_s, min=0.0),
-    "neutral_ramp_s": Param(default=RigSpec.neutral_ramp_s, positive=True),
-    "estop_ramp_s": Param(default=RigSpec.estop_ramp_s, positive=True),
-}
-
-
-def rig_spec_from_mapping(spec: Mapping[str, Any] | None, *, source: str) -> RigSpec:
-    """Build a :class:`RigSpec` from a ``rig:`` mapping (every key optional); ConfigError on bad keys."""
-    if spec is None:
-        return RigSpec()
-    top = check_mapping(spec, _RIG_PARAMS, source=source, where="rig", error=ConfigError)
-    wheelpan = check_mapping(
-        top.pop("wheelpan") or {}, _WHEELPAN_PARAMS, source=source, where="rig.wheelpan", error=ConfigError
-    )
-    aero = check_mapping(
-        top.pop("aero") or {}, _AERO_PARAMS, source=source, where="rig.aero", error=ConfigError
-    )
-    if aero["force_max_n"] <= aero["force_min_n"]:
-        raise ConfigError(f"{source}: rig.aero.force_max_n: must exceed force_min_n={aero['force_min_n']:g}")
-    return RigSpec(wheelpan=WheelpanSpec(**wheelpan), aero=AeroSpec(**aero), **top)
+from rig.core.rigspec import AeroSpec, WheelpanSpec
 
 
 def _discretise(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -35,76 +35,17 @@ import numpy as np
 
 from rig.can import Codec, Status
 from rig.can.codec import SAMPLE_IDX
-from rig.can.roles import AERO_SIGNALS, SIGNAL_ROLES
-from rig.car.actuators import RigSpec, aero_bank, rig_spec_from_mapping, wheelpan_bank
-from rig.car.batch import FrameBatcher
-from rig.car.pacing import Pacer
-from rig.controller.schema import Param, check_mapping
-from rig.controller.signals import CORNERS
-from rig.controller.streamer import Command, State
+from rig.car.actuators import aero_bank, wheelpan_bank
+from rig.core.batch import FrameBatcher
+from rig.core.corners import CORNERS
+from rig.core.pacing import Pacer
+from rig.core.protocol import AERO_SIGNALS, SIGNAL_ROLES, WHEELPAN_COMMANDS, Command, State
+from rig.core.rigspec import RigSpec
+from rig.core.sensors import Imperfection, imperfection_for, role_family
 from rig.errors import ConfigError
 from rig.model import build_model
 from rig.model.config import CarConfig
 from rig.model.simulate import Stepper
-
-_IMPERFECTION = {
-    "noise_sd": Param(default=0.0, min=0.0, doc="white noise standard deviation, SI"),
-    "offset": Param(default=0.0, doc="added offset, SI"),
-    "gain": Param(default=1.0, doc="scale factor"),
-    "lsb": Param(default=0.0, min=0.0, doc="quantisation step (0: only the DBC scaling)"),
-    "latency_s": Param(default=0.0, min=0.0, doc="delay, rounded to physics steps"),
-}
-ROLE_FAMILIES = ("acc_sprung", "acc_unsprung", "gyro", "load", "damper", "wheelpan")
-
-
-@dataclass(frozen=True)
-class Imperfection:
-    """Sensor imperfection: measured = round((gain * true(t - latency) + offset + noise) / lsb) * lsb."""
-
-    noise_sd: float = 0.0
-    offset: float = 0.0
-    gain: float = 1.0
-    lsb: float = 0.0
-    latency_s: float = 0.0
-
-    def combine(self, other: Imperfection) -> Imperfection:
-        """Both in series (noise powers add, latencies add, the coarser quantisation wins)."""
-        return Imperfection(
-            noise_sd=float(np.hypot(self.noise_sd, other.noise_sd)),
-            offset=self.offset * other.gain + other.offset,
-            gain=self.gain * other.gain,
-            lsb=max(self.lsb, other.lsb),
-            latency_s=self.latency_s + other.latency_s,
-        )
-
-
-def parse_imperfections(raw: Any, *, source: str, where: str) -> dict[str, Imperfection]:
-    """``{role or family: {noise_sd, offset, gain, lsb, latency_s}}`` -> Imperfection per key."""
-    if raw is None:
-        return {}
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{source}: {where}: expected a mapping of sensor roles, got {raw!r}")
-    valid = set(SIGNAL_ROLES.values()) | set(ROLE_FAMILIES)
-    out = {}
-    for key, spec in raw.items():
-        if key not in valid:
-            raise ConfigError(
-                f"{source}: {where}.{key}: unknown sensor role or family "
-                f"(families: {', '.join(ROLE_FAMILIES)}; or a role such as load_fl)"
-            )
-        out[key] = Imperfection(
-            **check_mapping(spec, _IMPERFECTION, source=source, where=f"{where}.{key}", error=ConfigError)
-        )
-    return out
-
-
-def role_family(role: str) -> str:
-    return next((f for f in ROLE_FAMILIES if role.startswith(f + "_")), role)
-
-
-def imperfection_for(role: str, table: Mapping[str, Imperfection]) -> Imperfection:
-    """The exact role's entry, else its family's, else none."""
-    return table.get(role) or table.get(role_family(role)) or Imperfection()
 
 
 class CarPhysics:
@@ -546,7 +487,7 @@ class CarDaemon:
                 f"{car.path}: actuators: RigAeroCmd carries {len(AERO_SIGNALS)} forces, the car "
                 f"defines {len(self.physics.actuator_names)}"
             )
-        cmd_cycle_s = (codec.message("RigWheelpanCmdFL").cycle_time or 5) * 1e-3
+        cmd_cycle_s = codec.command_cycle_s
         self.supervisor = Supervisor(rig, n_aero=len(self.physics.actuator_names), cmd_cycle_s=cmd_cycle_s)
         self.sensors = SensorBank(self.physics, codec, imperfections=imperfections, seed=seed)
         # Values are sampled at their instant; the frames of one sample are encoded and sent over the
@@ -555,10 +496,10 @@ class CarDaemon:
         self._per_step = math.ceil(sum(1 / m.decimation for m in self.sensors.messages)) + 1
         self._pending: deque[tuple[str, dict[str, float]]] = deque()
         self.pacer = Pacer(dt_s)
-        self.status_every = round((codec.message("CarStatus").cycle_time or 100) * 1e-3 / dt_s)
-        self.heartbeat_every = round((codec.message("CarHeartbeat").cycle_time or 100) * 1e-3 / dt_s)
+        self.status_every = round(codec.cycle_s("CarStatus", default_ms=100) / dt_s)
+        self.heartbeat_every = round(codec.cycle_s("CarHeartbeat", default_ms=100) / dt_s)
         self._cmd_ids = {
-            codec.message(f"RigWheelpanCmd{c.upper()}").frame_id: i for i, c in enumerate(CORNERS)
+            codec.message(name).frame_id: i for i, name in enumerate(WHEELPAN_COMMANDS)
         }
         self._aero_id = codec.message("RigAeroCmd").frame_id
         self._control_id = codec.message("RigControl").frame_id
@@ -706,63 +647,6 @@ class CarDaemon:
         u = np.array(self._u_log).T if self._u_log else np.zeros((n_u, 0))
         y = np.array(self._y_log).T if self._y_log else np.zeros((n_y, 0))
         return u, y
-
-
-@dataclass(frozen=True)
-class RigFile:
-    """A rig file: ``rig:`` (hardware, :class:`RigSpec`) and ``daq:`` (``seed`` and ``sensors``)."""
-
-    rig: RigSpec
-    imperfections: Mapping[str, Imperfection]
-    seed: int
-
-
-def load_rig_file(path: str | None) -> RigFile:
-    """Read a rig file (every key optional); ``None`` gives the built-in defaults."""
-    if path is None:
-        return RigFile(RigSpec(), {}, 0)
-    import yaml
-
-    try:
-        with open(path) as f:
-            raw = yaml.safe_load(f) or {}
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read rig file: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {str(err).splitlines()[0]}") from err
-    top = check_mapping(
-        raw,
-        {"rig": Param(dict, default=None), "daq": Param(dict, default=None)},
-        source=path,
-        where="file",
-        error=ConfigError,
-    )
-    daq = check_mapping(
-        top["daq"] or {},
-        {"seed": Param(int, default=0, min=0), "sensors": Param(dict, default=None)},
-        source=path,
-        where="daq",
-        error=ConfigError,
-    )
-    return RigFile(
-        rig_spec_from_mapping(top["rig"], source=path),
-        parse_imperfections(daq["sensors"], source=path, where="daq.sensors"),
-        daq["seed"],
-    )
-
-
-def car_imperfections(car: CarConfig, nominal: Mapping[str, Imperfection]) -> dict[str, Imperfection]:
-    """The nominal (rig file) imperfections followed in series by the car's ``truth.sensors``."""
-    truth = parse_imperfections((car.truth or {}).get("sensors"), source=car.path, where="truth.sensors")
-    out = dict(nominal)
-    for key, imp in truth.items():
-        out[key] = imperfection_for(key, nominal).combine(imp)
-    # a truth entry for a family also applies to roles that have their own nominal entry
-    for key, imp in truth.items():
-        if key in ROLE_FAMILIES:
-            for role in [r for r in nominal if role_family(r) == key and r not in truth]:
-                out[role] = nominal[role].combine(imp)
-    return out
 
 
 def replay_commands(

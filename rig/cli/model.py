@@ -8,9 +8,10 @@ import json
 
 import numpy as np
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 from rig.model import build_model, load_car
-from rig.model.config import CORNERS, KINDS
+from rig.model.config import KINDS
 from rig.model.frf import NAMED_INPUTS, frf, plot_frf
 from rig.model.modal import modes, plot_root_locus, root_locus
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -18,22 +17,8 @@ import numpy as np
 
 from rig.can import Codec, load_database
 from rig.can.bus import add_bus_arguments, open_bus
+from rig.core.procs import StopFlag
 from rig.errors import BusError
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM; loops poll it."""
-
-    def __init__(self) -> None:
-        self.stopped = False
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handler)
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        self.stopped = True
-
-    def __call__(self) -> bool:
-        return self.stopped
 
 
 def _touch(path: str | None) -> None:
@@ -86,7 +71,9 @@ def set_scheduling(mode: str) -> str:
 
 
 def _cmd_car(args: argparse.Namespace) -> int:
-    from rig.car.daemon import CarDaemon, car_imperfections, load_rig_file
+    from rig.car.daemon import CarDaemon
+    from rig.core.rigspec import load_rig_file
+    from rig.core.sensors import car_imperfections
     from rig.model import load_car
 
     car = load_car(args.car)
@@ -137,15 +124,10 @@ def _cmd_car(args: argparse.Namespace) -> int:
 # ---- rig controller --------------------------------------------------------------------------
 
 
-def _command_cycle_s(codec: Codec) -> float:
-    """The wheelpan command cycle of the DBC (the controller's default streaming period)."""
-    return (codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0
-
-
 def _cmd_controller(args: argparse.Namespace) -> int:
-    from rig.car.daemon import load_rig_file
     from rig.controller.plans import peaks, prepare_plan
     from rig.controller.streamer import Streamer, wait_for_nodes
+    from rig.core.rigspec import load_rig_file
     from rig.model import load_car
 
     codec = _codec(args)
@@ -154,7 +136,7 @@ def _cmd_controller(args: argparse.Namespace) -> int:
         car=load_car(args.car) if args.car else None,
         rig=load_rig_file(args.rig).rig,
         rate_hz=args.rate_hz,
-        cycle_s=_command_cycle_s(codec),
+        cycle_s=codec.command_cycle_s,
     )
     if args.check:
         _print_json(
@@ -395,7 +377,8 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 
 def _cmd_estop(args: argparse.Namespace) -> int:
-    from rig.controller.streamer import Command, send_control
+    from rig.controller.streamer import send_control
+    from rig.core.protocol import Command
 
     codec = _codec(args)
     bus = open_bus(args)

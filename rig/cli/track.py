@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from rig.car.daemon import load_rig_file
+    from rig.core.rigspec import load_rig_file
     from rig.errors import ConfigError
     from rig.track.drive import (
         check_drive_plan,

@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rig.car.actuators import RigSpec
-from rig.controller.schema import Param, check_mapping
-from rig.controller.signals import CORNERS, MODES, Geometry, Signal, make_signal
+from rig.controller.signals import MODES, Geometry, Signal, make_signal
+from rig.core.corners import CORNERS
+from rig.core.rigspec import RigSpec
+from rig.core.schema import Param, check_mapping
 from rig.errors import PlanError
 from rig.model.config import CarConfig
 

@@ -24,10 +24,10 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from rig.controller.schema import Param, check_mapping
+from rig.core.corners import CORNERS
+from rig.core.schema import Param, check_mapping
 from rig.errors import PlanError
 
-CORNERS = ("fl", "fr", "rl", "rr")
 MODES: dict[str, tuple[float, float, float, float]] = {
     "heave": (1.0, 1.0, 1.0, 1.0),
     "pitch": (1.0, 1.0, -1.0, -1.0),

@@ -12,40 +12,17 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import can
 
 from rig.can import Codec
-from rig.can.roles import AERO_SIGNALS
-from rig.car.batch import FrameBatcher
-from rig.car.pacing import LatenessStats, Pacer
 from rig.controller.plans import Plan, Trajectory
-from rig.controller.signals import CORNERS
+from rig.core.batch import FrameBatcher
+from rig.core.pacing import LatenessStats, Pacer
+from rig.core.protocol import AERO_SIGNALS, WHEELPAN_COMMANDS, Command, State
 
 START_GRACE_S = 0.3
 """After the start, car heartbeats older than the start may arrive for up to 3 heartbeat periods."""
-
-
-class State(IntEnum):
-    """Heartbeat states (``VAL_`` of the State signals)."""
-
-    INIT = 0
-    IDLE = 1
-    RUNNING = 2
-    STOPPED = 3
-    FAULT = 4
-    ESTOP = 5
-
-
-class Command(IntEnum):
-    """``RigControl.Command`` values."""
-
-    NONE = 0
-    START = 1
-    STOP = 2
-    ESTOP = 3
-    RESET = 4
 
 
 @dataclass
@@ -118,7 +95,7 @@ class Streamer:
         self.progress = progress
         self.abort_on_car_fault = abort_on_car_fault
         self.state = State.IDLE
-        self._cmd_names = tuple(f"RigWheelpanCmd{c.upper()}" for c in CORNERS)
+        self._cmd_names = WHEELPAN_COMMANDS
         self._pos = traj.position_m.T.tolist()
         self._vel = traj.velocity_m_per_s.T.tolist()
         self._force = traj.force_n.T.tolist()

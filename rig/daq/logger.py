@@ -24,11 +24,11 @@ from mcap.writer import CompressionType, Writer
 
 from rig import __version__
 from rig.can import Codec, FrameStats
+from rig.core.protocol import State
 from rig.daq import format as fmt
 from rig.errors import ConfigError, SessionReadError
 
 _MAX_DRAIN = 2000
-HEARTBEAT_STATES = {"init": 0, "idle": 1, "running": 2, "stopped": 3, "fault": 4, "estop": 5}
 
 
 def nominal_car_yaml(path: str | Path) -> bytes:
@@ -193,7 +193,7 @@ def run_logger(
         if duration_s is not None and now - start >= duration_s:
             break
         if now >= next_heartbeat:
-            beat = codec.encode("LoggerHeartbeat", {"State": HEARTBEAT_STATES["running"]})
+            beat = codec.encode("LoggerHeartbeat", {"State": int(State.RUNNING)})
             bus.send(beat)
             recorder.record(beat, time.time_ns())
             next_heartbeat += heartbeat_period_s
@@ -288,11 +288,11 @@ class BusMonitor:
     def faults(self) -> dict[str, Any]:
         """Fault flags of the latest CarStatus and the states in the heartbeats."""
         status = self.latest.get("CarStatus", {})
-        states = {v: k for k, v in HEARTBEAT_STATES.items()}
         out: dict[str, Any] = {k: int(v) for k, v in status.items() if k.startswith("Fault") and v}
         for beat in ("RigHeartbeat", "CarHeartbeat", "LoggerHeartbeat"):
             if beat in self.latest:
-                out[beat] = states.get(int(self.latest[beat]["State"]), "?")
+                value = int(self.latest[beat]["State"])
+                out[beat] = State(value).name.lower() if value in State._value2member_map_ else "?"
         return out
 
     def snapshot(self) -> dict[str, Any]:

@@ -33,13 +33,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from rig.core.corners import AXLE_CORNERS
 from rig.model.config import CarConfig
 from rig.model.elements import AntiRollBar, ConnectionElement, Element, NonlinearElement, register_element
 
 if TYPE_CHECKING:
     from rig.model.model import Assembly
 
-AXLE_CORNERS = {"front": ("fl", "fr"), "rear": ("rl", "rr")}
 
 
 @register_element

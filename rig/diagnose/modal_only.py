@@ -49,6 +49,7 @@ import scipy.optimize
 from rig.analysis.output_only import OutputOnlyOptions, StablePole, identify
 from rig.analysis.reader import Session, read_session
 from rig.analysis.report import jsonable
+from rig.core.corners import CORNERS
 from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
 from rig.errors import ConfigError
@@ -64,7 +65,6 @@ ZETA_FLOOR_ABS = 0.005
 RATIO_SIGMA = 0.15
 BIC_MIN = 10.0
 GRID = 9
-CORNERS = ("fl", "fr", "rl", "rr")
 ROLE_OUTPUTS = {
     **{f"acc_unsprung_{c}": f"acc_u_{c}" for c in CORNERS},
     **{f"acc_sprung_{p}": f"acc_{p}" for p in (*CORNERS, "front", "rear")},

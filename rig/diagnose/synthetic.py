@@ -19,8 +19,9 @@ import numpy as np
 import yaml
 
 from rig.analysis.synth import excitation, simulate_roles, write_session
-from rig.car.daemon import car_imperfections, imperfection_for
 from rig.controller.plans import geometry_from_car, plan_from_mapping
+from rig.core.corners import CORNERS
+from rig.core.sensors import car_imperfections, imperfection_for
 from rig.model import CarConfig, build_model, car_to_dict
 from rig.model.config import _plain
 
@@ -119,7 +120,7 @@ def road_inputs(
     )
     traj = plan.render(1.0 / physics_dt_s)
     out = {}
-    for k, c in enumerate(("fl", "fr", "rl", "rr")):
+    for k, c in enumerate(CORNERS):
         out[f"zr_{c}"], out[f"vr_{c}"] = traj.position_m[k], traj.velocity_m_per_s[k]
     return out
 

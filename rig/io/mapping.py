@@ -27,7 +27,7 @@ from typing import Any
 
 import yaml
 
-from rig.can.roles import ROLES
+from rig.core.protocol import ROLES
 from rig.errors import ConfigError
 from rig.io.units import role_quantity
 

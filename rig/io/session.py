@@ -42,7 +42,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from rig import __version__
-from rig.can.roles import ROLES
+from rig.core.protocol import ROLES
 from rig.daq import format as fmt
 from rig.daq.logger import nominal_car_yaml
 from rig.errors import ConfigError, SessionReadError

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rig.car.daemon import load_rig_file
 from rig.controller.plans import Limits, peaks
+from rig.core.rigspec import load_rig_file
 from rig.errors import PlanError, RigError
 from rig.iterate import psd as psd_mode
 from rig.iterate import twr

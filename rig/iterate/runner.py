@@ -47,18 +47,12 @@ from scipy import signal
 
 from rig.analysis.reader import read_session
 from rig.can import Codec, load_database
-from rig.can.roles import CORNERS, SIGNAL_ROLES
-from rig.car.actuators import RigSpec
-from rig.car.daemon import (
-    CarPhysics,
-    SensorBank,
-    Supervisor,
-    car_imperfections,
-    load_rig_file,
-    replay_commands,
-)
+from rig.car.daemon import CarPhysics, SensorBank, Supervisor, replay_commands
 from rig.controller.plans import geometry_from_car, load_plan, prepare_plan
-from rig.controller.streamer import Command
+from rig.core.corners import CORNERS
+from rig.core.protocol import SIGNAL_ROLES, Command
+from rig.core.rigspec import RigSpec, load_rig_file
+from rig.core.sensors import car_imperfections
 from rig.errors import RigError
 from rig.iterate.target import WHEELPAN_ROLES
 from rig.model import load_car
@@ -119,15 +113,11 @@ def write_drive(drive: Drive, directory: Path, *, name: str = "iterate_drive", d
     return path
 
 
-def command_cycle_s(codec: Codec) -> float:
-    """The wheelpan command period the controller streams at (DBC cycle time of RigWheelpanCmdFL)."""
-    return (codec.message("RigWheelpanCmdFL").cycle_time or 5) / 1000.0
-
-
 def check_plan(plan_path: Path, *, car_path: str, rig: RigSpec, codec: Codec) -> Any:
     """The controller's load + render + limit check; returns the rendered trajectory."""
-    cycle_s = command_cycle_s(codec)
-    _, traj, _ = prepare_plan(plan_path, car=load_car(car_path), rig=rig, rate_hz=None, cycle_s=cycle_s)
+    _, traj, _ = prepare_plan(
+        plan_path, car=load_car(car_path), rig=rig, rate_hz=None, cycle_s=codec.command_cycle_s
+    )
     return traj
 
 
@@ -265,7 +255,7 @@ class _RunnerBase:
     def check_unlimited(self, plan_path: Path) -> Any:
         """The plan rendered as the controller would, without the limit check."""
         plan = load_plan(plan_path, geometry=geometry_from_car(load_car(self.car_path)))
-        return plan.render(plan.rate_hz or 1.0 / command_cycle_s(self.codec))
+        return plan.render(plan.rate_hz or 1.0 / self.codec.command_cycle_s)
 
 
 class SessionRunner(_RunnerBase):

@@ -21,7 +21,8 @@ import numpy as np
 from scipy import signal
 
 from rig.analysis.reader import read_session
-from rig.can.roles import CORNERS, SIGNAL_ROLES
+from rig.core.corners import CORNERS
+from rig.core.protocol import SIGNAL_ROLES
 from rig.errors import RigError
 
 DEFAULT_CHANNELS = tuple(f"damper_{c}" for c in CORNERS)

@@ -23,7 +23,8 @@ Main API: :func:`load_car`, :func:`build_model`, :class:`rig.model.simulate.Step
 
 from rig.model.config import CarConfig, CornerConfig, Point, car_from_dict, car_to_dict, load_car, save_car
 from rig.model.elements import ELEMENT_TYPES, ConnectionElement, Element, NonlinearElement, register_element
-from rig.model.model import Model, StateSpace, build_model
+from rig.model.model import Model, build_model
+from rig.model.statespace import StateSpace
 
 __all__ = [
     "ELEMENT_TYPES",

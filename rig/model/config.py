@@ -23,10 +23,10 @@ from typing import Any
 
 import yaml
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 
 KINDS = ("full7", "roll4", "bounce_pitch", "quarter")
-CORNERS = ("fl", "fr", "rl", "rr")
 DEFAULT_ACTUATORS = ("aero_front", "aero_rear_left", "aero_rear_right")
 SENSOR_POINTS = ("fl", "fr", "rl", "rr", "front", "rear")
 

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from rig.core.corners import AXLE_CORNERS, CORNERS
 from rig.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -233,7 +234,7 @@ class AntiRollBar(Element):
         self.axle, self.k_roll, self.track_m = axle, roll_n_m_per_rad, track_m
 
     def stamp(self, asm: Assembly) -> None:
-        left, right = ("fl", "fr") if self.axle == "front" else ("rl", "rr")
+        left, right = AXLE_CORNERS[self.axle]
         if left not in asm.corners or right not in asm.corners or self.k_roll == 0:
             return
         dl, el, _ = asm.suspension(left, 1.0)
@@ -341,7 +342,7 @@ class HeaveSpring(Element):
         self.axle, self.k = axle, rate_n_per_m
 
     def stamp(self, asm: Assembly) -> None:
-        corners = [c for c in (("fl", "fr") if self.axle == "front" else ("rl", "rr")) if c in asm.corners]
+        corners = [c for c in AXLE_CORNERS[self.axle] if c in asm.corners]
         if not corners:
             return
         parts = [asm.suspension(c, 1.0) for c in corners]
@@ -420,7 +421,7 @@ class ChassisTorsion(Element):
             asm.add_damping(row, zero, self.c_t)
 
 
-_CORNER_SETS = {"front": ("fl", "fr"), "rear": ("rl", "rr"), "all": ("fl", "fr", "rl", "rr")}
+_CORNER_SETS = {**AXLE_CORNERS, "all": CORNERS}
 
 
 def validate_element_spec(spec: Mapping[str, Any], key: str, car: CarConfig, chk: _Checker) -> dict[str, Any]:

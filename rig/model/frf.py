@@ -18,9 +18,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
-from rig.model.config import CORNERS
 from rig.model.model import Model
+from rig.model.statespace import state_space
 
 NAMED_INPUTS = ("heave", "pitch", "roll", "FL", "FR", "RL", "RR")
 OUTPUT_ALIASES = {"heave": "z_s", "pitch": "theta_p", "roll": "theta_r"}
@@ -268,8 +269,6 @@ def damping_sweep_state_space(
     base, unit_f, unit_r = variant(0.0, 0.0), variant(1.0, 0.0), variant(0.0, 1.0)
     if car.quarter_only:
         unit_r = base
-    n = base.n_dof
-    minv = np.linalg.inv(base.M)
 
     def lin(attr: str, rows: list[int] | None = None) -> np.ndarray:
         pick = slice(None) if rows is None else rows
@@ -277,18 +276,8 @@ def damping_sweep_state_space(
         return a0[None] + cf[:, None, None] * (af - a0)[None] + cr[:, None, None] * (ar - a0)[None]
 
     rows = list(range(len(base.output_names))) if outputs is None else output_rows(base, outputs)
-    c_mat, b_mat = lin("C"), lin("B")
-    s = len(cf)
-    a = np.zeros((s, 2 * n, 2 * n))
-    a[:, :n, n:] = np.eye(n)
-    a[:, n:, :n] = -(minv @ base.K)
-    a[:, n:, n:] = -(minv[None] @ c_mat)
-    b = np.concatenate([np.zeros((s, n, b_mat.shape[2])), minv[None] @ b_mat], axis=1)
-    oa_minv = base.Oa[rows] @ minv
-    oq = np.broadcast_to(base.Oq[rows] - oa_minv @ base.K, (s, len(rows), n))
-    c = np.concatenate([oq, lin("Ov", rows) - oa_minv[None] @ c_mat], axis=2)
-    d = lin("Ou", rows) + oa_minv[None] @ b_mat
-    return a, b, c, d
+    o = (base.Oq[rows], lin("Ov", rows), base.Oa[rows], lin("Ou", rows))
+    return tuple(state_space(base.M, lin("C"), base.K, lin("B"), *o))
 
 
 def plot_frf(f_hz: np.ndarray, h: np.ndarray, path: str, *, title: str = "", label: str = "") -> None:

@@ -2,13 +2,9 @@
 :class:`Model`.
 
 Equations of motion about static equilibrium (seed 002 Appendix B, seed 000): ``M q'' + C q' + K q = B u``
-(+ the generalised forces of non-linear elements). State ``x = [q, q']``; the state space (seed 000)
-
-    A = [[0, I], [-M^-1 K, -M^-1 C]],   B_ss = [[0], [M^-1 B]].
-
-Outputs are kept in second-order form ``y = Oq q + Ov q' + Oa q'' + Ou u``; with
-``q'' = M^-1 (B u - K q - C q')`` that is ``C_ss = [Oq - Oa M^-1 K, Ov - Oa M^-1 C]``,
-``D_ss = Ou + Oa M^-1 B``.
+(+ the generalised forces of non-linear elements), outputs in second-order form
+``y = Oq q + Ov q' + Oa q'' + Ou u``; the state space ``x = [q, q']`` is built by
+:func:`rig.model.statespace.state_space`.
 
 Model kinds (all assembled from the same elements, differing only in their kinematics):
 
@@ -28,13 +24,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from typing import NamedTuple
 
 import numpy as np
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
-from rig.model.config import CORNERS, KINDS, CarConfig
+from rig.model.config import KINDS, CarConfig
 from rig.model.elements import Element, NonlinearElement, elements_from_spec, standard_elements
+from rig.model.statespace import StateSpace, state_space
 
 G_M_PER_S2 = 9.80665
 
@@ -49,15 +46,6 @@ _BODY_DOFS = {
     "roll4": ("z_s", "theta_r"),
     "quarter": ("z_s",),
 }
-
-
-class StateSpace(NamedTuple):
-    """Continuous state space ``x' = A x + B u``, ``y = C x + D u`` (x = [q, q'])."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
 
 
 class Assembly:
@@ -224,16 +212,8 @@ class Model:
         return _index(self.output_names, name, "output")
 
     def state_space(self) -> StateSpace:
-        """``(A, B, C, D)`` of the linear elements (seed 000's form; module docstring for C and D)."""
-        n = self.n_dof
-        minv_k = np.linalg.solve(self.M, self.K)
-        minv_c = np.linalg.solve(self.M, self.C)
-        minv_b = np.linalg.solve(self.M, self.B)
-        a = np.block([[np.zeros((n, n)), np.eye(n)], [-minv_k, -minv_c]])
-        b = np.vstack([np.zeros_like(self.B), minv_b])
-        c = np.hstack([self.Oq - self.Oa @ minv_k, self.Ov - self.Oa @ minv_c])
-        d = self.Ou + self.Oa @ minv_b
-        return StateSpace(a, b, c, d)
+        """``(A, B, C, D)`` of the linear elements (:func:`rig.model.statespace.state_space`)."""
+        return state_space(self.M, self.C, self.K, self.B, self.Oq, self.Ov, self.Oa, self.Ou)
 
     def linearised(self) -> Model:
         """The linear model with every non-linear element replaced by its linearisation at equilibrium."""

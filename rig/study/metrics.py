@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 
 METRICS = ("peak_heave", "peak_pitch", "peak_roll", "cplv_front", "cplv_rear", "body_accel_rms")
@@ -54,7 +55,7 @@ SHORT = {
     "body_accel_rms": "body accel",
 }
 SWEPT_INPUTS = ("heave", "pitch", "roll")
-ISO_CORNERS = ("FL", "FR", "RL", "RR")
+ISO_CORNERS = tuple(c.upper() for c in CORNERS)
 _OUTPUTS = {
     "peak_heave": ("z_s",),
     "peak_pitch": ("theta_p",),

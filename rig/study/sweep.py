@@ -36,6 +36,7 @@ from rig.errors import ConfigError
 from rig.model import CarConfig, build_model
 from rig.model.frf import frf_batch_modal, input_vectors, invariant_basis, output_rows
 from rig.model.simulate import make_inputs, simulate
+from rig.model.statespace import state_space
 from rig.study import metrics as mx
 from rig.study.params import Param, apply
 
@@ -201,19 +202,10 @@ def _current(car: CarConfig, path: str) -> float:
 
 
 def _state_spaces(x: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Batched ``A, B U, C, D U`` (seed 000's form; :mod:`rig.model.model` docstring for C and D)."""
-    s, n = x["M"].shape[:2]
-    minv = np.linalg.inv(x["M"])
-    mk, mc, mb = minv @ x["K"], minv @ x["C"], minv @ x["B"]
-    a = np.zeros((s, 2 * n, 2 * n))
-    a[:, :n, n:] = np.eye(n)
-    a[:, n:, :n] = -mk
-    a[:, n:, n:] = -mc
+    """Batched ``A, B U, C, D U`` (:func:`rig.model.statespace.state_space` of the input combinations
+    ``U = [U0, U1]``: B and D are linear in the input map, so ``B U`` and ``Ou U`` go in)."""
     u = np.concatenate([x["U0"], x["U1"]], axis=-1)  # (s, m, 2k)
-    b = np.concatenate([np.zeros((s, n, u.shape[-1])), mb @ u], axis=1)
-    c = np.concatenate([x["Oq"] - x["Oa"] @ mk, x["Ov"] - x["Oa"] @ mc], axis=2)
-    d = (x["Ou"] + x["Oa"] @ mb) @ u
-    return a, b, c, d
+    return tuple(state_space(x["M"], x["C"], x["K"], x["B"] @ u, x["Oq"], x["Ov"], x["Oa"], x["Ou"] @ u))
 
 
 def _split(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rig.car.actuators import RigSpec
 from rig.controller.plans import check_limits, geometry_from_car, load_plan, peaks
+from rig.core.corners import CORNERS
+from rig.core.rigspec import RigSpec
 from rig.errors import ConfigError, PlanError
 from rig.model import CarConfig
-from rig.track.vehicle import CORNERS, TrackResult
+from rig.track.vehicle import TrackResult
 
 WHEELPAN_FILE = "drive_wheelpan.csv"
 AERO_FILE = "drive_aero.csv"

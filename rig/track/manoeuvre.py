@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from rig.controller.schema import Param, check_mapping
 from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
+from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError
 from rig.model.model import G_M_PER_S2
 from rig.track.tire import read_yaml

@@ -57,7 +57,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rig.controller.schema import Param, check_mapping
+from rig.core.corners import CORNERS
+from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model, car_from_dict
 from rig.model.model import G_M_PER_S2
@@ -65,7 +66,6 @@ from rig.model.simulate import Stepper
 from rig.track.diff import Differential, differential_from_mapping
 from rig.track.tire import LinearTire, Tire, load_tire, read_yaml, tire_from_mapping
 
-CORNERS = ("fl", "fr", "rl", "rr")
 V_MIN_M_PER_S = 1.0  # floor of |v_x| in slip and wheel-spin terms (the manoeuvres never stop)
 
 _AERO_PARAMS = {

@@ -1,9 +1,16 @@
-"""Signal roles: which (DBC message, signal) carries which physical quantity (TEAM.md "Signal roles").
+"""The bus protocol of the rig databases (``dbc/rig.dbc``, ``dbc/rig_fd.dbc``; their comments are the
+specification): node states, control commands, and the signal roles.
 
-Roles are what the logger, the importers and the analysis key on; the DBC layout is free to change
-underneath. Signal names are unique across the shipped databases (``dbc/rig.dbc`` and the CAN FD
-variant ``dbc/rig_fd.dbc``) apart from the frame header signals in :data:`HEADER_SIGNALS`, so
-:data:`SIGNAL_ROLES` alone identifies a role; :data:`ROLES` spells the full mapping per message.
+Nodes: the rig controller (``RigControl``, ``RigHeartbeat``, the ``RigWheelpanCmd<C>`` and ``RigAeroCmd``
+commands), the car (``CarHeartbeat``, ``CarStatus`` and the sensor messages) and the logger
+(``LoggerHeartbeat``). Every heartbeat carries a :class:`State`; ``RigControl.Command`` a
+:class:`Command`.
+
+Signal roles: which (DBC message, signal) carries which physical quantity. Roles are what the logger,
+the importers and the analysis key on; the DBC layout is free to change underneath. Signal names are
+unique across the shipped databases (``dbc/rig.dbc`` and the CAN FD variant ``dbc/rig_fd.dbc``) apart from
+the frame header signals in :data:`HEADER_SIGNALS`, so :data:`SIGNAL_ROLES` alone identifies a role;
+:data:`ROLES` spells the full mapping per message.
 
 The three aero command slots follow the car YAML's actuator order; with the default actuator names
 (:data:`DEFAULT_ACTUATORS`) their roles are ``cmd_aero_<actuator>``. :func:`aero_roles` gives the
@@ -13,11 +20,38 @@ roles for other actuator names.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from enum import IntEnum
 
+from rig.core.corners import CORNERS, SPRUNG_POINTS
 from rig.errors import ConfigError
 
-CORNERS = ("fl", "fr", "rl", "rr")
-SPRUNG_POINTS = ("fl", "fr", "rl", "rr", "front", "rear")
+
+class State(IntEnum):
+    """Heartbeat states (``VAL_`` of the State signals of every heartbeat)."""
+
+    INIT = 0
+    IDLE = 1
+    RUNNING = 2
+    STOPPED = 3
+    FAULT = 4
+    ESTOP = 5
+
+
+class Command(IntEnum):
+    """``RigControl.Command`` values."""
+
+    NONE = 0
+    START = 1
+    STOP = 2
+    ESTOP = 3
+    RESET = 4
+
+
+WHEELPAN_COMMANDS: tuple[str, ...] = tuple(f"RigWheelpanCmd{c.upper()}" for c in CORNERS)
+"""The wheelpan command message of each corner, in corner order."""
+AERO_COMMAND = "RigAeroCmd"
+CONTROL = "RigControl"
+DEFAULT_COMMAND_CYCLE_MS = 5
 DEFAULT_ACTUATORS = ("aero_front", "aero_rear_left", "aero_rear_right")
 AERO_SIGNALS = ("ForceFront", "ForceRearLeft", "ForceRearRight")
 HEADER_SIGNALS = ("Checksum", "Counter", "SampleIdx")
@@ -60,8 +94,8 @@ SENSOR_MESSAGES: dict[str, tuple[str, ...]] = {
 """Sensor message -> its data signals (header signals excluded), for both shipped databases."""
 
 COMMAND_MESSAGES: dict[str, tuple[str, ...]] = {
-    **{f"RigWheelpanCmd{c.upper()}": ("Position", "Velocity") for c in CORNERS},
-    "RigAeroCmd": AERO_SIGNALS,
+    **dict.fromkeys(WHEELPAN_COMMANDS, ("Position", "Velocity")),
+    AERO_COMMAND: AERO_SIGNALS,
 }
 """Command message -> its data signals."""
 
@@ -74,18 +108,18 @@ def aero_roles(actuators: Sequence[str] = DEFAULT_ACTUATORS) -> dict[tuple[str, 
             f"{list(actuators)}"
         )
     pairs = zip(AERO_SIGNALS, actuators, strict=True)
-    return {("RigAeroCmd", sig): f"cmd_aero_{name}" for sig, name in pairs}
+    return {(AERO_COMMAND, sig): f"cmd_aero_{name}" for sig, name in pairs}
 
 
 ROLES: dict[tuple[str, str], str] = {
     **{(msg, sig): SIGNAL_ROLES[sig] for msg, sigs in SENSOR_MESSAGES.items() for sig in sigs},
-    **{(f"RigWheelpanCmd{c.upper()}", "Position"): f"cmd_wheelpan_{c}" for c in CORNERS},
+    **{(msg, "Position"): f"cmd_wheelpan_{c}" for msg, c in zip(WHEELPAN_COMMANDS, CORNERS, strict=True)},
     **aero_roles(),
 }
 """(message, signal) -> role for every data signal of both shipped databases (default actuators)."""
 
 VELOCITY_FEEDFORWARD: dict[tuple[str, str], str] = {
-    (f"RigWheelpanCmd{c.upper()}", "Velocity"): f"vr_{c}" for c in CORNERS
+    (msg, "Velocity"): f"vr_{c}" for msg, c in zip(WHEELPAN_COMMANDS, CORNERS, strict=True)
 }
 """Wheelpan velocity feed-forward signals -> the model input they feed (m/s)."""
 
