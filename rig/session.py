@@ -29,7 +29,8 @@ from typing import IO, Any
 
 from rig.analysis.report import process_session
 from rig.can import Codec, load_database
-from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
+from rig.can.bus import free_port, port_accepts
+from rig.can.options import DEFAULT_HOST, remote_channel
 from rig.controller.plans import prepare_plan
 from rig.core.procs import stop_process
 from rig.core.rigspec import load_rig_file

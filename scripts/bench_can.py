@@ -26,8 +26,9 @@ import timeit
 from crccheck.crc import Crc8SaeJ1850
 
 from rig.can import Codec
-from rig.can.bus import free_port, open_bus, remote_channel, start_bridge
+from rig.can.bus import free_port, open_bus, start_bridge
 from rig.can.checksum import frame_checksum
+from rig.can.options import remote_channel
 from rig.core.procs import stop_process
 
 RECEIVER = r"""

@@ -31,7 +31,8 @@ import numpy as np
 import yaml
 
 from rig.can import Codec
-from rig.can.bus import free_port, open_bus, port_accepts, remote_channel
+from rig.can.bus import free_port, open_bus, port_accepts
+from rig.can.options import remote_channel
 from rig.controller.streamer import send_control
 from rig.core.pacing import Pacer
 from rig.core.protocol import SENSOR_MESSAGES, Command

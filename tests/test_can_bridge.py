@@ -15,7 +15,8 @@ import can
 import pytest
 
 from rig.can import DEFAULT_DBC, Codec, Status
-from rig.can.bus import free_port, open_bus, remote_channel, socketcan_missing, start_bridge
+from rig.can.bus import free_port, open_bus, socketcan_missing, start_bridge
+from rig.can.options import remote_channel
 from rig.core.procs import stop_process
 
 # A peer process: receives N frames, checks and decodes them, answers each with a wheelpan command

@@ -7,7 +7,8 @@ import argparse
 import pytest
 
 from rig.can import Codec, Status
-from rig.can.bus import add_bus_arguments, bus_config, free_port, open_bus, socketcan_missing
+from rig.can.bus import free_port, open_bus, socketcan_missing
+from rig.can.options import add_bus_arguments, bus_config
 from rig.errors import BusError
 
 

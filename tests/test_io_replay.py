@@ -17,7 +17,8 @@ import pytest
 
 from rig.analysis.synth import write_session
 from rig.can import load_database
-from rig.can.bus import free_port, remote_channel, start_bridge
+from rig.can.bus import free_port, start_bridge
+from rig.can.options import remote_channel
 from rig.cli import main
 from rig.core.pacing import Pacer
 from rig.core.procs import stop_process

@@ -20,7 +20,8 @@ import pytest
 import yaml
 from mcap.reader import NonSeekingReader, make_reader
 
-from rig.can.bus import free_port, remote_channel, start_bridge
+from rig.can.bus import free_port, start_bridge
+from rig.can.options import remote_channel
 from rig.controller.plans import load_plan
 from rig.core.procs import stop_process
 from rig.daq import format as fmt

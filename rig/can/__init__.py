@@ -2,38 +2,44 @@
 
 * :func:`load_database`, :class:`Codec` (SI dict <-> ``can.Message`` with counter + checksum),
   :class:`Decoded`, :class:`Status`, :class:`FrameStats` (:mod:`rig.can.codec`);
-* :func:`add_bus_arguments`, :func:`open_bus`, :func:`close_bus`, :data:`BUS_LOST`,
-  :func:`start_bridge` (:mod:`rig.can.bus`) and the bridge server
-  (:mod:`rig.can.bridge`, ``rig bus serve``);
-* :func:`bus_load` (:mod:`rig.can.busload`).
+* :func:`add_bus_arguments`, :func:`bus_config` (:mod:`rig.can.options`, light to import);
+  :func:`open_bus`, :func:`close_bus`, :data:`BUS_LOST`, :func:`start_bridge` (:mod:`rig.can.bus`) and the
+  bridge server (:mod:`rig.can.bridge`, ``rig bus serve``);
+* :func:`bus_load` (:mod:`rig.can.busload`);
+* :mod:`rig.can.checksum` (CRC-8 SAE J1850) and :mod:`rig.can.control` (the ``RigControl`` frame without
+  cantools, for ``rig estop``).
+
+The names above are imported from their module on first use (PEP 562), so ``import rig.can.options`` does
+not load cantools or python-can.
 """
 
-from rig.can.bus import BUS_LOST, add_bus_arguments, close_bus, open_bus, start_bridge
-from rig.can.busload import bus_load
-from rig.can.codec import (
-    DEFAULT_DBC,
-    FD_DBC,
-    Codec,
-    Decoded,
-    FrameStats,
-    MessageStats,
-    Status,
-    load_database,
-)
+from __future__ import annotations
 
-__all__ = [
-    "BUS_LOST",
-    "DEFAULT_DBC",
-    "FD_DBC",
-    "Codec",
-    "Decoded",
-    "FrameStats",
-    "MessageStats",
-    "Status",
-    "add_bus_arguments",
-    "bus_load",
-    "close_bus",
-    "load_database",
-    "open_bus",
-    "start_bridge",
-]
+import importlib
+from typing import Any
+
+_WHERE = {
+    "BUS_LOST": "rig.can.bus",
+    "close_bus": "rig.can.bus",
+    "open_bus": "rig.can.bus",
+    "start_bridge": "rig.can.bus",
+    "add_bus_arguments": "rig.can.options",
+    "bus_config": "rig.can.options",
+    "bus_load": "rig.can.busload",
+    "DEFAULT_DBC": "rig.can.codec",
+    "FD_DBC": "rig.can.codec",
+    "Codec": "rig.can.codec",
+    "Decoded": "rig.can.codec",
+    "FrameStats": "rig.can.codec",
+    "MessageStats": "rig.can.codec",
+    "Status": "rig.can.codec",
+    "load_database": "rig.can.codec",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
+    raise AttributeError(f"module 'rig.can' has no attribute {name!r}")

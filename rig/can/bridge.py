@@ -16,7 +16,7 @@ from types import FrameType
 
 from can_remote.server import RemoteServer
 
-from rig.can.bus import DEFAULT_HOST, DEFAULT_PORT
+from rig.can.options import DEFAULT_HOST, DEFAULT_PORT
 from rig.errors import BusError
 
 BRIDGE_CHANNEL = "rig-bridge"

@@ -11,7 +11,8 @@ Transports (``-i/--interface``):
 ``--bus-config FILE`` reads a python-can configuration file (``can.util.load_config``; section
 ``[default]`` or ``--bus-context NAME``); flags given on the command line override it. Without
 ``--bus-config`` python-can's environment variables and default files are not consulted, so an
-unrelated ``~/.canrc`` cannot redirect the rig.
+unrelated ``~/.canrc`` cannot redirect the rig. The flags and their defaults are in
+:mod:`rig.can.options` (light to import).
 """
 
 from __future__ import annotations
@@ -28,66 +29,15 @@ from collections.abc import Mapping
 from typing import Any
 
 import can
-import can.cli
-import can.util
 from can_remote.websocket import WebsocketClosed
 
+from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, bus_config
 from rig.core.procs import stop_process
 from rig.errors import BusError
 
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 54701
-DEFAULT_INTERFACE = "remote"
-DEFAULT_CHANNELS = {
-    "remote": f"ws://{DEFAULT_HOST}:{DEFAULT_PORT}/",
-    "socketcan": "vcan0",
-    "virtual": "rig",
-}
 BUS_LOST: tuple[type[BaseException], ...] = (can.CanError, OSError, WebsocketClosed)
 """What ``send``/``recv`` raise when the transport goes away (bridge stopped, interface down): catch
 these in a loop and turn them into a :class:`~rig.errors.BusError` or a clean stop."""
-_KEYS = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing")
-
-
-def remote_channel(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST) -> str:
-    """The python-can-remote channel URL of a bridge."""
-    return f"ws://{host}:{port}/"
-
-
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add python-can's conventional bus flags (``-i -c -b --fd --data-bitrate --timing
-    --bus-kwargs``, via ``can.cli.add_bus_arguments``) plus ``--bus-config FILE`` and
-    ``--bus-context NAME`` for a python-can configuration file."""
-    can.cli.add_bus_arguments(parser, group_title="CAN bus (default: remote bridge ws://127.0.0.1:54701/)")
-    group = parser.add_argument_group("CAN bus configuration file")
-    group.add_argument("--bus-config", metavar="FILE", default=None,
-                       help="python-can configuration file (can.ini / .canrc format); flags override it")
-    group.add_argument("--bus-context", metavar="NAME", default=None,
-                       help="section of --bus-config to use (default: [default])")
-
-
-def bus_config(args_or_mapping: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any]:
-    """The keyword arguments :func:`open_bus` passes to ``can.Bus`` (defaults filled in)."""
-    if isinstance(args_or_mapping, argparse.Namespace):
-        given = vars(args_or_mapping)
-    else:
-        given = dict(args_or_mapping)
-    explicit = {k: given[k] for k in _KEYS if given.get(k) is not None}
-    explicit.update(given.get("bus_kwargs") or {})
-    path = given.get("bus_config")
-    if path is not None:
-        if not os.path.isfile(path):
-            raise BusError(f"{path}: python-can configuration file not found")
-        try:
-            config = can.util.load_config(path=path, config=explicit, context=given.get("bus_context"))
-        except (can.CanInterfaceNotImplementedError, ValueError) as err:
-            raise BusError(f"{path}: {err}") from err
-    else:
-        config = dict(explicit)
-    config.setdefault("interface", DEFAULT_INTERFACE)
-    if config.get("channel") is None and config["interface"] in DEFAULT_CHANNELS:
-        config["channel"] = DEFAULT_CHANNELS[config["interface"]]
-    return config
 
 
 def open_bus(args_or_mapping: argparse.Namespace | Mapping[str, Any] | None = None) -> can.BusABC:

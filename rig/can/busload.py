@@ -27,11 +27,10 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
-import can.util
-from cantools.database.can import Message as DbcMessage
-
-from rig.can.codec import fd_bitrate_switch
+if TYPE_CHECKING:
+    from cantools.database.can import Message as DbcMessage
 
 DEFAULT_BITRATE = 1_000_000
 DEFAULT_DATA_BITRATE = 5_000_000
@@ -48,6 +47,8 @@ def classic_frame_bits(length: int, *, extended: bool = False) -> int:
 def fd_frame_bits(length: int, *, extended: bool = False) -> tuple[int, int]:
     """Worst-case (nominal-rate bits, data-rate bits) of a CAN FD frame; ``length`` is rounded up to
     the next valid FD payload size."""
+    import can.util  # here: `rig busload --help` and `rig bus serve` need not load python-can
+
     n = can.util.dlc2len(can.util.len2dlc(length))
     arbitration = 36 if extended else 17
     nominal = arbitration + (arbitration - 1) // 4 + 13
@@ -100,6 +101,8 @@ class BusLoad:
 def bus_load(messages: Iterable[DbcMessage], *, bitrate: int = DEFAULT_BITRATE, fd: bool = False,
              data_bitrate: int | None = None, limit_percent: float = DEFAULT_LIMIT_PERCENT) -> BusLoad:
     """Worst-case load of periodic ``messages`` on a classic (``fd=False``) or CAN FD bus."""
+    from rig.can.codec import fd_bitrate_switch
+
     if bitrate <= 0:
         raise ValueError(f"bitrate must be positive, got {bitrate}")
     data_rate = (data_bitrate or DEFAULT_DATA_BITRATE) if fd else None

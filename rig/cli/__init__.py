@@ -1,8 +1,11 @@
 """Command-line entry point: ``rig <command> ...``.
 
-Each command module in ``rig.cli`` defines ``register(subparsers)``, which adds its sub-commands
-and sets ``func(args) -> int`` on them. The library never prints; commands do. Any
-:class:`rig.errors.RigError` becomes one ``rig: error: ...`` line on stderr and exit code 2.
+:data:`COMMANDS` names every command with the module that implements it and its one-line help. Only the
+module of the command being run is imported (``rig --help`` imports none), so a command pays for the
+libraries it uses and no others: ``rig estop`` must send its frame at once. Each command module defines
+``register(subparsers)``, which adds its commands and sets ``func(args) -> int`` on them. The library
+never prints; commands do. Any :class:`rig.errors.RigError` becomes one ``rig: error: ...`` line on
+stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -11,37 +14,73 @@ import argparse
 import importlib
 import os
 import sys
+from collections.abc import Sequence
 
 from rig import __version__
 from rig.errors import RigError
 
-_COMMAND_MODULES = (
-    "rig.cli.analysis",
-    "rig.cli.model",
-    "rig.cli.bus",
-    "rig.cli.procs",
-    "rig.cli.io",
-    "rig.cli.study",
-    "rig.cli.diagnose",
-    "rig.cli.iterate",
-    "rig.cli.tire",
-    "rig.cli.track",
-)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "modes": ("rig.cli.model", "natural frequencies, damping ratios and mode shapes of a car"),
+    "frf": ("rig.cli.model", "analytic frequency response function of a car"),
+    "rootlocus": ("rig.cli.model", "poles as one axle's damper coefficient varies (seed 002 Figs 2-3)"),
+    "session": ("rig.cli.procs", "run a plan end to end: bridge, car, logger, controller, analysis"),
+    "car": ("rig.cli.procs", "run the real-time car daemon (ride model on the rig's actuators)"),
+    "controller": ("rig.cli.procs", "stream a test plan to the car (rig controller)"),
+    "logger": ("rig.cli.procs", "record every bus frame to an MCAP session file"),
+    "monitor": ("rig.cli.procs", "live view of the bus: frames/s, latest values, faults"),
+    "estop": ("rig.cli.procs", "send a RigControl e-stop (or --reset) on the bus"),
+    "bus": ("rig.cli.bus", "CAN bus tools: the loopback bridge, send and dump frames"),
+    "busload": ("rig.cli.bus", "worst-case CAN bus load of DBC cycle times"),
+    "process": ("rig.cli.analysis", "FRFs, model comparison, modal fits and a report of a session"),
+    "modal": ("rig.cli.analysis", "modal table of a session (seed 000 form)"),
+    "import": ("rig.cli.io", "turn a car log (CAN + DBC, CSV, MoTeC CSV) into a session file"),
+    "replay": ("rig.cli.io", "play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus"),
+    "sweep": ("rig.cli.study", "setup sweep: contour maps, Pareto front, best setups (seed 002)"),
+    "optimise": ("rig.cli.study", "optimise a weighted objective or a two-metric front"),
+    "diagnose": (
+        "rig.cli.diagnose",
+        "find where measurement and model disagree, name the missing effect, write the corrected car",
+    ),
+    "iterate": (
+        "rig.cli.iterate",
+        "iterate a wheelpan drive until the rig reproduces a target (time waveform or PSD)",
+    ),
+    "track": (
+        "rig.cli.track",
+        "run a manoeuvre on the double-track + 7-DoF model; write histories, plots and a rig drive file",
+    ),
+    "tire": ("rig.cli.tire", "Magic Formula tyre: fit coefficients to test data, plot"),
+    "diff": ("rig.cli.tire", "differential tools"),
+}
+"""Command -> (module, one-line help), in the order ``rig --help`` lists them."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_of(argv: Sequence[str]) -> str | None:
+    """The command named on the command line (the first argument that is not an option), if any."""
+    for arg in argv:
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser: ``command``'s module registers its commands in full; every other command gets a
+    placeholder with its help, so ``rig --help`` lists them all without importing any."""
     parser = argparse.ArgumentParser(prog="rig", description="A virtual seven-post rig over CAN.")
     parser.add_argument("--version", action="version", version=f"rig {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
-    for name in _COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
+    if command is not None:
+        importlib.import_module(COMMANDS[command][0]).register(subparsers)
+    for name, (_module, text) in COMMANDS.items():
+        if name not in subparsers.choices:
+            subparsers.add_parser(name, help=text)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(command_of(argv)).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except RigError as err:

@@ -7,10 +7,8 @@ import json
 import math
 import sys
 
-from rig.can import Codec, FrameStats, load_database
-from rig.can.bridge import make_server, serve
-from rig.can.bus import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, open_bus, remote_channel
-from rig.can.busload import DEFAULT_BITRATE, DEFAULT_DATA_BITRATE, DEFAULT_LIMIT_PERCENT, bus_load
+from rig.can.busload import DEFAULT_BITRATE, DEFAULT_DATA_BITRATE, DEFAULT_LIMIT_PERCENT
+from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, remote_channel
 from rig.errors import CodecError
 
 
@@ -53,6 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    from rig.can.bridge import make_server, serve
+
     server = make_server(args.host, args.port)
     print(f"rig bus: CAN bridge on {remote_channel(args.port, args.host)} (virtual bus; Ctrl-C to stop)",
           file=sys.stderr, flush=True)
@@ -75,6 +75,9 @@ def _parse_values(message: str, pairs: list[str]) -> dict[str, float | str]:
 
 
 def _send(args: argparse.Namespace) -> int:
+    from rig.can.bus import open_bus
+    from rig.can.codec import Codec, load_database
+
     codec = Codec(load_database(args.dbc))
     frame = codec.encode(args.message, _parse_values(args.message, args.values))
     if codec.last_saturated:
@@ -86,6 +89,9 @@ def _send(args: argparse.Namespace) -> int:
 
 
 def _dump(args: argparse.Namespace) -> int:
+    from rig.can.bus import open_bus
+    from rig.can.codec import Codec, FrameStats, load_database
+
     codec = Codec(load_database(args.dbc))
     stats = FrameStats()
     timeout = args.timeout if args.timeout > 0 else None
@@ -111,6 +117,9 @@ def _dump(args: argparse.Namespace) -> int:
 
 
 def _busload(args: argparse.Namespace) -> int:
+    from rig.can.busload import bus_load
+    from rig.can.codec import load_database
+
     db = load_database(args.dbc)
     result = bus_load(db.messages, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
                       limit_percent=args.limit)

@@ -94,7 +94,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from rig.can.bus import add_bus_arguments
+    from rig.can.options import add_bus_arguments
 
     p = subparsers.add_parser("replay", help="play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus")
     p.add_argument(

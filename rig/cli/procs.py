@@ -11,14 +11,14 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from rig.can import Codec, load_database
-from rig.can.bus import add_bus_arguments, open_bus
+from rig.can.options import add_bus_arguments
 from rig.core.procs import StopFlag
 from rig.errors import BusError
+
+if TYPE_CHECKING:
+    from rig.can.codec import Codec
 
 
 def _touch(path: str | None) -> None:
@@ -38,7 +38,15 @@ def _dbc_args(parser: argparse.ArgumentParser) -> None:
 
 
 def _codec(args: argparse.Namespace) -> Codec:
+    from rig.can.codec import Codec, load_database
+
     return Codec(load_database(args.dbc))
+
+
+def _open_bus(args: argparse.Namespace) -> Any:
+    from rig.can.bus import open_bus
+
+    return open_bus(args)
 
 
 def _print_json(obj: Any) -> None:
@@ -81,7 +89,7 @@ def _cmd_car(args: argparse.Namespace) -> int:
     scheduling = set_scheduling(args.sched)
     codec = _codec(args)
     stop = StopFlag()
-    bus = open_bus(args)
+    bus = _open_bus(args)
     try:
         daemon = CarDaemon(
             car,
@@ -99,6 +107,8 @@ def _cmd_car(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     if args.dump:
+        import numpy as np
+
         u, y = daemon.recorded()
         np.savez(
             args.dump,
@@ -157,7 +167,7 @@ def _cmd_controller(args: argparse.Namespace) -> int:
 
     set_scheduling(args.sched)
     stop = StopFlag()
-    bus = open_bus(args)
+    bus = _open_bus(args)
     try:
         _touch(args.ready_file)
         nodes = tuple(n for n in (args.wait_for or "").split(",") if n)
@@ -213,7 +223,7 @@ def _cmd_logger(args: argparse.Namespace) -> int:
     )
     attachments = session_attachments(car=args.car, plan=args.plan, dbc=dbc_paths)
     stop = StopFlag()
-    bus = open_bus(args)
+    bus = _open_bus(args)
     try:
         with SessionRecorder(
             args.output,
@@ -350,7 +360,7 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
     codec = _codec(args)
     stop = StopFlag()
-    bus = open_bus(args)
+    bus = _open_bus(args)
     monitor = BusMonitor(codec)
     if args.once:
         args.duration = args.duration or 1.0
@@ -377,16 +387,28 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 
 def _cmd_estop(args: argparse.Namespace) -> int:
-    from rig.controller.streamer import send_control
+    """Three ``RigControl`` frames, 20 ms apart. With the rig's own DBC (no ``--dbc``) the frames are
+    packed without cantools (:mod:`rig.can.control`), so the first leaves as soon as the bus is open."""
+    import can
+
     from rig.core.protocol import Command
 
-    codec = _codec(args)
-    bus = open_bus(args)
+    command = Command.RESET if args.reset else Command.ESTOP
+    if args.dbc is None:
+        from rig.can.control import CONTROL_ID, control_payload
+
+        payloads = [control_payload(command, counter=k) for k in range(3)]
+        frames = [can.Message(arbitration_id=CONTROL_ID, is_extended_id=False, data=p) for p in payloads]
+    else:
+        codec = _codec(args)
+        values = {"Command": int(command), "Mode": 0, "TestId": 0}
+        frames = [codec.encode("RigControl", values) for _ in range(3)]
+    bus = _open_bus(args)
     try:
-        command = Command.RESET if args.reset else Command.ESTOP
-        for _ in range(3):
-            send_control(bus, codec, command)
-            time.sleep(0.02)
+        for k, frame in enumerate(frames):
+            if k:
+                time.sleep(0.02)
+            bus.send(frame)
     finally:
         bus.shutdown()
     print(f"rig estop: sent RigControl {command.name.lower()}", file=sys.stderr)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from rig.errors import ConfigError
 from rig.model.elements import ConnectionElement
@@ -274,6 +273,8 @@ def _simulate_modal(model: Model, u: np.ndarray, dt_s: float, x0: np.ndarray | N
     ``r_k = V^-1 (Phi0 - Phi1) u_{k-1} + V^-1 Phi1 u_k``. Conjugate modes are conjugate, so only modes with
     ``Im lambda >= 0`` are run and ``y = sum 2 Re(C v xi) (complex pairs) + C v xi (real modes) + D u``.
     """
+    import scipy.signal  # here, not at the top: the car daemon steps and need not load it
+
     ss = model.state_space()
     lam, v = np.linalg.eig(ss.A)
     if np.linalg.cond(v) > 1e6:
