@@ -83,12 +83,22 @@ class Registry(Generic[T]):
             return obj  # type: ignore[return-value]
         raise self.error(self.unknown(name, where=where))
 
-    def unknown(self, name: object, *, where: str = "", among: Callable[[str], bool] | None = None) -> str:
-        """The one-line message for an unknown ``name`` (``among`` narrows the valid names listed)."""
+    def unknown(
+        self,
+        name: object,
+        *,
+        where: str = "",
+        among: Callable[[str], bool] | None = None,
+        qualifier: str = "",
+    ) -> str:
+        """The one-line message for an unknown ``name``: ``among`` narrows the valid names listed and
+        ``qualifier`` names that subset (``"wheelpan"``: "unknown wheelpan signal ...; valid wheelpan
+        signals: ...")."""
         valid = [n for n in self._order if among is None or among(n)]
         guess = difflib.get_close_matches(str(name), valid, n=1)
         hint = f" (did you mean {guess[0]!r}?)" if guess else ""
-        text = f"unknown {self.what} {name!r}{hint}; valid {self.plural}: {', '.join(valid)}"
+        prefix = f"{qualifier} " if qualifier else ""
+        text = f"unknown {prefix}{self.what} {name!r}{hint}; valid {prefix}{self.plural}: {', '.join(valid)}"
         return f"{where}: {text}" if where else text
 
     def names(self) -> tuple[str, ...]:
