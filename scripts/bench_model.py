@@ -21,8 +21,8 @@ import numpy as np
 import scipy.signal
 
 from rig.model import build_model, load_car
-from rig.model.elements import BilinearDamper, BumpStop
 from rig.model.frf import damping_sweep_state_space, frf_batch_modal, input_vectors
+from rig.model.library import BilinearDamper, BumpStop
 from rig.model.simulate import Stepper, simulate
 
 CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "fsae.yaml"

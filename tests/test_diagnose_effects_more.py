@@ -16,7 +16,6 @@ from rig.analysis.frf import estimate_frf
 from rig.analysis.synth import excitation
 from rig.diagnose.effects import (
     EFFECTS,
-    axle_actuators,
     bump_stop_equivalent,
     bump_stop_k_eq,
     bump_stop_mean_force,
@@ -26,6 +25,7 @@ from rig.diagnose.fit import diagnose
 from rig.diagnose.measure import DIAGNOSE_FRF, frfs_from_signals, input_frf, unloaded_fraction
 from rig.diagnose.synthetic import aero_ramp, truth_signals
 from rig.model import build_model, car_from_dict, car_to_dict, load_car
+from rig.model.library import axle_actuators
 from rig.model.simulate import simulate
 
 DURATION_S = 20.0

@@ -12,7 +12,7 @@ import yaml
 
 from rig.cli import main
 from rig.errors import ConfigError
-from rig.model import ELEMENT_TYPES, build_model, car_from_dict, car_to_dict, load_car, save_car
+from rig.model import ELEMENTS, build_model, car_from_dict, car_to_dict, load_car, save_car
 
 CARS = Path(__file__).resolve().parents[1] / "configs" / "cars"
 ALL_CARS = sorted(CARS.glob("*.yaml"))
@@ -212,4 +212,4 @@ def test_truth_section_kept_raw_and_elements_normalised():
     nominal = build_model(car)
     real = build_model(car, include_truth=True)
     assert nominal.is_linear and [e.name for e in real.nonlinear] == ["bump_stop_fl", "bump_stop_fr"]
-    assert set(ELEMENT_TYPES) >= {"bump_stop", "bilinear_damper", "friction", "heave_spring"}
+    assert set(ELEMENTS) >= {"bump_stop", "bilinear_damper", "friction", "heave_spring"}

@@ -1,7 +1,9 @@
-"""The element interface: a new effect is one registered class, usable from YAML; built-ins' closed forms."""
+"""The element interface: a new effect is one class in the element registry, usable from YAML; built-ins'
+closed forms."""
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import ClassVar
 
@@ -9,9 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from rig.model import ELEMENT_TYPES, ConnectionElement, build_model, car_from_dict, load_car, register_element
-from rig.model.elements import BumpStop, HeaveSpring
+from rig.model import ELEMENTS, ConnectionElement, build_model, car_from_dict, load_car
+from rig.model import elements as elements_module
 from rig.model.frf import frf
+from rig.model.library import BumpStop, HeaveSpring
 from rig.model.model import G_M_PER_S2
 from rig.model.simulate import simulate
 
@@ -19,8 +22,11 @@ CARS = Path(__file__).resolve().parents[1] / "configs" / "cars"
 
 
 @pytest.fixture
-def digressive():
-    @register_element
+def digressive(monkeypatch):
+    registry = copy.deepcopy(ELEMENTS)  # the model's own table stays as it is for the other tests
+    monkeypatch.setattr(elements_module, "ELEMENTS", registry)
+
+    @registry.register
     class DigressiveDamper(ConnectionElement):
         """Extra damper with a knee: c1 below v_knee, c2 above (test-only element)."""
 
@@ -41,8 +47,7 @@ def digressive():
             f = self.c1 * v if v < self.knee else self.c1 * self.knee + self.c2 * (v - self.knee)
             return f if delta_d >= 0 else -f
 
-    yield DigressiveDamper
-    del ELEMENT_TYPES["test_digressive_damper"]
+    return DigressiveDamper
 
 
 def test_new_element_is_one_class_usable_from_yaml(digressive):
@@ -83,10 +88,11 @@ def test_unknown_element_type_lists_valid_ones(tmp_path):
     data["elements"] = [{"type": "no_such_element", "corner": "fl"}]
     with pytest.raises(Exception, match=r"unknown element type 'no_such_element'; valid types: ") as err:
         car_from_dict(data, "fsae.yaml")
-    # other modules (rig.diagnose.effects) register more types; the model's own are always listed, sorted
+    # every optional element type is listed, sorted, whatever else was imported
     listed = str(err.value).split("valid types: ")[1].split(", ")
     assert listed == sorted(listed)
     assert {"bilinear_damper", "bump_stop", "chassis_torsion", "friction", "heave_spring"} <= set(listed)
+    assert {"roll_stiffness", "digressive_damper", "aero_ride_height", "tyre_liftoff"} <= set(listed)
 
 
 def test_bump_stop_force_law_at_the_damper():

@@ -12,7 +12,7 @@ import scipy.signal
 
 from rig.errors import ConfigError
 from rig.model import ConnectionElement, NonlinearElement, build_model, load_car
-from rig.model.elements import BilinearDamper, BumpStop
+from rig.model.library import BilinearDamper, BumpStop
 from rig.model.simulate import Stepper, make_inputs, simulate
 
 CARS = Path(__file__).resolve().parents[1] / "configs" / "cars"

@@ -1,4 +1,4 @@
-"""Chassis torsional compliance (rig.model.elements.ChassisTorsion): an element that adds a DoF.
+"""Chassis torsional compliance (rig.model.library.ChassisTorsion): an element that adds a DoF.
 
 Checked against an independent reference (the same car written directly in the front and rear body-roll
 coordinates ``phi_f``, ``phi_r``), against the rigid car as ``k_t -> inf``, and for its signature (an extra
@@ -17,8 +17,8 @@ import yaml
 
 from rig.errors import ConfigError
 from rig.model import build_model, car_from_dict, load_car
-from rig.model.elements import ChassisTorsion
 from rig.model.frf import frf
+from rig.model.library import ChassisTorsion
 from rig.model.modal import modes
 from rig.model.simulate import simulate
 

@@ -2,25 +2,13 @@
 bounds, a data signature, how to hide it in a car's ``truth`` section and how to add it to a car.
 
 Every effect acts through the model's element interface (:mod:`rig.model.elements`): the hidden (truth)
-form is a list of element specs registered here or in rig.model (``truth.elements``), and the corrected
+form is a list of element specs (``truth.elements``) of the optional element types of
+:mod:`rig.model.library` (all in :data:`rig.model.elements.ELEMENTS`, so any car YAML may hold them), and
+the corrected
 model is the nominal car with the fitted change (an element spec, or the car parameter the element
 perturbs, so the corrected YAML reads like a set-up sheet). Sensor effects act on the recorded channels
 (``truth.sensors``, the daemon's :class:`rig.car.daemon.Imperfection`) and are applied to the model's
 predicted FRFs. ``tests/test_diagnose_effects.py`` checks that both forms give the same FRFs.
-
-Element classes registered here (YAML ``type``):
-
-- ``roll_stiffness`` (axle; ``roll_n_m_per_rad``, any sign): an anti-roll bar's roll stiffness, body to
-  axle, added to the car's bar (negative: the real bar is softer).
-- ``wheel_rate`` (corner; ``rate_n_per_m``, any sign): a spring at the wheel in parallel with the corner
-  spring (a spring-rate or motion-ratio error: wheel rate = k MR^2).
-- ``unsprung_mass`` (corner; ``mass_kg``, any sign): extra unsprung mass.
-- ``tyre_damping`` (corner; ``c_n_s_per_m``, any sign): extra tyre vertical damping.
-- ``body_inertia`` (car; ``pitch_kg_m2``, ``roll_kg_m2``, any sign): extra sprung pitch/roll inertia.
-- ``aero_ride_height`` (axle; ``sensitivity_per_m``): downforce that changes with the axle's ride height
-  (bilinear in the actuator force and the body motion; non-linear element).
-- ``tyre_rate`` (corner; ``rate_n_per_m``, any sign): extra tyre vertical rate.
-- ``tyre_liftoff`` (corner; ``preload_n``): the tyre cannot pull below its static load (non-linear).
 """
 
 from __future__ import annotations
@@ -29,125 +17,31 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any
 
 import numpy as np
 
 from rig.core.corners import AXLE_CORNERS
+from rig.core.registry import Registry
 from rig.model.config import CarConfig
-from rig.model.elements import AntiRollBar, ConnectionElement, Element, NonlinearElement, register_element
-
-if TYPE_CHECKING:
-    from rig.model.model import Assembly
-
-
-
-@register_element
-class RollStiffness(Element):
-    """Extra anti-roll-bar roll stiffness of one axle (N m/rad; same connection as the car's bar)."""
-
-    type_name = "roll_stiffness"
-    params: ClassVar[dict[str, str]] = {"roll_n_m_per_rad": "any"}
-    per_corner = False
-
-    def __init__(self, name: str, axle: str, roll_n_m_per_rad: float):
-        super().__init__(name)
-        self.axle, self.k_roll = axle, roll_n_m_per_rad
-
-    def stamp(self, asm: Assembly) -> None:
-        track = asm.car.track_m(AXLE_CORNERS[self.axle][0])
-        if track:
-            AntiRollBar(self.axle, self.k_roll, track).stamp(asm)
-
-
-@register_element
-class WheelRate(Element):
-    """A spring of ``rate_n_per_m`` at the wheel (motion ratio 1) in parallel with the corner spring."""
-
-    type_name = "wheel_rate"
-    params: ClassVar[dict[str, str]] = {"rate_n_per_m": "any"}
-
-    def __init__(self, name: str, corner: str, rate_n_per_m: float):
-        super().__init__(name)
-        self.corner, self.k = corner, rate_n_per_m
-
-    def stamp(self, asm: Assembly) -> None:
-        d, e, _ = asm.suspension(self.corner, 1.0)
-        asm.add_stiffness(d, e, self.k)
-
-
-@register_element
-class UnsprungMassDelta(Element):
-    """Extra unsprung mass ``mass_kg`` on the corner's wheel (with its weight)."""
-
-    type_name = "unsprung_mass"
-    params: ClassVar[dict[str, str]] = {"mass_kg": "any"}
-
-    def __init__(self, name: str, corner: str, mass_kg: float):
-        super().__init__(name)
-        self.corner, self.mass_kg = corner, mass_kg
-
-    def stamp(self, asm: Assembly) -> None:
-        if asm.has_wheel:
-            row = asm.wheel_row(self.corner)
-            asm.add_mass(row, self.mass_kg)
-            asm.add_gravity(row, self.mass_kg)
-
-
-@register_element
-class TyreDamping(Element):
-    """Extra tyre vertical damping ``c_n_s_per_m`` (adds to the contact-patch load like the tyre damper)."""
-
-    type_name = "tyre_damping"
-    params: ClassVar[dict[str, str]] = {"c_n_s_per_m": "any"}
-
-    def __init__(self, name: str, corner: str, c_n_s_per_m: float):
-        super().__init__(name)
-        self.corner, self.c = corner, c_n_s_per_m
-
-    def stamp(self, asm: Assembly) -> None:
-        if asm.has_wheel:
-            d, _, ev = asm.tyre(self.corner)
-            asm.add_damping(d, ev, self.c)
-            asm.add_output(f"f_cp_{self.corner}", ov=self.c * d, ou=-self.c * ev)
-
-
-@register_element
-class SuspensionDamping(Element):
-    """A linear damper ``c_n_s_per_m`` at the damper (car's motion ratio), parallel to the corner's."""
-
-    type_name = "suspension_damping"
-    params: ClassVar[dict[str, str]] = {"c_n_s_per_m": "any"}
-
-    def __init__(self, name: str, corner: str, c_n_s_per_m: float):
-        super().__init__(name)
-        self.corner, self.c = corner, c_n_s_per_m
-
-    def stamp(self, asm: Assembly) -> None:
-        d, _, ev = asm.suspension(self.corner, asm.car.corner(self.corner).motion_ratio)
-        asm.add_damping(d, ev, self.c)
-
-
-@register_element
-class DigressiveDamper(ConnectionElement):
-    """Makes the corner's linear damper digressive: above ``knee_m_per_s`` (at the damper) the slope drops to
-    ``high_slope_ratio`` x the nominal coefficient (force continuous at the knee). Not linearised: below the
-    knee the damper is the nominal one."""
-
-    type_name = "digressive_damper"
-    params: ClassVar[dict[str, str]] = {"knee_m_per_s": "pos", "high_slope_ratio": "nonneg"}
-
-    def __init__(self, name: str, corner: str, knee_m_per_s: float, high_slope_ratio: float):
-        super().__init__(name, corner)
-        self.knee, self.ratio, self.c = knee_m_per_s, high_slope_ratio, 0.0
-
-    def bind(self, asm: Assembly) -> None:
-        super().bind(asm)
-        self.c = asm.car.corner(self.corner).damper_n_s_per_m
-
-    def law(self, delta: float, delta_d: float, t: float) -> float:
-        over = abs(delta_d) - self.knee
-        return -math.copysign((1.0 - self.ratio) * self.c * over, delta_d) if over > 0.0 else 0.0
+from rig.model.library import (
+    AeroRideHeight,
+    BilinearDamper,
+    BodyInertia,
+    BumpStop,
+    ChassisTorsion,
+    DigressiveDamper,
+    Friction,
+    HeaveSpring,
+    RollStiffness,
+    SuspensionDamping,
+    TyreDamping,
+    TyreLiftoff,
+    TyreRate,
+    UnsprungMassDelta,
+    WheelRate,
+    axle_actuators,
+)
 
 
 @dataclass(frozen=True)
@@ -225,7 +119,12 @@ def _arb(axle: str) -> Effect:
         return (ParamSpec("delta_roll_n_m_per_rad", -nominal, 3.0 * span, 0.0, "N m/rad"),)
 
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
-        spec = {"type": "roll_stiffness", "name": f"truth_arb_{axle}", "axle": axle, "roll_n_m_per_rad": v[0]}
+        spec = {
+            "type": RollStiffness.type_name,
+            "name": f"truth_arb_{axle}",
+            "axle": axle,
+            "roll_n_m_per_rad": v[0],
+        }
         return {"elements": [spec]}
 
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
@@ -251,7 +150,12 @@ def _heave_spring(axle: str) -> Effect:
         return (ParamSpec("rate_n_per_m", 0.0, 4.0 * rate, 0.5 * rate, "N/m"),)
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
-        return {"type": "heave_spring", "name": name, "axle": axle, "rate_n_per_m": max(float(v[0]), 1e-9)}
+        return {
+            "type": HeaveSpring.type_name,
+            "name": name,
+            "axle": axle,
+            "rate_n_per_m": max(float(v[0]), 1e-9),
+        }
 
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
         name = f"heave_spring_{axle}_{len(car.elements)}"
@@ -277,7 +181,7 @@ def _wheel_rate(axle: str) -> Effect:
 
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         delta = (float(v[0]) - 1.0) * car.corner(axle).wheel_rate_n_per_m
-        return {"elements": [_corner_spec("wheel_rate", axle, rate_n_per_m=delta)]}
+        return {"elements": [_corner_spec(WheelRate.type_name, axle, rate_n_per_m=delta)]}
 
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
         return car.with_corner(axle, spring_n_per_m=car.corner(axle).spring_n_per_m * float(v[0]))
@@ -312,7 +216,9 @@ def _unsprung(axle: str) -> Effect:
             "the axle's wheel-hop frequency moves (unsprung FRF peak, contact-patch load); body modes barely"
         ),
         bounds=bounds,
-        truth=lambda car, v: {"elements": [_corner_spec("unsprung_mass", axle, mass_kg=float(v[0]))]},
+        truth=lambda car, v: {
+            "elements": [_corner_spec(UnsprungMassDelta.type_name, axle, mass_kg=float(v[0]))]
+        },
         apply=apply,
     )
 
@@ -335,7 +241,9 @@ def _tyre_damping(axle: str) -> Effect:
             "phase leads at high frequency; body modes unchanged"
         ),
         bounds=bounds,
-        truth=lambda car, v: {"elements": [_corner_spec("tyre_damping", axle, c_n_s_per_m=float(v[0]))]},
+        truth=lambda car, v: {
+            "elements": [_corner_spec(TyreDamping.type_name, axle, c_n_s_per_m=float(v[0]))]
+        },
         apply=apply,
     )
 
@@ -374,12 +282,15 @@ def _friction(axle: str) -> Effect:
             car,
             axle,
             stats,
-            lambda c, sx, sv: {"type": "suspension_damping", "c_n_s_per_m": friction_c_eq(v[0], v0, sv)},
+            lambda c, sx, sv: {
+                "type": SuspensionDamping.type_name,
+                "c_n_s_per_m": friction_c_eq(v[0], v0, sv),
+            },
         )
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
-            "type": "friction",
+            "type": Friction.type_name,
             "name": name,
             "corner": axle,
             "force_n": float(v[0]),
@@ -411,14 +322,14 @@ def _digressive(axle: str) -> Effect:
             axle,
             stats,
             lambda c, sx, sv: {
-                "type": "suspension_damping",
+                "type": SuspensionDamping.type_name,
                 "c_n_s_per_m": -(1 - v[1]) * c0 * 2 * _q(v[0] / sv),
             },
         )
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
-            "type": "digressive_damper",
+            "type": DigressiveDamper.type_name,
             "name": name,
             "corner": axle,
             "knee_m_per_s": max(float(v[0]), 1e-6),
@@ -451,7 +362,7 @@ def _asymmetry(axle: str) -> Effect:
             car,
             axle,
             stats,
-            lambda c, sx, sv: {"type": "suspension_damping", "c_n_s_per_m": 0.5 * (v[0] + v[1])},
+            lambda c, sx, sv: {"type": SuspensionDamping.type_name, "c_n_s_per_m": 0.5 * (v[0] + v[1])},
         )
 
     def dc_force(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, float]:
@@ -463,7 +374,7 @@ def _asymmetry(axle: str) -> Effect:
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
-            "type": "bilinear_damper",
+            "type": BilinearDamper.type_name,
             "name": name,
             "corner": axle,
             "bump_n_s_per_m": float(v[0]),
@@ -527,12 +438,12 @@ def _acc_gain() -> Effect:
 
 
 def _chassis_torsion() -> Effect:
-    """Chassis torsional compliance (rig.model.elements.ChassisTorsion), fitted as the twist compliance
+    """Chassis torsional compliance (rig.model.library.ChassisTorsion), fitted as the twist compliance
     ``1 / k_t`` (0 = the rigid nominal car, so the fit starts at no effect and the response is smooth)."""
     k_min = 100.0 * 180.0 / math.pi  # N m/rad: 100 N m/deg, a very soft space frame
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
-        return {"type": "chassis_torsion", "name": name, "k_t_n_m_per_rad": 1.0 / float(v[0])}
+        return {"type": ChassisTorsion.type_name, "name": name, "k_t_n_m_per_rad": 1.0 / float(v[0])}
 
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
         if float(v[0]) <= 1e-9:  # k_t > 1e9 N m/rad: rigid
@@ -607,7 +518,7 @@ def _bump_stop(axle: str) -> Effect:
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
-            "type": "bump_stop",
+            "type": BumpStop.type_name,
             "name": name,
             "corner": axle,
             "gap_m": max(float(v[0]), 0.0),
@@ -636,32 +547,17 @@ def _bump_stop(axle: str) -> Effect:
     )
 
 
-@register_element
-class BodyInertia(Element):
-    """Extra sprung pitch and roll inertia (kg m^2, any sign) about the CG: a car-file inertia error."""
-
-    type_name = "body_inertia"
-    params: ClassVar[dict[str, str]] = {"pitch_kg_m2": "any", "roll_kg_m2": "any"}
-    defaults: ClassVar[dict[str, float]] = {"pitch_kg_m2": 0.0, "roll_kg_m2": 0.0}
-    per_corner = False
-    per_axle = False
-
-    def __init__(self, name: str, pitch_kg_m2: float = 0.0, roll_kg_m2: float = 0.0):
-        super().__init__(name)
-        self.pitch, self.roll = pitch_kg_m2, roll_kg_m2
-
-    def stamp(self, asm: Assembly) -> None:
-        asm.add_mass(asm.body_row("theta_p"), self.pitch)
-        asm.add_mass(asm.body_row("theta_r"), self.roll)
-
-
 def _inertia(dof: str) -> Effect:
     attr = f"{dof}_inertia_kg_m2"
     other = "heave and roll" if dof == "pitch" else "heave and pitch"
 
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         delta = (float(v[0]) - 1.0) * (getattr(car, attr) or 0.0)
-        return {"elements": [{"type": "body_inertia", "name": f"truth_{dof}_inertia", f"{dof}_kg_m2": delta}]}
+        return {
+            "elements": [
+                {"type": BodyInertia.type_name, "name": f"truth_{dof}_inertia", f"{dof}_kg_m2": delta}
+            ]
+        }
 
     return Effect(
         name=f"{dof}_inertia",
@@ -678,61 +574,10 @@ def _inertia(dof: str) -> Effect:
     )
 
 
-def axle_actuators(car: CarConfig, axle: str) -> list[str]:
-    """The car's aero actuators on ``axle`` (ahead of the CG: front)."""
-    return [a for a, p in car.actuators.items() if (p.x_m > 0) == (axle == "front")]
-
-
-@register_element
-class AeroRideHeight(NonlinearElement):
-    """Aero ride-height sensitivity of one axle: the axle's downforce ``F`` (the sum of its actuators' forces
-    ``f_<actuator>``, N, downforce positive) changes with the axle's ride height ``h`` (body point on the
-    axle's centre line minus the mean of the axle's wheelpans, m) as ``dF = -s F h`` (``s`` =
-    ``sensitivity_per_m``, the relative change per metre; ``s > 0``: more downforce lower down), applied on
-    the axle's centre line. Bilinear in force and state (exact in the time domain for any force history);
-    at a static downforce ``F0`` it is a spring ``-s F0`` on ``h``: the linearisation stamps that spring for
-    ``linear_downforce_n`` (default 0: a modal analysis without aero load)."""
-
-    type_name = "aero_ride_height"
-    params: ClassVar[dict[str, str]] = {"sensitivity_per_m": "any", "linear_downforce_n": "any"}
-    defaults: ClassVar[dict[str, float]] = {"linear_downforce_n": 0.0}
-    per_corner = False
-
-    def __init__(self, name: str, axle: str, sensitivity_per_m: float, linear_downforce_n: float = 0.0):
-        super().__init__(name)
-        self.axle, self.s, self.f_lin = axle, sensitivity_per_m, linear_downforce_n
-        self.d = self.e = np.zeros(0)
-        self.forces: list[int] = []
-
-    def _connection(self, asm: Assembly) -> None:
-        car = asm.car
-        x = car.a_m if self.axle == "front" else -car.b_m
-        corners = [c for c in AXLE_CORNERS[self.axle] if c in asm.corners]
-        self.d = asm.point_row(x, 0.0)
-        m = len(asm.input_names)
-        self.e = sum((asm.zr(c) for c in corners), np.zeros(m)) / max(len(corners), 1)
-        names = list(asm.input_names)
-        self.forces = [names.index(f"f_{a}") for a in axle_actuators(car, self.axle) if a in asm.actuators]
-
-    def bind(self, asm: Assembly) -> None:
-        self._connection(asm)
-
-    def force(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
-        if not self.forces:
-            return np.zeros(q.size)
-        f = float(sum(u[i] for i in self.forces))
-        return (self.s * f * float(self.d @ q - self.e @ u)) * self.d
-
-    def linearise(self, asm: Assembly) -> None:
-        self._connection(asm)
-        if self.f_lin and self.forces:
-            asm.add_stiffness(self.d, self.e, -self.s * self.f_lin)
-
-
 def _aero(axle: str) -> Effect:
     def spec(v: Sequence[float], name: str, f_lin: float = 0.0) -> dict[str, Any]:
         return {
-            "type": "aero_ride_height",
+            "type": AeroRideHeight.type_name,
             "name": name,
             "axle": axle,
             "sensitivity_per_m": float(v[0]),
@@ -763,49 +608,6 @@ def _aero(axle: str) -> Effect:
         session=session,
         signatures=("aero",),
     )
-
-
-@register_element
-class TyreRate(Element):
-    """Extra tyre vertical rate ``rate_n_per_m`` (any sign) in parallel with the corner's tyre spring."""
-
-    type_name = "tyre_rate"
-    params: ClassVar[dict[str, str]] = {"rate_n_per_m": "any"}
-
-    def __init__(self, name: str, corner: str, rate_n_per_m: float):
-        super().__init__(name)
-        self.corner, self.k = corner, rate_n_per_m
-
-    def stamp(self, asm: Assembly) -> None:
-        if asm.has_wheel:
-            d, e, _ = asm.tyre(self.corner)
-            asm.add_stiffness(d, e, self.k)
-            asm.add_output(f"f_cp_{self.corner}", oq=self.k * d, ou=-self.k * e)
-
-
-@register_element
-class TyreLiftoff(ConnectionElement):
-    """Loss of contact: the corner's tyre (its linear spring and damper) cannot pull, so its dynamic force
-    ``k delta + c delta'`` cannot go below ``-preload_n`` (the static contact load): this element adds
-    ``max(-(preload + k delta + c delta'), 0)`` on the tyre connection (and to ``f_cp_<corner>``), zero in
-    contact. Not linearised (inactive at equilibrium)."""
-
-    type_name = "tyre_liftoff"
-    params: ClassVar[dict[str, str]] = {"preload_n": "pos"}
-
-    def __init__(self, name: str, corner: str, preload_n: float):
-        super().__init__(name, corner)
-        self.preload, self.k, self.c = preload_n, 0.0, 0.0
-        self.contact_corner = corner
-
-    def bind(self, asm: Assembly) -> None:
-        self.connection = asm.tyre(self.corner)
-        cc = asm.car.corner(self.corner)
-        self.k, self.c = cc.tyre_k_n_per_m, cc.tyre_c_n_s_per_m
-
-    def law(self, delta: float, delta_d: float, t: float) -> float:
-        total = self.preload + self.k * delta + self.c * delta_d
-        return -total if total < 0.0 else 0.0
 
 
 UNLOADED_BAND = 0.03
@@ -841,7 +643,7 @@ def _liftoff(axle: str) -> Effect:
 
     def spec(car: CarConfig, v: Sequence[float], name: str) -> list[dict[str, Any]]:
         return [
-            {"type": "tyre_liftoff", "name": f"{name}_{c}", "corner": c, "preload_n": f0}
+            {"type": TyreLiftoff.type_name, "name": f"{name}_{c}", "corner": c, "preload_n": f0}
             for c, f0 in preloads(car, v).items()
         ]
 
@@ -865,9 +667,14 @@ def _liftoff(axle: str) -> Effect:
         for c in in_air(car, v, meas):
             cc, name = car.corner(c), f"lin_liftoff_{c}_{len(car.elements)}"
             specs += [
-                {"type": "tyre_rate", "name": f"{name}_k", "corner": c, "rate_n_per_m": -cc.tyre_k_n_per_m},
                 {
-                    "type": "tyre_damping",
+                    "type": TyreRate.type_name,
+                    "name": f"{name}_k",
+                    "corner": c,
+                    "rate_n_per_m": -cc.tyre_k_n_per_m,
+                },
+                {
+                    "type": TyreDamping.type_name,
                     "name": f"{name}_c",
                     "corner": c,
                     "c_n_s_per_m": -cc.tyre_c_n_s_per_m,
@@ -902,9 +709,10 @@ def _liftoff(axle: str) -> Effect:
     )
 
 
-def library() -> dict[str, Effect]:
-    """All effects by name, in the issue's priority order."""
-    effects = [
+def _library() -> Registry[Effect]:
+    """All effects by name, in the issue's priority order (the order the fit tries them)."""
+    effects: Registry[Effect] = Registry("effect")
+    for effect in (
         *(_arb(a) for a in AXLE_CORNERS),
         *(_heave_spring(a) for a in AXLE_CORNERS),
         *(_tyre_damping(a) for a in AXLE_CORNERS),
@@ -921,11 +729,13 @@ def library() -> dict[str, Effect]:
         _chassis_torsion(),
         _latency(),
         _acc_gain(),
-    ]
-    return {e.name: e for e in effects}
+    ):
+        effects.add(effect.name, effect)
+    return effects
 
 
-EFFECTS: Mapping[str, Effect] = library()
+EFFECTS = _library()
+"""The effect library (:class:`rig.core.registry.Registry`): ``EFFECTS[name]``, ``EFFECTS.items()``, ..."""
 
 
 def with_truth(car: CarConfig, hidden: Sequence[tuple[str, Sequence[float]]]) -> CarConfig:

@@ -14,7 +14,8 @@ Coordinates and signs (seed 002 Appendix B, with its subscript typos fixed):
 Appendix B as printed has these typos, fixed here: the pitch equation's rear terms carry ``+b`` (the rear
 moment arm is ``-b``), the roll equation's right-side terms carry ``-t/2``, and the wheel equations use each
 wheel's own mass, spring, damper and tyre (``m_frr``, ``c_trl`` ... read ``m_tfr``, ``c_rl``; ``tr`` in the
-front-right equation reads ``tf``). The model is assembled element by element (:mod:`rig.model.elements`), so
+front-right equation reads ``tf``). The model is assembled element by element (:mod:`rig.model.elements`;
+the optional elements a car YAML may list are in :mod:`rig.model.library`, named by :data:`ELEMENTS`), so
 those equations are never typed in.
 
 Main API: :func:`load_car`, :func:`build_model`, :class:`rig.model.simulate.Stepper`,
@@ -22,12 +23,12 @@ Main API: :func:`load_car`, :func:`build_model`, :class:`rig.model.simulate.Step
 """
 
 from rig.model.config import CarConfig, CornerConfig, Point, car_from_dict, car_to_dict, load_car, save_car
-from rig.model.elements import ELEMENT_TYPES, ConnectionElement, Element, NonlinearElement, register_element
+from rig.model.elements import ELEMENTS, ConnectionElement, Element, NonlinearElement
 from rig.model.model import Model, build_model
 from rig.model.statespace import StateSpace
 
 __all__ = [
-    "ELEMENT_TYPES",
+    "ELEMENTS",
     "CarConfig",
     "ConnectionElement",
     "CornerConfig",
@@ -40,6 +41,5 @@ __all__ = [
     "car_from_dict",
     "car_to_dict",
     "load_car",
-    "register_element",
     "save_car",
 ]

@@ -14,27 +14,27 @@ velocity inputs) gives ``C += c d d^T``, ``B += c d e_v^T``. Corner connections 
 A *non-linear* element implements ``force(q, qd, u, t) -> generalised force`` (shape ``(n_dof,)``) and may
 ``linearise`` itself for modal analysis and FRFs. Most are :class:`ConnectionElement`: a scalar force law
 ``law(delta, delta_d, t)`` on one connection; the integrator evaluates all their connections in one matrix
-product. Adding an effect (bump stop, friction, digressive damper, ...) is adding ONE class here
-decorated with :func:`register_element`; car YAML files then list it under ``elements:`` by its ``type_name``.
+product. The optional elements a car YAML lists under ``elements:`` (bump stop, friction, the diagnosis'
+corrections, ...) live in :mod:`rig.model.library`; :data:`ELEMENTS` names each by its ``type_name`` and
+imports the library on first use. Adding an effect is adding its class there and its line to
+:data:`ELEMENTS`.
 
 An element may also bring its own generalised coordinates: ``extra_dofs`` names them (appended after the
 wheels, in element order; elements naming the same DoF share it), and its ``kinematics(asm)`` hook, called
 before anything stamps, may add terms to how body points move (``asm.add_point_term``). M, C, K, B, the
 outputs (``<dof>``, ``_d``, ``_dd``), the Stepper, modes and FRFs then follow from the larger assembly; a
-model without such elements is unchanged. :class:`ChassisTorsion` is the example.
+model without such elements is unchanged. :class:`rig.model.library.ChassisTorsion` is the example.
 """
 
 from __future__ import annotations
 
-import difflib
-import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from rig.core.corners import AXLE_CORNERS, CORNERS
-from rig.errors import ConfigError
+from rig.core.registry import Registry
 
 if TYPE_CHECKING:
     from rig.model.config import CarConfig, CornerConfig, Point, _Checker
@@ -47,7 +47,7 @@ class Element:
     """Base class of every model element; ``stamp(asm)`` adds a linear element to the assembly."""
 
     type_name: ClassVar[str] = ""
-    #: YAML parameters of a registered element: name -> rule ("pos" > 0, "nonneg" >= 0, "any").
+    #: YAML parameters of an element in :data:`ELEMENTS`: name -> rule ("pos" > 0, "nonneg" >= 0, "any").
     params: ClassVar[dict[str, str]] = {}
     #: Parameters that may be omitted, with their defaults.
     defaults: ClassVar[dict[str, float]] = {}
@@ -257,188 +257,36 @@ class Actuator(Element):
 
 # ------------------------------------------------------------------------------------------ registry
 
-ELEMENT_TYPES: dict[str, type[Element]] = {}
-
-
-def register_element(cls: type[Element]) -> type[Element]:
-    """Class decorator: make ``cls`` available to car YAML ``elements:`` lists under ``cls.type_name``."""
-    if not cls.type_name:
-        raise TypeError(f"{cls.__name__} needs a type_name to be registered")
-    ELEMENT_TYPES[cls.type_name] = cls
-    return cls
-
-
-@register_element
-class BumpStop(ConnectionElement):
-    """Bump stop at the damper: no force until compression passes ``gap_m``, then ``rate_n_per_m``.
-
-    Gap and rate are at the damper (the wheel sees gap/MR and rate MR^2), measured from static ride height.
-    """
-
-    type_name = "bump_stop"
-    params: ClassVar[dict[str, str]] = {"gap_m": "nonneg", "rate_n_per_m": "pos"}
-
-    def __init__(self, name: str, corner: str, gap_m: float, rate_n_per_m: float):
-        super().__init__(name, corner)
-        self.gap_m, self.rate = gap_m, rate_n_per_m
-        self.lin_k = rate_n_per_m if gap_m == 0 else 0.0
-
-    def law(self, delta: float, delta_d: float, t: float) -> float:
-        over = delta - self.gap_m
-        return self.rate * over if over > 0.0 else 0.0
-
-
-@register_element
-class BilinearDamper(ConnectionElement):
-    """Extra damper in parallel at the damper with different bump (compression) and rebound coefficients.
-
-    Linearised as the mean of the two coefficients.
-    """
-
-    type_name = "bilinear_damper"
-    params: ClassVar[dict[str, str]] = {"bump_n_s_per_m": "nonneg", "rebound_n_s_per_m": "nonneg"}
-
-    def __init__(self, name: str, corner: str, bump_n_s_per_m: float, rebound_n_s_per_m: float):
-        super().__init__(name, corner)
-        self.c_bump, self.c_rebound = bump_n_s_per_m, rebound_n_s_per_m
-        self.lin_c = 0.5 * (bump_n_s_per_m + rebound_n_s_per_m)
-
-    def law(self, delta: float, delta_d: float, t: float) -> float:
-        return (self.c_bump if delta_d > 0.0 else self.c_rebound) * delta_d
-
-
-@register_element
-class Friction(ConnectionElement):
-    """Coulomb friction at the damper, smoothed: ``force_n * tanh(v / smoothing_m_per_s)``.
-
-    Not linearised (a stuck joint is not a small-signal property): modal analysis ignores it.
-    """
-
-    type_name = "friction"
-    params: ClassVar[dict[str, str]] = {"force_n": "nonneg", "smoothing_m_per_s": "pos"}
-    defaults: ClassVar[dict[str, float]] = {"smoothing_m_per_s": 0.005}
-
-    def __init__(self, name: str, corner: str, force_n: float, smoothing_m_per_s: float = 0.005):
-        super().__init__(name, corner)
-        self.force_n, self.v0 = force_n, smoothing_m_per_s
-
-    def law(self, delta: float, delta_d: float, t: float) -> float:
-        return self.force_n * math.tanh(delta_d / self.v0)
-
-
-@register_element
-class HeaveSpring(Element):
-    """Linear third (heave) spring on one axle: rate at the wheel on the mean wheel travel of the axle.
-
-    Resists heave and pitch, not roll (``delta = (x_left + x_right) / 2``).
-    """
-
-    type_name = "heave_spring"
-    params: ClassVar[dict[str, str]] = {"rate_n_per_m": "pos"}
-    per_corner = False
-
-    def __init__(self, name: str, axle: str, rate_n_per_m: float):
-        super().__init__(name)
-        self.axle, self.k = axle, rate_n_per_m
-
-    def stamp(self, asm: Assembly) -> None:
-        corners = [c for c in AXLE_CORNERS[self.axle] if c in asm.corners]
-        if not corners:
-            return
-        parts = [asm.suspension(c, 1.0) for c in corners]
-        d = sum(p[0] for p in parts) / len(parts)
-        e = sum(p[1] for p in parts) / len(parts)
-        # a quarter car holds one corner of the axle, so it carries half of the spring
-        asm.add_stiffness(d, e, self.k * len(parts) / 2)
-
-
-@register_element
-class ChassisTorsion(Element):
-    """Chassis torsional compliance: the sprung mass as a front and a rear half joined by a torsion spring
-    (the twin-roll-inertia chassis model of Deakin, Crolla, Ramirez & Hanley, "The effect of chassis
-    stiffness on race car handling balance", SAE 2000-01-3554).
-
-    The halves carry ``s I`` and ``(1 - s) I`` of the roll inertia ``I`` (``s`` = ``front_share``; 0 means
-    the static front weight fraction ``b / (a + b)``) and roll by ``phi_f``, ``phi_r``. Coordinates: the
-    inertia-weighted roll ``theta_r = s phi_f + (1 - s) phi_r`` (the model's roll DoF, so the sprung mass
-    element is unchanged) and the twist ``theta_t = phi_f - phi_r`` (extra DoF), so
-
-        phi_f = theta_r + (1 - s) theta_t,   phi_r = theta_r - s theta_t,
-        T = I theta_r'^2 / 2 + s (1 - s) I theta_t'^2 / 2,   U = k_t theta_t^2 / 2 (+ c_t on theta_t').
-
-    Between the axles the roll varies linearly with x (a uniform torsion tube; points ahead of the front
-    axle roll with the front half, behind the rear axle with the rear): a body point (x, y) moves by
-    ``y (theta_r + (w(x) - s) theta_t)``, ``w = clip((x + b) / (a + b), 0, 1)``. Heave and pitch are those
-    of the rigid body. As ``k_t -> inf``, ``theta_t -> 0`` and the modes tend to the rigid car's
-    (tests/test_model_torsion.py). Full car only.
-    """
-
-    type_name = "chassis_torsion"
-    params: ClassVar[dict[str, str]] = {
-        "k_t_n_m_per_rad": "pos",
-        "c_t_n_m_s_per_rad": "nonneg",
-        "front_share": "nonneg",
-    }
-    defaults: ClassVar[dict[str, float]] = {"c_t_n_m_s_per_rad": 0.0, "front_share": 0.0}
-    per_corner = False
-    per_axle = False
-    extra_dofs: ClassVar[tuple[str, ...]] = ("theta_t",)
-    kinds: ClassVar[tuple[str, ...] | None] = ("full7",)
-
-    def __init__(
-        self, name: str, k_t_n_m_per_rad: float, c_t_n_m_s_per_rad: float = 0.0, front_share: float = 0.0
-    ):
-        super().__init__(name)
-        self.k_t, self.c_t, self.front_share = k_t_n_m_per_rad, c_t_n_m_s_per_rad, front_share
-
-    def share(self, car: CarConfig) -> float:
-        s = self.front_share or car.b_m / car.wheelbase_m
-        if not 0.0 < s < 1.0:
-            raise ConfigError(f"{car.path}: elements.{self.name}.front_share: expected 0 < s < 1, got {s!r}")
-        return s
-
-    def kinematics(self, asm: Assembly) -> None:
-        car, s = asm.car, self.share(asm.car)
-        twist = asm.body_row("theta_t")
-
-        def term(x_m: float, y_m: float) -> np.ndarray:
-            w = min(max((x_m + car.b_m) / car.wheelbase_m, 0.0), 1.0)
-            return (y_m * (w - s)) * twist
-
-        asm.add_point_term(term)
-
-    def stamp(self, asm: Assembly) -> None:
-        s, inertia = self.share(asm.car), asm.car.roll_inertia_kg_m2 or 0.0
-        if inertia <= 0:
-            raise ConfigError(
-                f"{asm.car.path}: mass.roll_inertia_kg_m2: chassis torsion needs a roll inertia > 0"
-            )
-        row = asm.body_row("theta_t")
-        asm.add_mass(row, s * (1.0 - s) * inertia)
-        zero = np.zeros(len(asm.input_names))
-        asm.add_stiffness(row, zero, self.k_t)
-        if self.c_t:
-            asm.add_damping(row, zero, self.c_t)
-
+ELEMENTS: Registry[type[Element]] = Registry("element type", plural="types", key="type_name")
+"""Every element type a car YAML may list under ``elements:`` (its ``type_name`` -> the class in
+:mod:`rig.model.library`, imported on first use), in alphabetical order."""
+ELEMENTS.add_lazy("aero_ride_height", "rig.model.library", "AeroRideHeight")
+ELEMENTS.add_lazy("bilinear_damper", "rig.model.library", "BilinearDamper")
+ELEMENTS.add_lazy("body_inertia", "rig.model.library", "BodyInertia")
+ELEMENTS.add_lazy("bump_stop", "rig.model.library", "BumpStop")
+ELEMENTS.add_lazy("chassis_torsion", "rig.model.library", "ChassisTorsion")
+ELEMENTS.add_lazy("digressive_damper", "rig.model.library", "DigressiveDamper")
+ELEMENTS.add_lazy("friction", "rig.model.library", "Friction")
+ELEMENTS.add_lazy("heave_spring", "rig.model.library", "HeaveSpring")
+ELEMENTS.add_lazy("roll_stiffness", "rig.model.library", "RollStiffness")
+ELEMENTS.add_lazy("suspension_damping", "rig.model.library", "SuspensionDamping")
+ELEMENTS.add_lazy("tyre_damping", "rig.model.library", "TyreDamping")
+ELEMENTS.add_lazy("tyre_liftoff", "rig.model.library", "TyreLiftoff")
+ELEMENTS.add_lazy("tyre_rate", "rig.model.library", "TyreRate")
+ELEMENTS.add_lazy("unsprung_mass", "rig.model.library", "UnsprungMassDelta")
+ELEMENTS.add_lazy("wheel_rate", "rig.model.library", "WheelRate")
 
 _CORNER_SETS = {**AXLE_CORNERS, "all": CORNERS}
 
 
 def validate_element_spec(spec: Mapping[str, Any], key: str, car: CarConfig, chk: _Checker) -> dict[str, Any]:
-    """Check one YAML element mapping against the registry; returns a normalised copy."""
+    """Check one YAML element mapping against :data:`ELEMENTS`; returns a normalised copy."""
     if "type" not in spec:
-        raise chk.fail(
-            f"{key}.type", f"missing required key; valid types: {', '.join(sorted(ELEMENT_TYPES))}"
-        )
+        raise chk.fail(f"{key}.type", f"missing required key; valid types: {', '.join(ELEMENTS)}")
     type_name = spec["type"]
-    cls = ELEMENT_TYPES.get(type_name) if isinstance(type_name, str) else None
-    if cls is None:
-        guess = difflib.get_close_matches(str(type_name), list(ELEMENT_TYPES), n=1)
-        hint = f" (did you mean {guess[0]!r}?)" if guess else ""
-        raise chk.fail(
-            f"{key}.type",
-            f"unknown element type {type_name!r}{hint}; valid types: {', '.join(sorted(ELEMENT_TYPES))}",
-        )
+    if not isinstance(type_name, str) or type_name not in ELEMENTS:
+        raise chk.fail(f"{key}.type", ELEMENTS.unknown(type_name))
+    cls = ELEMENTS[type_name]
     where = ("corner",) if cls.per_corner else ("axle",) if cls.per_axle else ()
     required = tuple(p for p in cls.params if p not in cls.defaults)
     chk.keys(spec, key, ("type", *where, *required), ("name", *cls.defaults))
@@ -472,11 +320,7 @@ def validate_element_spec(spec: Mapping[str, Any], key: str, car: CarConfig, chk
 
 def elements_from_spec(spec: Mapping[str, Any]) -> list[Element]:
     """Instantiate a validated YAML element spec (one element per corner it names)."""
-    cls = ELEMENT_TYPES.get(spec["type"])
-    if cls is None:
-        raise ConfigError(
-            f"element type: unknown {spec['type']!r}; valid types: {', '.join(sorted(ELEMENT_TYPES))}"
-        )
+    cls = ELEMENTS.get(spec["type"], where="elements")
     kwargs = {**cls.defaults, **{p: spec[p] for p in cls.params if p in spec}}
     base = spec.get("name", spec["type"])
     if not cls.per_corner and not cls.per_axle:
