@@ -113,7 +113,19 @@ def test_shipped_plans_load_and_fit_the_default_rig(name):
         ),
         (
             {"wheelpan": [{"type": "swept", "mode": "heave"}]},
-            r"unknown wheelpan signal 'swept' \(valid: .*swept_sine",
+            r"p\.yaml: plan\.wheelpan\[0\]\.type: unknown wheelpan signal 'swept' "
+            r"\(did you mean 'swept_sine'\?\); valid wheelpan signals: swept_sine, sine_dwell, step, bump, "
+            r"iso8608_road, wong_road, replay$",
+        ),
+        (
+            {"wheelpan": [{"type": "static_downforce", "total_n": 100.0}]},
+            r"plan\.wheelpan\[0\]\.type: unknown wheelpan signal 'static_downforce'; "
+            r"valid wheelpan signals: swept_sine, sine_dwell, step, bump, iso8608_road, wong_road, replay$",
+        ),
+        (
+            {"wheelpan": [], "aero": [{"type": "bump"}]},
+            r"plan\.aero\[0\]\.type: unknown aero signal 'bump'; valid aero signals: static_downforce, "
+            r"speed_downforce, pitch_moment, roll_moment, aero_replay$",
         ),
         ({"wheelpan": [], "rampin_s": 1}, r"plan.rampin_s: unknown key \(did you mean 'ramp_in_s'\?\)"),
         ({"wheelpan": []}, r"needs at least one wheelpan or aero signal"),

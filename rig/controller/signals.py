@@ -1,8 +1,8 @@
 """Excitation signals for the seven-post rig: wheelpan displacements and aero/inertial actuator forces.
 
-Each signal is a :class:`Signal` subclass registered by its ``name``; a test plan lists them by
-``type``. A signal validates its parameters once (:func:`rig.controller.schema.check_mapping`) and
-evaluates analytically on a time grid: wheelpan signals return displacement (m, z up) and velocity
+Each signal is a :class:`Signal` subclass registered in :data:`SIGNALS` by its ``name``; a test plan
+lists them by ``type``. A signal validates its parameters once (:func:`rig.core.schema.check_mapping`)
+and evaluates analytically on a time grid: wheelpan signals return displacement (m, z up) and velocity
 (m/s) per corner ``fl fr rl rr``; aero signals return force (N, downforce positive) and its rate
 per actuator (front, rear left, rear right). Arrays are ``(channels, time)``.
 
@@ -25,6 +25,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from rig.core.corners import CORNERS
+from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
 from rig.errors import PlanError
 
@@ -67,14 +68,16 @@ class Geometry:
     aero_y_m: tuple[float, ...] | None = None
 
 
-SIGNALS: dict[str, type[Signal]] = {}
+SIGNALS: Registry[type[Signal]] = Registry("signal", error=PlanError)
+"""Every excitation signal by ``name`` (``@SIGNALS.register`` on the class), in definition order."""
 
 
 class Signal(ABC):
     """Base of every excitation: parameter validation, the active window and evaluation.
 
-    A subclass sets ``name``, ``target`` (``"wheelpan"`` or ``"aero"``) and ``PARAMS`` and
-    implements :meth:`_evaluate` on the local time ``tau = t - start_s``. Outside its window
+    A subclass sets ``name``, ``target`` (``"wheelpan"`` or ``"aero"``) and ``PARAMS``, implements
+    :meth:`_evaluate` on the local time ``tau = t - start_s`` and is decorated with
+    ``@SIGNALS.register`` (a plan can then name it). Outside its window
     ``[start_s, start_s + duration_s]`` a signal is zero; ``duration_s = None`` lasts the plan.
     """
 
@@ -85,11 +88,6 @@ class Signal(ABC):
         "type": Param(str),
         "start_s": Param(default=0.0, min=0.0, doc="start of the window in the plan"),
     }
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "name" in cls.__dict__:
-            SIGNALS[cls.name] = cls
 
     def __init__(self, spec: Mapping[str, Any], *, source: str, where: str, geometry: Geometry) -> None:
         self.source = source
@@ -143,17 +141,20 @@ class Signal(ABC):
 
 
 def make_signal(spec: Any, *, source: str, where: str, geometry: Geometry, target: str) -> Signal:
-    """Build the registered signal named by ``spec['type']``; it must drive ``target``."""
+    """Build the signal of :data:`SIGNALS` named by ``spec['type']``; it must drive ``target``."""
     if not isinstance(spec, Mapping) or "type" not in spec:
         raise PlanError(f"{source}: {where}.type: missing required key")
     kind = spec["type"]
-    cls = SIGNALS.get(kind)
-    valid = sorted(name for name, c in SIGNALS.items() if c.target == target)
-    if cls is None or cls.target != target:
+    if kind not in SIGNALS or SIGNALS[kind].target != target:
         raise PlanError(
-            f"{source}: {where}.type: unknown {target} signal {kind!r} (valid: {', '.join(valid)})"
+            SIGNALS.unknown(
+                kind,
+                where=f"{source}: {where}.type",
+                among=lambda n: SIGNALS[n].target == target,
+                qualifier=target,
+            )
         )
-    return cls(spec, source=source, where=where, geometry=geometry)
+    return SIGNALS[kind](spec, source=source, where=where, geometry=geometry)
 
 
 def _mode_vector(mode: str) -> np.ndarray:
@@ -163,6 +164,7 @@ def _mode_vector(mode: str) -> np.ndarray:
 _MODE = Param(str, choices=tuple(MODES), doc="heave, pitch, roll, warp or one corner")
 
 
+@SIGNALS.register
 class SweptSine(Signal):
     """Constant-peak-velocity swept sine (seed 002: 0.5-20 Hz at 100 mm/s, the N = 1 road of eq. 23).
 
@@ -234,6 +236,7 @@ class SweptSine(Signal):
         return mode * x, mode * v
 
 
+@SIGNALS.register
 class SineDwell(Signal):
     """Sine at one frequency: give either ``amplitude_m`` or ``v_peak_m_per_s`` (= 2 pi f A)."""
 
@@ -273,6 +276,7 @@ def _cosine_rise(tau: np.ndarray, rise_s: float) -> tuple[np.ndarray, np.ndarray
     return 0.5 * (1 - np.cos(np.pi * u)), np.where(inside, 0.5 * np.pi / rise_s * np.sin(np.pi * u), 0.0)
 
 
+@SIGNALS.register
 class Step(Signal):
     """Step of ``amplitude_m`` at ``at_s`` with a cosine rise over ``rise_s``, held to the window end."""
 
@@ -292,6 +296,7 @@ class Step(Signal):
         return mode * s, mode * ds
 
 
+@SIGNALS.register
 class Bump(Signal):
     """A (1 - cos) bump of ``height_m`` and ``length_m`` driven over at ``speed_m_per_s``.
 
@@ -414,6 +419,7 @@ class SpectralRoad(Signal):
         return np.stack([zfl, zfr, zrl, zrr]), np.stack([vfl, vfr, vrl, vrr])
 
 
+@SIGNALS.register
 class Iso8608Road(SpectralRoad):
     """ISO 8608 road of class A-H: Gd(n) = Gd(n0) (n / n0)^-w, n0 = 0.1 cycles/m, w = 2."""
 
@@ -428,6 +434,7 @@ class Iso8608Road(SpectralRoad):
         return gd_n0 * (n_per_m / ISO8608_N0_PER_M) ** -ISO8608_WAVINESS
 
 
+@SIGNALS.register
 class WongRoad(SpectralRoad):
     """Wong's road PSD (seed 002 eq. 20): S(Omega) = Csp Omega^-N, Omega in cycles/m, S in m^3."""
 
@@ -481,6 +488,7 @@ class _DriveFile:
         return self.spline(tau).T, self.spline(tau, 1).T
 
 
+@SIGNALS.register
 class Replay(_DriveFile, Signal):
     """Replay of a wheelpan drive file: CSV with a header ``t_s,fl,fr,rl,rr`` (metres, or ``units: mm``).
 
@@ -522,6 +530,7 @@ class AeroSignal(Signal):
 _FRONT_FRACTION = Param(default=0.4, min=0.0, max=1.0, doc="share of the front actuator")
 
 
+@SIGNALS.register
 class StaticDownforce(AeroSignal):
     """Constant downforce ``total_n`` split front/rear by ``front_fraction``."""
 
@@ -537,6 +546,7 @@ class StaticDownforce(AeroSignal):
         return self._front_rear(total, np.zeros(tau.size))
 
 
+@SIGNALS.register
 class SpeedDownforce(AeroSignal):
     """Speed-dependent downforce F = 0.5 rho Cl A v^2, v linear from ``speed_start`` to ``speed_end``."""
 
@@ -557,6 +567,7 @@ class SpeedDownforce(AeroSignal):
         return self._front_rear(q * speed**2, 2 * q * speed * (v1 - v0) / duration)
 
 
+@SIGNALS.register
 class PitchMoment(AeroSignal):
     """Pitch moment (N m, nose up positive) as a force pair with zero net force.
 
@@ -577,6 +588,7 @@ class PitchMoment(AeroSignal):
         return pattern * np.ones(tau.size), np.zeros((3, tau.size))
 
 
+@SIGNALS.register
 class RollMoment(AeroSignal):
     """Roll moment (N m, left side up positive) on the two rear actuators: M = -sum F_i y_i."""
 
@@ -593,6 +605,7 @@ class RollMoment(AeroSignal):
         return pattern * np.ones(tau.size), np.zeros((3, tau.size))
 
 
+@SIGNALS.register
 class AeroReplay(_DriveFile, AeroSignal):
     """Replay of an aero/inertial drive file (``rig track``): CSV header ``t_s`` + one column per actuator.
 
