@@ -3,6 +3,7 @@ imported session reads like a rig session (rig.analysis.reader); resampling agai
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
 import subprocess
@@ -15,8 +16,8 @@ import yaml
 
 from rig.analysis.reader import read_session
 from rig.errors import ConfigError
-from rig.io import import_log, load_map, to_uniform
-from rig.io.formats import ImportFormat, SourceLog, format_for, get_format, register_format
+from rig.io import formats, import_log, load_map, to_uniform
+from rig.io.formats import FORMATS, ImportFormat, SourceLog, format_for
 from rig.io.replay import load_frames, write_log
 from rig.io.units import G0
 
@@ -218,7 +219,7 @@ def test_resampling_against_closed_forms() -> None:
     np.testing.assert_allclose(filled.values["acc_unsprung_fl"], filled.t_s, atol=1e-12)
 
 
-def test_format_registry_and_sniffing(tmp_path: Path) -> None:
+def test_format_registry_and_sniffing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert format_for(DATA / "fsae_hammer_motec.csv").name == "motec"
     assert format_for(DATA / "fsae_hammer.log").name == "candump"
     pc = tmp_path / "frames.csv"
@@ -229,9 +230,9 @@ def test_format_registry_and_sniffing(tmp_path: Path) -> None:
     assert format_for(plain).name == "csv"
     assert format_for(tmp_path / "x.asc").name == "python-can"
     with pytest.raises(
-        ConfigError, match="unknown import format 'aim'; formats: candump, motec, python-can, csv"
+        ConfigError, match=r"^unknown import format 'aim'; valid formats: candump, motec, python-can, csv$"
     ):
-        get_format("aim")
+        format_for(tmp_path / "run.csv", "aim")
     with pytest.raises(ConfigError, match=r"no import format for suffix '\.xrk'"):
         format_for(tmp_path / "run.xrk")
 
@@ -243,8 +244,11 @@ def test_format_registry_and_sniffing(tmp_path: Path) -> None:
         def _read(self) -> SourceLog:
             return SourceLog(path=str(self.path), format=self.name, channels={})
 
-    register_format(Dummy)
+    extended = copy.deepcopy(FORMATS)  # the module's table stays as it is for the other tests
+    extended.register(Dummy)
+    monkeypatch.setattr(formats, "FORMATS", extended)
     assert format_for(tmp_path / "a.dummy") is Dummy
+    assert format_for(tmp_path / "b.csv", "dummy-test") is Dummy
 
 
 def test_cli_import_prints_a_summary(tmp_path: Path) -> None:

@@ -3,15 +3,14 @@
 A format reads one log into a :class:`SourceLog`: named channels, each with its own sample times (s from
 the log's time zero) and values in the log's units. :class:`ImportFormat` does the shared work (the file
 check, the channel lookup with a useful error); a format implements only :meth:`ImportFormat._read`.
-Built-in formats are registered by name with their module and loaded when first used
-(:data:`BUILTIN_FORMATS`); :func:`register_format` adds one. For a suffix claimed by several formats
-(``.csv``: MoTeC i2 export, python-can CSV, plain CSV) each candidate's :meth:`ImportFormat.sniff` looks
-at the first lines, in registration order.
+:data:`FORMATS` names the built-in formats with their module, each loaded when first used;
+``@FORMATS.register`` adds one. For a suffix claimed by several formats (``.csv``: MoTeC i2 export,
+python-can CSV, plain CSV) each candidate's :meth:`ImportFormat.sniff` looks at the first lines, in
+registration order.
 """
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import ClassVar
 import can
 import numpy as np
 
+from rig.core.registry import Registry
 from rig.errors import ConfigError, SessionReadError
 from rig.io.frames import Warnings
 
@@ -73,7 +73,8 @@ class SourceLog:
 
 class ImportFormat(ABC):
     """Base of the import formats. Subclasses set ``name``, ``suffixes``, ``description`` (and
-    ``needs_dbc``) and implement :meth:`_read`; :meth:`sniff` refines a shared suffix."""
+    ``needs_dbc``), implement :meth:`_read` and are named in :data:`FORMATS`; :meth:`sniff` refines a
+    shared suffix."""
 
     name: ClassVar[str]
     suffixes: ClassVar[tuple[str, ...]]
@@ -105,43 +106,24 @@ class ImportFormat(ABC):
         """Format-specific reading."""
 
 
-BUILTIN_FORMATS: dict[str, tuple[str, str]] = {
-    "candump": ("rig.io.canlog", "CandumpFormat"),
-    "motec": ("rig.io.csvlog", "MotecCsvFormat"),
-    "python-can": ("rig.io.canlog", "PythonCanFormat"),
-    "csv": ("rig.io.csvlog", "PlainCsvFormat"),
-}
-"""Format name -> (module, class), loaded lazily; order = sniffing order for shared suffixes."""
-
-_LOADED: dict[str, type[ImportFormat]] = {}
-
-
-def register_format(cls: type[ImportFormat]) -> type[ImportFormat]:
-    """Register an import format class under ``cls.name`` (usable as a decorator)."""
-    _LOADED[cls.name] = cls
-    BUILTIN_FORMATS.setdefault(cls.name, (cls.__module__, cls.__qualname__))
-    return cls
-
-
-def get_format(name: str) -> type[ImportFormat]:
-    """The format class called ``name``; ConfigError listing the known names otherwise."""
-    if name not in _LOADED:
-        if name not in BUILTIN_FORMATS:
-            raise ConfigError(f"unknown import format {name!r}; formats: {', '.join(BUILTIN_FORMATS)}")
-        module, cls = BUILTIN_FORMATS[name]
-        _LOADED[name] = getattr(importlib.import_module(module), cls)
-    return _LOADED[name]
+FORMATS: Registry[type[ImportFormat]] = Registry("import format", plural="formats")
+"""Import formats by name; the built-ins load lazily. Registration order is the sniffing order for shared
+suffixes."""
+FORMATS.add_lazy("candump", "rig.io.canlog", "CandumpFormat")
+FORMATS.add_lazy("motec", "rig.io.csvlog", "MotecCsvFormat")
+FORMATS.add_lazy("python-can", "rig.io.canlog", "PythonCanFormat")
+FORMATS.add_lazy("csv", "rig.io.csvlog", "PlainCsvFormat")
 
 
 def format_for(path: str | Path, name: str | None = None) -> type[ImportFormat]:
     """The format of ``path``: ``name`` if given, else by suffix, sniffing among formats that share it."""
     if name is not None:
-        return get_format(name)
+        return FORMATS.get(name)
     path = Path(path)
     suffix = path.suffix.lower()
-    candidates = [get_format(n) for n in BUILTIN_FORMATS if suffix in get_format(n).suffixes]
+    candidates = [cls for cls in FORMATS.values() if suffix in cls.suffixes]
     if not candidates:
-        known = sorted({s for n in BUILTIN_FORMATS for s in get_format(n).suffixes})
+        known = sorted({s for cls in FORMATS.values() for s in cls.suffixes})
         raise ConfigError(
             f"{path}: no import format for suffix {path.suffix!r}; known: {', '.join(known)} "
             f"(or name one with --format)"
