@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from rig.errors import ConfigError
-from rig.track.diff import Differential, plot_bias_diagram
+from rig.track.diff import DIFFERENTIALS, plot_bias_diagram
 from rig.track.tire import load_tire, save_tire
 from rig.track.tirefit import fit_tire, plot_tire_surface, read_tire_csv, write_fit_report
 
@@ -41,9 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = diff.add_subparsers(dest="diff_command", metavar="SUBCOMMAND")
     sub.required = True
     p = sub.add_parser("plot", help="bias diagram of a differential (seed 000 Fig 2)")
-    p.add_argument("--kind", choices=("open", "locked", "lsd"), default="lsd", help="default lsd")
-    p.add_argument("--bias-ratio", type=float, default=2.0, help="torque bias ratio TBR >= 1 (default 2)")
-    p.add_argument("--preload", type=float, default=0.0, help="clutch preload, N m (default 0)")
+    p.add_argument("--kind", default="lsd", help="differential kind: open, locked or lsd (default lsd)")
+    p.add_argument(
+        "--bias-ratio", type=float, default=2.0, help="lsd: torque bias ratio TBR >= 1 (default 2)"
+    )
+    p.add_argument("--preload", type=float, default=0.0, help="lsd: clutch preload, N m (default 0)")
     p.add_argument("--max-torque", type=float, default=1000.0, help="drive-torque axis limit, N m")
     p.add_argument("-o", "--output", required=True, metavar="PNG")
     p.set_defaults(func=cmd_diff_plot)
@@ -84,7 +86,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_diff_plot(args: argparse.Namespace) -> int:
     if args.max_torque <= 0:
         raise ConfigError(f"--max-torque: must be > 0 N m, got {args.max_torque!r}")
-    diff = Differential(args.kind, bias_ratio=args.bias_ratio, preload_n_m=args.preload)
+    cls = DIFFERENTIALS.get(args.kind, where="--kind")
+    options = {"bias_ratio": args.bias_ratio, "preload_n_m": args.preload}
+    diff = cls(**{name: value for name, value in options.items() if name in cls.PARAMS})
     print(
         f"{diff.kind}: TBR {diff.bias_ratio:g}, preload {diff.preload_n_m:g} N m; locked while "
         f"|T_left - T_right| <= {diff.capacity_n_m(args.max_torque):.4g} N m at {args.max_torque:g} N m drive"

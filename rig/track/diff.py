@@ -20,7 +20,10 @@ both wheel speeds equal (from the wheel inertias and the tyre forces). The outpu
   external-torque ratio ``|dT| / |T|`` is therefore ``(TBR - 1) / (TBR + 1)`` (plus ``preload / |T|``). One
   ``bias_ratio`` serves drive and coast (a symmetric ramp).
 
-All functions broadcast over numpy arrays; all-scalar arguments return Python floats and a bool.
+Each kind is a class registered in :data:`DIFFERENTIALS` by its ``kind`` (:class:`OpenDifferential`,
+:class:`LockedDifferential`, :class:`LimitedSlipDifferential`) over the base :class:`Differential`; a car
+YAML names one in ``driveline.differential`` (:func:`differential_from_mapping`). All functions broadcast
+over numpy arrays; all-scalar arguments return Python floats and a bool.
 """
 
 from __future__ import annotations
@@ -29,25 +32,22 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from rig.core.registry import Registry
+from rig.core.schema import REQUIRED, Param
 from rig.errors import ConfigError
 
 ArrayLike = float | np.ndarray
-KINDS = ("open", "locked", "lsd")
 
 
-_LOWER_BOUNDS = {"bias_ratio": 1.0, "preload_n_m": 0.0}
-
-
-def _number_problem(name: str, value: Any) -> str | None:
-    """What is wrong with ``value`` for the lsd parameter ``name`` (None when it is valid)."""
+def _number_problem(param: Param, value: Any) -> str | None:
+    """What is wrong with ``value`` for a differential parameter (None when it is valid)."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         return f"expected a finite number, got {value!r}"
-    low = _LOWER_BOUNDS[name]
-    return f"must be >= {low:g}, got {value!r}" if value < low else None
+    return f"must be >= {param.min:g}, got {value!r}" if param.min is not None and value < param.min else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,53 +74,60 @@ class BiasEnvelope:
     ratio: np.ndarray
 
 
-@dataclasses.dataclass(frozen=True)
 class Differential:
-    """A differential of ``kind`` open / locked / lsd (see module docstring for the equations).
+    """Base of the differentials, in the manner of python-can's ``BusABC``: the base does the shared work
+    (parameter checks, the clutch law below, ``T_left = (T + dT) / 2`` and ``T_right = (T - dT) / 2``,
+    scalars and arrays); a kind is a frozen dataclass whose fields are its ``PARAMS``, registered in
+    :data:`DIFFERENTIALS` by ``kind``, and overrides only what differs from the clutch law.
 
-    ``bias_ratio`` (TBR >= 1) and ``preload_n_m`` (>= 0) apply to ``lsd`` only; open and locked ignore them.
+    The clutch law (module docstring): a torque difference up to the capacity
+    ``C = preload_n_m + (TBR - 1) / (TBR + 1) |T|`` is carried locked (``dT = locking``), above it the
+    clutches slip (``dT = C sign(locking)``). ``bias_ratio`` (TBR) and ``preload_n_m`` describe every
+    kind: 1 and 0 for the open diff, inf and 0 for the locked one.
     """
 
-    kind: str
-    bias_ratio: float = 1.0
-    preload_n_m: float = 0.0
+    kind: ClassVar[str] = ""
+    #: The kind's YAML parameters (``min``: the lower bound; ``default`` REQUIRED: a required key).
+    PARAMS: ClassVar[dict[str, Param]] = {}
+    bias_ratio: float
+    preload_n_m: float
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ConfigError(f"Differential: kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
-        for name in _LOWER_BOUNDS:
-            problem = _number_problem(name, getattr(self, name))
+        for name, param in self.PARAMS.items():
+            problem = _number_problem(param, getattr(self, name))
             if problem:
                 raise ConfigError(f"Differential: {name}: {problem}")
 
     @property
     def transfer_fraction(self) -> float:
-        """``(TBR - 1) / (TBR + 1)``: the clutch capacity per unit drive torque (lsd; 0 open; inf locked)."""
-        if self.kind == "open":
-            return 0.0
-        if self.kind == "locked":
+        """``(TBR - 1) / (TBR + 1)``: the clutch capacity per unit drive torque (0 open, inf locked)."""
+        if math.isinf(self.bias_ratio):
             return math.inf
         return (self.bias_ratio - 1.0) / (self.bias_ratio + 1.0)
 
     def capacity_n_m(self, drive_torque_n_m: ArrayLike) -> ArrayLike:
-        """Largest ``|T_left - T_right|`` held locked: ``preload + f |T|`` (lsd), 0 (open), inf (locked)."""
-        if self.kind == "open":
-            return 0.0 * np.abs(drive_torque_n_m)
-        if self.kind == "locked":
-            return math.inf + 0.0 * np.abs(drive_torque_n_m)
+        """Largest ``|T_left - T_right|`` held locked: ``preload + f |T|`` (0 open, inf locked)."""
         return self.preload_n_m + self.transfer_fraction * np.abs(drive_torque_n_m)
+
+    def transfer_floats(self, drive_torque_n_m: float, locking_torque_n_m: float) -> tuple[float, bool]:
+        """The transferred difference ``dT`` and whether the diff is locked, for the drive torque ``T`` and
+        the locking torque the vehicle needs (plain floats: the vehicle loop calls it every step)."""
+        cap = self.preload_n_m + self.transfer_fraction * abs(drive_torque_n_m)
+        locked = abs(locking_torque_n_m) <= cap
+        return (locking_torque_n_m if locked else math.copysign(cap, locking_torque_n_m)), locked
+
+    def transfer(
+        self, drive_torque_n_m: np.ndarray, locking_torque_n_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`transfer_floats` over arrays of one shape: ``(dT, locked)``."""
+        cap = self.capacity_n_m(drive_torque_n_m)
+        locked = np.abs(locking_torque_n_m) <= cap
+        return np.where(locked, locking_torque_n_m, np.copysign(cap, locking_torque_n_m)), locked
 
     def split_floats(self, drive_torque_n_m: float, locking_torque_n_m: float) -> tuple[float, float, bool]:
         """Scalar :meth:`split` as a plain ``(T_left, T_right, locked)`` tuple (the vehicle loop calls it)."""
-        t, need = float(drive_torque_n_m), float(locking_torque_n_m)
-        if self.kind == "open":
-            dt, locked = 0.0, False
-        elif self.kind == "locked":
-            dt, locked = need, True
-        else:
-            cap = self.preload_n_m + self.transfer_fraction * abs(t)
-            locked = abs(need) <= cap
-            dt = need if locked else math.copysign(cap, need)
+        t = float(drive_torque_n_m)
+        dt, locked = self.transfer_floats(t, float(locking_torque_n_m))
         return 0.5 * (t + dt), 0.5 * (t - dt), locked
 
     def split(self, drive_torque_n_m: ArrayLike, locking_torque_n_m: ArrayLike) -> DiffSplit:
@@ -130,15 +137,60 @@ class Differential:
         t, need = np.broadcast_arrays(
             np.asarray(drive_torque_n_m, float), np.asarray(locking_torque_n_m, float)
         )
-        if self.kind == "open":
-            dt, locked = np.zeros_like(t), np.zeros(t.shape, bool)
-        elif self.kind == "locked":
-            dt, locked = need.copy(), np.ones(t.shape, bool)
-        else:
-            cap = self.capacity_n_m(t)
-            locked = np.abs(need) <= cap
-            dt = np.where(locked, need, np.copysign(cap, need))
+        dt, locked = self.transfer(t, need)
         return DiffSplit(0.5 * (t + dt), 0.5 * (t - dt), locked)
+
+
+DIFFERENTIALS: Registry[type[Differential]] = Registry("differential kind", plural="kinds", key="kind")
+"""The differential kinds by ``kind`` (``@DIFFERENTIALS.register`` on the class)."""
+
+
+@DIFFERENTIALS.register
+@dataclasses.dataclass(frozen=True)
+class OpenDifferential(Differential):
+    """Open differential: ``dT = 0`` (equal split), never locked (capacity 0, TBR 1)."""
+
+    kind: ClassVar[str] = "open"
+    bias_ratio: ClassVar[float] = 1.0
+    preload_n_m: ClassVar[float] = 0.0
+
+    def transfer_floats(self, drive_torque_n_m: float, locking_torque_n_m: float) -> tuple[float, bool]:
+        return 0.0, False
+
+    def transfer(
+        self, drive_torque_n_m: np.ndarray, locking_torque_n_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros_like(drive_torque_n_m), np.zeros(drive_torque_n_m.shape, bool)
+
+
+@DIFFERENTIALS.register
+@dataclasses.dataclass(frozen=True)
+class LockedDifferential(Differential):
+    """Locked differential (spool): ``dT = locking`` always, always locked (capacity inf, TBR inf)."""
+
+    kind: ClassVar[str] = "locked"
+    bias_ratio: ClassVar[float] = math.inf
+    preload_n_m: ClassVar[float] = 0.0
+
+    def capacity_n_m(self, drive_torque_n_m: ArrayLike) -> ArrayLike:
+        return math.inf + 0.0 * np.abs(drive_torque_n_m)
+
+    def transfer_floats(self, drive_torque_n_m: float, locking_torque_n_m: float) -> tuple[float, bool]:
+        return locking_torque_n_m, True
+
+
+@DIFFERENTIALS.register
+@dataclasses.dataclass(frozen=True)
+class LimitedSlipDifferential(Differential):
+    """Clutch-pack limited-slip differential (seed 000): the clutch law of :class:`Differential`."""
+
+    kind: ClassVar[str] = "lsd"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "bias_ratio": Param(min=1.0, doc="torque bias ratio TBR"),
+        "preload_n_m": Param(default=0.0, min=0.0, doc="clutch preload, N m"),
+    }
+    bias_ratio: float
+    preload_n_m: float = 0.0
 
 
 def bias_envelope(diff: Differential, drive_torque_n_m: ArrayLike) -> BiasEnvelope:
@@ -215,37 +267,42 @@ def plot_bias_diagram(
     return out
 
 
-_DIFF_KEYS = ("kind", "bias_ratio", "preload_n_m")
-
-
 def differential_from_mapping(raw: Any, source: str, *, key: str = "driveline.differential") -> Differential:
-    """Validate a differential mapping ``{kind, bias_ratio, preload_n_m}`` from a car YAML.
+    """Validate a differential mapping ``{kind, <the kind's PARAMS>}`` (:data:`DIFFERENTIALS`) from a car
+    YAML.
 
     ``source`` is the file name and ``key`` the path of the mapping inside it, both used in the one-line
-    ConfigError (``car.yaml: driveline.differential.bias_ratio: must be >= 1, got 0.5``). ``bias_ratio`` is
-    required for ``lsd`` and rejected for open/locked (where it would have no effect).
+    ConfigError (``car.yaml: driveline.differential.bias_ratio: must be >= 1, got 0.5``). A parameter of
+    another kind is rejected (``bias_ratio`` for open/locked would have no effect).
     """
     if not isinstance(raw, Mapping):
         raise ConfigError(f"{source}: {key}: expected a mapping, got {type(raw).__name__} {raw!r}")
+    owners: dict[str, list[str]] = {}
+    for kind_name, kind_cls in DIFFERENTIALS.items():
+        for name in kind_cls.PARAMS:
+            owners.setdefault(name, []).append(kind_name)
     for name in raw:
-        if name not in _DIFF_KEYS:
-            raise ConfigError(f"{source}: {key}.{name}: unknown key; valid keys: {', '.join(_DIFF_KEYS)}")
+        if name != "kind" and name not in owners:
+            raise ConfigError(
+                f"{source}: {key}.{name}: unknown key; valid keys: {', '.join(('kind', *owners))}"
+            )
     kind = raw.get("kind")
-    if kind not in KINDS:
-        raise ConfigError(f"{source}: {key}.kind: expected one of {', '.join(KINDS)}, got {kind!r}")
-    if kind != "lsd":
-        for name in ("bias_ratio", "preload_n_m"):
-            if name in raw:
-                raise ConfigError(f"{source}: {key}.{name}: only valid for kind lsd, got kind {kind!r}")
-        return Differential(kind)
-    if "bias_ratio" not in raw:
-        raise ConfigError(f"{source}: {key}.bias_ratio: missing required key for kind lsd")
+    if kind not in DIFFERENTIALS:
+        raise ConfigError(f"{source}: {key}.kind: expected one of {', '.join(DIFFERENTIALS)}, got {kind!r}")
+    cls = DIFFERENTIALS[kind]
+    for name in raw:
+        if name != "kind" and name not in cls.PARAMS:
+            raise ConfigError(
+                f"{source}: {key}.{name}: only valid for kind {' or '.join(owners[name])}, got kind {kind!r}"
+            )
     values: dict[str, float] = {}
-    for name in _LOWER_BOUNDS:
+    for name, param in cls.PARAMS.items():
         if name not in raw:
+            if param.default is REQUIRED:
+                raise ConfigError(f"{source}: {key}.{name}: missing required key for kind {kind}")
             continue
-        problem = _number_problem(name, raw[name])
+        problem = _number_problem(param, raw[name])
         if problem:
             raise ConfigError(f"{source}: {key}.{name}: {problem}")
         values[name] = float(raw[name])
-    return Differential("lsd", **values)
+    return cls(**values)
