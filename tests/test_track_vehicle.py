@@ -271,3 +271,65 @@ def test_bad_car_track_sections_give_one_line_errors(path, value, match):
     with pytest.raises(ConfigError, match=match) as err:
         vehicle_from_mapping(raw, source="car.yaml")
     assert "\n" not in str(err.value)
+
+
+_STEP = {"type": "step_steer", "duration_s": 3.0, "speed_m_per_s": 20.0, "steer_deg": 3.0}
+
+
+@pytest.mark.parametrize(
+    ("spec", "match"),
+    [
+        (
+            {"type": "skidpad"},
+            r"^m\.yaml: manoeuvre\.type: unknown manoeuvre type 'skidpad'; "
+            r"valid types: constant_radius, step_steer, sine_steer, lap$",
+        ),
+        (
+            {"type": "sine_stear"},
+            r"^m\.yaml: manoeuvre\.type: unknown manoeuvre type 'sine_stear' \(did you mean 'sine_steer'",
+        ),
+        (
+            {"duration_s": 3.0},
+            r"^m\.yaml: manoeuvre\.type: missing required key; "
+            r"valid types: constant_radius, step_steer, sine_steer, lap$",
+        ),
+        ({**_STEP, "radius_m": 9.0}, r"^m\.yaml: manoeuvre\.radius_m: unknown key"),  # another type's key
+        ({**_STEP, "steer_deg": 45.0}, r"^m\.yaml: manoeuvre\.steer_deg: expected a value <= 30, got 45"),
+        (
+            {"type": "sine_steer", "duration_s": 3.0, "speed_m_per_s": 20.0, "amplitude_deg": 2.0},
+            r"^m\.yaml: manoeuvre\.frequency_hz: missing required key$",
+        ),
+        (
+            {
+                "type": "constant_radius",
+                "duration_s": 5.0,
+                "radius_m": -1.5,
+                "speed_start_m_per_s": 5.0,
+                "speed_end_m_per_s": 6.0,
+            },
+            r"^m\.yaml: manoeuvre\.radius_m: \|radius\| must be >= 2 m, got -1\.5$",
+        ),
+        ({"type": "lap"}, r"^m\.yaml: manoeuvre\.trace: missing required key$"),
+    ],
+)
+def test_each_manoeuvre_type_checks_its_own_table_with_one_line(spec, match):
+    with pytest.raises(ConfigError, match=match) as err:
+        manoeuvre_from_mapping(spec, source="m.yaml")
+    assert "\n" not in str(err.value)
+
+
+def test_manoeuvre_types_are_registered_classes_with_their_own_parameters(tmp_path):
+    from rig.track.manoeuvre import MANOEUVRES, ConstantRadius, Lap, Manoeuvre, SineSteer, StepSteer
+
+    assert dict(MANOEUVRES.items()) == {
+        "constant_radius": ConstantRadius,
+        "step_steer": StepSteer,
+        "sine_steer": SineSteer,
+        "lap": Lap,
+    }
+    assert all(issubclass(cls, Manoeuvre) and cls.kind == name for name, cls in MANOEUVRES.items())
+    man = manoeuvre_from_mapping(_STEP, source=str(tmp_path / "m.yaml"))
+    assert type(man) is StepSteer and man.kind == "step_steer" and man.name == "m"
+    assert man.p["at_s"] == 1.0 and man.p["rise_s"] == 0.1  # the type's defaults
+    lap = manoeuvre_from_mapping({"type": "lap", "trace": "laps/a.csv"}, source=str(tmp_path / "m.yaml"))
+    assert lap.p["trace"] == str(tmp_path / "laps" / "a.csv")  # relative to the manoeuvre file

@@ -17,6 +17,10 @@ A manoeuvre file (``configs/manoeuvres/*.yaml``)::
 are comments), ``max_gap_m``. Path manoeuvres (constant radius, lap) are driven by a path-following steer
 controller; all manoeuvres hold speed with the vehicle's PI speed controller.
 
+Each type is a :class:`Manoeuvre` subclass registered in :data:`MANOEUVRES` by its ``kind`` (the YAML
+``type``), with its own parameter table (``PARAMS``), its own checks (:meth:`Manoeuvre.check`) and its
+part of the driver model (:meth:`Manoeuvre.plan`); :func:`run_manoeuvre` does the rest for all of them.
+
 Path-following steer (kinematic feed-forward plus understeer, and feedback on the course):
 
     delta = (L + K V^2 / g) kappa_path - k_psi e_psi - k_y e_y - k_i int e_y dt,
@@ -36,18 +40,18 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
+from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError
 from rig.model.model import G_M_PER_S2
 from rig.track.tire import read_yaml
-from rig.track.vehicle import CoupledVehicle, TrackResult, VehicleConfig
+from rig.track.vehicle import CoupledVehicle, Driver, InitialState, TrackResult, VehicleConfig
 
-TYPES = ("constant_radius", "step_steer", "sine_steer", "lap")
 MAX_SPEED_M_PER_S = 120.0
 MAX_CURVATURE_PER_M = 0.5  # a 2 m radius: tighter than any car's turning circle
 PATH_DS_M = 0.25  # sampling of the reference path (constant radius, lap)
@@ -55,41 +59,12 @@ PATH_DS_M = 0.25  # sampling of the reference path (constant radius, lap)
 _COMMON = {
     "name": Param(str, default=None),
     "description": Param(str, default=""),
-    "type": Param(str, choices=TYPES),
+    "type": Param(str),
     "dt_s": Param(default=0.001, positive=True, max=0.01),
     "road": Param(dict, default=None),
     "drive": Param(dict, default=None),
     "max_offset_m": Param(default=2.0, positive=True),
     "max_sideslip_deg": Param(default=25.0, positive=True, max=90.0),
-}
-_TYPE_PARAMS: dict[str, dict[str, Param]] = {
-    "constant_radius": {
-        "duration_s": Param(positive=True),
-        "radius_m": Param(),
-        "speed_start_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
-        "speed_end_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
-        "settle_s": Param(default=1.0, min=0.0, doc="hold the start speed before the ramp"),
-    },
-    "step_steer": {
-        "duration_s": Param(positive=True),
-        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
-        "steer_deg": Param(min=-30.0, max=30.0),
-        "at_s": Param(default=1.0, min=0.0),
-        "rise_s": Param(default=0.1, positive=True),
-    },
-    "sine_steer": {
-        "duration_s": Param(positive=True),
-        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
-        "amplitude_deg": Param(positive=True, max=30.0),
-        "frequency_hz": Param(positive=True, max=10.0),
-        "cycles": Param(default=1.0, positive=True),
-        "at_s": Param(default=1.0, min=0.0),
-    },
-    "lap": {
-        "trace": Param(str),
-        "max_gap_m": Param(default=5.0, positive=True),
-        "duration_s": Param(default=None, positive=True, doc="default 1.5 x the trace's lap time"),
-    },
 }
 _DRIVE_PARAMS = {
     "rate_hz": Param(default=200.0, positive=True),
@@ -107,11 +82,31 @@ _ROAD_PARAMS = {
 
 
 @dataclass(frozen=True)
+class DriverPlan:
+    """A manoeuvre type's part of a run: the driver, the initial state, how long the run lasts and how far
+    the road must reach (m); ``path`` is the path-following driver whose progress and offset the run
+    checks and records (None for open-loop steer)."""
+
+    driver: Driver
+    initial: InitialState
+    duration_s: float
+    length_m: float
+    path: PathDriver | None = None
+
+
+@dataclass(frozen=True)
 class Manoeuvre:
-    """A validated manoeuvre file: ``p`` holds the type's parameters with defaults filled in."""
+    """A validated manoeuvre file; the base of the manoeuvre types (module docstring).
+
+    ``p`` holds the parameters of the type's table (``PARAMS``, with the common keys) with defaults filled
+    in. A type sets ``kind`` (the YAML ``type``) and ``PARAMS``, may add checks in :meth:`check` and
+    gives its part of the driver model in :meth:`plan`; it is registered in :data:`MANOEUVRES`.
+    """
+
+    kind: ClassVar[str] = ""
+    PARAMS: ClassVar[dict[str, Param]] = {}
 
     name: str
-    kind: str
     source: str
     p: dict[str, Any]
     dt_s: float
@@ -121,6 +116,18 @@ class Manoeuvre:
     road: dict[str, Any] | None = None
     description: str = ""
 
+    @classmethod
+    def check(cls, p: dict[str, Any], *, source: str) -> None:
+        """The type's own checks of its validated parameters ``p`` (may normalise them; default none)."""
+
+    def plan(self, vehicle: CoupledVehicle) -> DriverPlan:
+        """The driver, initial state, duration and road length of this manoeuvre on ``vehicle``."""
+        raise NotImplementedError
+
+
+MANOEUVRES: Registry[type[Manoeuvre]] = Registry("manoeuvre type", plural="types", key="kind")
+"""The manoeuvre types by ``kind`` (the YAML ``type``; ``@MANOEUVRES.register`` on the class)."""
+
 
 def load_manoeuvre(path: str | Path) -> Manoeuvre:
     """Read and validate a manoeuvre YAML (module docstring); one-line ConfigError on any problem."""
@@ -128,14 +135,15 @@ def load_manoeuvre(path: str | Path) -> Manoeuvre:
 
 
 def manoeuvre_from_mapping(raw: Any, *, source: str = "<memory>") -> Manoeuvre:
+    """Validate a manoeuvre mapping against its type's table (:data:`MANOEUVRES`); the type's instance."""
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a mapping, got {type(raw).__name__}")
-    kind = raw.get("type")
-    if kind not in TYPES:
-        raise ConfigError(f"{source}: manoeuvre.type: expected one of {', '.join(TYPES)}, got {kind!r}")
-    p = check_mapping(
-        raw, {**_COMMON, **_TYPE_PARAMS[kind]}, source=source, where="manoeuvre", error=ConfigError
-    )
+    if "type" not in raw:
+        raise ConfigError(
+            f"{source}: manoeuvre.type: missing required key; valid types: {', '.join(MANOEUVRES)}"
+        )
+    cls = MANOEUVRES.get(raw["type"], where=f"{source}: manoeuvre.type")
+    p = check_mapping(raw, {**_COMMON, **cls.PARAMS}, source=source, where="manoeuvre", error=ConfigError)
     drive = check_mapping(
         p["drive"] or {}, _DRIVE_PARAMS, source=source, where="manoeuvre.drive", error=ConfigError
     )
@@ -146,17 +154,9 @@ def manoeuvre_from_mapping(raw: Any, *, source: str = "<memory>") -> Manoeuvre:
         )
         if road["n_max_per_m"] <= road["n_min_per_m"]:
             raise ConfigError(f"{source}: manoeuvre.road.n_max_per_m: must exceed n_min_per_m")
-    if kind == "constant_radius" and abs(p["radius_m"]) < 1.0 / MAX_CURVATURE_PER_M:
-        raise ConfigError(
-            f"{source}: manoeuvre.radius_m: |radius| must be >= {1 / MAX_CURVATURE_PER_M:g} m, "
-            f"got {p['radius_m']!r}"
-        )
-    if kind == "lap":
-        trace = Path(p["trace"])
-        p["trace"] = str(trace if trace.is_absolute() else Path(source).parent / trace)
-    return Manoeuvre(
+    cls.check(p, source=source)
+    return cls(
         name=p["name"] or Path(source).stem,
-        kind=kind,
         source=source,
         p=p,
         dt_s=p["dt_s"],
@@ -410,28 +410,6 @@ class OpenLoopDriver:
         return self.steer(t_s), self.speed_m_per_s, 0.0, False
 
 
-def _step_steer(p: dict[str, Any]) -> Callable[[float], float]:
-    amp, at, rise = math.radians(p["steer_deg"]), p["at_s"], p["rise_s"]
-
-    def steer(t: float) -> float:
-        u = (t - at) / rise
-        if u <= 0.0:
-            return 0.0
-        return amp if u >= 1.0 else amp * 0.5 * (1.0 - math.cos(math.pi * u))
-
-    return steer
-
-
-def _sine_steer(p: dict[str, Any]) -> Callable[[float], float]:
-    amp, at, f = math.radians(p["amplitude_deg"]), p["at_s"], p["frequency_hz"]
-    end = at + p["cycles"] / f
-
-    def steer(t: float) -> float:
-        return amp * math.sin(2 * math.pi * f * (t - at)) if at < t < end else 0.0
-
-    return steer
-
-
 # -- roads -------------------------------------------------------------------------------------------------
 
 
@@ -479,24 +457,33 @@ def road_function(
     return road
 
 
-# -- running -----------------------------------------------------------------------------------------------
+# -- manoeuvre types ---------------------------------------------------------------------------------------
 
 
-def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle) -> TrackResult:
-    """Run ``manoeuvre`` on the coupled model; ConfigError (one line) for a lap the car cannot hold."""
-    veh = vehicle if isinstance(vehicle, CoupledVehicle) else CoupledVehicle(vehicle, dt_s=manoeuvre.dt_s)
-    ds = PATH_DS_M
-    p = manoeuvre.p
-    big_l = veh.wheelbase_m
-    k_us = veh.understeer_gradient_rad()
-    path_driver: PathDriver | None = None
-    if manoeuvre.kind in ("step_steer", "sine_steer"):
-        steer = _step_steer(p) if manoeuvre.kind == "step_steer" else _sine_steer(p)
-        driver: Any = OpenLoopDriver(steer, p["speed_m_per_s"])
-        initial = veh.steady_initial(p["speed_m_per_s"])
-        duration = p["duration_s"]
-        length = p["speed_m_per_s"] * duration
-    elif manoeuvre.kind == "constant_radius":
+@MANOEUVRES.register
+class ConstantRadius(Manoeuvre):
+    """Constant radius (``radius_m``, + left): the start speed held for ``settle_s``, then ramped linearly to
+    the end speed at ``duration_s``; path-following steer on the circle."""
+
+    kind: ClassVar[str] = "constant_radius"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration_s": Param(positive=True),
+        "radius_m": Param(),
+        "speed_start_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        "speed_end_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        "settle_s": Param(default=1.0, min=0.0, doc="hold the start speed before the ramp"),
+    }
+
+    @classmethod
+    def check(cls, p: dict[str, Any], *, source: str) -> None:
+        if abs(p["radius_m"]) < 1.0 / MAX_CURVATURE_PER_M:
+            raise ConfigError(
+                f"{source}: manoeuvre.radius_m: |radius| must be >= {1 / MAX_CURVATURE_PER_M:g} m, "
+                f"got {p['radius_m']!r}"
+            )
+
+    def plan(self, vehicle: CoupledVehicle) -> DriverPlan:
+        p, ds = self.p, PATH_DS_M
         v0, v1, settle, duration = (
             p["speed_start_m_per_s"],
             p["speed_end_m_per_s"],
@@ -514,12 +501,97 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
             u = min((t - settle) / ramp, 1.0)
             return v0 + (v1 - v0) * u, (v1 - v0) / ramp if u < 1.0 else 0.0
 
-        path_driver = PathDriver(path, speed, big_l, k_us, end_m=path.length_m - 1.0)
-        driver = path_driver
-        initial = veh.steady_initial(v0, kappa)
-    else:
+        driver = PathDriver(
+            path, speed, vehicle.wheelbase_m, vehicle.understeer_gradient_rad(), end_m=path.length_m - 1.0
+        )
+        return DriverPlan(driver, vehicle.steady_initial(v0, kappa), duration, length, driver)
+
+
+class _OpenLoopSteer(Manoeuvre):
+    """Steer from a function of time (:meth:`steer`) at a constant speed from a straight-line start."""
+
+    def steer(self) -> Callable[[float], float]:
+        """Road-wheel angle (rad) as a function of time (s)."""
+        raise NotImplementedError
+
+    def plan(self, vehicle: CoupledVehicle) -> DriverPlan:
+        speed, duration = self.p["speed_m_per_s"], self.p["duration_s"]
+        return DriverPlan(
+            OpenLoopDriver(self.steer(), speed), vehicle.steady_initial(speed), duration, speed * duration
+        )
+
+
+@MANOEUVRES.register
+class StepSteer(_OpenLoopSteer):
+    """Step steer: ``steer_deg`` at ``at_s`` with a cosine rise over ``rise_s``, then held."""
+
+    kind: ClassVar[str] = "step_steer"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration_s": Param(positive=True),
+        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        "steer_deg": Param(min=-30.0, max=30.0),
+        "at_s": Param(default=1.0, min=0.0),
+        "rise_s": Param(default=0.1, positive=True),
+    }
+
+    def steer(self) -> Callable[[float], float]:
+        amp, at, rise = math.radians(self.p["steer_deg"]), self.p["at_s"], self.p["rise_s"]
+
+        def steer(t: float) -> float:
+            u = (t - at) / rise
+            if u <= 0.0:
+                return 0.0
+            return amp if u >= 1.0 else amp * 0.5 * (1.0 - math.cos(math.pi * u))
+
+        return steer
+
+
+@MANOEUVRES.register
+class SineSteer(_OpenLoopSteer):
+    """Sine steer: ``cycles`` periods of ``amplitude_deg`` at ``frequency_hz`` from ``at_s``."""
+
+    kind: ClassVar[str] = "sine_steer"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration_s": Param(positive=True),
+        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        "amplitude_deg": Param(positive=True, max=30.0),
+        "frequency_hz": Param(positive=True, max=10.0),
+        "cycles": Param(default=1.0, positive=True),
+        "at_s": Param(default=1.0, min=0.0),
+    }
+
+    def steer(self) -> Callable[[float], float]:
+        amp, at, f = math.radians(self.p["amplitude_deg"]), self.p["at_s"], self.p["frequency_hz"]
+        end = at + self.p["cycles"] / f
+
+        def steer(t: float) -> float:
+            return amp * math.sin(2 * math.pi * f * (t - at)) if at < t < end else 0.0
+
+        return steer
+
+
+@MANOEUVRES.register
+class Lap(Manoeuvre):
+    """A lap of a speed/curvature trace (:func:`load_trace`): path-following steer on the trace's
+    curvature, the trace's speed (and its derivative as feed-forward) as the target."""
+
+    kind: ClassVar[str] = "lap"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "trace": Param(str),
+        "max_gap_m": Param(default=5.0, positive=True),
+        "duration_s": Param(default=None, positive=True, doc="default 1.5 x the trace's lap time"),
+    }
+
+    @classmethod
+    def check(cls, p: dict[str, Any], *, source: str) -> None:
+        """A relative ``trace`` is relative to the manoeuvre file."""
+        trace = Path(p["trace"])
+        p["trace"] = str(trace if trace.is_absolute() else Path(source).parent / trace)
+
+    def plan(self, vehicle: CoupledVehicle) -> DriverPlan:
+        p, ds = self.p, PATH_DS_M
         trace = load_trace(p["trace"], max_gap_m=p["max_gap_m"])
-        check_trace_feasible(trace, veh)
+        check_trace_feasible(trace, vehicle)
         grid = np.arange(0.0, trace.distance_m[-1] + ds, ds)
         kappa_g = np.interp(grid, trace.distance_m, trace.curvature_per_m)
         speed_g = np.interp(grid, trace.distance_m, trace.speed_m_per_s)
@@ -533,15 +605,27 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
             f = u - i
             return sp[i] + f * (sp[i + 1] - sp[i]), ac[i] + f * (ac[i + 1] - ac[i])
 
-        path_driver = PathDriver(path, speed, big_l, k_us, end_m=path.length_m - 0.5)
-        driver = path_driver
+        driver = PathDriver(
+            path, speed, vehicle.wheelbase_m, vehicle.understeer_gradient_rad(), end_m=path.length_m - 0.5
+        )
         v0, k0 = float(trace.speed_m_per_s[0]), float(trace.curvature_per_m[0])
-        initial = veh.steady_initial(v0, k0)
         duration = p["duration_s"] or 1.5 * trace.lap_time_s + 5.0
-        length = float(trace.distance_m[-1]) * 1.5
+        return DriverPlan(
+            driver, vehicle.steady_initial(v0, k0), duration, float(trace.distance_m[-1]) * 1.5, driver
+        )
+
+
+# -- running -----------------------------------------------------------------------------------------------
+
+
+def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle) -> TrackResult:
+    """Run ``manoeuvre`` on the coupled model; ConfigError (one line) for a lap the car cannot hold."""
+    veh = vehicle if isinstance(vehicle, CoupledVehicle) else CoupledVehicle(vehicle, dt_s=manoeuvre.dt_s)
+    plan = manoeuvre.plan(veh)
+    path_driver = plan.path
     road = None
     if manoeuvre.road is not None:
-        road = road_function(manoeuvre.road, wheelbase_m=big_l, length_m=length)
+        road = road_function(manoeuvre.road, wheelbase_m=veh.wheelbase_m, length_m=plan.length_m)
     max_beta = math.radians(manoeuvre.max_sideslip_deg)
     max_off = manoeuvre.max_offset_m
     src = manoeuvre.source
@@ -562,7 +646,7 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
                 f"{veh.lateral_capacity_m_per_s2(speed_now):.3g})"
             )
 
-    result = veh.run(driver, initial, duration_s=duration, road=road, check=check)
+    result = veh.run(plan.driver, plan.initial, duration_s=plan.duration_s, road=road, check=check)
     if path_driver is not None:
         log = np.array(path_driver.log[: result.t_s.size]).T
         result.channels["path_s_m"] = log[:1]
@@ -572,11 +656,16 @@ def run_manoeuvre(manoeuvre: Manoeuvre, vehicle: VehicleConfig | CoupledVehicle)
 
 
 __all__ = [
-    "TYPES",
+    "MANOEUVRES",
+    "ConstantRadius",
+    "DriverPlan",
+    "Lap",
     "Manoeuvre",
     "OpenLoopDriver",
     "Path2D",
     "PathDriver",
+    "SineSteer",
+    "StepSteer",
     "Trace",
     "check_trace_feasible",
     "load_manoeuvre",
