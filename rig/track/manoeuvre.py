@@ -510,6 +510,11 @@ class ConstantRadius(Manoeuvre):
 class _OpenLoopSteer(Manoeuvre):
     """Steer from a function of time (:meth:`steer`) at a constant speed from a straight-line start."""
 
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "duration_s": Param(positive=True),
+        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+    }
+
     def steer(self) -> Callable[[float], float]:
         """Road-wheel angle (rad) as a function of time (s)."""
         raise NotImplementedError
@@ -527,8 +532,7 @@ class StepSteer(_OpenLoopSteer):
 
     kind: ClassVar[str] = "step_steer"
     PARAMS: ClassVar[dict[str, Param]] = {
-        "duration_s": Param(positive=True),
-        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        **_OpenLoopSteer.PARAMS,
         "steer_deg": Param(min=-30.0, max=30.0),
         "at_s": Param(default=1.0, min=0.0),
         "rise_s": Param(default=0.1, positive=True),
@@ -552,8 +556,7 @@ class SineSteer(_OpenLoopSteer):
 
     kind: ClassVar[str] = "sine_steer"
     PARAMS: ClassVar[dict[str, Param]] = {
-        "duration_s": Param(positive=True),
-        "speed_m_per_s": Param(positive=True, max=MAX_SPEED_M_PER_S),
+        **_OpenLoopSteer.PARAMS,
         "amplitude_deg": Param(positive=True, max=30.0),
         "frequency_hz": Param(positive=True, max=10.0),
         "cycles": Param(default=1.0, positive=True),
