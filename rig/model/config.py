@@ -1,11 +1,11 @@
 """Car configuration files (YAML): schema, validation, :class:`CarConfig`, and writing back.
 
 A full car file has the sections ``mass``, ``geometry``, ``corners`` (``front`` and ``rear``, values per
-corner), optional ``arb``, ``actuators``, ``sensors``, ``elements`` (extra named elements, see
-:mod:`rig.model.elements`) and ``truth`` (raw data kept for the car daemon: extra elements and sensor
-imperfections of the "real" car). A quarter-car-only file (``kind: quarter``) has ``mass.sprung_kg`` and one
-``corner`` section instead. Every problem raises :class:`rig.errors.ConfigError` with one line
-``FILE: key.path: message``.
+corner), optional ``arb``, ``actuators``, ``sensors``, ``elements`` (extra named elements of the types
+in :data:`rig.model.elements.ELEMENTS`, see :mod:`rig.model.library`) and ``truth`` (raw data kept for the
+car daemon: extra elements and sensor imperfections of the "real" car). A quarter-car-only file
+(``kind: quarter``) has ``mass.sprung_kg`` and one ``corner`` section instead. Every problem raises
+:class:`rig.errors.ConfigError` with one line ``FILE: key.path: message``.
 
 Units are SI throughout; the key names carry them (``spring_n_per_m``: spring rate at the spring, N/m;
 ``motion_ratio``: damper (spring) travel per unit wheel travel, so wheel rate = rate x MR^2).
