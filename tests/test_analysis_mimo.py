@@ -80,13 +80,35 @@ def _errors(h: np.ndarray, ref: np.ndarray, ok: np.ndarray) -> tuple[float, floa
 
 def test_independent_corners_take_the_multi_input_path(analysis) -> None:
     s = analysis.summary
-    assert analysis.estimator == "mimo_h1" and s["estimator"] == "mimo_h1"
-    m = s["mimo"]
-    assert m["inputs"] == [f"wheelpan_{c}" for c in CORNERS]
+    assert s.estimator == "mimo_h1" and s.mimo.estimator == "mimo_h1"
+    m = s.mimo
+    assert m.inputs == tuple(f"wheelpan_{c}" for c in CORNERS)
     # Independent inputs: pair coherence about 1/n_averages (~0.01), well-conditioned everywhere.
-    assert m["input_pair_coherence_median_min"] < 0.1
-    assert m["lines_excluded"] == 0 and m["condition_median_in_band"] < 3
-    assert any("multi-input H1" in n for n in s["notes"])
+    assert m.input_pair_coherence_median_min < 0.1
+    assert m.lines_excluded == 0 and m.condition_median_in_band < 3
+    assert any("multi-input H1" in n for n in s.notes)
+
+
+def test_mimo_block_of_the_summary_json(analysis) -> None:
+    """summary.json ``mimo``: the documented keys, a partial FRF per FRF and input (no label), no NaN."""
+    import json
+
+    data = analysis.summary.to_json()
+    json.dumps(data, allow_nan=False)
+    assert data["estimator"] == "mimo_h1"
+    mimo = data["mimo"]
+    assert list(mimo) == [
+        "estimator", "inputs", "dependent_inputs", "equivalent_inputs", "input_pair_coherence_median_min",
+        "cond_max", "lines_in_band", "lines_excluded", "condition_median_in_band", "partial_frfs",
+    ]  # fmt: skip
+    assert mimo["inputs"] == [f"wheelpan_{c}" for c in CORNERS] and mimo["dependent_inputs"] == {}
+    assert len(mimo["equivalent_inputs"]["heave"]) == 4
+    partial = mimo["partial_frfs"]["heave"]
+    assert list(partial) == [f"wheelpan_{c}" for c in CORNERS]
+    assert list(partial["wheelpan_fl"]) == [
+        "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",
+    ]  # fmt: skip
+    assert "label" in data["frfs"]["heave"] and data["frfs"]["heave"]["label"].endswith("(multi-input H1)")
 
 
 def test_partial_frfs_equal_the_analytic_per_corner_frfs(model, analysis) -> None:
@@ -132,7 +154,7 @@ def test_equivalent_heave_frf_equals_the_analytic_heave_frf(model, analysis) -> 
     f = analysis.frfs.f_hz
     specs = {s.name: s for s in analysis.specs}
     band = (f >= 0.5) & (f <= 20.0)
-    weights = analysis.summary["mimo"]["equivalent_inputs"]
+    weights = analysis.summary.mimo.equivalent_inputs
     for name in ("heave", "pitch", "roll"):
         ref = _analytic(model, f, specs[name], ANALYTIC[name][0], 0, name)
         ok = band & (analysis.coherence[name] > 0.95)
@@ -143,7 +165,7 @@ def test_equivalent_heave_frf_equals_the_analytic_heave_frf(model, analysis) -> 
             analysis.partials[name][f"wheelpan_{c}"] * w for c, w in zip(CORNERS, weights[name], strict=True)
         )
         np.testing.assert_allclose(summed[ok], analysis.shown[name][ok], rtol=1e-9)
-        assert analysis.summary["frfs"][name]["gap_db"] < 0.05, name
+        assert analysis.summary.frfs[name].gap_db < 0.05, name
     assert specs["pitch"].unit == "rad/rad" and specs["heave"].unit == "m/m"
     assert abs(analysis.shown["heave"][np.argmin(np.abs(f - 0.6))]) == pytest.approx(1.0, abs=0.05)
 
@@ -209,11 +231,11 @@ def test_road_with_delayed_rear_takes_the_reduced_rank_path(model, tmp_path) -> 
         attachments={"car.yaml": CAR.read_bytes()},
     )
     a = analyse_session(read_session(path), ProcessOptions(plots=False, exports=False))
-    m = a.summary["mimo"]
-    assert m["inputs"] == ["wheelpan_fl", "wheelpan_fr"]
-    assert set(m["dependent_inputs"]) == {"wheelpan_rl", "wheelpan_rr"}
-    assert min(m["dependent_inputs"].values()) > 0.99
-    assert any(n.startswith("reduced rank") for n in a.summary["notes"])
+    m = a.summary.mimo
+    assert m.inputs == ("wheelpan_fl", "wheelpan_fr")
+    assert set(m.dependent_inputs) == {"wheelpan_rl", "wheelpan_rr"}
+    assert min(m.dependent_inputs.values()) > 0.99
+    assert any(n.startswith("reduced rank") for n in a.summary.notes)
     f = a.frfs.f_hz
     delay = np.exp(-2j * np.pi * f * car.wheelbase_m / speed)
     specs = {s.name: s for s in a.specs}
@@ -239,4 +261,4 @@ def test_road_with_delayed_rear_takes_the_reduced_rank_path(model, tmp_path) -> 
         mag, phase = _errors(a.shown[name], ref, ok)
         median = float(np.median(np.abs(np.abs(a.shown[name][ok]) / np.abs(ref[ok]) - 1)))
         assert median < 0.02 and mag < 0.09 and phase < 6.0, (name, median, mag, phase)
-        assert a.summary["frfs"][name]["gap_db"] < 0.2, name
+        assert a.summary.frfs[name].gap_db < 0.2, name

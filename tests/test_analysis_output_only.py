@@ -19,6 +19,7 @@ from rig.analysis.modal_id import fit_decays
 from rig.analysis.output_only import identify
 from rig.analysis.pipeline import analyse_session
 from rig.analysis.reader import read_session
+from rig.analysis.results import ModalRow
 from rig.cli import main
 from rig.io import import_log
 from rig.model import build_model, load_car
@@ -81,8 +82,8 @@ def _wheel_residues(model, poles: np.ndarray, corner: str) -> np.ndarray:
     return np.array([abs(res[np.argmin(abs(lam - p))]) for p in poles])
 
 
-def _rows(table: list[dict], method: str) -> dict[str, dict]:
-    return {r["mode"].split(" ")[0]: r for r in table if r["method"].startswith(method)}
+def _rows(table: tuple[ModalRow, ...], method: str) -> dict[str, ModalRow]:
+    return {r.mode.split(" ")[0]: r for r in table if r.method.startswith(method)}
 
 
 @pytest.mark.parametrize("source", ["hammer_candump", "hammer_motec"])
@@ -93,32 +94,32 @@ def test_hammer_per_wheel_fits_match_the_model_poles(source, sessions, model, po
     within 10 % of the nearest wheel-hop pole (it fits one damped cosine to a sum of four comparable
     wheel-hop modes: an effective value, measured here 0.1-6 % off)."""
     a = analyse_session(read_session(sessions[source]))
-    era_rows = _rows(a.modal_table, "ERA, mode dominant")
-    sdof_rows = _rows(a.modal_table, "decay fit")
+    era_rows = _rows(a.summary.modal_table, "ERA, mode dominant")
+    sdof_rows = _rows(a.summary.modal_table, "decay fit")
     hop = poles[(_hz(poles) > 12.0) & (_hz(poles) < 45.0)]
     assert hop.size == 4
     print(f"\n{source}: model wheel-hop poles " + ", ".join(f"{f:.2f}" for f in sorted(_hz(hop))) + " Hz")
     for c in CORNERS:
         era, sdof = era_rows[f"wheel_{c}"], sdof_rows[f"wheel_{c}"]
-        assert len(era["fn_measured_hz"]) == 1 and len(sdof["fn_measured_hz"]) == 1
-        fn, zeta = era["fn_measured_hz"][0], era["zeta"][0]
+        assert len(era.fn_measured_hz) == 1 and len(sdof.fn_measured_hz) == 1
+        fn, zeta = era.fn_measured_hz[0], era.zeta[0]
         k = int(np.argmin(abs(_hz(hop) - fn)))
         ref_fn, ref_zeta = _hz(hop)[k], -hop[k].real / abs(hop[k])
         residues = _wheel_residues(model, poles, c)
         share = residues[np.argmin(abs(poles - hop[k]))] / residues.max()
-        f_sdof = sdof["fn_measured_hz"][0]
+        f_sdof = sdof.fn_measured_hz[0]
         ref_sdof = _hz(hop)[np.argmin(abs(_hz(hop) - f_sdof))]
         print(
-            f"  {c}: ERA {fn:6.2f} Hz z {zeta:.3f}+-{era['zeta_std'][0]:.3f} vs model {ref_fn:6.2f} Hz z "
-            f"{ref_zeta:.3f} (residue share {share:.2f}); SDoF {f_sdof:6.2f} Hz z {sdof['zeta'][0]:.3f}"
-            f"+-{sdof['zeta_std'][0]:.3f} vs nearest {ref_sdof:6.2f} Hz"
+            f"  {c}: ERA {fn:6.2f} Hz z {zeta:.3f}+-{era.zeta_std[0]:.3f} vs model {ref_fn:6.2f} Hz z "
+            f"{ref_zeta:.3f} (residue share {share:.2f}); SDoF {f_sdof:6.2f} Hz z {sdof.zeta[0]:.3f}"
+            f"+-{sdof.zeta_std[0]:.3f} vs nearest {ref_sdof:6.2f} Hz"
         )
         assert fn == pytest.approx(ref_fn, rel=0.05)
         assert zeta == pytest.approx(ref_zeta, rel=0.15)
         assert share >= 0.25
-        assert era["fn_theory_hz"] == pytest.approx(ref_fn, rel=1e-6)
+        assert era.fn_theory_hz == pytest.approx(ref_fn, rel=1e-6)
         assert f_sdof == pytest.approx(ref_sdof, rel=0.10)
-        assert sdof["zeta_std"][0] > 0
+        assert sdof.zeta_std[0] > 0
 
 
 def test_struck_wheel_rule_drops_cross_talk(sessions) -> None:
@@ -149,18 +150,18 @@ def test_bump_run_chassis_modes(sessions, poles) -> None:
     'free' windows, measured -1.7 % and -25 %); heave and pitch (zeta 0.34 and 0.5, under a cycle to 1/e)
     are reported as not identifiable, and the output says so."""
     a = analyse_session(read_session(sessions["bump_candump"]))
-    rows = {r["mode"]: r for r in a.modal_table}
-    assert not any(r["mode"].startswith("wheel_") for r in a.modal_table)
+    rows = {r.mode: r for r in a.summary.modal_table}
+    assert not any(r.mode.startswith("wheel_") for r in a.summary.modal_table)
     roll_pole = poles[(_hz(poles) > 8) & (_hz(poles) < 14) & (-poles.real / abs(poles) < 0.1)]
     assert roll_pole.size == 1
     roll = rows["roll"]
-    print(f"\nbump roll {roll['fn_measured_hz']} Hz z {roll['zeta']} vs model {_hz(roll_pole)[0]:.2f} Hz")
-    assert roll["fn_measured_hz"][0] == pytest.approx(_hz(roll_pole)[0], rel=0.05)
-    assert roll["zeta"][0] == pytest.approx(-roll_pole[0].real / abs(roll_pole[0]), rel=0.40)
+    print(f"\nbump roll {roll.fn_measured_hz} Hz z {roll.zeta} vs model {_hz(roll_pole)[0]:.2f} Hz")
+    assert roll.fn_measured_hz[0] == pytest.approx(_hz(roll_pole)[0], rel=0.05)
+    assert roll.zeta[0] == pytest.approx(-roll_pole[0].real / abs(roll_pole[0]), rel=0.40)
     for body in ("heave", "pitch"):
-        assert rows[body]["fn_measured_hz"] == []
-        assert rows[body]["note"].startswith("not identifiable from this data")
-        assert any(n.startswith(f"{body}: not identifiable") for n in a.notes)
+        assert rows[body].fn_measured_hz == ()
+        assert rows[body].note.startswith("not identifiable from this data")
+        assert any(n.startswith(f"{body}: not identifiable") for n in a.summary.notes)
 
 
 def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> None:
@@ -179,6 +180,22 @@ def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> N
     assert main(["process", str(sessions["hammer_candump"]), "-o", str(tmp_path / "p"), "--no-plots"]) == 0
     summary = json.loads((tmp_path / "p" / "summary.json").read_text())
     assert len(summary["output_only"]["blows"]) == 4
+    # the output-only summary.json: no estimator, no FRF settings beyond the band, output-only rows
+    assert "estimator" not in summary and summary["reference_input"] is None and summary["frfs"] == {}
+    assert summary["frf"] == {
+        "nperseg": 0, "n_averages": 0, "df_hz": None, "overlap": None, "window": None, "band_hz": [0.5, 20.0],
+    }  # fmt: skip
+    assert list(summary["output_only"]) == [
+        "blows", "wheel_poles", "hop_poles", "body_poles", "road_events_s",
+    ]  # fmt: skip
+    assert list(summary["output_only"]["blows"][0]) == ["struck", "start", "t_s", "peaks_m_s2"]
+    assert summary["files"] == {"summary": "summary.json", "report": "report.md", "plots": []}
+    assert set(summary["decay_fits"]) == {f"acc_unsprung_{c}" for c in CORNERS}
+    for row in summary["modal_table"]:
+        assert list(row) == [
+            "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "method", "source", "fn_measured_hz",
+            "fn_std_hz", "zeta", "zeta_std", "note", "reliable", "unreliable_reasons",
+        ]  # fmt: skip
     assert "Modal table" in (tmp_path / "p" / "report.md").read_text()
 
 

@@ -193,7 +193,7 @@ def test_command_loss_is_counted_from_the_counter_and_agrees_with_the_logger(tmp
     for name in ("RigAeroCmd", "RigWheelpanCmdRR"):
         assert (s.messages[name].lost, s.messages[name].duplicates) == (0, 0)
     summary = s.summary()
-    assert summary["lost"] == summary["logger_lost"] == 6
+    assert summary.lost == summary.logger_lost == 6
     # Placed on the sensor grid at the right cycle: command k at t = k x 5 ms, like the sensors.
     ch = s.channels["cmd_wheelpan_fl"]
     assert ch.t0_s == pytest.approx(0.0) and ch.n == N

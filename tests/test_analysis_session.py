@@ -19,6 +19,7 @@ from rig.analysis.modal_id import CircleFit
 from rig.analysis.pipeline import ProcessOptions, analyse_session, modal_table
 from rig.analysis.reader import read_session
 from rig.analysis.report import write_outputs
+from rig.analysis.results import AnalysisSummary
 from rig.analysis.synth import simulated_session
 from rig.model import build_model, load_car
 from rig.model.frf import frf as model_frf
@@ -101,28 +102,28 @@ def test_heave_transmissibility_is_one_at_low_frequency(analysis) -> None:
 
 
 def test_model_overlay_and_gap_metric(analysis) -> None:
-    gaps = {n: v["gap_db"] for n, v in analysis.summary["frfs"].items() if v["lines_trusted"]}
+    gaps = {n: v.gap_db for n, v in analysis.summary.frfs.items() if v.lines_trusted}
     assert gaps["heave"] < 0.1 and gaps["pitch"] < 0.2
     assert all(g < 0.5 for g in gaps.values()), gaps
-    assert analysis.summary["reference_input"].startswith("wheelpan_")
+    assert analysis.summary.reference_input.startswith("wheelpan_")
 
 
 def test_modal_table_has_seed_000_form(analysis) -> None:
-    rows = {r["mode"]: r for r in analysis.modal_table}
+    rows = {r.mode: r for r in analysis.summary.modal_table}
     assert {"heave", "pitch", "roll"} <= set(rows)
     heave = rows["heave"]
     # Model pole of the heave mode: |lambda|/2pi = 4.32 Hz, zeta 0.384 (undamped K-M value 3.54 Hz).
-    assert heave["fn_undamped_hz"] == pytest.approx(3.54, abs=0.01)
-    assert len(heave["fn_measured_hz"]) == 1 and len(heave["zeta"]) == 1
+    assert heave.fn_undamped_hz == pytest.approx(3.54, abs=0.01)
+    assert len(heave.fn_measured_hz) == 1 and len(heave.zeta) == 1
     # 120 s with 4096-sample blocks: 20 averages, a clean arc -> a reliable fit, no extra peaks.
-    assert heave["reliable"] and heave["unreliable_reasons"] == [] and heave["extra_peaks_hz"] == []
+    assert heave.reliable and heave.unreliable_reasons == () and heave.extra_peaks_hz == ()
     # The circle fit of the base-excitation relative-motion FRF recovers the pole (heavily damped).
-    assert heave["fn_measured_hz"][0] == pytest.approx(heave["fn_theory_hz"], rel=0.02)
-    assert heave["zeta"][0] == pytest.approx(heave["zeta_theory"], rel=0.05)
+    assert heave.fn_measured_hz[0] == pytest.approx(heave.fn_theory_hz, rel=0.02)
+    assert heave.zeta[0] == pytest.approx(heave.zeta_theory, rel=0.05)
 
 
 @pytest.fixture(scope="module")
-def processed(analysis, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+def processed(analysis, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, AnalysisSummary]:
     """The outputs of ``rig process`` (report.write_outputs, the last step of process_session) for the
     already analysed session: reading and analysing it a second time would check nothing new."""
     out = tmp_path_factory.mktemp("processed")
@@ -132,8 +133,9 @@ def processed(analysis, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path,
 def test_process_session_writes_report_plots_and_exports(processed) -> None:
     out, summary = processed
     loaded = json.loads((out / "summary.json").read_text())
-    assert loaded["modal_table"] == summary["modal_table"]
-    assert {"frf_body.png", "nyquist_heave.png"} <= set(loaded["files"]["plots"])
+    assert loaded == summary.to_json()
+    assert loaded["modal_table"] == [r.to_json() for r in summary.modal_table]
+    assert {"frf_body.png", "nyquist_heave.png"} <= set(loaded["files"]["plots"]) == set(summary.files.plots)
     for name in loaded["files"]["plots"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (out / "report.md").read_text()
@@ -169,18 +171,18 @@ def test_modal_table_takes_one_fit_per_mode_nearest_the_pole_and_flags_unreliabl
     pole = SimpleNamespace(name="pitch", wn_hz=9.03, fn_hz=7.13, zeta=0.16, energy={})
     circles = {"pitch": [_fit(12.9), _fit(9.56), _fit(11.5)]}
     [_, pitch, _] = modal_table([pole], circles, {}, n_averages=1)
-    assert pitch["fn_measured_hz"] == [9.56] and len(pitch["zeta"]) == 1
-    assert sorted(pitch["extra_peaks_hz"]) == [11.5, 12.9]
-    assert pitch["match_band_hz"] == pytest.approx([0.6 * 9.03, 1.6 * 9.03])
-    assert not pitch["reliable"] and "1 average" in pitch["unreliable_reasons"][0]
+    assert pitch.fn_measured_hz == (9.56,) and len(pitch.zeta) == 1
+    assert sorted(pitch.extra_peaks_hz) == [11.5, 12.9]
+    assert pitch.match_band_hz == pytest.approx((0.6 * 9.03, 1.6 * 9.03))
+    assert not pitch.reliable and "1 average" in pitch.unreliable_reasons[0]
     [_, ok, _] = modal_table([pole], circles, {}, n_averages=20)
-    assert ok["reliable"] and ok["unreliable_reasons"] == []
+    assert ok.reliable and ok.unreliable_reasons == ()
     [_, short, _] = modal_table([pole], {"pitch": [_fit(9.5, n_points=6)]}, {}, n_averages=20)
-    assert not short["reliable"] and "arc has 6 points" in short["unreliable_reasons"][0]
+    assert not short.reliable and "arc has 6 points" in short.unreliable_reasons[0]
     [_, ragged, _] = modal_table([pole], {"pitch": [_fit(9.5, residual_rel=0.16)]}, {}, n_averages=20)
-    assert not ragged["reliable"] and "off the circle by 16%" in ragged["unreliable_reasons"][0]
+    assert not ragged.reliable and "off the circle by 16%" in ragged.unreliable_reasons[0]
     [_, far, _] = modal_table([pole], {"pitch": [_fit(20.0)]}, {}, n_averages=20)
-    assert far["fn_measured_hz"] == [] and far["extra_peaks_hz"] == [20.0] and not far["reliable"]
+    assert far.fn_measured_hz == () and far.extra_peaks_hz == (20.0,) and not far.reliable
 
 
 def test_short_session_notes_one_average_and_reports_no_band_edge_peaks(tmp_path: Path) -> None:
@@ -188,14 +190,71 @@ def test_short_session_notes_one_average_and_reports_no_band_edge_peaks(tmp_path
     every mode has at most one measured fn, none reliable; no FRF or half-power peak on a band edge."""
     path = simulated_session(tmp_path / "short.mcap", CAR, duration_s=4.0, kind="pitch", jitter_s=0.02)
     a = analyse_session(read_session(path))
-    assert a.summary["frf"]["n_averages"] == 1
-    assert any(n.startswith("n_averages = 1: a 4.0 s record with 8 s blocks") for n in a.notes)
-    assert all(len(r["fn_measured_hz"]) <= 1 and not r["reliable"] for r in a.modal_table)
-    assert a.summary["session"]["lost"] == a.summary["session"]["logger_lost"] == 0
+    assert a.summary.frf.n_averages == 1
+    assert any(n.startswith("n_averages = 1: a 4.0 s record with 8 s blocks") for n in a.summary.notes)
+    assert all(len(r.fn_measured_hz) <= 1 and not r.reliable for r in a.summary.modal_table)
+    assert a.summary.session.lost == a.summary.session.logger_lost == 0
     f = a.frfs.f_hz
     band = f[(f >= 0.5) & (f <= 20.0)]
     edge = (band[0], band[-1])
-    for picks in a.peaks.values():
+    for picks in a.summary.half_power.values():
         assert all(edge[0] < p.fn_hz < edge[1] for p in picks)
-    for v in a.summary["frfs"].values():
-        assert not np.isfinite(v["peak_f_hz"]) or edge[0] < v["peak_f_hz"] < edge[1]
+    for v in a.summary.frfs.values():
+        assert not np.isfinite(v.peak_f_hz) or edge[0] < v.peak_f_hz < edge[1]
+
+
+# summary.json keys, as documented in rig.analysis.results (and read by users and other tests)
+SUMMARY_KEYS = [
+    "session", "car", "reference_input", "input_quantity", "fs_hz", "frf", "estimator", "frfs",
+    "modal_table", "circle_fits", "half_power", "decay_fits", "theory_modes", "notes",
+]  # fmt: skip
+SESSION_KEYS = [
+    "path", "file_bytes", "bytes_read", "truncated", "read_error", "roles", "messages", "frames", "lost",
+    "logger_lost", "duration_s", "metadata", "attachments",
+]  # fmt: skip
+FRF_KEYS = [
+    "label", "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",
+]  # fmt: skip
+FRF_ROW_KEYS = [
+    "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "method", "source", "match_band_hz",
+    "fn_measured_hz", "zeta", "zeta_std", "extra_peaks_hz", "reliable", "unreliable_reasons",
+]  # fmt: skip
+
+
+def test_summary_json_has_the_documented_keys_and_no_nan(analysis) -> None:
+    """AnalysisSummary.to_json: the summary.json keys and nesting, NaN as null (json with allow_nan=False)."""
+    import dataclasses
+
+    s = analysis.summary
+    heave = dataclasses.replace(s.frfs["heave"], gap_db=float("nan"), peak_f_hz=float("inf"))
+    data = dataclasses.replace(s, frfs={**s.frfs, "heave": heave}).to_json()
+    json.dumps(data, allow_nan=False)
+    assert list(data) == SUMMARY_KEYS
+    assert list(data["session"]) == SESSION_KEYS and data["session"]["path"] == s.session.path
+    assert list(data["frf"]) == [
+        "nperseg", "n_averages", "df_hz", "overlap", "window", "band_hz", "coherence_min",
+    ]  # fmt: skip
+    assert data["frf"]["nperseg"] == 4096 and data["frf"]["band_hz"] == [0.5, 20.0]
+    assert data["estimator"] == "h1" and data["reference_input"].startswith("wheelpan_")
+    assert all(list(v) == FRF_KEYS for v in data["frfs"].values())
+    assert data["frfs"]["heave"]["gap_db"] is None and data["frfs"]["heave"]["peak_f_hz"] is None
+    assert all(list(r) == FRF_ROW_KEYS for r in data["modal_table"])
+    fit = data["circle_fits"]["heave"][0]
+    assert isinstance(fit["center"], list) and len(fit["center"]) == 2 and fit["damping_form"] == "viscous"
+    assert {"fn_hz", "zeta", "peak_magnitude", "f1_hz", "f2_hz"} == set(data["half_power"]["heave"][0])
+    assert {m["name"] for m in data["theory_modes"]} >= {"heave", "pitch", "roll"}
+    assert all(list(m) == ["name", "fn_hz", "fn_undamped_hz", "zeta"] for m in data["theory_modes"])
+    assert "files" not in data and "mimo" not in data and "output_only" not in data
+
+
+def test_rig_modal_json_prints_one_object(heave_session, analysis, capsys) -> None:
+    """``rig modal --json``: one JSON object, the modal table and the theory modes as in summary.json."""
+    from rig.cli import main
+
+    assert main(["modal", str(heave_session), "--json", "--nperseg", "4096"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert list(printed) == ["modal_table", "theory_modes"]
+    expected = analysis.summary.to_json()
+    assert printed["modal_table"] == expected["modal_table"]
+    assert printed["theory_modes"] == expected["theory_modes"]
+    assert [r["mode"] for r in printed["modal_table"]][:3] == ["heave", "pitch", "roll"]

@@ -37,15 +37,17 @@ import numpy as np
 from scipy import optimize, signal
 
 from rig.analysis.frf import convert_order
+from rig.analysis.results import JsonFields
 from rig.errors import ConfigError
 
 DAMPING_FORMS = ("viscous", "hysteretic")
 
 
 @dataclass(frozen=True)
-class CircleFit:
+class CircleFit(JsonFields):
     """One mode from the circle fit. ``zeta_std``: spread of the per-pair estimates;
-    ``residual_rel``: RMS distance of the arc points from the circle over its radius."""
+    ``residual_rel``: RMS distance of the arc points from the circle over its radius. JSON: the fields,
+    ``center`` and ``diameter`` as ``[re, im]``."""
 
     fn_hz: float
     zeta: float
@@ -62,7 +64,7 @@ class CircleFit:
 
 
 @dataclass(frozen=True)
-class PeakPick:
+class PeakPick(JsonFields):
     """Half-power (-3 dB) estimate of one peak: zeta = (f2 - f1) / (2 fn).
 
     ``f1_hz``/``f2_hz``: the half-power points, None where the magnitude does not fall to half power
@@ -77,7 +79,7 @@ class PeakPick:
 
 
 @dataclass(frozen=True)
-class DecayFit:
+class DecayFit(JsonFields):
     """Single-DoF free-decay fit of one blow, with 1-sigma uncertainties from the covariance."""
 
     fn_hz: float

@@ -41,8 +41,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import signal
@@ -50,10 +51,14 @@ from scipy import signal
 from rig.analysis.frf import FrfSet
 from rig.analysis.modal_id import DecayFit, fit_decay
 from rig.analysis.reader import Session
+from rig.analysis.results import AnalysisSummary, FrfSettings, JsonFields, ModalRow, TheoryMode
 from rig.core.corners import CORNERS
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model
 from rig.model.modal import Mode, modes
+
+if TYPE_CHECKING:
+    from rig.analysis.pipeline import Analysis
 
 HOP_BAND_HZ = (12.0, 45.0)
 BODY_BAND_HZ = (1.0, 14.0)
@@ -84,7 +89,7 @@ class OutputOnlyOptions:
 
 
 @dataclass(frozen=True)
-class Blow:
+class Blow(JsonFields):
     """One hammer blow: ``start`` index of the struck wheel's peak, ``peaks_m_s2`` per wheel."""
 
     struck: str
@@ -94,7 +99,7 @@ class Blow:
 
 
 @dataclass(frozen=True)
-class StablePole:
+class StablePole(JsonFields):
     """A pole found at several ERA model orders: medians over the orders, 1-sigma uncertainties
     (spread over the orders or jackknife, :func:`jackknifed_poles`), its contribution per window and
     channel (m/s^2 or rad/s) and ``weight`` (contributions relative to each channel's peak, summed)."""
@@ -108,16 +113,29 @@ class StablePole:
     weight: float
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class OutputOnlyResult:
-    """Blows, fits and body poles of one session."""
+    """Blows, fits and poles of one session: the struck-wheel decay fits by role, each blow's ERA pole
+    dominant at its struck wheel (by role), every stable wheel-hop pole of the blows, the body poles
+    after the road events and those events' times (s)."""
 
-    blows: list[Blow] = field(default_factory=list)
-    decays: dict[str, list[DecayFit]] = field(default_factory=dict)
-    wheel_poles: dict[str, list[StablePole]] = field(default_factory=dict)
-    hop_poles: list[StablePole] = field(default_factory=list)
-    body_poles: list[StablePole] = field(default_factory=list)
-    road_events_s: list[float] = field(default_factory=list)
+    blows: tuple[Blow, ...] = ()
+    decays: dict[str, tuple[DecayFit, ...]] = field(default_factory=dict)
+    wheel_poles: dict[str, tuple[StablePole, ...]] = field(default_factory=dict)
+    hop_poles: tuple[StablePole, ...] = ()
+    body_poles: tuple[StablePole, ...] = ()
+    road_events_s: tuple[float, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        """summary.json's ``output_only`` block: everything but ``decays``, which summary.json lists
+        as ``decay_fits`` (rig.analysis.results.AnalysisSummary)."""
+        return {
+            "blows": [b.to_json() for b in self.blows],
+            "wheel_poles": {k: [p.to_json() for p in v] for k, v in self.wheel_poles.items()},
+            "hop_poles": [p.to_json() for p in self.hop_poles],
+            "body_poles": [p.to_json() for p in self.body_poles],
+            "road_events_s": list(self.road_events_s),
+        }
 
 
 def find_events(
@@ -336,13 +354,12 @@ def jackknifed_poles(
 def identify(session: Session, options: OutputOnlyOptions | None = None) -> OutputOnlyResult:
     """Blows, struck-wheel decay fits, ERA wheel poles and ERA body poles (module docstring)."""
     o = options or OutputOnlyOptions()
-    res = OutputOnlyResult()
     uns = [f"acc_unsprung_{c}" for c in CORNERS if f"acc_unsprung_{c}" in session.channels]
     body = [
         r for r in (*(f"acc_sprung_{c}" for c in CORNERS), "gyro_pitch", "gyro_roll") if r in session.channels
     ]
     if not uns:
-        return res
+        return OutputOnlyResult()
     roles = uns + body
     t, values = session.aligned(roles)
     fs_hz = 1.0 / float(t[1] - t[0])
@@ -350,11 +367,10 @@ def identify(session: Session, options: OutputOnlyOptions | None = None) -> Outp
     blows, road = classify_blows(
         {r[len("acc_unsprung_") :]: sig[r] for r in uns}, fs_hz, t0_s=float(t[0]), options=o
     )
-    res.blows = blows
-    res.road_events_s = [float(t[p]) for p in road]
     acc = [r for r in roles if r.startswith("acc_")]
     y_all = np.stack([sig[r] for r in acc])
     n = round(o.era_window_s * fs_hz)
+    decays: dict[str, list[DecayFit]] = {}
     for b in blows:
         role = f"acc_unsprung_{b.struck}"
         x = sig[role]
@@ -362,10 +378,12 @@ def identify(session: Session, options: OutputOnlyOptions | None = None) -> Outp
             x, b.start, fs_hz, end_level=o.end_level, min_s=o.min_decay_s, max_s=o.max_decay_s
         )
         with contextlib.suppress(ConfigError, ValueError, np.linalg.LinAlgError):
-            res.decays.setdefault(role, []).append(fit_decay(x[b.start : stop], fs_hz, t_start_s=b.t_s))
+            decays.setdefault(role, []).append(fit_decay(x[b.start : stop], fs_hz, t_start_s=b.t_s))
     full = [b for b in blows if b.start + n <= y_all.shape[-1]]
+    hop_poles: list[StablePole] = []
+    wheel_poles: dict[str, list[StablePole]] = {}
     if full:
-        res.hop_poles = jackknifed_poles(
+        hop_poles = jackknifed_poles(
             [y_all[:, b.start : b.start + n] for b in full],
             fs_hz,
             acc,
@@ -375,9 +393,10 @@ def identify(session: Session, options: OutputOnlyOptions | None = None) -> Outp
         )
         for w, b in enumerate(full):
             role = f"acc_unsprung_{b.struck}"
-            if res.hop_poles:
-                top = max(res.hop_poles, key=lambda p, w=w, role=role: p.contribution[w][role])
-                res.wheel_poles.setdefault(role, []).append(top)
+            if hop_poles:
+                top = max(hop_poles, key=lambda p, w=w, role=role: p.contribution[w][role])
+                wheel_poles.setdefault(role, []).append(top)
+    body_poles: list[StablePole] = []
     if body and road:
         q = max(1, int(fs_hz // o.body_fs_hz))
         yb = np.stack([sig[r] for r in body])
@@ -387,32 +406,36 @@ def identify(session: Session, options: OutputOnlyOptions | None = None) -> Outp
         starts = [(p + round(o.bump_settle_s * fs_hz)) // q for p in road]
         wins = [yb[:, a : a + nb] for a in starts if a + nb <= yb.shape[-1]]
         if wins:
-            res.body_poles = jackknifed_poles(
+            body_poles = jackknifed_poles(
                 wins, fb, body, band_hz=BODY_BAND_HZ, rows=round(o.body_rows_s * fb), options=o
             )
-    return res
+    return OutputOnlyResult(
+        blows=tuple(blows),
+        decays={k: tuple(v) for k, v in decays.items()},
+        wheel_poles={k: tuple(v) for k, v in wheel_poles.items()},
+        hop_poles=tuple(hop_poles),
+        body_poles=tuple(body_poles),
+        road_events_s=tuple(float(t[p]) for p in road),
+    )
 
 
 def _nearest(theory: list[Mode], fn_hz: float) -> Mode | None:
     return min(theory, key=lambda m: abs(m.wn_hz - fn_hz)) if theory else None
 
 
-def _row(mode: str, m: Mode | None, method: str, source: str, fits: list[Any], note: str) -> dict[str, Any]:
-    return {
-        "mode": mode,
-        "fn_theory_hz": m.wn_hz if m else None,
-        "fn_undamped_hz": m.fn_hz if m else None,
-        "zeta_theory": m.zeta if m else None,
-        "method": method,
-        "source": source,
-        "fn_measured_hz": [x.fn_hz for x in fits],
-        "fn_std_hz": [x.fn_std_hz for x in fits],
-        "zeta": [x.zeta for x in fits],
-        "zeta_std": [x.zeta_std for x in fits],
-        "note": note,
-        "reliable": bool(fits),
-        "unreliable_reasons": [] if fits else [note],
-    }
+def _row(mode: str, m: Mode | None, method: str, source: str, fits: Sequence[Any], note: str) -> ModalRow:
+    """An output-only table row (rig.analysis.results.ModalRow): fn with its 1-sigma, and ``note`` saying
+    what the numbers are, or why there are none (then the row's one unreliable reason)."""
+    return ModalRow.of(
+        mode,
+        m,
+        fits,
+        method=method,
+        source=source,
+        reasons=() if fits else (note,),
+        fn_std_hz=tuple(x.fn_std_hz for x in fits),
+        note=note,
+    )
 
 
 def _assign(poles: list[StablePole], theory: list[Mode], *, tol: float) -> dict[str, StablePole]:
@@ -425,8 +448,8 @@ def _assign(poles: list[StablePole], theory: list[Mode], *, tol: float) -> dict[
     return out
 
 
-def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[dict[str, Any]], list[str]]:
-    """Seed 000 table rows (the keys of rig.analysis.pipeline.modal_table plus ``fn_std_hz`` and
+def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[ModalRow], list[str]]:
+    """Seed 000 table rows (output-only rows of rig.analysis.results.ModalRow: ``fn_std_hz`` and
     ``note``) and notes saying what each number is."""
     hops = [m for m in theory if m.name.startswith("wheel_hop")]
     bodies = [m for m in theory if m.name in BODY_MODES]
@@ -522,10 +545,10 @@ def analyse_output_only(
     notes: list[str],
     band_hz: tuple[float, float],
     options: OutputOnlyOptions | None = None,
-) -> Any:
+) -> Analysis:
     """rig.analysis.pipeline.Analysis of a session without input channels (module docstring): no
     FRFs, the modal table from blows and road events."""
-    from rig.analysis.pipeline import Analysis, theory_modes_summary
+    from rig.analysis.pipeline import Analysis
 
     if not any(r.startswith("acc_unsprung_") for r in session.channels):
         raise ConfigError(
@@ -559,51 +582,34 @@ def analyse_output_only(
         nperseg=0,
         n_averages=0,
     )
-    summary = {
-        "session": session.summary(),
-        "car": car.name if car else None,
-        "reference_input": None,
-        "input_quantity": "none (output-only)",
-        "fs_hz": None,
-        "frf": {
-            "nperseg": 0,
-            "n_averages": 0,
-            "df_hz": float("nan"),
-            "overlap": None,
-            "window": None,
-            "band_hz": list(band_hz),
-        },
-        "frfs": {},
-        "modal_table": table,
-        "circle_fits": {},
-        "half_power": {},
-        "decay_fits": {k: [vars(d) for d in v] for k, v in res.decays.items()},
-        "output_only": {
-            "blows": [vars(b) for b in res.blows],
-            "wheel_poles": {k: [vars(p) for p in v] for k, v in res.wheel_poles.items()},
-            "hop_poles": [vars(p) for p in res.hop_poles],
-            "body_poles": [vars(p) for p in res.body_poles],
-            "road_events_s": res.road_events_s,
-        },
-        "theory_modes": theory_modes_summary(theory),
-        "notes": notes,
-    }
+    summary = AnalysisSummary(
+        session=session.summary(),
+        car=car.name if car else None,
+        reference_input=None,
+        input_quantity="none (output-only)",
+        fs_hz=None,
+        frf=FrfSettings(
+            nperseg=0, n_averages=0, df_hz=float("nan"), overlap=None, window=None, band_hz=band_hz
+        ),
+        estimator=None,
+        frfs={},
+        modal_table=tuple(table),
+        circle_fits={},
+        half_power={},
+        decay_fits=res.decays,
+        output_only=res,
+        theory_modes=tuple(TheoryMode.of(m) for m in theory),
+        notes=tuple(notes),
+    )
     return Analysis(
         session=session,
         car=car,
         model=model,
-        reference="",
-        input_quantity="none",
         frfs=empty,
         specs=[],
         shown={},
         coherence={},
         model_shown={},
-        circle_fits={},
         fit_frfs={},
-        peaks={},
-        decays=res.decays,
-        modal_table=table,
-        notes=notes,
         summary=summary,
     )

@@ -45,6 +45,14 @@ from rig.analysis.modal_id import (
     half_power,
 )
 from rig.analysis.reader import Session
+from rig.analysis.results import (
+    AnalysisSummary,
+    FrfSettings,
+    FrfSummary,
+    MimoSummary,
+    ModalRow,
+    TheoryMode,
+)
 from rig.daq.format import ATTACH_CAR
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
@@ -69,29 +77,66 @@ class ProcessOptions:
     exports: bool = True
 
 
-@dataclass
+@dataclass(frozen=True)
 class Analysis:
-    """Everything computed from one session (shapes: frequency last)."""
+    """Everything computed from one session (shapes: frequency last): the FRF estimate, the FRFs as
+    shown (by spec name: FRF, coherence, model overlay, the form each modal fit used, and for a
+    multi-input estimate the partial FRFs by input role) and ``summary``, the typed summary.json
+    (reference, estimator, FRF peaks and gaps, modal fits and table, notes)."""
 
     session: Session
     car: CarConfig | None
     model: Model | None
-    reference: str
-    input_quantity: str
     frfs: FrfSet
     specs: list[FrfSpec]
     shown: dict[str, np.ndarray]
     coherence: dict[str, np.ndarray]
     model_shown: dict[str, np.ndarray]
-    circle_fits: dict[str, list[CircleFit]]
     fit_frfs: dict[str, tuple[np.ndarray, int, int]]
-    peaks: dict[str, list[PeakPick]]
-    decays: dict[str, list[DecayFit]]
-    modal_table: list[dict[str, Any]]
-    notes: list[str]
-    summary: dict[str, Any]
-    estimator: str = "h1"
+    summary: AnalysisSummary
     partials: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class AnalysisContext:
+    """The session-wide state of one FRF analysis, handed from :func:`analyse_session` to the
+    multi-input estimate (:func:`_mimo`, :func:`_mimo_views`) and to :func:`_finish`.
+
+    Every signal is on one grid ``t`` (s, ``(n,)``) sampled at ``fs_hz``: ``signals`` holds the input
+    and output roles, ``derived`` the seed 002 channels (rig.analysis.frf.derived_signals) the FRFs
+    are estimated for. ``inputs`` maps each moving input role to its model input (``FL`` .. ``RR``,
+    ``f_<actuator>``); ``reference`` is the role every single-input FRF is relative to, ``quantity``
+    what it is (``displacement`` or ``force``). ``notes`` collects what the analysis has to say as it
+    goes (the one mutable part)."""
+
+    session: Session
+    options: ProcessOptions
+    car: CarConfig | None
+    model: Model | None
+    t: np.ndarray
+    fs_hz: float
+    signals: dict[str, np.ndarray]
+    inputs: dict[str, str]
+    outputs: list[str]
+    reference: str
+    quantity: str
+    derived: dict[str, np.ndarray]
+    notes: list[str]
+
+    @property
+    def band_hz(self) -> tuple[float, float]:
+        """The analysis band (Hz) of the FRF options."""
+        return (self.options.frf.f_min_hz, self.options.frf.f_max_hz)
+
+    @property
+    def names(self) -> list[str]:
+        """The derived channels, in estimation order."""
+        return list(self.derived)
+
+    @property
+    def output_orders(self) -> list[int]:
+        """Derivative order of each derived channel as measured (2: acceleration, 0: displacement/force)."""
+        return [2 if n.endswith("_acc") or n.startswith("acc_") else 0 for n in self.derived]
 
 
 def nominal_car(session: Session, car_path: str | None = None) -> CarConfig | None:
@@ -204,42 +249,42 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     if spread[reference] <= 0:
         raise ConfigError(f"{session.path}: reference input {reference} does not move (std 0)")
     quantity = "force" if reference.startswith("cmd_aero_") else "displacement"
-    derived = derived_signals({r: sig[r] for r in outputs}, geometry)
-    names = list(derived)
-    output_orders = [2 if n.endswith("_acc") or n.startswith("acc_") else 0 for n in names]
-    band = (fo.f_min_hz, fo.f_max_hz)
+    ctx = AnalysisContext(
+        session=session,
+        options=opts,
+        car=car,
+        model=model,
+        t=t,
+        fs_hz=fs_hz,
+        signals=sig,
+        inputs=inputs,
+        outputs=outputs,
+        reference=reference,
+        quantity=quantity,
+        derived=derived_signals({r: sig[r] for r in outputs}, geometry),
+        notes=notes,
+    )
     wheels = [r for r in inputs if r in wheel and spread[r] > 1e-3 * spread[reference]]
-    mimo = None
-    if quantity == "displacement" and len(wheels) >= 2:
-        mimo = _mimo(sig, wheels, inputs, derived, names, output_orders, fs_hz, fo, model, band, notes)
+    mimo = _mimo(ctx, wheels) if quantity == "displacement" and len(wheels) >= 2 else None
     if mimo is not None:
-        frfs, mimo_info, model_weights = mimo
-        views = _mimo_views(frfs, names, inputs, model, quantity, mimo_info, model_weights)
-        return _finish(session, opts, car, model, t, fs_hz, sig, outputs, reference, quantity, views, notes)
+        return _finish(ctx, _mimo_views(ctx, *mimo))
     frfs = estimate_frf(
         sig[reference][None],
-        np.stack([derived[n] for n in names]),
+        np.stack([ctx.derived[n] for n in ctx.names]),
         fs_hz,
         options=fo,
         input_names=[reference],
-        output_names=names,
+        output_names=ctx.names,
         input_orders=[0],
-        output_orders=output_orders,
+        output_orders=ctx.output_orders,
     )
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
     weights = input_weights(sig, reference, {r: inputs[r] for r in excited}, fs_hz, options=fo)
-    specs = frf_specs(names, input_quantity=quantity)
+    specs = frf_specs(ctx.names, input_quantity=quantity)
     shown = {s.name: shown_frf(frfs, s, reference) for s in specs}
     coh = {s.name: frfs.coherence[frfs.index(s.channel, reference)] for s in specs}
     model_shown = compare.model_frfs(model, frfs.f_hz, specs, weights) if model is not None else {}
-    views = FrfViews(frfs, specs, shown, coh, model_shown, {s.name: weights for s in specs})
-    return _finish(session, opts, car, model, t, fs_hz, sig, outputs, reference, quantity, views, notes)
-
-
-def theory_modes_summary(theory: Sequence[Mode]) -> list[dict[str, Any]]:
-    """The nominal model's modes as summary.json lists them: pole |lambda|/2 pi as ``fn_hz``, the
-    undamped natural frequency as ``fn_undamped_hz``."""
-    return [{"name": m.name, "fn_hz": m.wn_hz, "fn_undamped_hz": m.fn_hz, "zeta": m.zeta} for m in theory]
+    return _finish(ctx, FrfViews(frfs, specs, shown, coh, model_shown, {s.name: weights for s in specs}))
 
 
 def _frf_summary(
@@ -248,7 +293,10 @@ def _frf_summary(
     h_model: np.ndarray | None,
     coherence: np.ndarray,
     fo: FrfOptions,
-) -> dict[str, Any]:
+    *,
+    label: str | None,
+    unit: str,
+) -> FrfSummary:
     """Peak, gap to the model and coherence statistics of one shown FRF over the analysis band."""
     band = (fo.f_min_hz, fo.f_max_hz)
     in_band = (f_hz >= band[0]) & (f_hz <= band[1])
@@ -259,13 +307,15 @@ def _frf_summary(
         if h_model is not None
         else float("nan")
     )
-    return {
-        "peak_f_hz": pf,
-        "peak_magnitude": pm,
-        "gap_db": gap,
-        "coherence_mean_in_band": float(np.mean(coherence[in_band])) if in_band.any() else float("nan"),
-        "lines_trusted": int(ok.sum()),
-    }
+    return FrfSummary(
+        label=label,
+        unit=unit,
+        peak_f_hz=pf,
+        peak_magnitude=pm,
+        gap_db=gap,
+        coherence_mean_in_band=float(np.mean(coherence[in_band])) if in_band.any() else float("nan"),
+        lines_trusted=int(ok.sum()),
+    )
 
 
 def input_weights(
@@ -321,18 +371,8 @@ def road_inputs(
 
 
 def _mimo(
-    sig: dict[str, np.ndarray],
-    wheels: list[str],
-    inputs: dict[str, str],
-    derived: dict[str, np.ndarray],
-    names: list[str],
-    output_orders: list[int],
-    fs_hz: float,
-    fo: FrfOptions,
-    model: Model | None,
-    band: tuple[float, float],
-    notes: list[str],
-) -> tuple[FrfSet, dict[str, Any], dict[str, dict[str, Any]]] | None:
+    ctx: AnalysisContext, wheels: list[str]
+) -> tuple[FrfSet, MimoSummary, dict[str, dict[str, np.ndarray]]] | None:
     """Multi-input H1 over the moving wheelpans when they are not fully coherent with each other
     (rig.analysis.frf.estimate_mimo_frf), with the equivalent heave/pitch/roll inputs of
     rig.model.frf.input_vectors; None (single-input path) when every pair is coherent.
@@ -344,12 +384,14 @@ def _mimo(
     response per unit selected input with the dependent inputs moving as they did, and the model
     overlay is the model driven the same way (``H_model [I; T]``). Also returns, per input or
     combination, the model input weights (``FL`` .. ``RR`` -> ``(freq,)``) that reproduce it."""
+    sig, inputs, model, notes = ctx.signals, ctx.inputs, ctx.model, ctx.notes
+    fs_hz, fo, band = ctx.fs_hz, ctx.options.frf, ctx.band_hz
     selected, dependent, low = road_inputs(sig, wheels, fs_hz, options=fo)
     if not selected:
         return None
     x = np.stack([sig[r] for r in selected])
     transfer: dict[str, np.ndarray] = {}
-    dep_info: dict[str, Any] = {}
+    dep_info: dict[str, float] = {}
     if dependent:
         dep = estimate_mimo_frf(x, np.stack([sig[r] for r in dependent]), fs_hz, options=fo)
         in_band = (dep.frfs.f_hz >= band[0]) & (dep.frfs.f_hz <= band[1])
@@ -383,13 +425,13 @@ def _mimo(
         combos["heave"] = np.ones(len(selected))
     est = estimate_mimo_frf(
         x,
-        np.stack([derived[n] for n in names]),
+        np.stack([ctx.derived[n] for n in ctx.names]),
         fs_hz,
         options=fo,
         input_names=selected,
-        output_names=names,
+        output_names=ctx.names,
         input_orders=[0] * len(selected),
-        output_orders=output_orders,
+        output_orders=ctx.output_orders,
         combinations=combos,
     )
     f_hz = est.frfs.f_hz
@@ -428,17 +470,16 @@ def _mimo(
             f"number > {est.cond_max:g} (median {float(np.median(cond_band)):.3g} in band): the inputs there "
             "are too nearly dependent to separate (e.g. one road component per line)"
         )
-    info = {
-        "estimator": "mimo_h1",
-        "inputs": selected,
-        "dependent_inputs": dep_info,
-        "equivalent_inputs": {k: [float(v) for v in u.real] for k, u in combos.items()},
-        "input_pair_coherence_median_min": low,
-        "cond_max": est.cond_max,
-        "lines_in_band": int(in_band.sum()),
-        "lines_excluded": excluded,
-        "condition_median_in_band": float(np.median(cond_band)) if cond_band.size else float("nan"),
-    }
+    info = MimoSummary(
+        inputs=tuple(selected),
+        dependent_inputs=dep_info,
+        equivalent_inputs={k: tuple(float(v) for v in u.real) for k, u in combos.items()},
+        input_pair_coherence_median_min=low,
+        cond_max=est.cond_max,
+        lines_in_band=int(in_band.sum()),
+        lines_excluded=excluded,
+        condition_median_in_band=float(np.median(cond_band)) if cond_band.size else float("nan"),
+    )
     return est.frfs, info, model_weights
 
 
@@ -452,11 +493,16 @@ def _spans_new_direction(u: np.ndarray, others: Any, tol: float = 1e-6) -> bool:
     return True
 
 
+Partial = tuple[str, np.ndarray, np.ndarray | None, np.ndarray]
+"""A partial FRF of a multi-input estimate: unit, FRF, model overlay (None without a model), coherence."""
+
+
 @dataclass(frozen=True)
 class FrfViews:
     """What the single- and multi-input paths hand to :func:`_finish`: the estimate, the FRFs shown
     (by spec name: FRF, coherence, model overlay, model input weights) and, for a multi-input
-    estimate, its summary and the partial FRFs against every wheelpan."""
+    estimate, its summary and the partial FRFs against every wheelpan (name -> input role ->
+    :data:`Partial`)."""
 
     frfs: FrfSet
     specs: list[FrfSpec]
@@ -464,28 +510,26 @@ class FrfViews:
     coherence: dict[str, np.ndarray]
     model: dict[str, np.ndarray]
     weights: dict[str, dict[str, np.ndarray]]
-    mimo_info: dict[str, Any] | None = None
-    partials: dict[str, dict[str, Any]] | None = None
+    mimo_info: MimoSummary | None = None
+    partials: dict[str, dict[str, Partial]] | None = None
 
 
 def _mimo_views(
+    ctx: AnalysisContext,
     frfs: FrfSet,
-    names: list[str],
-    inputs: dict[str, str],
-    model: Model | None,
-    quantity: str,
-    mimo_info: dict[str, Any],
-    model_weights: dict[str, dict[str, Any]],
+    mimo_info: MimoSummary,
+    model_weights: dict[str, dict[str, np.ndarray]],
 ) -> FrfViews:
     """Shown FRFs of a multi-input estimate: body FRFs (heave, pitch, roll) against their equivalent
     input (per unit road heave in m, road pitch and roll in rad), corner FRFs against their own
     wheelpan (or, for a dependent wheelpan, the selected one it follows most), every FRF also
     against every selected wheelpan (``partials``: name -> input role -> FRF)."""
-    wheels = list(mimo_info["inputs"])
-    base = frf_specs(names, input_quantity=quantity)
+    inputs, model = ctx.inputs, ctx.model
+    wheels = list(mimo_info.inputs)
+    base = frf_specs(ctx.names, input_quantity=ctx.quantity)
     own = {inputs[r]: r for r in wheels}
     follows: dict[str, str] = {}  # dependent corner input -> the selected input it follows most
-    for r in mimo_info.get("dependent_inputs", {}):
+    for r in mimo_info.dependent_inputs:
         strength = {s: float(np.nanmedian(np.abs(model_weights[s][inputs[r]]))) for s in wheels}
         follows[inputs[r]] = max(strength, key=lambda s: strength[s])
     specs: list[FrfSpec] = []
@@ -493,7 +537,7 @@ def _mimo_views(
     coh: dict[str, np.ndarray] = {}
     model_shown: dict[str, np.ndarray] = {}
     spec_weights: dict[str, dict[str, np.ndarray]] = {}
-    partials: dict[str, dict[str, Any]] = {}
+    partials: dict[str, dict[str, Partial]] = {}
     for s in base:
         corner = s.name.rsplit("_", 1)[-1]
         if s.name in ("heave", "pitch", "roll"):
@@ -529,40 +573,25 @@ def _mimo_views(
     return FrfViews(frfs, specs, shown, coh, model_shown, spec_weights, mimo_info, partials)
 
 
-def _finish(
-    session: Session,
-    opts: ProcessOptions,
-    car: CarConfig | None,
-    model: Model | None,
-    t: np.ndarray,
-    fs_hz: float,
-    sig: dict[str, np.ndarray],
-    outputs: list[str],
-    reference: str,
-    quantity: str,
-    views: FrfViews,
-    notes: list[str],
-) -> Analysis:
+def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     """Peaks, gaps, modal fits, modal table and summary shared by the single- and multi-input paths."""
     frfs, specs, shown, coh = views.frfs, views.specs, views.shown, views.coherence
-    model_shown, spec_weights = views.model, views.weights
-    mimo_info, partials = views.mimo_info, views.partials
-    fo = opts.frf
+    fo = ctx.options.frf
     f_hz = frfs.f_hz
-    band = (fo.f_min_hz, fo.f_max_hz)
+    band = ctx.band_hz
+    notes = ctx.notes
     frf_summary = {
-        s.name: {
-            "label": s.label,
-            "unit": s.unit,
-            **_frf_summary(f_hz, shown[s.name], model_shown.get(s.name), coh[s.name], fo),
-        }
+        s.name: _frf_summary(
+            f_hz, shown[s.name], views.model.get(s.name), coh[s.name], fo, label=s.label, unit=s.unit
+        )
         for s in specs
     }
     partial_summary = {
         name: {
-            r: {"unit": unit, **_frf_summary(f_hz, h, hm, c, fo)} for r, (unit, h, hm, c) in per_input.items()
+            r: _frf_summary(f_hz, h, hm, c, fo, label=None, unit=unit)
+            for r, (unit, h, hm, c) in per_input.items()
         }
-        for name, per_input in (partials or {}).items()
+        for name, per_input in (views.partials or {}).items()
     }
     circles: dict[str, list[CircleFit]] = {}
     peaks: dict[str, list[PeakPick]] = {}
@@ -571,7 +600,7 @@ def _finish(
         if s.name not in MODAL_FRFS:
             continue
         h_fit, out_order, in_order = fit_frfs[s.name] = modal_form(
-            s, shown[s.name], f_hz, spec_weights[s.name], quantity
+            s, shown[s.name], f_hz, views.weights[s.name], ctx.quantity
         )
         kw = {
             "output_order": out_order,
@@ -579,18 +608,18 @@ def _finish(
             "band_hz": band,
             "valid": coh[s.name] >= fo.coherence_min,
         }
-        circles[s.name] = circle_fit(f_hz, h_fit, damping_form=opts.damping_form, **kw)
+        circles[s.name] = circle_fit(f_hz, h_fit, damping_form=ctx.options.damping_form, **kw)
         peaks[s.name] = half_power(f_hz, h_fit, **kw)
     decays = {}
-    for role in outputs:
+    for role in ctx.outputs:
         if role.startswith(("acc_unsprung_", "acc_sprung_")):
-            fits = fit_decays(sig[role], fs_hz, t0_s=float(t[0]))
+            fits = fit_decays(ctx.signals[role], ctx.fs_hz, t0_s=float(ctx.t[0]))
             if fits:
                 decays[role] = fits
     theory = []
-    if model is not None:
+    if ctx.model is not None:
         try:
-            theory = modes(model)
+            theory = modes(ctx.model)
         except RigError as err:
             notes.append(f"model modes unavailable: {err}")
     table = modal_table(
@@ -604,9 +633,9 @@ def _finish(
         band_hz=band,
     )
     if frfs.n_averages < MIN_AVERAGES:
-        record_s = t.size / fs_hz
-        block_s = frfs.nperseg / fs_hz
-        nominal_s = fo.block_length(fs_hz, 2**62) / fs_hz
+        record_s = ctx.t.size / ctx.fs_hz
+        block_s = frfs.nperseg / ctx.fs_hz
+        nominal_s = fo.block_length(ctx.fs_hz, 2**62) / ctx.fs_hz
         need_s = nominal_s * (1 + (MIN_AVERAGES - 1) * (1 - fo.overlap))
         notes.append(
             f"n_averages = {frfs.n_averages}: a {record_s:.1f} s record with {fo.block_s:g} s blocks "
@@ -616,51 +645,44 @@ def _finish(
             f"so every circle fit is marked unreliable; a record of >= {need_s:.1f} s gives "
             f"{MIN_AVERAGES} averages at this block length"
         )
-    summary = {
-        "session": session.summary(),
-        "car": car.name if car else None,
-        "reference_input": reference,
-        "input_quantity": quantity,
-        "fs_hz": fs_hz,
-        "frf": {
-            "nperseg": frfs.nperseg,
-            "n_averages": frfs.n_averages,
-            "df_hz": float(f_hz[1] - f_hz[0]),
-            "overlap": fo.overlap,
-            "window": fo.window,
-            "band_hz": list(band),
-            "coherence_min": fo.coherence_min,
-        },
-        "estimator": "mimo_h1" if mimo_info else "h1",
-        "frfs": frf_summary,
-        **({"mimo": {**mimo_info, "partial_frfs": partial_summary}} if mimo_info else {}),
-        "modal_table": table,
-        "circle_fits": {k: [_fit_dict(c) for c in v] for k, v in circles.items()},
-        "half_power": {k: [vars(p) for p in v] for k, v in peaks.items()},
-        "decay_fits": {k: [vars(d) for d in v] for k, v in decays.items()},
-        "theory_modes": theory_modes_summary(theory),
-        "notes": notes,
-    }
+    mimo = replace(views.mimo_info, partial_frfs=partial_summary) if views.mimo_info is not None else None
+    summary = AnalysisSummary(
+        session=ctx.session.summary(),
+        car=ctx.car.name if ctx.car else None,
+        reference_input=ctx.reference,
+        input_quantity=ctx.quantity,
+        fs_hz=ctx.fs_hz,
+        frf=FrfSettings(
+            nperseg=frfs.nperseg,
+            n_averages=frfs.n_averages,
+            df_hz=float(f_hz[1] - f_hz[0]),
+            overlap=fo.overlap,
+            window=fo.window,
+            band_hz=band,
+            coherence_min=fo.coherence_min,
+        ),
+        estimator="mimo_h1" if mimo is not None else "h1",
+        frfs=frf_summary,
+        mimo=mimo,
+        modal_table=tuple(table),
+        circle_fits={k: tuple(v) for k, v in circles.items()},
+        half_power={k: tuple(v) for k, v in peaks.items()},
+        decay_fits={k: tuple(v) for k, v in decays.items()},
+        theory_modes=tuple(TheoryMode.of(m) for m in theory),
+        notes=tuple(notes),
+    )
     return Analysis(
-        session=session,
-        car=car,
-        model=model,
-        reference=reference,
-        input_quantity=quantity,
+        session=ctx.session,
+        car=ctx.car,
+        model=ctx.model,
         frfs=frfs,
         specs=specs,
         shown=shown,
         coherence=coh,
-        model_shown=model_shown,
-        circle_fits=circles,
+        model_shown=views.model,
         fit_frfs=fit_frfs,
-        peaks=peaks,
-        decays=decays,
-        modal_table=table,
-        notes=notes,
         summary=summary,
-        estimator="mimo_h1" if mimo_info else "h1",
-        partials={k: {r: v[1] for r, v in d.items()} for k, d in (partials or {}).items()},
+        partials={k: {r: v[1] for r, v in d.items()} for k, d in (views.partials or {}).items()},
     )
 
 
@@ -690,13 +712,6 @@ def modal_form(
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(jw == 0, np.nan, (h - base) / np.where(jw == 0, 1.0, jw) ** 2)
     return rel, 0, 0
-
-
-def _fit_dict(c: CircleFit) -> dict[str, Any]:
-    d = dict(vars(c))
-    d["center"] = [c.center.real, c.center.imag]
-    d["diameter"] = [c.diameter.real, c.diameter.imag]
-    return d
 
 
 MIN_ARC_POINTS = 8
@@ -739,7 +754,7 @@ def fit_reliability(
 
 
 def modal_table(
-    theory: list[Any],
+    theory: Sequence[Mode],
     circles: dict[str, list[CircleFit]],
     decays: dict[str, list[DecayFit]],
     *,
@@ -749,8 +764,8 @@ def modal_table(
     coherence: dict[str, np.ndarray] | None = None,
     coherence_min: float = 0.8,
     band_hz: tuple[float, float] | None = None,
-) -> list[dict[str, Any]]:
-    """Seed 000's table: mode, theoretical fn, measured fn, damping ratio.
+) -> list[ModalRow]:
+    """Seed 000's table (rig.analysis.results.ModalRow): mode, theoretical fn, measured fn, damping ratio.
 
     The theoretical fn is the model pole's natural frequency ``|lambda| / 2 pi`` (what a modal fit
     of a measurement identifies); the undamped ``K phi = w^2 M phi`` frequency and the model's
@@ -766,7 +781,9 @@ def modal_table(
     rows = []
     coh = coherence or {}
 
-    def row(mode: str, m: Any, method: str, source: str, fits: list[Any], band: tuple[float, float]) -> dict:
+    def row(
+        mode: str, m: Mode | None, method: str, source: str, fits: list[Any], band: tuple[float, float]
+    ) -> ModalRow:
         if method == "circle fit":
             inside = [x for x in fits if band[0] <= x.fn_hz <= band[1]]
             if m is not None:
@@ -790,23 +807,18 @@ def modal_table(
             reasons.append(f"model pole {m.wn_hz:.2f} Hz outside the analysis band {list(band_hz)} Hz")
         elif m is not None and not sel and method == "circle fit":
             reasons.append(f"no circle fit within the match band {band[0]:.2f}-{band[1]:.2f} Hz")
-        return {
-            "mode": mode,
-            "fn_theory_hz": m.wn_hz if m else None,
-            "fn_undamped_hz": m.fn_hz if m else None,
-            "zeta_theory": m.zeta if m else None,
-            "method": method,
-            "source": source,
-            "match_band_hz": [band[0], band[1]] if m else None,
-            "fn_measured_hz": [x.fn_hz for x in sel],
-            "zeta": [x.zeta for x in sel],
-            "zeta_std": [x.zeta_std for x in sel],
-            "extra_peaks_hz": [x.fn_hz for x in fits if x not in sel] if method == "circle fit" else [],
-            "reliable": bool(sel) and not reasons,
-            "unreliable_reasons": reasons,
-        }
+        return ModalRow.of(
+            mode,
+            m,
+            sel,
+            method=method,
+            source=source,
+            reasons=reasons,
+            match_band_hz=(band[0], band[1]) if m else None,
+            extra_peaks_hz=tuple(x.fn_hz for x in fits if x not in sel) if method == "circle fit" else (),
+        )
 
-    def band_of(m: Any) -> tuple[float, float]:
+    def band_of(m: Mode | None) -> tuple[float, float]:
         return (window[0] * m.wn_hz, window[1] * m.wn_hz) if m else (0.0, np.inf)
 
     by_name = {m.name: m for m in theory}

@@ -44,6 +44,7 @@ from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
 from zstandard import ZstdError
 
+from rig.analysis.results import ReadSummary
 from rig.core.protocol import ROLES
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW
 from rig.errors import ConfigError, SessionReadError
@@ -117,24 +118,24 @@ class Session:
     read_error: str = ""
     unused_topics: list[str] = field(default_factory=list)
 
-    def summary(self) -> dict[str, Any]:
-        """A JSON-able account of what was read and what is missing."""
-        return {
-            "path": self.path,
-            "file_bytes": self.file_bytes,
-            "bytes_read": self.bytes_read,
-            "truncated": self.truncated,
-            "read_error": self.read_error,
-            "roles": sorted(self.channels),
-            "messages": {n: vars(m) for n, m in sorted(self.messages.items())},
-            "frames": sum(m.frames for m in self.messages.values()),
-            "lost": sum(m.lost for m in self.messages.values()),
-            "logger_lost": self.logger_lost(),
-            "duration_s": max((m.t0_s + m.duration_s for m in self.messages.values()), default=0.0)
+    def summary(self) -> ReadSummary:
+        """What was read and what is missing (rig.analysis.results.ReadSummary)."""
+        return ReadSummary(
+            path=self.path,
+            file_bytes=self.file_bytes,
+            bytes_read=self.bytes_read,
+            truncated=self.truncated,
+            read_error=self.read_error,
+            roles=tuple(sorted(self.channels)),
+            messages=dict(sorted(self.messages.items())),
+            frames=sum(m.frames for m in self.messages.values()),
+            lost=sum(m.lost for m in self.messages.values()),
+            logger_lost=self.logger_lost(),
+            duration_s=max((m.t0_s + m.duration_s for m in self.messages.values()), default=0.0)
             - min((m.t0_s for m in self.messages.values()), default=0.0),
-            "metadata": dict(self.metadata),
-            "attachments": sorted(self.attachments),
-        }
+            metadata=dict(self.metadata),
+            attachments=tuple(sorted(self.attachments)),
+        )
 
     def logger_lost(self) -> int | None:
         """Frames the logger counted lost (META_STATS) over the messages read; None without stats."""
@@ -148,8 +149,8 @@ class Session:
         """One line: how much was read and what is missing (used in error messages)."""
         s = self.summary()
         return (
-            f"read {s['bytes_read']} of {s['file_bytes']} bytes, {s['frames']} frames of "
-            f"{len(self.messages)} messages ({s['duration_s']:.2f} s), {s['lost']} frames lost"
+            f"read {s.bytes_read} of {s.file_bytes} bytes, {s.frames} frames of "
+            f"{len(self.messages)} messages ({s.duration_s:.2f} s), {s.lost} frames lost"
         )
 
     def aligned(self, roles: Sequence[str], *, fs_hz: float | None = None) -> tuple[np.ndarray, np.ndarray]:

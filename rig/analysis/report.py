@@ -7,6 +7,7 @@ receptance form, as fitted) with the fitted circles and their natural frequencie
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -20,6 +21,7 @@ from rig.analysis.export import ExportFrf, write_csv, write_uff58
 from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
+from rig.analysis.results import AnalysisSummary, OutputFiles
 
 GROUPS = {
     "body": ("heave", "pitch", "roll"),
@@ -38,12 +40,12 @@ def _save(fig: Figure, path: Path) -> Path:
 
 def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> Path | None:
     """Magnitude, phase and coherence of the group's FRFs, with the model overlay (dashed)."""
-    trusted = {n for n, v in a.summary["frfs"].items() if v["lines_trusted"]}
+    trusted = {n for n, v in a.summary.frfs.items() if v.lines_trusted}
     present = [s for s in a.specs if s.name in names and s.name in trusted]
     if not present:
         return None
     f = a.frfs.f_hz
-    lo, hi = a.summary["frf"]["band_hz"]
+    lo, hi = a.summary.frf.band_hz
     band = (f >= lo) & (f <= hi)
     fig = Figure(figsize=(9, 8))
     ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
@@ -61,8 +63,8 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
     ax_m.legend(fontsize=8, title="solid: H1 measured, dashed: nominal model", title_fontsize=8)
     ax_m.set_title(
         f"{group}: multi-input H1 (body: equivalent inputs, corners: own wheelpan)"
-        if a.estimator == "mimo_h1"
-        else f"{group}: FRF vs {a.reference}"
+        if a.summary.estimator == "mimo_h1"
+        else f"{group}: FRF vs {a.summary.reference_input}"
     )
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_ylim(-190, 190)
@@ -84,15 +86,15 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
     if spec is None:
         return None
     f = a.frfs.f_hz
-    lo, hi = a.summary["frf"]["band_hz"]
-    band = (f >= lo) & (f <= hi) & (a.coherence[name] >= a.summary["frf"]["coherence_min"])
+    lo, hi = a.summary.frf.band_hz
+    band = (f >= lo) & (f <= hi) & (a.coherence[name] >= a.summary.frf.coherence_min)
     h_fit, out_order, in_order = a.fit_frfs[name]
     hf = to_form(h_fit, f, output_order=out_order, input_order=in_order, damping_form=damping_form)
     fig = Figure(figsize=(6, 6))
     ax = fig.subplots()
     ax.plot(hf[band].real, hf[band].imag, ".-", ms=3, lw=0.5, label="measured")
     th = np.linspace(0, 2 * np.pi, 200)
-    for i, c in enumerate(a.circle_fits.get(name, [])):
+    for i, c in enumerate(a.summary.circle_fits.get(name, ())):
         ax.plot(
             c.center.real + c.radius * np.cos(th),
             c.center.imag + c.radius * np.sin(th),
@@ -117,7 +119,7 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
 def _fmt(x: Any, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
-    if isinstance(x, list):
+    if isinstance(x, list | tuple):
         return " / ".join(_fmt(v, digits) for v in x) or "-"
     return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
 
@@ -125,34 +127,36 @@ def _fmt(x: Any, digits: int = 3) -> str:
 def markdown(a: Analysis, images: list[str]) -> str:
     """The Markdown report: read summary, FRF table (peaks, gaps), modal table, plots."""
     s = a.summary
-    ses = s["session"]
+    ses = s.session
     estimator = (
-        "multi-input H1 (Bendat & Piersol), multiple coherence" if "mimo" in s else "H1 (seed 002 eq 12)"
+        "multi-input H1 (Bendat & Piersol), multiple coherence"
+        if s.mimo is not None
+        else "H1 (seed 002 eq 12)"
     )
     lines = [
-        f"# Session report: {Path(ses['path']).name}",
+        f"# Session report: {Path(ses.path).name}",
         "",
-        f"- car: {s['car'] or '-'}; reference input: `{s['reference_input']}` ({s['input_quantity']})",
-        f"- read {ses['bytes_read']} of {ses['file_bytes']} bytes; {ses['frames']} frames, "
-        f"{ses['lost']} lost (logger counted {_fmt(ses.get('logger_lost'))}); "
-        f"duration {ses['duration_s']:.1f} s; truncated: {ses['truncated']}",
-        f"- FRF: {estimator}, Hann, nperseg {s['frf']['nperseg']}, overlap {s['frf']['overlap']}, "
-        f"{s['frf']['n_averages']} averages, df {s['frf']['df_hz']:.4f} Hz, band {s['frf']['band_hz']} Hz",
-        *(f"- note: {n}" for n in s["notes"]),
+        f"- car: {s.car or '-'}; reference input: `{s.reference_input}` ({s.input_quantity})",
+        f"- read {ses.bytes_read} of {ses.file_bytes} bytes; {ses.frames} frames, "
+        f"{ses.lost} lost (logger counted {_fmt(ses.logger_lost)}); "
+        f"duration {ses.duration_s:.1f} s; truncated: {ses.truncated}",
+        f"- FRF: {estimator}, Hann, nperseg {s.frf.nperseg}, overlap {s.frf.overlap}, "
+        f"{s.frf.n_averages} averages, df {s.frf.df_hz:.4f} Hz, band {list(s.frf.band_hz)} Hz",
+        *(f"- note: {n}" for n in s.notes),
         "",
         "## FRFs",
         "",
         "| FRF | unit | peak f (Hz) | peak | gap vs model (dB) | mean coherence |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
-    n_avg = s["frf"]["n_averages"]
-    for name, v in s["frfs"].items():
-        coh = f"n/a ({n_avg} avg)" if n_avg < 2 else _fmt(v["coherence_mean_in_band"], 3)
+    n_avg = s.frf.n_averages
+    for name, v in s.frfs.items():
+        coh = f"n/a ({n_avg} avg)" if n_avg < 2 else _fmt(v.coherence_mean_in_band, 3)
         lines.append(
-            f"| {name} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | {_fmt(v['peak_magnitude'], 4)} | "
-            f"{_fmt(v['gap_db'], 2)} | {coh} |"
+            f"| {name} | {v.unit} | {_fmt(v.peak_f_hz, 2)} | {_fmt(v.peak_magnitude, 4)} | "
+            f"{_fmt(v.gap_db, 2)} | {coh} |"
         )
-    if "mimo" in s:
+    if s.mimo is not None:
         lines += [
             "",
             "## Partial FRFs (multi-input H1: each input with the others held still)",
@@ -160,11 +164,11 @@ def markdown(a: Analysis, images: list[str]) -> str:
             "| FRF | input | unit | peak f (Hz) | peak | gap vs model (dB) | lines trusted |",
             "| --- | --- | --- | --- | --- | --- | --- |",
         ]
-        for name, per_input in s["mimo"]["partial_frfs"].items():
+        for name, per_input in s.mimo.partial_frfs.items():
             for role, v in per_input.items():
                 lines.append(
-                    f"| {name} | {role} | {v['unit']} | {_fmt(v['peak_f_hz'], 2)} | "
-                    f"{_fmt(v['peak_magnitude'], 4)} | {_fmt(v['gap_db'], 2)} | {v['lines_trusted']} |"
+                    f"| {name} | {role} | {v.unit} | {_fmt(v.peak_f_hz, 2)} | "
+                    f"{_fmt(v.peak_magnitude, 4)} | {_fmt(v.gap_db, 2)} | {v.lines_trusted} |"
                 )
     lines += [
         "",
@@ -177,35 +181,21 @@ def markdown(a: Analysis, images: list[str]) -> str:
         "| method | extra peaks (Hz) | reliable |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for r in s["modal_table"]:
-        why = "; ".join(r.get("unreliable_reasons", []))
-        verdict = "yes" if r.get("reliable") else f"no{': ' + why if why else ''}"
+    for r in s.modal_table:
+        why = "; ".join(r.unreliable_reasons)
+        verdict = "yes" if r.reliable else f"no{': ' + why if why else ''}"
         lines.append(
-            f"| {r['mode']} | {_fmt(r['fn_theory_hz'], 2)} ({_fmt(r['fn_undamped_hz'], 2)}) | "
-            f"{_fmt(r['fn_measured_hz'], 2)} | {_fmt(r['zeta_theory'], 3)} | {_fmt(r['zeta'], 3)} | "
-            f"{r['method']} ({r['source']}) | {_fmt(r.get('extra_peaks_hz', []), 2)} | {verdict} |"
+            f"| {r.mode} | {_fmt(r.fn_theory_hz, 2)} ({_fmt(r.fn_undamped_hz, 2)}) | "
+            f"{_fmt(r.fn_measured_hz, 2)} | {_fmt(r.zeta_theory, 3)} | {_fmt(r.zeta, 3)} | "
+            f"{r.method} ({r.source}) | {_fmt(r.extra_peaks_hz, 2)} | {verdict} |"
         )
     lines += ["", "## Plots", ""] + [f"![{Path(p).stem}]({p})" for p in images]
     return "\n".join(lines) + "\n"
 
 
-def jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars, complex numbers and non-finite floats made JSON-safe (NaN -> null)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> dict[str, Any]:
-    """Write summary.json, the report, plots and exports into ``outdir``; returns the summary."""
+def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> AnalysisSummary:
+    """Write summary.json, the report, plots and exports into ``outdir``; returns the summary with
+    the files written (``files``)."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     images: list[str] = []
@@ -213,10 +203,10 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> d
         for group, names in GROUPS.items():
             if plot_group(a, group, names, out / f"frf_{group}.png"):
                 images.append(f"frf_{group}.png")
-        for name, fits in a.circle_fits.items():
+        for name, fits in a.summary.circle_fits.items():
             if fits and plot_nyquist(a, name, out / f"nyquist_{name}.png", options.damping_form):
                 images.append(f"nyquist_{name}.png")
-    files = {"summary": "summary.json", "report": "report.md"}
+    exported: dict[str, str] = {}
     if options.exports:
         exports = [
             ExportFrf(
@@ -224,7 +214,7 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> d
                 h=a.shown[s.name],
                 coherence=a.coherence[s.name],
                 unit=s.unit,
-                reference=a.reference,
+                reference=a.summary.reference_input or "",
                 response_node=i + 1,
             )
             for i, s in enumerate(a.specs)
@@ -233,18 +223,18 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> d
         write_uff58(
             out / "frf.uff", a.frfs.f_hz, exports, description=f"rig session {Path(a.session.path).name}"
         )
-        files.update(csv="frf.csv", uff58="frf.uff")
-    summary = dict(a.summary)
-    summary["files"] = {**files, "plots": images}
+        exported = {"csv": "frf.csv", "uff58": "frf.uff"}
+    summary = dataclasses.replace(a.summary, files=OutputFiles(**exported, plots=tuple(images)))
     (out / "report.md").write_text(markdown(a, images))
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
-    return jsonable(summary)
+    (out / "summary.json").write_text(json.dumps(summary.to_json(), indent=2))
+    return summary
 
 
 def process_session(
     path: str | Path, outdir: str | Path, options: ProcessOptions | None = None
-) -> dict[str, Any]:
-    """Read a session, analyse it and write every output into ``outdir``; returns the summary dict."""
+) -> AnalysisSummary:
+    """Read a session, analyse it and write every output into ``outdir``; returns the summary
+    (rig.analysis.results.AnalysisSummary, with the files written)."""
     opts = options or ProcessOptions()
     session = read_session(path, allow_truncated=opts.allow_truncated)
     return write_outputs(analyse_session(session, opts), outdir, opts)

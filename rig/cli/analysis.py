@@ -10,10 +10,12 @@ import dataclasses
 import json
 import math
 import sys
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rig.analysis.pipeline import ProcessOptions
+    from rig.analysis.results import AnalysisSummary, ModalRow
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -63,12 +65,12 @@ def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
     )
 
 
-def _warn_truncated(summary: dict[str, Any]) -> None:
-    ses = summary["session"]
-    if ses["truncated"]:
+def _warn_truncated(summary: AnalysisSummary) -> None:
+    ses = summary.session
+    if ses.truncated:
         print(
-            f"rig: warning: {ses['path']}: truncated ({ses['read_error'] or 'no footer'}); analysed "
-            f"{ses['bytes_read']} of {ses['file_bytes']} bytes, {ses['duration_s']:.1f} s",
+            f"rig: warning: {ses.path}: truncated ({ses.read_error or 'no footer'}); analysed "
+            f"{ses.bytes_read} of {ses.file_bytes} bytes, {ses.duration_s:.1f} s",
             file=sys.stderr,
         )
 
@@ -91,59 +93,57 @@ def cmd_process(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, exports=False)
     summary = write_outputs(analysis, args.outdir, opts)
     _warn_truncated(summary)
-    n_plots = len(summary["files"]["plots"])
+    n_plots = len(summary.files.plots) if summary.files else 0
     exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
     print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
-    nan = float("nan")
-    for name, v in summary["frfs"].items():
-        peak_f, peak, gap = (nan if v[k] is None else v[k] for k in ("peak_f_hz", "peak_magnitude", "gap_db"))
-        print(f"  {name:16s} peak {peak_f:6.2f} Hz  |H| {peak:.4g} {v['unit']:12s} gap {gap:5.2f} dB")
+    for name, v in summary.frfs.items():
+        print(
+            f"  {name:16s} peak {v.peak_f_hz:6.2f} Hz  |H| {v.peak_magnitude:.4g} {v.unit:12s} "
+            f"gap {v.gap_db:5.2f} dB"
+        )
     return 0
 
 
-def _cell(values: list[float] | None, digits: int) -> str:
-    if not values:
-        return "-"
-    return "/".join(f"{v:.{digits}f}" for v in values if v is not None and math.isfinite(v)) or "-"
+def _finite(x: float | None) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def _cell(values: Sequence[float], digits: int) -> str:
+    return "/".join(f"{v:.{digits}f}" for v in values if _finite(v)) or "-"
 
 
 def cmd_modal(args: argparse.Namespace) -> int:
     session = _read(args)
     from rig.analysis.pipeline import analyse_session
-    from rig.analysis.report import jsonable
 
-    analysis = analyse_session(session, _options(args, plots=False, exports=False))
-    table = jsonable(analysis.modal_table)
-    _warn_truncated(analysis.summary)
+    summary = analyse_session(session, _options(args, plots=False, exports=False)).summary
+    _warn_truncated(summary)
     if args.json:
-        print(
-            json.dumps(
-                {"modal_table": table, "theory_modes": jsonable(analysis.summary["theory_modes"])}, indent=2
-            )
-        )
+        table = [r.to_json() for r in summary.modal_table]
+        theory = [m.to_json() for m in summary.theory_modes]
+        print(json.dumps({"modal_table": table, "theory_modes": theory}, indent=2))
         return 0
     print(
         f"{'mode':40s} {'theory fn Hz':>12s} {'measured fn Hz':>15s} {'model zeta':>10s} {'zeta':>12s}"
         "  method"
     )
-    for r in table:
-        theory = f"{r['fn_theory_hz']:.2f}" if r["fn_theory_hz"] is not None else "-"
-        model_zeta = f"{r['zeta_theory']:.3f}" if r["zeta_theory"] is not None else "-"
+    for r in summary.modal_table:
+        theory_fn = f"{r.fn_theory_hz:.2f}" if _finite(r.fn_theory_hz) else "-"
+        model_zeta = f"{r.zeta_theory:.3f}" if _finite(r.zeta_theory) else "-"
         print(
-            f"{r['mode']:40s} {theory:>12s} {_cell(r['fn_measured_hz'], 2):>15s} {model_zeta:>10s} "
-            f"{_zeta_cell(r):>12s}  {r['method']} ({r['source']})"
+            f"{r.mode:40s} {theory_fn:>12s} {_cell(r.fn_measured_hz, 2):>15s} {model_zeta:>10s} "
+            f"{_zeta_cell(r):>12s}  {r.method} ({r.source})"
         )
-    for note in analysis.notes:
+    for note in summary.notes:
         print(f"note: {note}")
     return 0
 
 
-def _zeta_cell(r: dict[str, Any]) -> str:
+def _zeta_cell(r: ModalRow) -> str:
     """Measured damping ratio(s), with the +- uncertainty where the fit gives one."""
-    std = r.get("zeta_std") or []
-    if not r["zeta"] or len(std) != len(r["zeta"]) or any(s is None for s in std):
-        return _cell(r["zeta"], 3)
-    return "/".join(f"{z:.3f}+-{s:.3f}" for z, s in zip(r["zeta"], std, strict=True))
+    if not r.zeta or len(r.zeta_std) != len(r.zeta) or not all(_finite(s) for s in r.zeta_std):
+        return _cell(r.zeta, 3)
+    return "/".join(f"{z:.3f}+-{s:.3f}" for z, s in zip(r.zeta, r.zeta_std, strict=True))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -54,7 +54,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_json(result: dict[str, Any]) -> int:
-    from rig.analysis.report import jsonable
+    from rig.analysis.results import jsonable
 
     json.dump(jsonable(result), sys.stdout, indent=1)
     sys.stdout.write("\n")

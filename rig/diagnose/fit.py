@@ -518,7 +518,7 @@ def modal_comparison(
     circles = measured_modes(meas)
     out = {}
     for key, st in states.items():
-        rows = modal_table(modes(build_model(st.car, "full7")), circles, {})
+        rows = [r.to_json() for r in modal_table(modes(build_model(st.car, "full7")), circles, {})]
         model_fits = measured_modes(meas, predictions(st, meas))
         for row in rows:
             fits = model_fits.get(row["mode"], [])

@@ -48,7 +48,7 @@ import scipy.optimize
 
 from rig.analysis.output_only import OutputOnlyOptions, StablePole, identify
 from rig.analysis.reader import Session, read_session
-from rig.analysis.report import jsonable
+from rig.analysis.results import jsonable
 from rig.core.corners import CORNERS
 from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
-from rig.analysis.report import jsonable
+from rig.analysis.results import jsonable
 from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
 from rig.diagnose.measure import frfs_from_session
 from rig.model import CarConfig, load_car, save_car

@@ -315,7 +315,7 @@ class SessionRunner(_RunnerBase):
             expected, float(t[0]), data[n_ch:], data[:n_ch], fs_hz=drive.fs_hz
         )
         info = {
-            "frames_lost": session.summary()["lost"],
+            "frames_lost": session.summary().lost,
             "playback_error": playback_error(expected, wheelpan),
         }
         return Response(self.channels, values, wheelpan, offset, directory, 0.0, info)

@@ -1,0 +1,341 @@
+"""Typed results of the session analysis and their JSON (``summary.json`` of ``rig process``).
+
+Every result is a frozen dataclass with ``to_json()``: a JSON-safe mapping (NaN and inf -> null, numpy
+scalars -> Python numbers, complex -> ``[re, im]``, tuples -> lists; :func:`jsonable`) holding exactly
+the keys and nesting ``summary.json`` has always had. :class:`JsonFields` gives a result whose JSON is
+its fields in declaration order; the others say in ``to_json`` which keys they leave out and when.
+
+Layout of :class:`AnalysisSummary` (summary.json)::
+
+    session        ReadSummary      what was read of the MCAP (rig.analysis.reader.Session.summary)
+    car, reference_input, input_quantity, fs_hz
+    frf            FrfSettings      Welch blocks, averages, band, coherence threshold
+    estimator                       "h1" | "mimo_h1" (FRF path only)
+    frfs           name -> FrfSummary
+    mimo           MimoSummary      multi-input estimate and its partial FRFs (when taken)
+    modal_table    [ModalRow]       seed 000 table (FRF path or output-only path)
+    circle_fits, half_power, decay_fits   name -> [CircleFit | PeakPick | DecayFit] (rig.analysis.modal_id)
+    output_only    OutputOnlyResult blows, ERA poles, road events (rig.analysis.output_only)
+    theory_modes   [TheoryMode]
+    notes          [str]
+    files          OutputFiles      what rig process wrote (rig.analysis.report.write_outputs)
+
+This module imports numpy only, so the other analysis modules (and rig.session) can build on it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from rig.analysis.modal_id import CircleFit, DecayFit, PeakPick
+    from rig.analysis.output_only import OutputOnlyResult
+    from rig.analysis.reader import MessageReport
+    from rig.model.modal import Mode
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` made JSON-safe: results through their ``to_json()``, numpy scalars as Python numbers,
+    complex numbers as ``[re, im]``, tuples as lists and non-finite floats as None (NaN -> null)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if hasattr(obj, "to_json") and not isinstance(obj, type):
+        return obj.to_json()
+    return obj
+
+
+class JsonFields:
+    """Base of the result dataclasses whose JSON is their fields, in declaration order, each made
+    JSON-safe by :func:`jsonable`."""
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields by name, JSON-safe (module docstring)."""
+        return {f.name: jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReadSummary(JsonFields):
+    """What was read of one session file and what is missing (rig.analysis.reader.Session.summary).
+
+    ``messages``: per decoded message, its frames, losses and time span; ``frames``/``lost``: their
+    sums; ``logger_lost``: frames the logger itself counted lost over the same messages (None without
+    its statistics record); ``duration_s``: from the earliest message start to the latest end."""
+
+    path: str
+    file_bytes: int
+    bytes_read: int
+    truncated: bool
+    read_error: str
+    roles: tuple[str, ...]
+    messages: Mapping[str, MessageReport]
+    frames: int
+    lost: int
+    logger_lost: int | None
+    duration_s: float
+    metadata: Mapping[str, str]
+    attachments: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields, each message as its report's fields."""
+        out = super().to_json()
+        out["messages"] = {n: jsonable(dataclasses.asdict(m)) for n, m in self.messages.items()}
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrfSettings(JsonFields):
+    """How the FRFs were estimated: Welch block length ``nperseg`` (samples), ``n_averages`` blocks,
+    line spacing ``df_hz``, block ``overlap`` fraction, ``window`` name, analysis ``band_hz`` and the
+    ``coherence_min`` a line needs to be trusted. An output-only analysis has no FRF: ``nperseg`` and
+    ``n_averages`` 0, ``df_hz`` NaN, ``overlap`` and ``window`` None, and no ``coherence_min`` (None,
+    left out of the JSON)."""
+
+    nperseg: int
+    n_averages: int
+    df_hz: float
+    overlap: float | None
+    window: str | None
+    band_hz: tuple[float, float]
+    coherence_min: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields; ``coherence_min`` only when there is one."""
+        out = super().to_json()
+        if self.coherence_min is None:
+            del out["coherence_min"]
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrfSummary(JsonFields):
+    """One shown FRF over the analysis band: the largest interior peak ``peak_f_hz`` (Hz) and
+    ``peak_magnitude`` (in ``unit``), the gap to the nominal model ``gap_db`` (rig.analysis.compare,
+    NaN without a model), the mean coherence in band and the number of trusted lines (in band,
+    coherence >= ``coherence_min``, finite). ``label`` is None for a partial FRF of a multi-input
+    estimate (its JSON then has no ``label``)."""
+
+    label: str | None
+    unit: str
+    peak_f_hz: float
+    peak_magnitude: float
+    gap_db: float
+    coherence_mean_in_band: float
+    lines_trusted: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields; ``label`` only when there is one."""
+        out = super().to_json()
+        if self.label is None:
+            del out["label"]
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class MimoSummary(JsonFields):
+    """The multi-input H1 estimate (rig.analysis.pipeline, Bendat & Piersol): the selected ``inputs``
+    (roles), the ``dependent_inputs`` expressed through them (role -> median multiple coherence in
+    band), the ``equivalent_inputs`` (heave/pitch/roll -> weight per selected input), the lowest pair
+    median ordinary coherence of the wheelpans, the condition-number limit ``cond_max``, band lines
+    and those excluded by it, the median condition number in band, and ``partial_frfs`` (FRF name ->
+    input role -> :class:`FrfSummary` of the FRF against that input with the others held still)."""
+
+    estimator: str = "mimo_h1"
+    inputs: tuple[str, ...]
+    dependent_inputs: Mapping[str, float]
+    equivalent_inputs: Mapping[str, tuple[float, ...]]
+    input_pair_coherence_median_min: float
+    cond_max: float
+    lines_in_band: int
+    lines_excluded: int
+    condition_median_in_band: float
+    partial_frfs: Mapping[str, Mapping[str, FrfSummary]] = dataclasses.field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModalRow:
+    """One row of seed 000's modal table: a mode, its theoretical natural frequency (the model pole
+    ``|lambda| / 2 pi``, Hz), the undamped ``K phi = w^2 M phi`` frequency and the model's damping ratio
+    (None without a model mode), how and from what it was measured, the measured frequencies and damping
+    ratios (one entry per fit; 1-sigma ``zeta_std``) and whether the measurement is to be trusted.
+
+    The FRF path (rig.analysis.pipeline.modal_table) adds ``match_band_hz`` (the band a fit must lie in
+    to be the mode's measurement; None without a model pole) and ``extra_peaks_hz`` (the FRF's other
+    fits). The output-only path (rig.analysis.output_only) adds ``fn_std_hz`` (1-sigma of each measured
+    fn) and ``note`` (what the numbers are). A row is an output-only row when it has a ``note``; its
+    JSON holds the keys of its own path only."""
+
+    mode: str
+    fn_theory_hz: float | None
+    fn_undamped_hz: float | None
+    zeta_theory: float | None
+    method: str
+    source: str
+    fn_measured_hz: tuple[float, ...]
+    zeta: tuple[float, ...]
+    zeta_std: tuple[float, ...]
+    reliable: bool
+    unreliable_reasons: tuple[str, ...]
+    match_band_hz: tuple[float, float] | None = None
+    extra_peaks_hz: tuple[float, ...] = ()
+    fn_std_hz: tuple[float, ...] = ()
+    note: str | None = None
+
+    @classmethod
+    def of(
+        cls,
+        mode: str,
+        theory: Mode | None,
+        fits: Sequence[Any],
+        *,
+        method: str,
+        source: str,
+        reasons: Sequence[str],
+        **path_fields: Any,
+    ) -> ModalRow:
+        """The row of ``mode`` measured by ``fits`` (circle, decay or ERA fits: ``fn_hz``, ``zeta``,
+        ``zeta_std``) against the model mode ``theory`` (None: no model); reliable when there is a fit
+        and no reason against it. ``path_fields``: the fields of the row's path (class docstring)."""
+        return cls(
+            mode=mode,
+            fn_theory_hz=theory.wn_hz if theory else None,
+            fn_undamped_hz=theory.fn_hz if theory else None,
+            zeta_theory=theory.zeta if theory else None,
+            method=method,
+            source=source,
+            fn_measured_hz=tuple(x.fn_hz for x in fits),
+            zeta=tuple(x.zeta for x in fits),
+            zeta_std=tuple(x.zeta_std for x in fits),
+            reliable=bool(fits) and not reasons,
+            unreliable_reasons=tuple(reasons),
+            **path_fields,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The row as summary.json lists it (class docstring: the keys of its path)."""
+        head = {
+            "mode": self.mode,
+            "fn_theory_hz": self.fn_theory_hz,
+            "fn_undamped_hz": self.fn_undamped_hz,
+            "zeta_theory": self.zeta_theory,
+            "method": self.method,
+            "source": self.source,
+        }
+        if self.note is None:
+            body = {
+                "match_band_hz": self.match_band_hz,
+                "fn_measured_hz": self.fn_measured_hz,
+                "zeta": self.zeta,
+                "zeta_std": self.zeta_std,
+                "extra_peaks_hz": self.extra_peaks_hz,
+            }
+        else:
+            body = {
+                "fn_measured_hz": self.fn_measured_hz,
+                "fn_std_hz": self.fn_std_hz,
+                "zeta": self.zeta,
+                "zeta_std": self.zeta_std,
+                "note": self.note,
+            }
+        tail = {"reliable": self.reliable, "unreliable_reasons": self.unreliable_reasons}
+        return jsonable({**head, **body, **tail})
+
+
+@dataclass(frozen=True, kw_only=True)
+class TheoryMode(JsonFields):
+    """A nominal-model mode as summary.json lists it: ``fn_hz`` the pole's ``|lambda| / 2 pi``,
+    ``fn_undamped_hz`` the undamped natural frequency, ``zeta`` the damping ratio."""
+
+    name: str
+    fn_hz: float
+    fn_undamped_hz: float
+    zeta: float
+
+    @classmethod
+    def of(cls, mode: Mode) -> TheoryMode:
+        """From a rig.model.modal mode (its ``wn_hz`` is the pole's natural frequency)."""
+        return cls(name=mode.name, fn_hz=mode.wn_hz, fn_undamped_hz=mode.fn_hz, zeta=mode.zeta)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputFiles(JsonFields):
+    """What ``rig process`` wrote into its output directory (names relative to it): the summary and
+    the report, the FRF exports (None when not written: left out of the JSON) and the plots."""
+
+    summary: str = "summary.json"
+    report: str = "report.md"
+    csv: str | None = None
+    uff58: str | None = None
+    plots: tuple[str, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields; the exports only when written."""
+        return {k: v for k, v in super().to_json().items() if v is not None}
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisSummary:
+    """Everything summary.json holds of one session analysis (module docstring).
+
+    FRF path: ``estimator`` ``h1`` or ``mimo_h1`` (then ``mimo``). Output-only path (a car log without
+    inputs): ``reference_input``, ``fs_hz`` and ``estimator`` None, ``output_only`` set. ``files`` is set
+    once the outputs are written. Optional parts that are None are left out of the JSON."""
+
+    session: ReadSummary
+    car: str | None
+    reference_input: str | None
+    input_quantity: str
+    fs_hz: float | None
+    frf: FrfSettings
+    estimator: str | None
+    frfs: Mapping[str, FrfSummary]
+    modal_table: tuple[ModalRow, ...]
+    circle_fits: Mapping[str, tuple[CircleFit, ...]]
+    half_power: Mapping[str, tuple[PeakPick, ...]]
+    decay_fits: Mapping[str, tuple[DecayFit, ...]]
+    theory_modes: tuple[TheoryMode, ...]
+    notes: tuple[str, ...]
+    mimo: MimoSummary | None = None
+    output_only: OutputOnlyResult | None = None
+    files: OutputFiles | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """summary.json as a mapping: the keys in the order the file has them."""
+        out: dict[str, Any] = {
+            "session": self.session,
+            "car": self.car,
+            "reference_input": self.reference_input,
+            "input_quantity": self.input_quantity,
+            "fs_hz": self.fs_hz,
+            "frf": self.frf,
+        }
+        if self.estimator is not None:
+            out["estimator"] = self.estimator
+        out["frfs"] = self.frfs
+        if self.mimo is not None:
+            out["mimo"] = self.mimo
+        out |= {
+            "modal_table": self.modal_table,
+            "circle_fits": self.circle_fits,
+            "half_power": self.half_power,
+            "decay_fits": self.decay_fits,
+        }
+        if self.output_only is not None:
+            out["output_only"] = self.output_only
+        out |= {"theory_modes": self.theory_modes, "notes": self.notes}
+        if self.files is not None:
+            out["files"] = self.files
+        return jsonable(out)
