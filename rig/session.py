@@ -10,7 +10,7 @@ to neutral, then stops the car, the logger (which first drains what is still que
 only then the bridge. Where the OS permits, the car and the controller run under SCHED_FIFO
 (their ``--sched auto``), the bridge, which every frame crosses, just below them, and the logger
 below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
-``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json``.
+``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json`` (:class:`SessionSummary`).
 """
 
 from __future__ import annotations
@@ -22,15 +22,19 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 from rig.analysis.report import process_session
+from rig.analysis.results import AnalysisSummary, FrfSummary, jsonable
 from rig.can import Codec, load_database
 from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
+from rig.can.codec import FrameTotals
+from rig.car.daemon import DaemonSummary
 from rig.controller.plans import prepare_plan
+from rig.controller.streamer import StreamResult
 from rig.core.procs import stop_process
 from rig.core.rigspec import load_rig_file
 from rig.errors import BusError, RigError
@@ -61,11 +65,76 @@ class SessionOptions:
     ready_timeout_s: float = 30.0
 
 
-@dataclass
+@dataclass(frozen=True)
+class Failure:
+    """A part of the session summary that could not be produced (the logger's statistics of a cut
+    file, the analysis): ``error`` is ``"<ExceptionType>: <message>"``. JSON ``{"error": error}``."""
+
+    error: str
+
+    def to_json(self) -> dict[str, str]:
+        """``{"error": error}``."""
+        return {"error": self.error}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SessionSummary:
+    """What one session did (``OUTDIR/summary.json``): the plan, the car, the plan's duration and the
+    wall time (s), the session file (None if none was written), each child's exit code, the
+    controller's exit report (None if it printed none), the car daemon's exit summary (None if it
+    wrote none), the logger's frame totals from the file's statistics record (a :class:`Failure` for a
+    file cut short, None without the record), the problems that failed the session, the plan's sample
+    count, and the analysis of the file (None when not run: left out of the JSON)."""
+
+    plan: str
+    car: str
+    duration_s: float
+    wall_s: float
+    mcap: str | None
+    exit_codes: Mapping[str, int]
+    controller: StreamResult | None
+    car_summary: DaemonSummary | None
+    logger: FrameTotals | Failure | None
+    problems: tuple[str, ...]
+    samples: int
+    analysis: AnalysisSummary | Failure | None = None
+
+    @property
+    def frfs(self) -> Mapping[str, FrfSummary]:
+        """The analysis' FRF summaries by name; empty when the analysis failed or did not run."""
+        return self.analysis.frfs if isinstance(self.analysis, AnalysisSummary) else {}
+
+    def to_json(self) -> dict[str, Any]:
+        """summary.json as a mapping (class docstring order), JSON-safe (NaN -> null)."""
+        out: dict[str, Any] = {
+            "plan": self.plan,
+            "car": self.car,
+            "duration_s": self.duration_s,
+            "wall_s": self.wall_s,
+            "mcap": self.mcap,
+            "exit_codes": self.exit_codes,
+            "controller": self.controller,
+            "car_summary": self.car_summary,
+            "logger": self.logger,
+            "problems": self.problems,
+            "samples": self.samples,
+        }
+        if self.analysis is not None:
+            out["analysis"] = self.analysis
+        return jsonable(out)
+
+
+@dataclass(frozen=True)
 class SessionResult:
+    """The session's exit code (0, or 1 when any problem failed it) and its summary."""
+
     exit_code: int
-    summary: dict[str, Any]
-    problems: list[str] = field(default_factory=list)
+    summary: SessionSummary
+
+    @property
+    def problems(self) -> tuple[str, ...]:
+        """What failed the session (empty when it passed)."""
+        return self.summary.problems
 
 
 class _Child:
@@ -244,32 +313,33 @@ def run_session(
             if name in children:
                 codes[name] = children[name].stop(timeout_s=15.0 if name == "logger" else 5.0)
         signal.signal(signal.SIGTERM, previous_term)
-    car_summary = _read_json(outdir / CAR_SUMMARY)
-    faults = (car_summary or {}).get("faults", [])
-    for fault in faults:
-        problems.append(
-            f"car fault: {fault['fault']} at t = {fault['t_s']:.3f} s {fault.get('detail', '')}".strip()
-        )
+    car_summary = _read_car_summary(outdir / CAR_SUMMARY)
+    for fault in car_summary.faults if car_summary else ():
+        problems.append(f"car fault: {fault.fault} at t = {fault.t_s:.3f} s {fault.detail}".strip())
     if car_summary is None:
         problems.append(f"car wrote no summary (log: {outdir / 'car.log'})")
     final = next((o for o in reversed(controller_out) if "completed" in o), None)
-    summary: dict[str, Any] = {
-        "plan": plan.name,
-        "car": car.name,
-        "duration_s": plan.duration_s,
-        "wall_s": time.time() - t_start,
-        "mcap": str(mcap_path) if mcap_path.exists() else None,
-        "exit_codes": codes,
-        "controller": final,
-        "car_summary": car_summary,
-        "logger": _logger_stats(mcap_path),
-        "problems": problems,
-        "samples": int(traj.t_s.size),
-    }
-    if options.analysis and mcap_path.exists() and not problems:
-        summary["analysis"] = _analyse(mcap_path, outdir, log)
-    (outdir / SUMMARY_FILE).write_text(json.dumps(summary, indent=1, default=float))
-    return SessionResult(exit_code=1 if problems else 0, summary=summary, problems=problems)
+    wall_s = time.time() - t_start
+    logger = _logger_stats(mcap_path)
+    analysis = (
+        _analyse(mcap_path, outdir, log) if options.analysis and mcap_path.exists() and not problems else None
+    )
+    summary = SessionSummary(
+        plan=plan.name,
+        car=car.name,
+        duration_s=plan.duration_s,
+        wall_s=wall_s,
+        mcap=str(mcap_path) if mcap_path.exists() else None,
+        exit_codes=codes,
+        controller=StreamResult.from_json(final) if final else None,
+        car_summary=car_summary,
+        logger=logger,
+        problems=tuple(problems),
+        samples=int(traj.t_s.size),
+        analysis=analysis,
+    )
+    (outdir / SUMMARY_FILE).write_text(json.dumps(summary.to_json(), indent=1))
+    return SessionResult(exit_code=1 if problems else 0, summary=summary)
 
 
 def _raise_priority(pid: int, priority: int = 10) -> str:
@@ -319,14 +389,16 @@ def _read_controller(
             progress(obj["progress"], obj["t_s"], obj["duration_s"])
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
+def _read_car_summary(path: Path) -> DaemonSummary | None:
+    """The car daemon's exit summary (``rig car --summary``), None if it wrote none (or not all of it)."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        return DaemonSummary.from_json(json.loads(path.read_text()))
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError):
         return None
 
 
-def _logger_stats(mcap_path: Path) -> dict[str, Any] | None:
+def _logger_stats(mcap_path: Path) -> FrameTotals | Failure | None:
+    """The logger's frame totals from the session file's statistics record (rig.daq.logger.read_stats)."""
     from rig.daq.logger import read_stats
 
     if not mcap_path.exists():
@@ -334,17 +406,17 @@ def _logger_stats(mcap_path: Path) -> dict[str, Any] | None:
     try:
         stats = read_stats(mcap_path)
     except Exception as err:  # a truncated file: report, do not fail the session summary
-        return {"error": f"{type(err).__name__}: {err}"}
-    return stats["totals"] if stats else None
+        return Failure(f"{type(err).__name__}: {err}")
+    return FrameTotals.from_json(stats["totals"]) if stats else None
 
 
-def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> Any:
+def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> AnalysisSummary | Failure:
     """:func:`rig.analysis.report.process_session` into ``OUTDIR/analysis``."""
     try:
         return process_session(mcap_path, outdir / ANALYSIS_DIR)
     except (RigError, ValueError, ArithmeticError) as err:
         log(f"analysis failed: {err}")
-        return {"error": f"{type(err).__name__}: {err}"}
+        return Failure(f"{type(err).__name__}: {err}")
 
 
-__all__ = ["BusError", "SessionOptions", "SessionResult", "run_session"]
+__all__ = ["BusError", "Failure", "SessionOptions", "SessionResult", "SessionSummary", "run_session"]

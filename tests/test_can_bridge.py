@@ -37,7 +37,7 @@ with open_bus({"interface": interface, "channel": channel}) as bus:
         if result.valid:
             bus.send(codec.encode("RigWheelpanCmdFL",
                                   {"Position": result.values["LoadFL"] / 1e5, "Velocity": 0.0}))
-    print(json.dumps(stats.as_dict()), flush=True)
+    print(json.dumps(stats.to_json()), flush=True)
 """
 
 

@@ -220,7 +220,7 @@ class _SchedulerJitter:
         pacer.start(freeze_gc=False)
         while not self._stop.is_set():
             pacer.wait()
-        self.max_s = pacer.stats().as_dict()["lateness_max_s"]
+        self.max_s = pacer.stats().max_s
 
     def start(self) -> None:
         self._thread.start()

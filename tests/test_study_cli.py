@@ -117,8 +117,8 @@ def test_check_on_rig_writes_cars_and_compares(tmp_path, monkeypatch):
         c = load_car(options.car)
         heave = 2.0 * (1 + (c.rear.damper_n_s_per_m - 5150.0) / 1e5)
         pitch = 0.6 * 5150.0 / c.rear.damper_n_s_per_m
-        frfs = {"heave": {"peak_magnitude": heave}, "pitch": {"peak_magnitude": pitch}}
-        return SimpleNamespace(summary={"analysis": {"frfs": frfs}}, problems=[])
+        frfs = {name: SimpleNamespace(peak_magnitude=v) for name, v in (("heave", heave), ("pitch", pitch))}
+        return SimpleNamespace(summary=SimpleNamespace(frfs=frfs), problems=[])
 
     res = rigcheck.check_on_rig(
         car, paths, [8000.0, 9000.0], plan="heave_sweep.yaml", outdir=tmp_path, run=fake_run,

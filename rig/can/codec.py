@@ -359,6 +359,35 @@ class MessageStats:
     lost: int = 0
     corrupt: int = 0
 
+    def to_json(self) -> dict[str, int]:
+        """``{"frames", "lost", "corrupt"}``."""
+        return {"frames": self.frames, "lost": self.lost, "corrupt": self.corrupt}
+
+
+@dataclass(frozen=True)
+class FrameTotals:
+    """Frame counts summed over every message (:class:`FrameStats`): valid ``frames``, ``lost``,
+    ``corrupt`` and frames of ``unknown`` ids. JSON: the fields by name."""
+
+    frames: int
+    lost: int
+    corrupt: int
+    unknown: int
+
+    def to_json(self) -> dict[str, int]:
+        """The fields by name."""
+        return {"frames": self.frames, "lost": self.lost, "corrupt": self.corrupt, "unknown": self.unknown}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, int]) -> FrameTotals:
+        """Back from :meth:`to_json` (e.g. the ``totals`` of a session's statistics record)."""
+        return cls(
+            frames=int(data["frames"]),
+            lost=int(data["lost"]),
+            corrupt=int(data["corrupt"]),
+            unknown=int(data["unknown"]),
+        )
+
 
 @dataclass
 class FrameStats:
@@ -399,19 +428,20 @@ class FrameStats:
     def total_unknown(self) -> int:
         return sum(self.unknown.values())
 
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready: ``{"messages": {name: {frames, lost, corrupt}}, "unknown": {"0x123": n},
-        "totals": {...}}``."""
+    @property
+    def totals(self) -> FrameTotals:
+        """The counts summed over every message."""
+        return FrameTotals(
+            frames=self.total_frames,
+            lost=self.total_lost,
+            corrupt=self.total_corrupt,
+            unknown=self.total_unknown,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"messages": {name: {frames, lost, corrupt}}, "unknown": {"0x123": n}, "totals": {...}}``."""
         return {
-            "messages": {
-                name: {"frames": s.frames, "lost": s.lost, "corrupt": s.corrupt}
-                for name, s in sorted(self.messages.items())
-            },
+            "messages": {name: s.to_json() for name, s in sorted(self.messages.items())},
             "unknown": {f"0x{fid:X}": n for fid, n in sorted(self.unknown.items())},
-            "totals": {
-                "frames": self.total_frames,
-                "lost": self.total_lost,
-                "corrupt": self.total_corrupt,
-                "unknown": self.total_unknown,
-            },
+            "totals": self.totals.to_json(),
         }

@@ -38,7 +38,7 @@ from rig.can.codec import SAMPLE_IDX
 from rig.car.actuators import aero_bank, wheelpan_bank
 from rig.core.batch import FrameBatcher
 from rig.core.corners import CORNERS
-from rig.core.pacing import Pacer
+from rig.core.pacing import LatenessStats, Pacer
 from rig.core.protocol import AERO_SIGNALS, SIGNAL_ROLES, WHEELPAN_COMMANDS, Command, State
 from rig.core.rigspec import RigSpec
 from rig.core.sensors import Imperfection, imperfection_for, role_family
@@ -443,22 +443,57 @@ class SensorBank:
         return out
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class DaemonSummary:
-    """What the daemon prints at exit (JSON)."""
+    """What the daemon prints at exit (``rig car``; a session's ``car_summary.json``): physics steps
+    run, their pacing, the least simulated-minus-wall time (s), frames sent, received and malformed,
+    the supervisor's final state and its faults, the roles the model cannot produce, and the
+    ``scheduling`` the process got (set by the command; None in-process)."""
 
     steps: int
-    pacing: dict[str, float | int]
+    pacing: LatenessStats
     sim_minus_wall_min_s: float
     frames_sent: int
     frames_received: int
     malformed_frames: int
     state: str
-    faults: list[dict[str, Any]]
-    unmodelled_roles: list[str]
+    faults: tuple[FaultEvent, ...]
+    unmodelled_roles: tuple[str, ...]
+    scheduling: str | None = None
 
-    def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+    def to_json(self) -> dict[str, Any]:
+        """The fields by name; ``pacing`` as rig.core.pacing.LatenessStats JSON, each fault as
+        ``{"fault", "t_s", "detail"}``."""
+        return {
+            "steps": self.steps,
+            "pacing": self.pacing.to_json(),
+            "sim_minus_wall_min_s": self.sim_minus_wall_min_s,
+            "frames_sent": self.frames_sent,
+            "frames_received": self.frames_received,
+            "malformed_frames": self.malformed_frames,
+            "state": self.state,
+            "faults": [{"fault": f.fault, "t_s": f.t_s, "detail": f.detail} for f in self.faults],
+            "unmodelled_roles": list(self.unmodelled_roles),
+            "scheduling": self.scheduling,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> DaemonSummary:
+        """Back from :meth:`to_json` (``rig session`` reads the car's summary file)."""
+        return cls(
+            steps=int(data["steps"]),
+            pacing=LatenessStats.from_json(data["pacing"]),
+            sim_minus_wall_min_s=float(data["sim_minus_wall_min_s"]),
+            frames_sent=int(data["frames_sent"]),
+            frames_received=int(data["frames_received"]),
+            malformed_frames=int(data["malformed_frames"]),
+            state=str(data["state"]),
+            faults=tuple(
+                FaultEvent(str(f["fault"]), float(f["t_s"]), str(f.get("detail", ""))) for f in data["faults"]
+            ),
+            unmodelled_roles=tuple(data["unmodelled_roles"]),
+            scheduling=data.get("scheduling"),
+        )
 
 
 class CarDaemon:
@@ -631,14 +666,14 @@ class CarDaemon:
         sup = self.supervisor
         return DaemonSummary(
             steps=self.physics.steps,
-            pacing=self.pacer.stats().as_dict(),
+            pacing=self.pacer.stats(),
             sim_minus_wall_min_s=self.sim_minus_wall_min_s,
             frames_sent=self.frames_sent,
             frames_received=self.frames_received,
             malformed_frames=self.malformed,
             state=sup.state.name.lower(),
-            faults=[{"fault": f.fault, "t_s": f.t_s, "detail": f.detail} for f in sup.faults],
-            unmodelled_roles=list(self.sensors.unmodelled),
+            faults=tuple(sup.faults),
+            unmodelled_roles=tuple(self.sensors.unmodelled),
         )
 
     def recorded(self) -> tuple[np.ndarray, np.ndarray]:

@@ -106,7 +106,7 @@ def _dump(args: argparse.Namespace) -> int:
                 print(json.dumps(line), flush=True)
         except KeyboardInterrupt:
             pass
-    print(json.dumps({"stats": stats.as_dict()}), file=sys.stderr)
+    print(json.dumps({"stats": stats.to_json()}), file=sys.stderr)
     return 0
 
 

@@ -7,11 +7,13 @@ one-object JSON summary on stdout at exit.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +21,9 @@ from rig.can import Codec, load_database
 from rig.can.bus import add_bus_arguments, open_bus
 from rig.core.procs import StopFlag
 from rig.errors import BusError
+
+if TYPE_CHECKING:
+    from rig.session import SessionSummary
 
 
 def _touch(path: str | None) -> None:
@@ -95,7 +100,7 @@ def _cmd_car(args: argparse.Namespace) -> int:
             record_inputs=args.dump is not None,
         )
         _touch(args.ready_file)
-        summary = {**daemon.run(stop, duration_s=args.duration).as_dict(), "scheduling": scheduling}
+        summary = dataclasses.replace(daemon.run(stop, duration_s=args.duration), scheduling=scheduling)
     finally:
         bus.shutdown()
     if args.dump:
@@ -109,13 +114,13 @@ def _cmd_car(args: argparse.Namespace) -> int:
             output_names=np.array(daemon.physics.model.output_names),
         )
     if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=1, default=float))
-    _print_json(summary)
-    p = summary["pacing"]
+        Path(args.summary).write_text(json.dumps(summary.to_json(), indent=1, default=float))
+    _print_json(summary.to_json())
+    p = summary.pacing
     print(
-        f"rig car: {summary['steps']} steps, lateness p50 {p['lateness_p50_s'] * 1e6:.0f} us, "
-        f"p99 {p['lateness_p99_s'] * 1e6:.0f} us, max {p['lateness_max_s'] * 1e3:.2f} ms, "
-        f"overruns {p['overruns']}, faults {len(summary['faults'])}",
+        f"rig car: {summary.steps} steps, lateness p50 {p.p50_s * 1e6:.0f} us, "
+        f"p99 {p.p99_s * 1e6:.0f} us, max {p.max_s * 1e3:.2f} ms, "
+        f"overruns {p.overruns}, faults {len(summary.faults)}",
         file=sys.stderr,
     )
     return 0
@@ -169,16 +174,7 @@ def _cmd_controller(args: argparse.Namespace) -> int:
         result = Streamer(bus, codec, plan, traj, progress=progress).run(stop)
     finally:
         bus.shutdown()
-    _print_json(
-        {
-            "plan": plan.name,
-            "completed": result.completed,
-            "reason": result.reason,
-            "samples_sent": result.samples_sent,
-            "total_samples": result.total_samples,
-            "pacing": result.pacing.as_dict() if result.pacing else None,
-        }
-    )
+    _print_json(result.to_json())
     if not result.completed:
         print(
             f"rig controller: plan {plan.name} stopped early: {result.reason} "
@@ -226,7 +222,7 @@ def _cmd_logger(args: argparse.Namespace) -> int:
             stats = run_logger(bus, recorder, should_stop=stop, duration_s=args.duration)
     finally:
         bus.shutdown()
-    _print_json({"output": str(args.output), **stats.as_dict()["totals"]})
+    _print_json({"output": str(args.output), **stats.totals.to_json()})
     return 0
 
 
@@ -262,7 +258,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
     result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
     bar.close()
     if args.json:
-        _print_json(result.summary)
+        _print_json(result.summary.to_json())
     else:
         print(session_report(result.summary, Path(args.output)))
     for problem in result.problems:
@@ -271,39 +267,39 @@ def _cmd_session(args: argparse.Namespace) -> int:
 
 
 def _fmt(value: float | None, width: int, spec: str) -> str:
-    """``value`` right-aligned in ``width`` by ``spec``, or a dash where there is no value."""
-    return f"{value:>{width}{spec}}" if value is not None else f"{'-':>{width}}"
+    """``value`` right-aligned in ``width`` by ``spec``, or a dash where there is no value (None, NaN)."""
+    return f"{value:>{width}{spec}}" if value is not None and math.isfinite(value) else f"{'-':>{width}}"
 
 
-def session_report(summary: dict[str, Any], outdir: Path) -> str:
+def session_report(summary: SessionSummary, outdir: Path) -> str:
     """A few lines for the engineer at the rig: what ran, what was lost, the FRF peaks and modes."""
-    logger = summary.get("logger") or {}
-    car = summary.get("car_summary") or {}
-    pacing = car.get("pacing") or {}
+    from rig.can.codec import FrameTotals
+    from rig.session import Failure
+
+    logger = summary.logger if isinstance(summary.logger, FrameTotals) else FrameTotals(0, 0, 0, 0)
+    pacing = summary.car_summary.pacing if summary.car_summary else None
     lines = [
-        f"session {summary['plan']} on {summary['car']}: {summary['duration_s']:.1f} s of plan "
-        f"in {summary['wall_s']:.1f} s wall",
-        f"frames {logger.get('frames', 0)}, lost {logger.get('lost', 0)}, "
-        f"corrupt {logger.get('corrupt', 0)}; "
-        f"car step lateness p50 {pacing.get('lateness_p50_s', 0) * 1e3:.2f} ms, "
-        f"p99 {pacing.get('lateness_p99_s', 0) * 1e3:.2f} ms, overruns {pacing.get('overruns', 0)}",
+        f"session {summary.plan} on {summary.car}: {summary.duration_s:.1f} s of plan "
+        f"in {summary.wall_s:.1f} s wall",
+        f"frames {logger.frames}, lost {logger.lost}, corrupt {logger.corrupt}; "
+        f"car step lateness p50 {(pacing.p50_s if pacing else 0) * 1e3:.2f} ms, "
+        f"p99 {(pacing.p99_s if pacing else 0) * 1e3:.2f} ms, overruns {pacing.overruns if pacing else 0}",
     ]
-    analysis = summary.get("analysis") or {}
-    frfs = analysis.get("frfs") or {}
+    frfs = summary.frfs
     if frfs:
         lines.append(f"{'FRF':<16}{'peak':>10}  {'unit':<12}{'at Hz':>7}{'gap dB':>8}")
         for name in ("heave", "pitch", "roll", "cp_load_fl", "cp_load_rl"):
             if name in frfs:
                 frf = frfs[name]
                 lines.append(
-                    f"{name:<16}{_fmt(frf['peak_magnitude'], 10, '.3g')}  {frf['unit']:<12}"
-                    f"{_fmt(frf['peak_f_hz'], 7, '.2f')}{_fmt(frf['gap_db'], 8, '.2f')}"
+                    f"{name:<16}{_fmt(frf.peak_magnitude, 10, '.3g')}  {frf.unit:<12}"
+                    f"{_fmt(frf.peak_f_hz, 7, '.2f')}{_fmt(frf.gap_db, 8, '.2f')}"
                 )
-    if "error" in analysis:
-        lines.append(f"analysis failed: {analysis['error']}")
-    elif analysis:
+    if isinstance(summary.analysis, Failure):
+        lines.append(f"analysis failed: {summary.analysis.error}")
+    elif summary.analysis is not None:
         lines.append(f"report: {outdir / 'analysis' / 'report.md'}")
-    lines.append(f"session file: {summary.get('mcap')}; summary: {outdir / 'summary.json'}")
+    lines.append(f"session file: {summary.mcap}; summary: {outdir / 'summary.json'}")
     return "\n".join(lines)
 
 

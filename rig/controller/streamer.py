@@ -10,8 +10,9 @@ node, or a car heartbeat in state fault/estop, aborts the plan.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -25,16 +26,18 @@ START_GRACE_S = 0.3
 """After the start, car heartbeats older than the start may arrive for up to 3 heartbeat periods."""
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class StreamResult:
-    """How a stream ended: ``completed`` (every sample sent), or the reason it stopped early."""
+    """How the stream of ``plan`` ended: ``completed`` (every sample sent), or the ``reason`` it stopped
+    early (``interrupted``, ``estop``, ``car fault``, ``car estop``), the samples sent of the total and
+    the pacing of the stream. Its JSON (:meth:`to_json`) is what ``rig controller`` prints at exit."""
 
+    plan: str
     completed: bool
     reason: str
     samples_sent: int
     total_samples: int
     pacing: LatenessStats | None = None
-    car_faults: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -42,6 +45,31 @@ class StreamResult:
         if self.completed:
             return 0
         return 1 if self.reason == "interrupted" else 3
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"plan", "completed", "reason", "samples_sent", "total_samples", "pacing"}`` (pacing:
+        rig.core.pacing.LatenessStats JSON or None)."""
+        return {
+            "plan": self.plan,
+            "completed": self.completed,
+            "reason": self.reason,
+            "samples_sent": self.samples_sent,
+            "total_samples": self.total_samples,
+            "pacing": self.pacing.to_json() if self.pacing else None,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> StreamResult:
+        """Back from :meth:`to_json` (``rig session`` reads the controller's exit line)."""
+        pacing = data.get("pacing")
+        return cls(
+            plan=str(data["plan"]),
+            completed=bool(data["completed"]),
+            reason=str(data["reason"]),
+            samples_sent=int(data["samples_sent"]),
+            total_samples=int(data["total_samples"]),
+            pacing=LatenessStats.from_json(pacing) if pacing else None,
+        )
 
 
 def wait_for_nodes(
@@ -99,7 +127,6 @@ class Streamer:
         self._pos = traj.position_m.T.tolist()
         self._vel = traj.velocity_m_per_s.T.tolist()
         self._force = traj.force_n.T.tolist()
-        self._car_faults: list[str] = []
 
     def _heartbeat(self) -> None:
         self.bus.send(self.codec.encode("RigHeartbeat", {"State": int(self.state)}))
@@ -119,7 +146,6 @@ class Streamer:
             if result.name == "CarHeartbeat" and self.abort_on_car_fault and check_car:
                 car_state = int(result.values["State"])
                 if car_state in (State.FAULT, State.ESTOP):
-                    self._car_faults.append(State(car_state).name.lower())
                     return f"car {State(car_state).name.lower()}"
         return None
 
@@ -176,10 +202,10 @@ class Streamer:
             self.progress(1.0, float(self.traj.t_s[-1]))
         time.sleep(0.05)
         return StreamResult(
+            plan=self.plan.name,
             completed=completed,
             reason=reason,
             samples_sent=k,
             total_samples=n,
             pacing=pacer.stats(),
-            car_faults=self._car_faults,
         )

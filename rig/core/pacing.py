@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import gc
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,8 @@ _BINS = 10_000
 
 @dataclass(frozen=True)
 class LatenessStats:
-    """Step lateness summary (s) and counts."""
+    """Step lateness summary (s) and counts. JSON keys: ``steps``, ``lateness_p50_s``,
+    ``lateness_p99_s``, ``lateness_max_s``, ``overruns``, ``skipped_steps``."""
 
     steps: int
     p50_s: float
@@ -31,7 +33,8 @@ class LatenessStats:
     overruns: int
     skipped_steps: int
 
-    def as_dict(self) -> dict[str, float | int]:
+    def to_json(self) -> dict[str, float | int]:
+        """The JSON form (class docstring)."""
         return {
             "steps": self.steps,
             "lateness_p50_s": self.p50_s,
@@ -40,6 +43,18 @@ class LatenessStats:
             "overruns": self.overruns,
             "skipped_steps": self.skipped_steps,
         }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, float | int]) -> LatenessStats:
+        """Back from :meth:`to_json` (e.g. a process's exit summary)."""
+        return cls(
+            steps=int(data["steps"]),
+            p50_s=float(data["lateness_p50_s"]),
+            p99_s=float(data["lateness_p99_s"]),
+            max_s=float(data["lateness_max_s"]),
+            overruns=int(data["overruns"]),
+            skipped_steps=int(data["skipped_steps"]),
+        )
 
 
 class _Histogram:

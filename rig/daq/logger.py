@@ -163,7 +163,7 @@ class SessionRecorder:
         if self.closed:
             return
         self.closed = True
-        self._writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(self.stats.as_dict())})
+        self._writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(self.stats.to_json())})
         self._writer.finish()
         self._stream.close()
 
@@ -301,7 +301,7 @@ class BusMonitor:
             "rates_hz": self.rates_hz(),
             "latest": self.latest,
             "faults": self.faults(),
-            "stats": self.stats.as_dict(),
+            "stats": self.stats.to_json(),
         }
 
     def table(self) -> str:

@@ -37,9 +37,10 @@ def write_car(
     return variant
 
 
-def _peaks(summary: dict[str, Any]) -> dict[str, float]:
-    frfs = (summary.get("analysis") or {}).get("frfs") or {}
-    return {m: float(frfs[k]["peak_magnitude"]) for m, k in MEASURED.items() if k in frfs}
+def _peaks(summary: Any) -> dict[str, float]:
+    """The measured FRF peaks of a rig.session.SessionSummary (none if its analysis failed or did not run)."""
+    frfs = summary.frfs
+    return {m: float(frfs[k].peak_magnitude) for m, k in MEASURED.items() if k in frfs}
 
 
 def check_on_rig(
