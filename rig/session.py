@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from rig.analysis.report import process_session
-from rig.analysis.results import AnalysisSummary, FrfSummary, jsonable
+from rig.analysis.results import AnalysisSummary, FrfSummary, JsonFields
 from rig.can import Codec, load_database
 from rig.can.bus import DEFAULT_HOST, free_port, port_accepts, remote_channel
 from rig.can.codec import FrameTotals
@@ -78,13 +78,16 @@ class Failure:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SessionSummary:
+class SessionSummary(JsonFields):
     """What one session did (``OUTDIR/summary.json``): the plan, the car, the plan's duration and the
     wall time (s), the session file (None if none was written), each child's exit code, the
     controller's exit report (None if it printed none), the car daemon's exit summary (None if it
     wrote none), the logger's frame totals from the file's statistics record (a :class:`Failure` for a
     file cut short, None without the record), the problems that failed the session, the plan's sample
-    count, and the analysis of the file (None when not run: left out of the JSON)."""
+    count, and the analysis of the file (None when not run: left out of the JSON). JSON: the fields by
+    name, NaN as null (rig.analysis.results.JsonFields)."""
+
+    OPTIONAL = ("analysis",)
 
     plan: str
     car: str
@@ -103,25 +106,6 @@ class SessionSummary:
     def frfs(self) -> Mapping[str, FrfSummary]:
         """The analysis' FRF summaries by name; empty when the analysis failed or did not run."""
         return self.analysis.frfs if isinstance(self.analysis, AnalysisSummary) else {}
-
-    def to_json(self) -> dict[str, Any]:
-        """summary.json as a mapping (class docstring order), JSON-safe (NaN -> null)."""
-        out: dict[str, Any] = {
-            "plan": self.plan,
-            "car": self.car,
-            "duration_s": self.duration_s,
-            "wall_s": self.wall_s,
-            "mcap": self.mcap,
-            "exit_codes": self.exit_codes,
-            "controller": self.controller,
-            "car_summary": self.car_summary,
-            "logger": self.logger,
-            "problems": self.problems,
-            "samples": self.samples,
-        }
-        if self.analysis is not None:
-            out["analysis"] = self.analysis
-        return jsonable(out)
 
 
 @dataclass(frozen=True)

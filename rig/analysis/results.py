@@ -3,7 +3,7 @@
 Every result is a frozen dataclass with ``to_json()``: a JSON-safe mapping (NaN and inf -> null, numpy
 scalars -> Python numbers, complex -> ``[re, im]``, tuples -> lists; :func:`jsonable`) holding exactly
 the keys and nesting ``summary.json`` has always had. :class:`JsonFields` gives a result whose JSON is
-its fields in declaration order; the others say in ``to_json`` which keys they leave out and when.
+its fields in declaration order, its ``OPTIONAL`` fields left out when None.
 
 Layout of :class:`AnalysisSummary` (summary.json)::
 
@@ -29,7 +29,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -60,11 +60,14 @@ def jsonable(obj: Any) -> Any:
 
 class JsonFields:
     """Base of the result dataclasses whose JSON is their fields, in declaration order, each made
-    JSON-safe by :func:`jsonable`."""
+    JSON-safe by :func:`jsonable`; the fields named in ``OPTIONAL`` are left out when None."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ()
 
     def to_json(self) -> dict[str, Any]:
-        """The fields by name, JSON-safe (module docstring)."""
-        return {f.name: jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        """The fields by name, JSON-safe (class docstring)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        return {k: jsonable(v) for k, v in values.items() if v is not None or k not in self.OPTIONAL}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -104,6 +107,8 @@ class FrfSettings(JsonFields):
     ``n_averages`` 0, ``df_hz`` NaN, ``overlap`` and ``window`` None, and no ``coherence_min`` (None,
     left out of the JSON)."""
 
+    OPTIONAL = ("coherence_min",)
+
     nperseg: int
     n_averages: int
     df_hz: float
@@ -111,13 +116,6 @@ class FrfSettings(JsonFields):
     window: str | None
     band_hz: tuple[float, float]
     coherence_min: float | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        """The fields; ``coherence_min`` only when there is one."""
-        out = super().to_json()
-        if self.coherence_min is None:
-            del out["coherence_min"]
-        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -128,6 +126,8 @@ class FrfSummary(JsonFields):
     coherence >= ``coherence_min``, finite). ``label`` is None for a partial FRF of a multi-input
     estimate (its JSON then has no ``label``)."""
 
+    OPTIONAL = ("label",)
+
     label: str | None
     unit: str
     peak_f_hz: float
@@ -135,13 +135,6 @@ class FrfSummary(JsonFields):
     gap_db: float
     coherence_mean_in_band: float
     lines_trusted: int
-
-    def to_json(self) -> dict[str, Any]:
-        """The fields; ``label`` only when there is one."""
-        out = super().to_json()
-        if self.label is None:
-            del out["label"]
-        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,24 +268,26 @@ class OutputFiles(JsonFields):
     """What ``rig process`` wrote into its output directory (names relative to it): the summary and
     the report, the FRF exports (None when not written: left out of the JSON) and the plots."""
 
+    OPTIONAL = ("csv", "uff58")
+
     summary: str = "summary.json"
     report: str = "report.md"
     csv: str | None = None
     uff58: str | None = None
     plots: tuple[str, ...] = ()
 
-    def to_json(self) -> dict[str, Any]:
-        """The fields; the exports only when written."""
-        return {k: v for k, v in super().to_json().items() if v is not None}
-
 
 @dataclass(frozen=True, kw_only=True)
-class AnalysisSummary:
-    """Everything summary.json holds of one session analysis (module docstring).
+class AnalysisSummary(JsonFields):
+    """Everything summary.json holds of one session analysis (module docstring), fields in the file's
+    order.
 
     FRF path: ``estimator`` ``h1`` or ``mimo_h1`` (then ``mimo``). Output-only path (a car log without
     inputs): ``reference_input``, ``fs_hz`` and ``estimator`` None, ``output_only`` set. ``files`` is set
-    once the outputs are written. Optional parts that are None are left out of the JSON."""
+    once the outputs are written. ``estimator``, ``mimo``, ``output_only`` and ``files`` are left out of
+    the JSON when None."""
+
+    OPTIONAL = ("estimator", "mimo", "output_only", "files")
 
     session: ReadSummary
     car: str | None
@@ -302,40 +297,12 @@ class AnalysisSummary:
     frf: FrfSettings
     estimator: str | None
     frfs: Mapping[str, FrfSummary]
+    mimo: MimoSummary | None = None
     modal_table: tuple[ModalRow, ...]
     circle_fits: Mapping[str, tuple[CircleFit, ...]]
     half_power: Mapping[str, tuple[PeakPick, ...]]
     decay_fits: Mapping[str, tuple[DecayFit, ...]]
+    output_only: OutputOnlyResult | None = None
     theory_modes: tuple[TheoryMode, ...]
     notes: tuple[str, ...]
-    mimo: MimoSummary | None = None
-    output_only: OutputOnlyResult | None = None
     files: OutputFiles | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        """summary.json as a mapping: the keys in the order the file has them."""
-        out: dict[str, Any] = {
-            "session": self.session,
-            "car": self.car,
-            "reference_input": self.reference_input,
-            "input_quantity": self.input_quantity,
-            "fs_hz": self.fs_hz,
-            "frf": self.frf,
-        }
-        if self.estimator is not None:
-            out["estimator"] = self.estimator
-        out["frfs"] = self.frfs
-        if self.mimo is not None:
-            out["mimo"] = self.mimo
-        out |= {
-            "modal_table": self.modal_table,
-            "circle_fits": self.circle_fits,
-            "half_power": self.half_power,
-            "decay_fits": self.decay_fits,
-        }
-        if self.output_only is not None:
-            out["output_only"] = self.output_only
-        out |= {"theory_modes": self.theory_modes, "notes": self.notes}
-        if self.files is not None:
-            out["files"] = self.files
-        return jsonable(out)
