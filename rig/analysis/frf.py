@@ -356,63 +356,54 @@ def frf_specs(channels: Sequence[str], *, input_quantity: str = "displacement") 
     output is shown per newton.
     """
     disp = input_quantity == "displacement"
-    specs: list[FrfSpec] = []
-
-    def add(
-        name: str,
-        channel: str,
-        measured: int,
-        out_order: int,
-        in_order: int,
-        unit: str,
-        label: str,
-        model_output: str,
-        model_order: int,
-    ) -> None:
-        if channel in channels:
-            specs.append(
-                FrfSpec(
-                    name,
-                    channel,
-                    measured,
-                    out_order,
-                    in_order if disp else 0,
-                    unit if disp else unit.split("/")[0] + "/N",
-                    label,
-                    model_output,
-                    model_order,
-                )
-            )
-
-    add("heave", "heave_acc", 2, 0, 0, "m/m", "heave / input (eq 13, 17)", "z_s", 0)
-    add("pitch", "pitch_acc", 2, 0, 0, "rad/m", "pitch / input (eq 14, 18)", "theta_p", 0)
-    add("roll", "roll_acc", 2, 0, 0, "rad/m", "roll / input", "theta_r", 0)
+    # name, channel, measured order, shown output and input orders, unit, label, model output, its order
+    rows: list[tuple[str, str, int, int, int, str, str, str, int]] = [
+        ("heave", "heave_acc", 2, 0, 0, "m/m", "heave / input (eq 13, 17)", "z_s", 0),
+        ("pitch", "pitch_acc", 2, 0, 0, "rad/m", "pitch / input (eq 14, 18)", "theta_p", 0),
+        ("roll", "roll_acc", 2, 0, 0, "rad/m", "roll / input", "theta_r", 0),
+    ]
     for c in CORNERS:
-        add(f"sprung_{c}", f"acc_sprung_{c}", 2, 0, 0, "m/m", f"sprung {c} / input", f"acc_{c}", 2)
-        add(f"unsprung_{c}", f"acc_unsprung_{c}", 2, 0, 0, "m/m", f"unsprung {c} / input", f"acc_u_{c}", 2)
-        add(
-            f"cp_load_{c}",
-            f"cp_load_{c}",
-            0,
-            0,
-            2,
-            "N/(m/s^2)",
-            f"contact-patch load {c} / input acc (eq 16)",
-            f"f_cp_{c}",
-            0,
+        rows += [
+            (f"sprung_{c}", f"acc_sprung_{c}", 2, 0, 0, "m/m", f"sprung {c} / input", f"acc_{c}", 2),
+            (f"unsprung_{c}", f"acc_unsprung_{c}", 2, 0, 0, "m/m", f"unsprung {c} / input", f"acc_u_{c}", 2),
+            (
+                f"cp_load_{c}",
+                f"cp_load_{c}",
+                0,
+                0,
+                2,
+                "N/(m/s^2)",
+                f"contact-patch load {c} / input acc (eq 16)",
+                f"f_cp_{c}",
+                0,
+            ),
+            (
+                f"damper_vel_{c}",
+                f"damper_{c}",
+                0,
+                1,
+                1,
+                "(m/s)/(m/s)",
+                f"damper velocity {c} / input velocity",
+                f"damper_v_{c}",
+                1,
+            ),
+        ]
+    return [
+        FrfSpec(
+            name=name,
+            channel=channel,
+            measured_order=measured,
+            shown_output_order=out_order,
+            shown_input_order=in_order if disp else 0,
+            unit=unit if disp else unit.split("/")[0] + "/N",
+            label=label,
+            model_output=model_output,
+            model_order=model_order,
         )
-        add(
-            f"damper_vel_{c}",
-            f"damper_{c}",
-            0,
-            1,
-            1,
-            "(m/s)/(m/s)",
-            f"damper velocity {c} / input velocity",
-            f"damper_v_{c}",
-            1,
-        )
-    return specs
+        for name, channel, measured, out_order, in_order, unit, label, model_output, model_order in rows
+        if channel in channels
+    ]
 
 
 def shown_frf(frfs: FrfSet, spec: FrfSpec, input_name: str, *, estimator: str = "h1") -> np.ndarray:
