@@ -20,6 +20,7 @@ from rig.analysis.export import ExportFrf, write_csv, write_uff58
 from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
+from rig.core.results import jsonable
 
 GROUPS = {
     "body": ("heave", "pitch", "roll"),
@@ -187,21 +188,6 @@ def markdown(a: Analysis, images: list[str]) -> str:
         )
     lines += ["", "## Plots", ""] + [f"![{Path(p).stem}]({p})" for p in images]
     return "\n".join(lines) + "\n"
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars, complex numbers and non-finite floats made JSON-safe (NaN -> null)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> dict[str, Any]:

@@ -110,7 +110,7 @@ def _cell(values: list[float] | None, digits: int) -> str:
 def cmd_modal(args: argparse.Namespace) -> int:
     session = _read(args)
     from rig.analysis.pipeline import analyse_session
-    from rig.analysis.report import jsonable
+    from rig.core.results import jsonable
 
     analysis = analyse_session(session, _options(args, plots=False, exports=False))
     table = jsonable(analysis.modal_table)

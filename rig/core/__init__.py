@@ -10,5 +10,6 @@
 * :mod:`rig.core.rigspec`: the rig hardware (actuators, safety timing) and the rig file;
 * :mod:`rig.core.sensors`: the sensor chain (model outputs to roles, latency, gain, noise);
 * :mod:`rig.core.pacing`: the absolute-deadline loop; :mod:`rig.core.batch`: one socket write per step;
-* :mod:`rig.core.procs`: stopping child processes and the stop flag of a process's own loop.
+* :mod:`rig.core.procs`: stopping child processes and the stop flag of a process's own loop;
+* :mod:`rig.core.results`: the JSON of typed results (``to_json()``, :func:`~rig.core.results.jsonable`).
 """
