@@ -171,7 +171,7 @@ def test_bump_stop_named_and_fitted(axle, seed):
     corner = "fl" if axle == "front" else "rl"
     high = drive_for(car, "heave", f"damper_{corner}", 0.0025)
     d = diagnose(car, amplitude_sessions(with_truth(car, [(f"bump_stop_{axle}", hidden)]), car, seed, high))
-    assert any(a["amplitude_dependent"] for a in d.amplitude)
+    assert any(a.amplitude_dependent for a in d.amplitude)
     assert_found(d, f"bump_stop_{axle}", hidden)
 
 
@@ -190,8 +190,8 @@ def test_tyre_liftoff_named_and_fitted():
     d = diagnose(car, meas)
     assert_found(d, name, hidden)
     # the corrected car's lift-off element itself, re-simulated on the recorded wheelpans, closes the gap
-    high_nominal, high_corrected = d.resimulated["nominal"][1], d.resimulated["corrected"][1]
-    assert high_corrected["excess_db"] <= 0.25 * high_nominal["excess_db"], (high_nominal, high_corrected)
+    high_nominal, high_corrected = d.resimulated.nominal[1].gap, d.resimulated.corrected[1].gap
+    assert high_corrected.excess_db <= 0.25 * high_nominal.excess_db, (high_nominal, high_corrected)
 
 
 @pytest.mark.parametrize(("dof", "seed"), [("pitch", 161), ("roll", 162)])

@@ -147,9 +147,9 @@ def test_hidden_effect_named_and_fitted(gen, tmp_path, name, seed):
     print(f"\n{name}: hidden {value:.4g}, fitted {d.added}; chi2 {d.chi2_before:.1f} -> {d.chi2_after:.1f}")
     for r in d.table:
         print(
-            f"  {r['mode']:20s} measured {r['fn_measured_hz']:6.2f} +- {r['sigma_fn_hz']:.2f} Hz z "
-            f"{r['zeta_measured']:.3f}; nominal {r['fn_nominal_hz'] or float('nan'):6.2f} "
-            f"corrected {r['fn_corrected_hz']:6.2f} Hz ({r['mode_corrected']})"
+            f"  {r.mode:20s} measured {r.fn_measured_hz:6.2f} +- {r.sigma_fn_hz:.2f} Hz z "
+            f"{r.zeta_measured:.3f}; nominal {r.nominal.fn_hz or float('nan'):6.2f} "
+            f"corrected {r.corrected.fn_hz:6.2f} Hz ({r.corrected.mode})"
         )
     assert d.named and d.named[0] == name, (d.named, d.steps)
     assert d.added[0][1][0] == pytest.approx(value, rel=0.15), (d.added, value)
@@ -157,5 +157,5 @@ def test_hidden_effect_named_and_fitted(gen, tmp_path, name, seed):
         assert 1.0 / d.added[0][1][0] == pytest.approx(k_t, rel=0.15)
     assert d.chi2_after < 0.1 * d.chi2_before
     for r in d.table:
-        assert r["fn_corrected_hz"] is not None, r
-        assert abs(r["fn_corrected_hz"] - r["fn_measured_hz"]) <= 2 * r["sigma_fn_hz"], r
+        assert r.corrected.fn_hz is not None, r
+        assert abs(r.corrected.fn_hz - r.fn_measured_hz) <= 2 * r.sigma_fn_hz, r

@@ -36,7 +36,7 @@ def test_nonlinear_effect_named_and_fitted(name, seed):
     else:
         values = [float(rng.uniform(0.01, 0.02)), float(rng.uniform(0.25, 0.5))]
     d = diagnose(car, amplitude_sessions(with_truth(car, [(name, values)]), car, seed))
-    assert any(a["amplitude_dependent"] for a in d.amplitude)
+    assert any(a.amplitude_dependent for a in d.amplitude)
     assert d.named and d.named[0] == name, d.named
     assert d.excess_reduction >= 0.8
     fitted = dict(d.final.added)[name]
@@ -50,8 +50,8 @@ def test_corrected_nonlinear_car_closes_gap_in_time_domain_resimulation():
     car = random_car(55)
     d = diagnose(car, amplitude_sessions(with_truth(car, [("friction_rear", [30.0])]), car, 55))
     assert d.named[0] == "friction_rear"
-    for nominal, corrected in zip(d.resimulated["nominal"], d.resimulated["corrected"], strict=True):
-        assert corrected["excess_db"] <= 0.25 * max(nominal["excess_db"], 0.2), (nominal, corrected)
+    for nominal, corrected in zip(d.resimulated.nominal, d.resimulated.corrected, strict=True):
+        assert corrected.gap.excess_db <= 0.25 * max(nominal.gap.excess_db, 0.2), (nominal, corrected)
 
 
 def test_damper_asymmetry_named_from_jacking():

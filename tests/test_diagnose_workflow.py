@@ -173,14 +173,14 @@ def test_seed000_pattern_pitch_19_percent_high():
     assert "twist" not in nominal_poles
     assert corrected_poles["pitch"] / nominal_poles["pitch"] == pytest.approx(1.19, abs=0.02)
     # like for like: the same circle fit on the model's FRFs and on the measured ones (seed 000's method)
-    rows = {r["mode"]: (r, c) for r, c in zip(d.modal["nominal"], d.modal["corrected"], strict=True)}
+    rows = {r.mode: (r, c) for r, c in zip(d.modal.nominal, d.modal.corrected, strict=True)}
     for mode in ("heave", "pitch", "roll"):
         nominal, corrected = rows[mode]
-        measured = corrected["fn_measured_hz"][0]
-        assert abs(corrected["fn_model_fit_hz"][0] - measured) <= 0.03 * measured, (mode, corrected)
+        measured = corrected.fn_measured_hz[0]
+        assert abs(corrected.fn_model_fit_hz[0] - measured) <= 0.03 * measured, (mode, corrected)
     # seed 000's comparison: measured pitch about 19 % above the nominal model
     nominal, _ = rows["pitch"]
-    assert nominal["fn_measured_hz"][0] / nominal["fn_model_fit_hz"][0] == pytest.approx(1.19, abs=0.04)
+    assert nominal.fn_measured_hz[0] / nominal.fn_model_fit_hz[0] == pytest.approx(1.19, abs=0.04)
     # the split roll mode: every peak of the roll session's roll FRF, circle-fitted
     k = [m.name for m in d.meas].index("roll")
     m = d.meas[k]

@@ -9,7 +9,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rig.diagnose.fit import Candidate
+    from rig.diagnose.modal_only import FittedEffect, ModalDiagnosis
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,55 +37,48 @@ def _run(args: argparse.Namespace) -> int:
         args.sessions, args.model, args.outdir, max_effects=args.max_effects, plots=not args.no_plots
     )
     if args.json:
-        return _print_json(result)
-    if result["route"] == "modal_only":
-        return _print_modal(result, args)
-    print(result["verdict"])
-    for step in result["steps"]:
-        w = step["winner"]
+        json.dump(result.to_json(), sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    if result.route == "modal_only":
+        return _print_modal(result.diagnosis, args)
+    d = result.diagnosis
+    print(d.verdict)
+    for step in d.steps:
+        w = step.winner
         if w:
-            vals = ", ".join(
-                f"{p}={v:.4g}+-{e:.2g} {u}"
-                for p, v, e, u in zip(w["params"], w["values"], w["std"], w["units"], strict=True)
-            )
-            print(f"  {w['effect']}: {vals} (delta BIC {w['delta_bic']:.0f})")
-    g0, g1 = result["gap_before"], result["gap_after"]
+            print(f"  {w.effect}: {_values(w)} (delta BIC {w.delta_bic:.0f})")
+    g0, g1 = d.gap_before, d.gap_after
     print(
-        f"gap {g0['gap_db']:.3f} -> {g1['gap_db']:.3f} dB, excess over noise floor {g0['excess_db']:.3f} -> "
-        f"{g1['excess_db']:.3f} dB; outputs in {args.outdir}"
+        f"gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB, excess over noise floor {g0.excess_db:.3f} -> "
+        f"{g1.excess_db:.3f} dB; outputs in {args.outdir}"
     )
     return 0
 
 
-def _print_json(result: dict[str, Any]) -> int:
-    from rig.analysis.report import jsonable
-
-    json.dump(jsonable(result), sys.stdout, indent=1)
-    sys.stdout.write("\n")
-    return 0
+def _values(fit: Candidate | FittedEffect) -> str:
+    """``name=value+-std unit, ...`` of a fitted effect."""
+    rows = zip(fit.params, fit.values, fit.std, fit.units, strict=True)
+    return ", ".join(f"{p}={v:.4g}+-{e:.2g} {u}" for p, v, e, u in rows)
 
 
 def _fmt(x: float | None, spec: str = ".2f") -> str:
     return "-" if x is None else format(x, spec)
 
 
-def _print_modal(result: dict[str, Any], args: argparse.Namespace) -> int:
-    print(f"{result['verdict']} (modal-only: no road input)")
-    for e in result["final_effects"]:
-        vals = ", ".join(
-            f"{p}={v:.4g}+-{sd:.2g} {u}"
-            for p, v, sd, u in zip(e["params"], e["values"], e["std"], e["units"], strict=True)
-        )
-        print(f"  {e['effect']}: {vals}")
+def _print_modal(d: ModalDiagnosis, args: argparse.Namespace) -> int:
+    print(f"{d.verdict} (modal-only: no road input)")
+    for e in d.final_effects:
+        print(f"  {e.effect}: {_values(e)}")
     print(f"  {'mode':22s} {'measured fn/zeta':>18s} {'nominal':>14s} {'corrected':>14s}")
-    for r in result["modes"]:
+    for r in d.table:
         print(
-            f"  {r['mode']:22s} {_fmt(r['fn_measured_hz']):>8s} Hz {_fmt(r['zeta_measured'], '.3f'):>6s} "
-            f"{_fmt(r['fn_nominal_hz']):>7s} {_fmt(r['zeta_nominal'], '.3f'):>6s} "
-            f"{_fmt(r['fn_corrected_hz']):>7s} {_fmt(r['zeta_corrected'], '.3f'):>6s}"
+            f"  {r.mode:22s} {_fmt(r.fn_measured_hz):>8s} Hz {_fmt(r.zeta_measured, '.3f'):>6s} "
+            f"{_fmt(r.nominal.fn_hz):>7s} {_fmt(r.nominal.zeta, '.3f'):>6s} "
+            f"{_fmt(r.corrected.fn_hz):>7s} {_fmt(r.corrected.zeta, '.3f'):>6s}"
         )
     print(
-        f"chi2 of the modal deltas {result['chi2_before']:.1f} -> {result['chi2_after']:.1f} "
-        f"({result['n_residuals']} residuals); outputs in {args.outdir}"
+        f"chi2 of the modal deltas {d.chi2_before:.1f} -> {d.chi2_after:.1f} "
+        f"({d.n} residuals); outputs in {args.outdir}"
     )
     return 0

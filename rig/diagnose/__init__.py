@@ -5,7 +5,8 @@ Entry point: :func:`diagnose_sessions` (read the sessions, route them, diagnose,
 sessions with wheelpan channels go to the FRF workflow (:func:`rig.diagnose.report.run`: FRFs of
 :func:`rig.diagnose.measure.frfs_from_session`, single- or multi-input, the loop of
 :func:`rig.diagnose.fit.diagnose`), car logs without a road input (``rig import`` of hammer and bump tests)
-to the modal-only comparison (:func:`rig.diagnose.modal_only.run`). The effect library is
+to the modal-only comparison (:func:`rig.diagnose.modal_only.run`); the result is a
+:class:`rig.diagnose.result.DiagnosisResult` of that route. The effect library is
 :data:`rig.diagnose.effects.EFFECTS`.
 """
 
@@ -14,13 +15,15 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from rig.analysis.reader import Session, read_session
 from rig.diagnose import modal_only, report
 from rig.diagnose.effects import EFFECTS, Effect, with_truth
 from rig.diagnose.fit import Diagnosis, diagnose
 from rig.diagnose.measure import SessionFrfs, frfs_from_session, frfs_from_signals
+from rig.diagnose.modal_only import ModalDiagnosisResult
+from rig.diagnose.report import FrfDiagnosisResult
+from rig.diagnose.result import DiagnosisResult
 from rig.errors import ConfigError
 from rig.model import CarConfig
 
@@ -32,17 +35,17 @@ def diagnose_sessions(
     *,
     max_effects: int = 3,
     plots: bool = True,
-) -> dict[str, Any]:
+) -> FrfDiagnosisResult | ModalDiagnosisResult:
     """Diagnose ``sessions`` (paths or read sessions) against the nominal ``car`` and write the outputs
-    into ``outdir``; returns the summary with ``route``: ``"frf"`` (rig sessions) or ``"modal_only"``
-    (car logs), and ``timing_s`` per stage (reading the MCAP files included). ConfigError when car logs
-    and rig sessions are mixed (diagnose them in separate runs)."""
+    into ``outdir``; the result's ``route`` is ``"frf"`` (rig sessions) or ``"modal_only"`` (car logs),
+    its ``timing_s`` per stage includes reading the MCAP files. ConfigError when car logs and rig sessions
+    are mixed (diagnose them in separate runs)."""
     t0 = time.perf_counter()
     read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
     t_read = time.perf_counter() - t0
     road = [modal_only.has_road_input(s) for s in read]
     if not any(road):
-        result = {"route": "modal_only", **modal_only.run(read, car, outdir, max_effects=max_effects)}
+        result = modal_only.run(read, car, outdir, max_effects=max_effects)
     elif not all(road):
         logs = [s.path for s, r in zip(read, road, strict=True) if not r]
         raise ConfigError(
@@ -50,17 +53,17 @@ def diagnose_sessions(
             "logs (modal-only) and rig sessions (FRFs) in separate runs"
         )
     else:
-        result = {"route": "frf", **report.run(read, car, outdir, max_effects=max_effects, plots=plots)}
-    timing = result.setdefault("timing_s", {})
-    timing["read"] = timing.get("read", 0.0) + t_read
-    timing["total"] = timing.get("total", 0.0) + t_read
-    return result
+        result = report.run(read, car, outdir, max_effects=max_effects, plots=plots)
+    return result.with_stage("read", t_read)
 
 
 __all__ = [
     "EFFECTS",
     "Diagnosis",
+    "DiagnosisResult",
     "Effect",
+    "FrfDiagnosisResult",
+    "ModalDiagnosisResult",
     "SessionFrfs",
     "diagnose",
     "diagnose_sessions",

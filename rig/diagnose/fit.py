@@ -28,13 +28,14 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import scipy.optimize
 
+from rig.core.results import JsonFields, jsonable
 from rig.diagnose.effects import CLIPPED_FRACTION, EFFECTS, Effect, ParamSpec
 from rig.diagnose.measure import Gap, SessionFrfs, gap, input_frf, pooled_gap, predict, predict_all, residual
 from rig.model import CarConfig, build_model
@@ -60,7 +61,7 @@ SIGNATURE_TEXT = {
 }
 
 
-@dataclass
+@dataclass(frozen=True)
 class State:
     """The model being corrected: the car, the sensor corrections, and the effects added so far."""
 
@@ -191,26 +192,23 @@ def residuals(state: State, meas: Sequence[SessionFrfs]) -> np.ndarray:
     return np.concatenate(parts)
 
 
-@dataclass
-class Candidate:
-    """One fitted effect: values and their standard deviations, chi2 after, delta BIC, gap after."""
+@dataclass(frozen=True)
+class Candidate(JsonFields):
+    """One effect fitted in a step: its values and their standard deviations (per parameter, SI, in the
+    order of ``params``/``units``), chi2 after, delta BIC, how much of the excess its scan explained
+    (``signature_fit``), the pooled gap after, and the effect's signature text. JSON: the fields."""
 
     effect: str
     title: str
-    params: list[str]
-    units: list[str]
-    values: list[float]
-    std: list[float]
+    params: tuple[str, ...]
+    units: tuple[str, ...]
+    values: tuple[float, ...]
+    std: tuple[float, ...]
     chi2: float
     delta_bic: float
     signature_fit: float
     gap: Gap
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["gap"] = self.gap.to_dict()
-        d["signature"] = EFFECTS[self.effect].signature
-        return d
+    signature: str
 
 
 def bounded_fit(
@@ -299,15 +297,26 @@ def scan(state: State, base: CarConfig, name: str, meas: Sequence[SessionFrfs]) 
     return grid_scan(EFFECTS[name].params(base), chi2, n_single=GRID, n_multi=GRID_2D)
 
 
-@dataclass
+@dataclass(frozen=True)
 class StepResult:
     """One pass of the loop: candidates ranked, the winner, and the state after adding it."""
 
-    candidates: list[Candidate]
+    candidates: tuple[Candidate, ...]
     winner: Candidate | None
     state: State
     gap_before: Gap
     gap_after: Gap
+
+    def to_json(self) -> dict[str, Any]:
+        """``winner`` (null when none passed), ``candidates``, ``gap_before``, ``gap_after``."""
+        return jsonable(
+            {
+                "winner": self.winner,
+                "candidates": self.candidates,
+                "gap_before": self.gap_before,
+                "gap_after": self.gap_after,
+            }
+        )
 
 
 def step(
@@ -335,25 +344,26 @@ def step(
             Candidate(
                 effect=name,
                 title=eff.title,
-                params=[p.name for p in eff.params(base)],
-                units=[p.unit for p in eff.params(base)],
-                values=values[0],
-                std=std[0],
+                params=tuple(p.name for p in eff.params(base)),
+                units=tuple(p.unit for p in eff.params(base)),
+                values=tuple(values[0]),
+                std=tuple(std[0]),
                 chi2=chi2,
                 delta_bic=chi0 - chi2 - k * math.log(n),
                 signature_fit=(chi0 - c_scan) / max(chi0 - n, chi0 - c_scan, 1e-12),
                 gap=pooled_gap(predictions(trial, meas), meas),
+                signature=eff.signature,
             )
         )
     cands.sort(key=lambda c: -c.delta_bic)
     winner = cands[0] if cands and cands[0].delta_bic > BIC_MIN else None
     if winner is None:
-        return StepResult(cands, None, state, g0, g0)
+        return StepResult(tuple(cands), None, state, g0, g0)
     free = [*state.added, (winner.effect, winner.values)]
     values, std, chi2, _ = fit_effects(base, [], free, meas)
     new = realise(base, [(nm, v) for (nm, _), v in zip(free, values, strict=True)])
-    winner = dataclasses.replace(winner, values=values[-1], std=std[-1], chi2=chi2)
-    return StepResult(cands, winner, new, g0, pooled_gap(predictions(new, meas), meas))
+    winner = dataclasses.replace(winner, values=tuple(values[-1]), std=tuple(std[-1]), chi2=chi2)
+    return StepResult(tuple(cands), winner, new, g0, pooled_gap(predictions(new, meas), meas))
 
 
 def verdict(named: Sequence[str]) -> str:
@@ -361,22 +371,134 @@ def verdict(named: Sequence[str]) -> str:
     return "missing effect(s): " + ", ".join(named) if named else "no significant missing effect"
 
 
-@dataclass
+@dataclass(frozen=True)
+class LocalGap(JsonFields):
+    """The gap of one FRF of one session over a band (``band_hz`` None: all its lines), its noise floor
+    and excess (:class:`Gap`), its chi2 per line and whether that is a significant excess
+    (:func:`localise`)."""
+
+    session: str
+    frf: str
+    band_hz: tuple[float, float] | None
+    gap_db: float
+    floor_db: float
+    excess_db: float
+    chi2_per_line: float
+    significant: bool
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields, ``band_hz`` ``"all"`` for the whole band."""
+        return {**super().to_json(), "band_hz": list(self.band_hz) if self.band_hz else "all"}
+
+
+@dataclass(frozen=True)
+class FrfGap(JsonFields):
+    """Before/after gap (dB) of one FRF of one session, its noise floor and excess (:func:`frf_table`)."""
+
+    session: str
+    frf: str
+    gap_before_db: float
+    gap_after_db: float
+    floor_db: float
+    excess_before_db: float
+    excess_after_db: float
+
+
+@dataclass(frozen=True)
+class AmplitudeCheck(JsonFields):
+    """Two sessions driven alike at different input levels (RMS wheelpan velocity, m/s): chi2 per line of
+    the difference of their measured FRFs and whether it shows amplitude dependence
+    (:func:`amplitude_dependence`)."""
+
+    sessions: tuple[str, str]
+    input_rms_m_per_s: tuple[float, float]
+    chi2_per_line: float
+    amplitude_dependent: bool
+
+
+@dataclass(frozen=True)
+class SessionGap:
+    """The :class:`Gap` of one session; JSON: ``session`` and the gap's keys."""
+
+    session: str
+    gap: Gap
+
+    def to_json(self) -> dict[str, Any]:
+        return {"session": self.session, **self.gap.to_json()}
+
+
+@dataclass(frozen=True)
+class Resimulation(JsonFields):
+    """Per session, the gap of the time-domain re-simulation of the nominal and of the corrected car
+    (:func:`resimulated_gaps`)."""
+
+    nominal: tuple[SessionGap, ...]
+    corrected: tuple[SessionGap, ...]
+
+
+@dataclass(frozen=True)
+class ModeComparison:
+    """One row of the modal comparison: seed 000's table row for a model state
+    (rig.analysis.pipeline.modal_table: ``mode``, the model pole's ``fn_theory_hz``, the measured circle
+    fits ``fn_measured_hz``/``zeta`` ...) and the same circle fit applied to the model's own predicted
+    FRFs (``fn_model_fit_hz``/``zeta_model_fit``, like for like). JSON: the table row's keys, then
+    these two."""
+
+    analysis: Mapping[str, Any]
+    fn_model_fit_hz: tuple[float, ...]
+    zeta_model_fit: tuple[float, ...]
+
+    @property
+    def mode(self) -> str:
+        return self.analysis["mode"]
+
+    @property
+    def fn_theory_hz(self) -> float | None:
+        return self.analysis["fn_theory_hz"]
+
+    @property
+    def fn_measured_hz(self) -> list[float]:
+        return self.analysis["fn_measured_hz"]
+
+    @property
+    def zeta(self) -> list[float]:
+        return self.analysis["zeta"]
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(
+            {**self.analysis, "fn_model_fit_hz": self.fn_model_fit_hz, "zeta_model_fit": self.zeta_model_fit}
+        )
+
+
+@dataclass(frozen=True)
+class ModalComparison(JsonFields):
+    """The modal comparison of the nominal and the corrected car, row for row (:func:`modal_comparison`)."""
+
+    nominal: tuple[ModeComparison, ...]
+    corrected: tuple[ModeComparison, ...]
+
+
+@dataclass(frozen=True)
 class Diagnosis:
-    """The whole workflow's result (see :func:`diagnose`)."""
+    """The whole workflow's result (see :func:`diagnose`): the nominal car ``base``, the corrected state
+    ``final``, the steps that added an effect (or the first, when none did), the localisation of the
+    nominal gap, the modal comparison, the per-FRF and pooled gaps before/after, the amplitude checks,
+    ``excess_reduction`` (:func:`excess_reduction`), the time-domain re-simulation (None unless run),
+    the measurements and the effects not tested. JSON (diagnosis.json): :meth:`to_json`."""
 
     base: CarConfig
     final: State
-    steps: list[StepResult]
-    localisation: list[dict[str, Any]]
-    modal: dict[str, list[dict[str, Any]]]
-    frf_table: list[dict[str, Any]]
+    steps: tuple[StepResult, ...]
+    localisation: tuple[LocalGap, ...]
+    modal: ModalComparison
+    frf_table: tuple[FrfGap, ...]
     gap_before: Gap
     gap_after: Gap
-    amplitude: list[dict[str, Any]]
-    resimulated: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
-    meas: list[SessionFrfs] = field(repr=False, default_factory=list)
-    not_tested: dict[str, str] = field(default_factory=dict)
+    amplitude: tuple[AmplitudeCheck, ...]
+    excess_reduction: float
+    resimulated: Resimulation | None = None
+    meas: tuple[SessionFrfs, ...] = field(repr=False, default=())
+    not_tested: Mapping[str, str] = field(default_factory=dict)
     """Effects left out because no session shows the data their signature needs (effect -> why)."""
 
     @property
@@ -388,13 +510,42 @@ class Diagnosis:
         return verdict(self.named)
 
     @property
-    def excess_reduction(self) -> float:
-        """Fraction of the excess over the noise floor removed by the corrections: per session
-        ``max(chi2 - n, 0)`` (the squared excess gap times the information), summed over sessions so that
-        a gap confined to one test is not diluted by the others."""
-        before = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(State(self.base), self.meas))
-        after = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(self.final, self.meas))
-        return float(1.0 - after / before) if before > 0 else 0.0
+    def sensor_corrections(self) -> dict[str, dict[str, float]]:
+        """Per sensor family the fitted ``gain`` and ``latency_s`` (not part of the ride model)."""
+        return {k: {"gain": g, "latency_s": t} for k, (g, t) in self.final.sensors.items()}
+
+    def to_json(self) -> dict[str, Any]:
+        """``verdict``, ``named``, ``gap_before``/``gap_after`` (:class:`Gap`), ``excess_reduction``,
+        ``steps``, ``final_effects`` (``effect``, ``values``), ``sensor_corrections``, ``localisation``
+        (the significant rows), ``modal``, ``frf_table``, ``amplitude_dependence``,
+        ``time_domain_resimulation`` ({} unless run), ``not_tested``."""
+        return jsonable(
+            {
+                "verdict": self.verdict,
+                "named": self.named,
+                "gap_before": self.gap_before,
+                "gap_after": self.gap_after,
+                "excess_reduction": self.excess_reduction,
+                "steps": self.steps,
+                "final_effects": [{"effect": n, "values": v} for n, v in self.final.added],
+                "sensor_corrections": self.sensor_corrections,
+                "localisation": [r for r in self.localisation if r.significant],
+                "modal": self.modal,
+                "frf_table": self.frf_table,
+                "amplitude_dependence": self.amplitude,
+                "time_domain_resimulation": self.resimulated or {},
+                "not_tested": self.not_tested,
+            }
+        )
+
+
+def excess_reduction(base: CarConfig, final: State, meas: Sequence[SessionFrfs]) -> float:
+    """Fraction of the excess over the noise floor removed by the corrections: per session
+    ``max(chi2 - n, 0)`` (the squared excess gap times the information), summed over sessions so that a
+    gap confined to one test is not diluted by the others."""
+    before = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(State(base), meas))
+    after = sum(max(g.chi2 - g.n, 0.0) for g in session_gaps(final, meas))
+    return float(1.0 - after / before) if before > 0 else 0.0
 
 
 def session_gaps(state: State, meas: Sequence[SessionFrfs]) -> list[Gap]:
@@ -402,7 +553,7 @@ def session_gaps(state: State, meas: Sequence[SessionFrfs]) -> list[Gap]:
     return [gap(p, m) for p, m in zip(predictions(state, meas), meas, strict=True)]
 
 
-def localise(state: State, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+def localise(state: State, meas: Sequence[SessionFrfs]) -> list[LocalGap]:
     """Per session, FRF and band: gap, noise floor, excess, and whether the excess is significant
     (the FRF's chi2 per line above ``1 + 4 sqrt(2 / n)``, a 4-sigma chi-square excursion)."""
     out = []
@@ -418,21 +569,21 @@ def localise(state: State, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
                 chi = float(np.mean(lr.real**2 + lr.imag**2) / 2)
                 g = gap(pred, m, [i], band)
                 out.append(
-                    {
-                        "session": m.name,
-                        "frf": name,
-                        "band_hz": list(band) if band else "all",
-                        "gap_db": g.gap_db,
-                        "floor_db": g.floor_db,
-                        "excess_db": g.excess_db,
-                        "chi2_per_line": chi,
-                        "significant": chi > 1 + 4 * math.sqrt(2 / (2 * sel.sum())),
-                    }
+                    LocalGap(
+                        session=m.name,
+                        frf=name,
+                        band_hz=band,
+                        gap_db=g.gap_db,
+                        floor_db=g.floor_db,
+                        excess_db=g.excess_db,
+                        chi2_per_line=chi,
+                        significant=bool(chi > 1 + 4 * math.sqrt(2 / (2 * sel.sum()))),
+                    )
                 )
     return out
 
 
-def frf_table(before: State, after: State, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+def frf_table(before: State, after: State, meas: Sequence[SessionFrfs]) -> list[FrfGap]:
     """Before/after gap per FRF of every session."""
     rows = []
     for pb, pa, m in zip(predictions(before, meas), predictions(after, meas), meas, strict=True):
@@ -441,20 +592,20 @@ def frf_table(before: State, after: State, meas: Sequence[SessionFrfs]) -> list[
                 continue
             gb, ga = gap(pb, m, [i]), gap(pa, m, [i])
             rows.append(
-                {
-                    "session": m.name,
-                    "frf": name,
-                    "gap_before_db": gb.gap_db,
-                    "gap_after_db": ga.gap_db,
-                    "floor_db": gb.floor_db,
-                    "excess_before_db": gb.excess_db,
-                    "excess_after_db": ga.excess_db,
-                }
+                FrfGap(
+                    session=m.name,
+                    frf=name,
+                    gap_before_db=gb.gap_db,
+                    gap_after_db=ga.gap_db,
+                    floor_db=gb.floor_db,
+                    excess_before_db=gb.excess_db,
+                    excess_after_db=ga.excess_db,
+                )
             )
     return rows
 
 
-def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[AmplitudeCheck]:
     """Sessions driven the same way at different amplitudes: the gap between their measured FRFs over
     the floor of both (a linear car gives the same FRF at every amplitude)."""
     out = []
@@ -473,12 +624,12 @@ def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
             lr = np.log(a.h[m] / b.h[m]) / np.hypot(a.sigma[m], b.sigma[m])
             chi = float(np.mean(lr.real**2 + lr.imag**2) / 2) if lr.size else float("nan")
             out.append(
-                {
-                    "sessions": [a.name, b.name],
-                    "input_rms_m_per_s": [a.input_rms_m_per_s, b.input_rms_m_per_s],
-                    "chi2_per_line": chi,
-                    "amplitude_dependent": bool(lr.size and chi > 1 + 4 * math.sqrt(1 / lr.size)),
-                }
+                AmplitudeCheck(
+                    sessions=(a.name, b.name),
+                    input_rms_m_per_s=(a.input_rms_m_per_s, b.input_rms_m_per_s),
+                    chi2_per_line=chi,
+                    amplitude_dependent=bool(lr.size and chi > 1 + 4 * math.sqrt(1 / lr.size)),
+                )
             )
     return out
 
@@ -507,29 +658,27 @@ def measured_modes(
     return out
 
 
-def modal_comparison(
-    states: dict[str, State], meas: Sequence[SessionFrfs]
-) -> dict[str, list[dict[str, Any]]]:
-    """Seed 000's table (rig.analysis.pipeline.modal_table) against each model state, plus
-    ``fn_model_fit_hz``/``zeta_model_fit``: the same circle fit applied to the model's own predicted FRFs
-    (like for like: a circle fit of a heavily damped, coupled mode is not the pole frequency)."""
+def modal_comparison(nominal: State, corrected: State, meas: Sequence[SessionFrfs]) -> ModalComparison:
+    """Seed 000's table (rig.analysis.pipeline.modal_table) against the nominal and the corrected state,
+    plus ``fn_model_fit_hz``/``zeta_model_fit``: the same circle fit applied to the model's own predicted
+    FRFs (like for like: a circle fit of a heavily damped, coupled mode is not the pole frequency)."""
     from rig.analysis.pipeline import modal_table
 
     circles = measured_modes(meas)
-    out = {}
-    for key, st in states.items():
-        rows = modal_table(modes(build_model(st.car, "full7")), circles, {})
+
+    def rows(st: State) -> tuple[ModeComparison, ...]:
         model_fits = measured_modes(meas, predictions(st, meas))
-        for row in rows:
+        out = []
+        for row in modal_table(modes(build_model(st.car, "full7")), circles, {}):
             fits = model_fits.get(row["mode"], [])
             lo, hi = (
                 (0.6 * row["fn_theory_hz"], 1.6 * row["fn_theory_hz"]) if row["fn_theory_hz"] else (0, np.inf)
             )
             sel = [c for c in fits if lo <= c.fn_hz <= hi] if row["mode"] in model_fits else []
-            row["fn_model_fit_hz"] = [c.fn_hz for c in sel]
-            row["zeta_model_fit"] = [c.zeta for c in sel]
-        out[key] = rows
-    return out
+            out.append(ModeComparison(row, tuple(c.fn_hz for c in sel), tuple(c.zeta for c in sel)))
+        return tuple(out)
+
+    return ModalComparison(nominal=rows(nominal), corrected=rows(corrected))
 
 
 def resimulate(car: CarConfig, meas: SessionFrfs, *, physics_dt_s: float = 0.001) -> np.ndarray:
@@ -573,14 +722,14 @@ def resimulate(car: CarConfig, meas: SessionFrfs, *, physics_dt_s: float = 0.001
     )
 
 
-def resimulated_gaps(car: CarConfig, meas: Sequence[SessionFrfs]) -> list[dict[str, Any]]:
+def resimulated_gaps(car: CarConfig, meas: Sequence[SessionFrfs]) -> tuple[SessionGap, ...]:
     """Per session: the gap of the time-domain re-simulation of ``car`` (:func:`resimulate`)."""
     out = []
     for m in meas:
         h = resimulate(car, m)
         h = np.where(np.isfinite(h), h, m.h)
-        out.append({"session": m.name, **gap(h, m).to_dict()})
-    return out
+        out.append(SessionGap(m.name, gap(h, m)))
+    return tuple(out)
 
 
 def _bic(state: State, meas: Sequence[SessionFrfs]) -> float:
@@ -628,7 +777,7 @@ def diagnose(
     amp = amplitude_dependence(meas)
     nominal = build_model(base, "full7")
     flags = {
-        "amplitude": any(a["amplitude_dependent"] for a in amp),
+        "amplitude": any(a.amplitude_dependent for a in amp),
         "jacking": any(
             np.any(np.abs(dc_residual(State(base), m, nominal)) > DC_SIGMAS) for m in meas if m.dc
         ),
@@ -671,18 +820,19 @@ def diagnose(
     return Diagnosis(
         base=base,
         final=state,
-        steps=[s for s in steps if s.winner is not None] or steps[:1],
-        localisation=loc,
-        modal=modal_comparison({"nominal": State(base), "corrected": state}, meas),
-        frf_table=frf_table(State(base), state, meas),
+        steps=tuple(s for s in steps if s.winner is not None) or tuple(steps[:1]),
+        localisation=tuple(loc),
+        modal=modal_comparison(State(base), state, meas),
+        frf_table=tuple(frf_table(State(base), state, meas)),
         gap_before=g0,
         gap_after=g1,
-        amplitude=amp,
+        amplitude=tuple(amp),
+        excess_reduction=excess_reduction(base, state, meas),
         resimulated=(
-            {"nominal": resimulated_gaps(base, meas), "corrected": resimulated_gaps(state.car, meas)}
+            Resimulation(resimulated_gaps(base, meas), resimulated_gaps(state.car, meas))
             if resimulate_check or state.nonlinear
-            else {}
+            else None
         ),
-        meas=list(meas),
+        meas=tuple(meas),
         not_tested=not_tested,
     )

@@ -61,6 +61,7 @@ from rig.analysis.frf import (
 )
 from rig.analysis.pipeline import body_geometry, input_weights, road_inputs, wheelpan_inputs
 from rig.analysis.reader import Session
+from rig.core.results import jsonable
 from rig.diagnose.effects import sensor_factor
 from rig.errors import ConfigError
 from rig.model import CarConfig, Model
@@ -152,18 +153,8 @@ def frfs_from_signals(
     )
     row_input: list[int] = []
     if selected:
-        f, specs, h, coh, sigma, weights, n_avg, row_input = _mimo_rows(
-            signals,
-            y,
-            channels,
-            orders,
-            specs,
-            model_input_of,
-            selected,
-            dependent,
-            fs_hz,
-            options,
-        )
+        side = _Outputs(signals, fs_hz, options, y, channels, orders, specs, model_input_of)
+        f, specs, h, coh, sigma, weights, n_avg, row_input = _mimo_rows(side, selected, dependent)
     else:
         frfs = estimate_frf(
             signals[reference][None],
@@ -225,56 +216,63 @@ def frfs_from_signals(
     )
 
 
-def _mimo_rows(
-    signals: Mapping[str, np.ndarray],
-    y: np.ndarray,
-    channels: list[str],
-    orders: list[int],
-    specs: list[FrfSpec],
-    corner_of: Mapping[str, str],
-    selected: list[str],
-    dependent: list[str],
-    fs_hz: float,
-    options: FrfOptions,
-) -> tuple:
-    """Multi-input rows (module docstring): frequencies, row specs, FRFs, equivalent coherence, sigma,
-    per-row model input weights ``[I; T]``, number of averages, each row's column."""
-    x = np.stack([np.asarray(signals[r], float) for r in selected])
+@dataclass(frozen=True)
+class _Outputs:
+    """A session's output side, shared by its single- and multi-input estimates: the role ``signals`` on
+    one grid (``fs_hz``), the derived output channels ``y`` (channels, time) with their names and
+    differentiation ``orders``, the FRF ``specs`` and each excited wheelpan role's model input."""
+
+    signals: Mapping[str, np.ndarray]
+    fs_hz: float
+    options: FrfOptions
+    y: np.ndarray
+    channels: list[str]
+    orders: list[int]
+    specs: list[FrfSpec]
+    corner_of: Mapping[str, str]
+
+
+def _mimo_rows(side: _Outputs, selected: list[str], dependent: list[str]) -> tuple:
+    """Multi-input rows (module docstring) of the ``selected`` wheelpan roles, the ``dependent`` ones
+    following them: frequencies, row specs, FRFs, equivalent coherence, sigma, per-row model input
+    weights ``[I; T]``, number of averages, each row's column."""
+    x = np.stack([np.asarray(side.signals[r], float) for r in selected])
     q = len(selected)
     est = estimate_mimo_frf(
         x,
-        y,
-        fs_hz,
-        options=options,
+        side.y,
+        side.fs_hz,
+        options=side.options,
         input_names=selected,
-        output_names=channels,
+        output_names=side.channels,
         input_orders=[0] * q,
-        output_orders=orders,
+        output_orders=side.orders,
     )
     frfs = est.frfs
     f = frfs.f_hz
     n_avg = frfs.n_averages
     dof = max(OVERLAP_EFFICIENCY * n_avg - q + 1, 1.0)
-    diff = options.differentiate_input and x.shape[-1] > SAVGOL_WINDOW
-    resp = differentiator_response(f, fs_hz, options.differentiate_input) if diff else np.ones(f.size)
+    q_diff = side.options.differentiate_input
+    diff = q_diff and x.shape[-1] > SAVGOL_WINDOW
+    resp = differentiator_response(f, side.fs_hz, q_diff) if diff else np.ones(f.size)
     ginv = np.full((q, f.size), np.nan)
     gm = np.moveaxis(est.g_xx_matrix[:, :, est.valid], -1, 0)
     ginv[:, est.valid] = np.real(np.einsum("fii->if", np.linalg.inv(gm)))
     g_nn = (1.0 - est.multiple_coherence) * frfs.g_yy  # (out, freq)
     transfer = np.zeros((len(dependent), q, f.size), complex)
     if dependent:
-        xd = np.stack([np.asarray(signals[r], float) for r in dependent])
-        transfer = estimate_mimo_frf(x, xd, fs_hz, options=options).frfs.h1[:, :q]
+        xd = np.stack([np.asarray(side.signals[r], float) for r in dependent])
+        transfer = estimate_mimo_frf(x, xd, side.fs_hz, options=side.options).frfs.h1[:, :q]
     with np.errstate(divide="ignore", invalid="ignore"):
         # |H_j| in the differentiated input's units, like G_xx
         var = g_nn[:, None, :] * ginv[None] * np.abs(resp) ** 2 / np.abs(frfs.h1[:, :q]) ** 2
         sig_raw = np.sqrt(var / (2 * dof))
         coh_eq = np.nan_to_num(1.0 / (1.0 + 2 * dof * sig_raw**2), nan=0.0)
     rows, h, coh, sigma, row_input = [], [], [], [], []
-    weights: dict[str, list[np.ndarray]] = {corner_of[r]: [] for r in (*selected, *dependent)}
+    weights: dict[str, list[np.ndarray]] = {side.corner_of[r]: [] for r in (*selected, *dependent)}
     for j, ref in enumerate(selected):
-        for s in specs:
-            o = channels.index(s.channel)
+        for s in side.specs:
+            o = side.channels.index(s.channel)
             rows.append(
                 replace(s, name=f"{s.name}/{ref.rsplit('_', 1)[-1]}", label=f"{s.label} (multi-input)")
             )
@@ -283,9 +281,9 @@ def _mimo_rows(
             sigma.append(np.hypot(sig_raw[o, j], SIGMA_MIN))
             row_input.append(j)
             for k, r in enumerate(selected):
-                weights[corner_of[r]].append(np.full(f.size, 1.0 if k == j else 0.0, complex))
+                weights[side.corner_of[r]].append(np.full(f.size, 1.0 if k == j else 0.0, complex))
             for d, r in enumerate(dependent):
-                weights[corner_of[r]].append(transfer[d, j])
+                weights[side.corner_of[r]].append(transfer[d, j])
     w = {k: np.stack(v) for k, v in weights.items()}
     return f, rows, np.stack(h), np.stack(coh), np.stack(sigma), w, n_avg, row_input
 
@@ -474,13 +472,16 @@ class Gap:
     def excess_db(self) -> float:
         return float(20 / np.log(10) * np.sqrt(max(self.chi2 - self.n, 0.0) / self.info)) if self.n else 0.0
 
-    def to_dict(self) -> dict[str, float]:
-        return {
-            "gap_db": self.gap_db,
-            "floor_db": self.floor_db,
-            "excess_db": self.excess_db,
-            "chi2_per_residual": self.chi2 / self.n if self.n else float("nan"),
-        }
+    def to_json(self) -> dict[str, float | None]:
+        """``gap_db``, ``floor_db``, ``excess_db`` and ``chi2_per_residual`` (null without residuals)."""
+        return jsonable(
+            {
+                "gap_db": self.gap_db,
+                "floor_db": self.floor_db,
+                "excess_db": self.excess_db,
+                "chi2_per_residual": self.chi2 / self.n if self.n else float("nan"),
+            }
+        )
 
 
 def _gap_terms(

@@ -39,19 +39,20 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.optimize
 
 from rig.analysis.output_only import OutputOnlyOptions, StablePole, identify
 from rig.analysis.reader import Session, read_session
-from rig.analysis.report import jsonable
 from rig.core.corners import CORNERS
+from rig.core.results import JsonFields, jsonable
 from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
+from rig.diagnose.result import DiagnosisResult
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model, load_car, save_car
 from rig.model.modal import modes
@@ -140,10 +141,11 @@ def ratios(amplitude: Mapping[str, float], names: Sequence[str] = tuple(RATIOS))
     return out
 
 
-@dataclass
+@dataclass(frozen=True)
 class MeasuredMode:
     """A measured pole of one session (``source``: hammer or bump) with its sigmas and log response ratios;
-    ``label``: the nominal model pole it is assigned to (:func:`assign`), or ``unmatched_<fn>hz``."""
+    ``label``: the nominal model pole it is assigned to (:func:`assign`), or ``unmatched_<fn>hz``. JSON:
+    the fields, the ratios as plain ratios (not their logs)."""
 
     session: str
     source: str
@@ -159,10 +161,10 @@ class MeasuredMode:
     def tol(self) -> float:
         return TOL_HOP if self.source == "hammer" else TOL_BODY
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["ratios"] = {k: math.exp(v) for k, v in self.ratios.items()}
-        return d
+        return jsonable(d)
 
 
 def measured_mode(session: str, source: str, p: StablePole) -> MeasuredMode:
@@ -236,33 +238,45 @@ def residuals(poles: Sequence[Pole], meas: Sequence[MeasuredMode]) -> np.ndarray
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
-@dataclass
-class Fit:
-    """One effect (or the jointly re-fitted set) fitted to the modal deltas."""
+@dataclass(frozen=True)
+class FittedEffect(JsonFields):
+    """One effect's fitted values and standard deviations (SI, per parameter of ``params``/``units``)."""
 
-    effects: list[str]
-    values: list[list[float]]
-    std: list[list[float]]
+    effect: str
+    title: str
+    signature: str
+    params: tuple[str, ...]
+    units: tuple[str, ...]
+    values: tuple[float, ...]
+    std: tuple[float, ...]
+
+    @classmethod
+    def of(cls, base: CarConfig, name: str, values: Sequence[float], std: Sequence[float]) -> FittedEffect:
+        """Effect ``name`` of the library with its parameters on ``base``."""
+        eff, specs = EFFECTS[name], EFFECTS[name].params(base)
+        return cls(
+            effect=name,
+            title=eff.title,
+            signature=eff.signature,
+            params=tuple(p.name for p in specs),
+            units=tuple(p.unit for p in specs),
+            values=tuple(values),
+            std=tuple(std),
+        )
+
+
+@dataclass(frozen=True)
+class Fit(JsonFields):
+    """One effect (or the jointly re-fitted set) fitted to the modal deltas: chi2 after and delta BIC."""
+
+    effects: tuple[FittedEffect, ...]
     chi2: float
     delta_bic: float = 0.0
 
-    def to_dict(self, base: CarConfig) -> dict[str, Any]:
-        return {
-            "effects": [
-                {
-                    "effect": name,
-                    "title": EFFECTS[name].title,
-                    "signature": EFFECTS[name].signature,
-                    "params": [p.name for p in EFFECTS[name].params(base)],
-                    "units": [p.unit for p in EFFECTS[name].params(base)],
-                    "values": v,
-                    "std": s,
-                }
-                for name, v, s in zip(self.effects, self.values, self.std, strict=True)
-            ],
-            "chi2": self.chi2,
-            "delta_bic": self.delta_bic,
-        }
+    @property
+    def added(self) -> list[tuple[str, list[float]]]:
+        """The fitted effects as (name, values), as :func:`rig.diagnose.fit.realise` takes them."""
+        return [(e.effect, list(e.values)) for e in self.effects]
 
 
 class _Problem:
@@ -294,7 +308,9 @@ class _Problem:
         values, std, chi2, _ = bounded_fit(
             self.base, free, lambda added: self.residuals([*fixed, *added]), diff_step=1e-3, max_nfev=60
         )
-        return Fit([n for n, _ in free], values, std, chi2)
+        names = [n for n, _ in free]
+        effects = tuple(FittedEffect.of(self.base, *e) for e in zip(names, values, std, strict=True))
+        return Fit(effects, chi2)
 
     def scan(self, added: Sequence[tuple[str, Sequence[float]]], name: str) -> tuple[list[float], float]:
         """Best point of a grid over the effect's bounds (``GRID`` per parameter, plus its start)."""
@@ -307,21 +323,85 @@ def linear_effects() -> list[str]:
     return [n for n, e in EFFECTS.items() if e.kind == "linear"]
 
 
-@dataclass
+@dataclass(frozen=True)
+class ModalStep:
+    """One pass of :func:`diagnose_modal`: chi2 before, the candidates ranked, the winner's name (None when
+    none passed) and the joint re-fit after adding it. JSON: the fields, ``joint`` only with a winner."""
+
+    chi2_before: float
+    candidates: tuple[Fit, ...]
+    winner: str | None
+    joint: Fit | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"chi2_before": self.chi2_before, "candidates": self.candidates, "winner": self.winner}
+        return jsonable(out if self.joint is None else {**out, "joint": self.joint})
+
+
+@dataclass(frozen=True)
+class PoleMatch:
+    """The model pole assigned to a measured mode (:func:`assign`), its name and its fn and zeta; all None
+    when no pole is within the mode's tolerance."""
+
+    mode: str | None
+    fn_hz: float | None
+    zeta: float | None
+
+
+@dataclass(frozen=True)
+class ModeRow:
+    """Before/after of one measured mode (:func:`modal_table`): measured fn, zeta and their sigmas, the
+    pole assigned to it in the nominal and in the corrected model, and its response ratios
+    (``ratio -> {"measured", "nominal", "corrected"}``, plain ratios, None without a pole).
+
+    JSON: ``session``, ``source``, ``mode``, ``fn_measured_hz``, ``sigma_fn_hz``, ``zeta_measured``,
+    ``sigma_zeta``, ``mode_nominal``, ``fn_nominal_hz``, ``zeta_nominal``, the same for ``corrected``,
+    ``ratios``."""
+
+    session: str
+    source: str
+    mode: str
+    fn_measured_hz: float
+    sigma_fn_hz: float
+    zeta_measured: float
+    sigma_zeta: float
+    nominal: PoleMatch
+    corrected: PoleMatch
+    ratios: Mapping[str, Mapping[str, float | None]]
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "session": self.session,
+            "source": self.source,
+            "mode": self.mode,
+            "fn_measured_hz": self.fn_measured_hz,
+            "sigma_fn_hz": self.sigma_fn_hz,
+            "zeta_measured": self.zeta_measured,
+            "sigma_zeta": self.sigma_zeta,
+        }
+        for key, p in (("nominal", self.nominal), ("corrected", self.corrected)):
+            out |= {f"mode_{key}": p.mode, f"fn_{key}_hz": p.fn_hz, f"zeta_{key}": p.zeta}
+        return jsonable({**out, "ratios": self.ratios})
+
+
+@dataclass(frozen=True)
 class ModalDiagnosis:
-    """Result of :func:`diagnose_modal`."""
+    """Result of :func:`diagnose_modal`: the nominal car ``base``, the corrected ``car`` and the effects
+    ``added`` (name, values), the measured modes, the steps, the before/after table, chi2 of the modal
+    deltas before/after over ``n`` residuals, the final joint fit (None when nothing was added) and notes
+    on what was identified. JSON (diagnosis.json): :meth:`to_json`."""
 
     base: CarConfig
     car: CarConfig
-    added: list[tuple[str, list[float]]]
-    meas: list[MeasuredMode]
-    steps: list[dict[str, Any]]
-    table: list[dict[str, Any]]
+    added: tuple[tuple[str, list[float]], ...]
+    meas: tuple[MeasuredMode, ...]
+    steps: tuple[ModalStep, ...]
+    table: tuple[ModeRow, ...]
     chi2_before: float
     chi2_after: float
     n: int
     final: Fit | None = None
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
 
     @property
     def named(self) -> list[str]:
@@ -331,8 +411,40 @@ class ModalDiagnosis:
     def verdict(self) -> str:
         return verdict(self.named)
 
+    @property
+    def final_effects(self) -> tuple[FittedEffect, ...]:
+        return self.final.effects if self.final else ()
 
-def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -> list[dict[str, Any]]:
+    def to_json(self) -> dict[str, Any]:
+        """``mode``, ``verdict``, ``named``, ``final_effects``, ``chi2_before``, ``chi2_after``,
+        ``n_residuals``, ``steps``, ``modes`` (the table), ``measured``, ``notes``."""
+        return jsonable(
+            {
+                "mode": "modal-only (no road input: car log)",
+                "verdict": self.verdict,
+                "named": self.named,
+                "final_effects": self.final_effects,
+                "chi2_before": self.chi2_before,
+                "chi2_after": self.chi2_after,
+                "n_residuals": self.n,
+                "steps": self.steps,
+                "modes": self.table,
+                "measured": self.meas,
+                "notes": self.notes,
+            }
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModalDiagnosisResult(DiagnosisResult):
+    """The modal-only route's result (car logs, :func:`run`): the :class:`ModalDiagnosis`, the files
+    written and ``timing_s`` (identify, diagnose, total)."""
+
+    route: ClassVar[str] = "modal_only"
+    diagnosis: ModalDiagnosis
+
+
+def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -> list[ModeRow]:
     """Before/after per measured mode: measured fn, zeta (+- sigma) and ratios against the pole assigned to
     it in the nominal and in the corrected model (and the corrected model's name for it)."""
     rows = []
@@ -340,22 +452,16 @@ def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -
     for key, c in (("nominal", base), ("corrected", car)):
         poles = model_poles(c)
         sides[key] = (poles, assign(poles, meas), label_poles(c, poles))
+
+    def match(key: str, i: int) -> PoleMatch:
+        poles, which, labels = sides[key]
+        j = which[i]
+        if j is None:
+            return PoleMatch(None, None, None)
+        return PoleMatch(labels[j], poles[j].fn_hz, poles[j].zeta)
+
     for i, m in enumerate(meas):
-        row: dict[str, Any] = {
-            "session": m.session,
-            "source": m.source,
-            "mode": m.label,
-            "fn_measured_hz": m.fn_hz,
-            "sigma_fn_hz": m.sigma_fn_hz,
-            "zeta_measured": m.zeta,
-            "sigma_zeta": m.sigma_zeta,
-        }
-        for key, (poles, which, labels) in sides.items():
-            j = which[i]
-            row[f"mode_{key}"] = labels[j] if j is not None else None
-            row[f"fn_{key}_hz"] = poles[j].fn_hz if j is not None else None
-            row[f"zeta_{key}"] = poles[j].zeta if j is not None else None
-        row["ratios"] = {
+        ratio_rows = {
             k: {
                 "measured": math.exp(v),
                 **{
@@ -365,7 +471,20 @@ def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -
             }
             for k, v in m.ratios.items()
         }
-        rows.append(row)
+        rows.append(
+            ModeRow(
+                session=m.session,
+                source=m.source,
+                mode=m.label,
+                fn_measured_hz=m.fn_hz,
+                sigma_fn_hz=m.sigma_fn_hz,
+                zeta_measured=m.zeta,
+                sigma_zeta=m.sigma_zeta,
+                nominal=match("nominal", i),
+                corrected=match("corrected", i),
+                ratios=ratio_rows,
+            )
+        )
     return rows
 
 
@@ -392,9 +511,11 @@ def measure(
         )
     poles = model_poles(base)
     labels = label_poles(base, poles)
-    for m, j in zip(meas, assign(poles, meas), strict=True):
-        m.label = labels[j] if j is not None else f"unmatched_{m.fn_hz:.2f}hz"
-    return meas, notes
+    labelled = [
+        dataclasses.replace(m, label=labels[j] if j is not None else f"unmatched_{m.fn_hz:.2f}hz")
+        for m, j in zip(meas, assign(poles, meas), strict=True)
+    ]
+    return labelled, notes
 
 
 def diagnose_modal(
@@ -419,54 +540,31 @@ def diagnose_modal(
         for nm in sorted(scans, key=lambda k: scans[k][1])[:4]:
             fit = prob.fit(added, [(nm, scans[nm][0])])
             k = len(EFFECTS[nm].params(base))
-            fit.delta_bic = chi_now - fit.chi2 - k * math.log(n)
-            cands.append(fit)
+            cands.append(dataclasses.replace(fit, delta_bic=chi_now - fit.chi2 - k * math.log(n)))
         cands.sort(key=lambda f: -f.delta_bic)
         winner = cands[0] if cands and cands[0].delta_bic > BIC_MIN else None
-        steps.append(
-            {
-                "chi2_before": chi_now,
-                "candidates": [c.to_dict(base) for c in cands],
-                "winner": cands[0].effects[0] if winner else None,
-            }
-        )
         if winner is None:
+            steps.append(ModalStep(chi_now, tuple(cands), None))
             break
-        final = prob.fit([], [*added, (winner.effects[0], winner.values[0])])
-        added = [(nm, v) for nm, v in zip(final.effects, final.values, strict=True)]
-        steps[-1]["joint"] = final.to_dict(base)
+        first = winner.effects[0]
+        final = prob.fit([], [*added, (first.effect, list(first.values))])
+        added = final.added
+        steps.append(ModalStep(chi_now, tuple(cands), first.effect, final))
         if prob.chi2(added) <= n:  # at the noise floor
             break
     car = realise(base, added).car if added else base
     return ModalDiagnosis(
         base=base,
         car=car,
-        added=added,
-        meas=list(meas),
-        steps=steps,
-        table=modal_table(base, car, meas),
+        added=tuple(added),
+        meas=tuple(meas),
+        steps=tuple(steps),
+        table=tuple(modal_table(base, car, meas)),
         chi2_before=chi0,
         chi2_after=prob.chi2(added),
         n=n,
         final=final,
     )
-
-
-def summary(d: ModalDiagnosis) -> dict[str, Any]:
-    """JSON-able result."""
-    return {
-        "mode": "modal-only (no road input: car log)",
-        "verdict": d.verdict,
-        "named": d.named,
-        "final_effects": d.final.to_dict(d.base)["effects"] if d.final else [],
-        "chi2_before": d.chi2_before,
-        "chi2_after": d.chi2_after,
-        "n_residuals": d.n,
-        "steps": d.steps,
-        "modes": d.table,
-        "measured": [m.to_dict() for m in d.meas],
-        "notes": d.notes,
-    }
 
 
 def _fmt(x: Any) -> str:
@@ -492,10 +590,10 @@ def markdown(d: ModalDiagnosis) -> str:
     ]
     for r in d.table:
         lines.append(
-            f"| {Path(r['session']).name} | {r['mode']} | {_fmt(r['fn_measured_hz'])} +- "
-            f"{_fmt(r['sigma_fn_hz'])} | {_fmt(r['zeta_measured'])} | {_fmt(r['fn_nominal_hz'])} | "
-            f"{_fmt(r['zeta_nominal'])} | {_fmt(r['fn_corrected_hz'])} | {_fmt(r['zeta_corrected'])} | "
-            f"{r['mode_corrected'] or '-'} |"
+            f"| {Path(r.session).name} | {r.mode} | {_fmt(r.fn_measured_hz)} +- "
+            f"{_fmt(r.sigma_fn_hz)} | {_fmt(r.zeta_measured)} | {_fmt(r.nominal.fn_hz)} | "
+            f"{_fmt(r.nominal.zeta)} | {_fmt(r.corrected.fn_hz)} | {_fmt(r.corrected.zeta)} | "
+            f"{r.corrected.mode or '-'} |"
         )
     lines += ["", *(f"- {n}" for n in d.notes), ""]
     return "\n".join(lines)
@@ -507,23 +605,23 @@ def run(
     outdir: str | Path,
     *,
     max_effects: int = 2,
-) -> dict[str, Any]:
-    """Read (if paths), identify, diagnose and write ``car_corrected.yaml``, ``diagnosis.json`` and
-    ``report.md`` into ``outdir``; returns the summary with ``files`` and ``timing_s``."""
+) -> ModalDiagnosisResult:
+    """Read (if paths), identify, diagnose and write ``car_corrected.yaml``, ``report.md`` and
+    ``diagnosis.json`` (the diagnosis' JSON, ``files`` and ``timing_s``) into ``outdir``; ``timing_s``:
+    identify (reading included), diagnose, total."""
     t0 = time.perf_counter()
     base = car if isinstance(car, CarConfig) else load_car(car)
     read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
     meas, notes = measure(read, base)
     t1 = time.perf_counter()
-    d = diagnose_modal(base, meas, max_effects=max_effects)
-    d.notes = notes
+    d = dataclasses.replace(diagnose_modal(base, meas, max_effects=max_effects), notes=tuple(notes))
     t2 = time.perf_counter()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     save_car(d.car, out / "car_corrected.yaml", header=f"rig diagnose (modal-only): {d.verdict}")
     (out / "report.md").write_text(markdown(d))
-    result = jsonable(summary(d))
-    result["files"] = [str(out / "car_corrected.yaml"), str(out / "report.md"), str(out / "diagnosis.json")]
-    result["timing_s"] = {"identify": t1 - t0, "diagnose": t2 - t1, "total": time.perf_counter() - t0}
-    (out / "diagnosis.json").write_text(json.dumps(result, indent=1))
-    return result
+    files = (str(out / "car_corrected.yaml"), str(out / "report.md"), str(out / "diagnosis.json"))
+    timing = {"identify": t1 - t0, "diagnose": t2 - t1, "total": time.perf_counter() - t0}
+    doc = jsonable({**d.to_json(), "files": files, "timing_s": timing})
+    (out / "diagnosis.json").write_text(json.dumps(doc, indent=1))
+    return ModalDiagnosisResult(diagnosis=d, files=files, timing_s=timing)

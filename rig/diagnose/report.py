@@ -6,54 +6,37 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
-from rig.analysis.report import jsonable
+from rig.core.results import jsonable
 from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
 from rig.diagnose.measure import frfs_from_session
+from rig.diagnose.result import DiagnosisResult
 from rig.model import CarConfig, load_car, save_car
 
 PLOT_FRFS = ("heave", "pitch", "roll", "unsprung_fl", "unsprung_rl", "cp_load_fl", "cp_load_rl")
 
 
+@dataclass(frozen=True, kw_only=True)
+class FrfDiagnosisResult(DiagnosisResult):
+    """The FRF route's result (rig sessions, :func:`run`): the :class:`rig.diagnose.fit.Diagnosis`, the
+    files written and ``timing_s`` (read, frf, diagnose, outputs, total)."""
+
+    route: ClassVar[str] = "frf"
+    diagnosis: Diagnosis
+
+
 def _fmt(x: Any, digits: int = 3) -> str:
     if isinstance(x, float):
         return f"{x:.{digits}g}" if np.isfinite(x) else "-"
-    if isinstance(x, list):
+    if isinstance(x, list | tuple):
         return "/".join(_fmt(v, digits) for v in x) or "-"
     return str(x)
-
-
-def summary(d: Diagnosis) -> dict[str, Any]:
-    """JSON-able result."""
-    return {
-        "verdict": d.verdict,
-        "named": d.named,
-        "gap_before": d.gap_before.to_dict(),
-        "gap_after": d.gap_after.to_dict(),
-        "excess_reduction": d.excess_reduction,
-        "steps": [
-            {
-                "winner": s.winner.to_dict() if s.winner else None,
-                "candidates": [c.to_dict() for c in s.candidates],
-                "gap_before": s.gap_before.to_dict(),
-                "gap_after": s.gap_after.to_dict(),
-            }
-            for s in d.steps
-        ],
-        "final_effects": [{"effect": n, "values": v} for n, v in d.final.added],
-        "sensor_corrections": {k: {"gain": g, "latency_s": t} for k, (g, t) in d.final.sensors.items()},
-        "localisation": [r for r in d.localisation if r["significant"]],
-        "modal": d.modal,
-        "frf_table": d.frf_table,
-        "amplitude_dependence": d.amplitude,
-        "time_domain_resimulation": d.resimulated,
-        "not_tested": d.not_tested,
-    }
 
 
 def markdown(d: Diagnosis, images: Sequence[str]) -> str:
@@ -91,9 +74,8 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
     ]
     for r in d.frf_table:
         lines.append(
-            f"| {Path(r['session']).name} | {r['frf']} | {r['gap_before_db']:.3f} | "
-            f"{r['gap_after_db']:.3f} | "
-            f"{r['floor_db']:.3f} |"
+            f"| {Path(r.session).name} | {r.frf} | {r.gap_before_db:.3f} | {r.gap_after_db:.3f} | "
+            f"{r.floor_db:.3f} |"
         )
     if d.resimulated:
         lines += [
@@ -103,9 +85,9 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
             "| session | nominal gap dB | corrected gap dB | floor dB |",
             "| --- | --- | --- | --- |",
         ]
-        for a, b in zip(d.resimulated["nominal"], d.resimulated["corrected"], strict=True):
+        for a, b in zip(d.resimulated.nominal, d.resimulated.corrected, strict=True):
             lines.append(
-                f"| {Path(a['session']).name} | {a['gap_db']:.3f} | {b['gap_db']:.3f} | {a['floor_db']:.3f} |"
+                f"| {Path(a.session).name} | {a.gap.gap_db:.3f} | {b.gap.gap_db:.3f} | {a.gap.floor_db:.3f} |"
             )
     lines += [
         "",
@@ -115,11 +97,11 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
         "measured fit fn Hz | measured zeta |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for a, b in zip(d.modal.get("nominal", []), d.modal.get("corrected", []), strict=False):
+    for a, b in zip(d.modal.nominal, d.modal.corrected, strict=False):
         lines.append(
-            f"| {a['mode']} | {_fmt(a['fn_theory_hz'])} | {_fmt(b['fn_theory_hz'])} | "
-            f"{_fmt(a.get('fn_model_fit_hz', []))} | {_fmt(b.get('fn_model_fit_hz', []))} | "
-            f"{_fmt(a['fn_measured_hz'])} | {_fmt(a['zeta'])} |"
+            f"| {a.mode} | {_fmt(a.fn_theory_hz)} | {_fmt(b.fn_theory_hz)} | "
+            f"{_fmt(a.fn_model_fit_hz)} | {_fmt(b.fn_model_fit_hz)} | "
+            f"{_fmt(a.fn_measured_hz)} | {_fmt(a.zeta)} |"
         )
     if d.not_tested:
         lines += ["", "## Effects not tested (the sessions lack the data their signature needs)", ""]
@@ -159,9 +141,10 @@ def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
     return out
 
 
-def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> dict[str, Any]:
-    """Corrected car per step (``car_step<i>.yaml``) and final (``car_corrected.yaml``), ``diagnosis.json``,
-    ``report.md`` and overlay plots; returns the summary with the written paths."""
+def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tuple[str, ...]:
+    """Corrected car per step (``car_step<i>.yaml``) and final (``car_corrected.yaml``), ``report.md``,
+    overlay plots and ``diagnosis.json`` (the diagnosis' JSON and ``files``); returns the written paths
+    (but diagnosis.json)."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -173,18 +156,15 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> di
         )
         files.append(str(path))
     header = f"rig diagnose: {d.verdict}"
-    if d.final.sensors:
-        header += "\nsensor corrections (not part of the ride model): " + json.dumps(
-            {k: {"gain": g, "latency_s": t} for k, (g, t) in d.final.sensors.items()}
-        )
+    if d.sensor_corrections:
+        header += "\nsensor corrections (not part of the ride model): " + json.dumps(d.sensor_corrections)
     save_car(d.final.car, out / "car_corrected.yaml", header=header)
     files.append(str(out / "car_corrected.yaml"))
     images = plot_overlays(d, out) if plots else []
     (out / "report.md").write_text(markdown(d, images))
-    result = summary(d)
-    result["files"] = [*files, str(out / "report.md"), *(str(out / p) for p in images)]
-    (out / "diagnosis.json").write_text(json.dumps(jsonable(result), indent=1))
-    return result
+    written = (*files, str(out / "report.md"), *(str(out / p) for p in images))
+    (out / "diagnosis.json").write_text(json.dumps(jsonable({**d.to_json(), "files": written}), indent=1))
+    return written
 
 
 def run(
@@ -194,9 +174,9 @@ def run(
     *,
     max_effects: int = 3,
     plots: bool = True,
-) -> dict[str, Any]:
+) -> FrfDiagnosisResult:
     """Read the sessions (paths or read sessions), diagnose against the nominal ``car``, write the outputs;
-    adds ``timing_s`` (read, FRFs, diagnosis, outputs, total)."""
+    ``timing_s``: read, frf, diagnose, outputs, total."""
     t0 = time.perf_counter()
     base = car if isinstance(car, CarConfig) else load_car(car)
     read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
@@ -205,13 +185,7 @@ def run(
     t2 = time.perf_counter()
     d = diagnose(base, meas, max_effects=max_effects)
     t3 = time.perf_counter()
-    result = write_outputs(d, outdir, plots=plots)
+    files = write_outputs(d, outdir, plots=plots)
     t4 = time.perf_counter()
-    result["timing_s"] = {
-        "read": t1 - t0,
-        "frf": t2 - t1,
-        "diagnose": t3 - t2,
-        "outputs": t4 - t3,
-        "total": t4 - t0,
-    }
-    return result
+    timing = {"read": t1 - t0, "frf": t2 - t1, "diagnose": t3 - t2, "outputs": t4 - t3, "total": t4 - t0}
+    return FrfDiagnosisResult(diagnosis=d, files=files, timing_s=timing)
