@@ -125,13 +125,14 @@ def test_check_on_rig_writes_cars_and_compares(tmp_path, monkeypatch):
         metric_names=("peak_heave", "peak_pitch", "cplv_rear"),
         predicted_start=np.array([2.03, 0.58, 0.2]), predicted_best=np.array([2.2, 0.35, 0.21]),
     )  # fmt: skip
-    best = load_car(res["best_car"])
+    best = load_car(res.best_car)
     assert best.front.damper_n_s_per_m == 8000.0 and best.rear.damper_n_s_per_m == 9000.0
-    assert load_car(res["start_car"]).rear.damper_n_s_per_m == 5150.0
-    assert [o.car for o in seen] == [res["start_car"], res["best_car"]]
-    rows = {r["metric"]: r for r in res["rows"]}
-    assert rows["peak_pitch"]["measured_pct"] == pytest.approx(100 * (5150 / 9000 - 1))
-    assert rows["peak_pitch"]["predicted_pct"] == pytest.approx(100 * (0.35 / 0.58 - 1))
-    assert rows["cplv_rear"]["measured_pct"] is None
-    lines = rigcheck.format_rows(res["rows"])
+    assert load_car(res.start_car).rear.damper_n_s_per_m == 5150.0
+    assert [o.car for o in seen] == [res.start_car, res.best_car]
+    rows = {r.metric: r for r in res.rows}
+    assert rows["peak_pitch"].measured_pct == pytest.approx(100 * (5150 / 9000 - 1))
+    assert rows["peak_pitch"].predicted_pct == pytest.approx(100 * (0.35 / 0.58 - 1))
+    assert rows["cplv_rear"].measured_pct is None
+    assert res.sessions == {"start": str(tmp_path / "session_start"), "best": str(tmp_path / "session_best")}
+    lines = rigcheck.format_rows(res.rows)
     assert "(-43 %)" in lines[2] and "n/a" in lines[3]

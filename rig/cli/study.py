@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +16,14 @@ from rig.model import load_car
 from rig.study import metrics as mx
 from rig.study.params import ALIASES, UNIT_SYSTEMS, parse_vary
 from rig.study.sweep import SweepOptions, run_sweep
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from rig.model import CarConfig
+    from rig.study.report import SweepSummary
+    from rig.study.rigcheck import RigCheck
+    from rig.study.sweep import SweepResult
 
 # a sweep this large (or any time-domain sweep of this many setups) goes to Dask with --parallel auto
 _AUTO_DASK_FRF, _AUTO_DASK_TIME = 200_000, 50
@@ -168,17 +177,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     else:
         summ = report.summary(result, weights=weights, units=args.units, top=args.top)
     if args.check_on_rig:
-        summ["rig_check"] = _rig_check(args, car, result)
+        summ = dataclasses.replace(summ, rig_check=_rig_check(args, car, result))
         if outdir is not None:
-            (outdir / "summary.json").write_text(json.dumps(summ, indent=1))
+            report.write_summary(summ, outdir)
     if args.json:
-        print(json.dumps(summ))
+        print(json.dumps(summ.to_json()))
         return 0
-    _print_summary(summ, result)
+    _print_summary(summ)
     return 0
 
 
-def _rig_check(args: argparse.Namespace, car, result) -> dict[str, Any]:
+def _rig_check(args: argparse.Namespace, car: CarConfig, result: SweepResult) -> RigCheck:
     from rig.study import report, rigcheck
 
     best = int(np.argmin(report.objective(result, _weights(args.weights, result.metric_names))))
@@ -196,37 +205,45 @@ def _rig_check(args: argparse.Namespace, car, result) -> dict[str, Any]:
     )
 
 
-def _print_summary(summ: dict[str, Any], result) -> None:
+def _print_summary(summ: SweepSummary) -> None:
     print(
-        f"{summ['car']}: {summ['n_setups']} setups, input {summ['input']}, method {summ['method']} "
-        f"({summ['assembly']}, {summ['scheduler']}), {summ['wall_s']:.2f} s"
+        f"{summ.car}: {summ.n_setups} setups, input {summ.input}, method {summ.method} "
+        f"({summ.assembly}, {summ.scheduler}), {summ.wall_s:.2f} s"
     )
-    print("start: " + ", ".join(f"{m} {v:.4g} {summ['metrics'][m]}" for m, v in summ["start"].items()))
-    print("range: " + ", ".join(f"{m} {summ['min'][m]:.4g}..{summ['max'][m]:.4g}" for m in summ["min"]))
+    print("start: " + ", ".join(f"{m} {v:.4g} {summ.metrics[m]}" for m, v in summ.start.items()))
+    print("range: " + ", ".join(f"{m} {summ.min[m]:.4g}..{summ.max[m]:.4g}" for m in summ.min))
     print("best setups:")
-    for row in summ["best"]:
-        params = ", ".join(f"{k} {v:.4g}" for k, v in row["params"].items())
-        print(f"  {row['rank']:<22} {params}  ->  {row['change']}")
-    for m, d in summ["steepest_improvement"].items():
+    for row in summ.best:
+        print(f"  {row.rank:<22} {_values(row.params)}  ->  {row.change}")
+    for m, d in summ.steepest_improvement.items():
         if d:
             words = ", ".join(f"{'more' if v > 0 else 'less'} {k} ({v:+.2f})" for k, v in d.items())
             print(f"steepest improvement of {m}: {words}")
-    if summ.get("pareto_count") is not None:
-        print(f"Pareto front: {summ['pareto_count']} setups")
-    if "rig_check" in summ:
-        from rig.study.rigcheck import format_rows
-
-        print("rig check (predicted vs measured):")
-        for line in format_rows(summ["rig_check"]["rows"]):
-            print("  " + line)
-        for p in summ["rig_check"]["problems"]:
+    if summ.pareto_count is not None:
+        print(f"Pareto front: {summ.pareto_count} setups")
+    if summ.rig_check is not None:
+        _print_rig_check(summ.rig_check)
+        for p in summ.rig_check.problems:
             print(f"  problem: {p}")
-    if "files" in summ:
-        print("wrote: " + ", ".join(summ["files"]))
+    if summ.files is not None:
+        print("wrote: " + ", ".join(summ.files))
+
+
+def _values(params: Mapping[str, float]) -> str:
+    """``name (unit) value, ...`` of a setup's parameters."""
+    return ", ".join(f"{k} {v:.4g}" for k, v in params.items())
+
+
+def _print_rig_check(check: RigCheck) -> None:
+    from rig.study.rigcheck import format_rows
+
+    print("rig check (predicted vs measured):")
+    for line in format_rows(check.rows):
+        print("  " + line)
 
 
 def cmd_optimise(args: argparse.Namespace) -> int:
-    from rig.study.optimise import optimise
+    from rig.study.optimise import OPTIMUM_FILE, optimise, optimum_summary
 
     car = load_car(args.car)
     opts = _options(args)
@@ -238,44 +255,12 @@ def cmd_optimise(args: argparse.Namespace) -> int:
     res = optimise(
         car, params, opts, weights=weights, front=front, n_front=args.n_front, maxiter=args.maxiter
     )
-    factors = [p.unit(args.units) for p in params]
-
-    def disp(vals: np.ndarray) -> dict[str, float]:
-        return {
-            (f"{p.name} ({u})" if u else p.name): float(v / f)
-            for p, (u, f), v in zip(params, factors, vals, strict=True)
-        }
-
-    out: dict[str, Any] = {
-        "car": car.name,
-        "input": opts.input.label,
-        "method": res.method,
-        "units": args.units,
-        "start": {
-            "params": disp(res.start_values),
-            "metrics": dict(zip(res.metric_names, res.start_metrics.tolist(), strict=True)),
-        },
-        "best": {
-            "params": disp(res.best.values),
-            "metrics": dict(zip(res.metric_names, res.best.metrics.tolist(), strict=True)),
-            "change": res.best.change,
-            "percent": res.best.percent,
-        },
-        "front": [
-            {
-                "params": disp(p.values),
-                "metrics": dict(zip(res.metric_names, p.metrics.tolist(), strict=True)),
-                "change": p.change,
-            }
-            for p in res.front
-        ],
-        "n_evaluations": res.n_evaluations,
-    }
+    out = optimum_summary(res, units=args.units)
     if args.check_on_rig:
         from rig.study import rigcheck
 
         outdir = Path(args.outdir or "optimise_rig_check")
-        out["rig_check"] = rigcheck.check_on_rig(
+        check = rigcheck.check_on_rig(
             car,
             [p.path for p in params],
             res.best.values,
@@ -286,31 +271,24 @@ def cmd_optimise(args: argparse.Namespace) -> int:
             predicted_best=res.best.metrics,
             log=lambda line: print(line, file=sys.stderr),
         )
+        out = dataclasses.replace(out, rig_check=check)
     if args.outdir:
         from rig.study.rigcheck import write_car
 
         od = Path(args.outdir)
         od.mkdir(parents=True, exist_ok=True)
         write_car(car, [p.path for p in params], res.best.values, od / "best_car.yaml", note=res.best.change)
-        (od / "optimum.json").write_text(json.dumps(out, indent=1))
+        (od / OPTIMUM_FILE).write_text(json.dumps(out.to_json(), indent=1))
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out.to_json()))
         return 0
-    print(f"{car.name}: {res.n_evaluations} evaluations, input {opts.input.label}, method {res.method}")
-    print("start: " + ", ".join(f"{k} {v:.4g}" for k, v in out["start"]["params"].items()))
-    print(
-        "best:  "
-        + ", ".join(f"{k} {v:.4g}" for k, v in out["best"]["params"].items())
-        + f"  ->  {res.best.change}"
-    )
-    if res.front:
+    print(f"{out.car}: {out.n_evaluations} evaluations, input {out.input}, method {out.method}")
+    print("start: " + _values(out.start.params))
+    print("best:  " + _values(out.best.params) + f"  ->  {out.best.change}")
+    if out.front:
         print(f"front {','.join(front)}:")
-        for p in out["front"]:
-            print("  " + ", ".join(f"{k} {v:.4g}" for k, v in p["params"].items()) + f"  ->  {p['change']}")
-    if "rig_check" in out:
-        from rig.study.rigcheck import format_rows
-
-        print("rig check (predicted vs measured):")
-        for line in format_rows(out["rig_check"]["rows"]):
-            print("  " + line)
+        for p in out.front:
+            print("  " + _values(p.params) + f"  ->  {p.change}")
+    if out.rig_check is not None:
+        _print_rig_check(out.rig_check)
     return 0

@@ -216,7 +216,7 @@ def swept_signal(inp: InputSpec, t_s: np.ndarray, f1_hz: float, f2_hz: float, ga
 
 
 def iso_tracks(
-    inp: InputSpec, n_samples: int, dt_s: float, f1_hz: float, f2_hz: float, wheelbase_m: float, seed: int
+    inp: InputSpec, n_samples: int, dt_s: float, f1_hz: float, f2_hz: float, wheelbase_m: float, *, seed: int
 ) -> np.ndarray:
     """ISO 8608 wheelpan displacements (4: fl, fr, rl, rr) x time: random-phase synthesis on the record's
     FFT lines in [f1, f2] (amplitude ``sqrt(2 G df)``), left and right independent (seeded), the rear the

@@ -14,53 +14,135 @@ Results report the change against the start in seed 002's terms (``"pitch -43 %,
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.optimize
 
+from rig.core.results import jsonable
 from rig.errors import ConfigError
 from rig.model import CarConfig
 from rig.study.params import Param
 from rig.study.report import improvement_text, percent_changes
-from rig.study.sweep import SweepOptions, _current, evaluate_chunk, resolve_method
+from rig.study.sweep import SweepOptions, SweepTask, _current, evaluate_chunk, resolve_method
+
+if TYPE_CHECKING:
+    from rig.study.rigcheck import RigCheck
+
+OPTIMUM_FILE = "optimum.json"
 
 
-@dataclass
+@dataclass(frozen=True)
 class OptimumPoint:
-    """One optimised setup: parameter values (SI, by path), metrics, change vs start."""
+    """One optimised setup: parameter values (SI, in the order of the parameters), metrics, change vs
+    start (text and percent per metric)."""
 
     values: np.ndarray
     metrics: np.ndarray
     change: str
-    percent: dict[str, float]
+    percent: Mapping[str, float]
 
 
-@dataclass
+@dataclass(frozen=True)
 class OptimResult:
-    params: list[Param]
+    """Result of :func:`optimise`: the car, parameters and options, the start setup, the best setup, the
+    front (empty unless asked for), the number of setups evaluated and the method (frf | time). Its JSON
+    summary is :func:`optimum_summary`."""
+
+    car: CarConfig
+    params: tuple[Param, ...]
+    options: SweepOptions
     metric_names: tuple[str, ...]
     start_values: np.ndarray
     start_metrics: np.ndarray
     best: OptimumPoint
-    front: list[OptimumPoint] = field(default_factory=list)
+    front: tuple[OptimumPoint, ...] = ()
     n_evaluations: int = 0
     method: str = "frf"
+
+
+@dataclass(frozen=True)
+class SetupPoint:
+    """A setup in display units (``name (unit)`` -> value) with its metrics; ``change`` and ``percent``
+    against the start (None for the start itself, and ``percent`` on the best setup only). JSON: the
+    fields that are not None."""
+
+    params: Mapping[str, float]
+    metrics: Mapping[str, float]
+    change: str | None = None
+    percent: Mapping[str, float] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"params": self.params, "metrics": self.metrics, "change": self.change, "percent": self.percent}
+        return jsonable({k: v for k, v in out.items() if v is not None})
+
+
+@dataclass(frozen=True)
+class OptimumSummary:
+    """What ``rig optimise`` reports (optimum.json, ``--json``): the car, input, method, display units,
+    the start, best and front setups, the number of evaluations and the rig check when run (JSON: only
+    then)."""
+
+    car: str
+    input: str
+    method: str
+    units: str
+    start: SetupPoint
+    best: SetupPoint
+    front: tuple[SetupPoint, ...]
+    n_evaluations: int
+    rig_check: RigCheck | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = {
+            "car": self.car,
+            "input": self.input,
+            "method": self.method,
+            "units": self.units,
+            "start": self.start,
+            "best": self.best,
+            "front": self.front,
+            "n_evaluations": self.n_evaluations,
+        }
+        return jsonable(out if self.rig_check is None else {**out, "rig_check": self.rig_check})
+
+
+def optimum_summary(res: OptimResult, *, units: str = "si") -> OptimumSummary:
+    """The summary of ``res``, parameters in ``units`` (rig.study.params.UNIT_SYSTEMS)."""
+    factors = [p.unit(units) for p in res.params]
+
+    def point(vals: np.ndarray, metrics: np.ndarray, **change: Any) -> SetupPoint:
+        disp = {
+            (f"{p.name} ({u})" if u else p.name): float(v / f)
+            for p, (u, f), v in zip(res.params, factors, vals, strict=True)
+        }
+        return SetupPoint(disp, dict(zip(res.metric_names, metrics.tolist(), strict=True)), **change)
+
+    return OptimumSummary(
+        car=res.car.name,
+        input=res.options.input.label,
+        method=res.method,
+        units=units,
+        start=point(res.start_values, res.start_metrics),
+        best=point(res.best.values, res.best.metrics, change=res.best.change, percent=res.best.percent),
+        front=tuple(point(p.values, p.metrics, change=p.change) for p in res.front),
+        n_evaluations=res.n_evaluations,
+    )
 
 
 class _Evaluator:
     """Batched metric evaluation with a count of setups evaluated."""
 
     def __init__(self, car: CarConfig, params: Sequence[Param], options: SweepOptions):
-        self.car, self.paths, self.options = car, [p.path for p in params], options
-        self.method = resolve_method(car, options)
+        self.task = SweepTask(car, tuple(p.path for p in params), options, resolve_method(car, options))
         self.count = 0
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         vals = np.atleast_2d(x)
         self.count += len(vals)
-        return evaluate_chunk(self.car, self.paths, vals, self.options, self.method, 0)[0]
+        return evaluate_chunk(self.task, vals, 0)[0]
 
 
 def _point(names, start_m, vals, m) -> OptimumPoint:
@@ -149,12 +231,14 @@ def optimise(
             pts.append(_point(names, start_m, xe, ev(xe)[0]))
         pts.append(_point(names, start_m, a1, m_a1))
     return OptimResult(
-        params=list(params),
+        car=car,
+        params=tuple(params),
+        options=options,
         metric_names=names,
         start_values=start_v,
         start_metrics=start_m,
         best=best,
-        front=pts,
+        front=tuple(pts),
         n_evaluations=ev.count,
-        method=ev.method,
+        method=ev.task.method,
     )

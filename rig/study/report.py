@@ -11,16 +11,99 @@ range (parameters have different units), evaluated at the current setup by bilin
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.interpolate
 
+from rig.core.results import JsonFields
 from rig.study.metrics import SHORT, metric_unit
 from rig.study.sweep import SweepResult
+
+if TYPE_CHECKING:
+    from rig.study.rigcheck import RigCheck
+
+SUMMARY_FILE = "summary.json"
+
+
+@dataclass(frozen=True)
+class ParamSummary(JsonFields):
+    """A swept parameter: its name and car path, its display unit column (``name (unit)``), the number of
+    values and the start value (display units)."""
+
+    name: str
+    path: str
+    unit: str
+    n: int
+    start: float
+
+
+@dataclass(frozen=True)
+class BestSetup(JsonFields):
+    """The best setup by one criterion (``rank``: ``min <metric>`` or ``best objective``): its index,
+    parameters (display units, by column), metrics and the change against the start."""
+
+    rank: str
+    setup: int
+    params: Mapping[str, float]
+    metrics: Mapping[str, float]
+    change: str
+
+
+@dataclass(frozen=True)
+class RankedSetup(JsonFields):
+    """A setup of the weighted objective's top list: index, objective, parameters, change vs start."""
+
+    setup: int
+    objective: float
+    params: Mapping[str, float]
+    change: str
+
+
+@dataclass(frozen=True)
+class SweepSummary(JsonFields):
+    """The summary of a sweep (summary.json, ``rig sweep --json``): the car, the input and band, how it was
+    computed, the parameters, the metrics' units, start/min/max, the weights, the best setups, the top
+    of the objective, the Pareto count, the steepest-improvement directions and the chunking; ``files``
+    (when written) and ``rig_check`` (when run) only when present. Parameters in ``units``."""
+
+    car: str
+    car_path: str | None
+    input: str
+    v_peak_m_per_s: float | None
+    band_hz: tuple[float, float]
+    n_freq: int
+    method: str
+    assembly: str
+    scheduler: str
+    duration_s: float | None
+    dt_s: float | None
+    units: str
+    params: tuple[ParamSummary, ...]
+    n_setups: int
+    wall_s: float
+    metrics: Mapping[str, str]
+    start: Mapping[str, float]
+    min: Mapping[str, float]
+    max: Mapping[str, float]
+    weights: Mapping[str, float]
+    best: tuple[BestSetup, ...]
+    top_objective: tuple[RankedSetup, ...]
+    pareto_count: int | None
+    steepest_improvement: Mapping[str, Mapping[str, float]]
+    chunks: int
+    chunk_size: int
+    files: tuple[str, ...] | None = None
+    rig_check: RigCheck | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = super().to_json()
+        return {k: v for k, v in out.items() if k not in ("files", "rig_check") or v is not None}
 
 
 def pareto_mask(metrics: np.ndarray, *, block: int = 256) -> np.ndarray:
@@ -71,7 +154,7 @@ def _display(result: SweepResult, units: str) -> tuple[list[str], np.ndarray, np
 
 def best_setups(
     result: SweepResult, *, weights: dict[str, float] | None = None, units: str = "si"
-) -> list[dict[str, Any]]:
+) -> list[BestSetup]:
     """The best setup for each metric and for the weighted objective, with changes vs the start."""
     cols, disp, _ = _display(result, units)
     rows = []
@@ -79,13 +162,13 @@ def best_setups(
     picks.append(("best objective", int(np.argmin(objective(result, weights)))))
     for label, s in picks:
         rows.append(
-            {
-                "rank": label,
-                "setup": s,
-                "params": dict(zip(cols, (float(v) for v in disp[s]), strict=True)),
-                "metrics": dict(zip(result.metric_names, (float(v) for v in result.metrics[s]), strict=True)),
-                "change": improvement_text(result.metric_names, result.start_metrics, result.metrics[s]),
-            }
+            BestSetup(
+                rank=label,
+                setup=s,
+                params=dict(zip(cols, (float(v) for v in disp[s]), strict=True)),
+                metrics=dict(zip(result.metric_names, (float(v) for v in result.metrics[s]), strict=True)),
+                change=improvement_text(result.metric_names, result.start_metrics, result.metrics[s]),
+            )
         )
     return rows
 
@@ -131,56 +214,61 @@ def _slice2d(result: SweepResult, metric: str, axes: tuple[int, int]):
 
 def summary(
     result: SweepResult, *, weights: dict[str, float] | None = None, units: str = "si", top: int = 5
-) -> dict[str, Any]:
-    """The summary.json mapping."""
-    cols, _, start_disp = _display(result, units)
-    front = pareto_mask(result.metrics) if len(result.metric_names) > 1 else None
+) -> SweepSummary:
+    """The summary of ``result`` (summary.json), parameters in ``units``, the ``top`` setups of the
+    weighted objective."""
+    cols, disp, start_disp = _display(result, units)
+    names = result.metric_names
+    front = pareto_mask(result.metrics) if len(names) > 1 else None
     obj = objective(result, weights)
-    order = np.argsort(obj)[:top]
-    _, disp, _ = _display(result, units)
-    directions = {m: steepest_direction(result, m) for m in result.metric_names}
-    return {
-        "car": result.car.name,
-        "car_path": result.car.path,
-        "input": result.options.input.label,
-        "v_peak_m_per_s": result.options.input.v_peak_m_per_s
-        if result.options.input.kind != "iso8608"
-        else None,
-        "band_hz": [result.options.f_min_hz, result.options.f_max_hz],
-        "n_freq": result.options.n_freq,
-        "method": result.method,
-        "assembly": result.assembly,
-        "scheduler": result.scheduler,
-        "duration_s": result.options.duration_s if result.method == "time" else None,
-        "dt_s": result.options.dt_s if result.method == "time" else None,
-        "units": units,
-        "params": [
-            {"name": p.name, "path": p.path, "unit": c, "n": len(p.values), "start": float(s)}
+    opts = result.options
+    timed = result.method == "time"
+    return SweepSummary(
+        car=result.car.name,
+        car_path=result.car.path,
+        input=opts.input.label,
+        v_peak_m_per_s=opts.input.v_peak_m_per_s if opts.input.kind != "iso8608" else None,
+        band_hz=(opts.f_min_hz, opts.f_max_hz),
+        n_freq=opts.n_freq,
+        method=result.method,
+        assembly=result.assembly,
+        scheduler=result.scheduler,
+        duration_s=opts.duration_s if timed else None,
+        dt_s=opts.dt_s if timed else None,
+        units=units,
+        params=tuple(
+            ParamSummary(name=p.name, path=p.path, unit=c, n=len(p.values), start=float(s))
             for p, c, s in zip(result.params, cols, start_disp, strict=True)
-        ],
-        "n_setups": len(result.values),
-        "wall_s": result.wall_s,
-        "metrics": {m: metric_unit(m, result.options.input) for m in result.metric_names},
-        "start": dict(zip(result.metric_names, result.start_metrics.tolist(), strict=True)),
-        "min": dict(zip(result.metric_names, result.metrics.min(axis=0).tolist(), strict=True)),
-        "max": dict(zip(result.metric_names, result.metrics.max(axis=0).tolist(), strict=True)),
-        "weights": dict(
-            zip(result.metric_names, _weights(result.metric_names, weights).tolist(), strict=True)
         ),
-        "best": best_setups(result, weights=weights, units=units),
-        "top_objective": [
-            {
-                "setup": int(s),
-                "objective": float(obj[s]),
-                "params": dict(zip(cols, disp[s].tolist(), strict=True)),
-                "change": improvement_text(result.metric_names, result.start_metrics, result.metrics[s]),
-            }
-            for s in order
-        ],
-        "pareto_count": int(front.sum()) if front is not None else None,
-        "steepest_improvement": directions,
-        **result.info,
-    }
+        n_setups=len(result.values),
+        wall_s=result.wall_s,
+        metrics={m: metric_unit(m, opts.input) for m in names},
+        start=dict(zip(names, result.start_metrics.tolist(), strict=True)),
+        min=dict(zip(names, result.metrics.min(axis=0).tolist(), strict=True)),
+        max=dict(zip(names, result.metrics.max(axis=0).tolist(), strict=True)),
+        weights=dict(zip(names, _weights(names, weights).tolist(), strict=True)),
+        best=tuple(best_setups(result, weights=weights, units=units)),
+        top_objective=tuple(
+            RankedSetup(
+                setup=int(s),
+                objective=float(obj[s]),
+                params=dict(zip(cols, disp[s].tolist(), strict=True)),
+                change=improvement_text(names, result.start_metrics, result.metrics[s]),
+            )
+            for s in np.argsort(obj)[:top]
+        ),
+        pareto_count=int(front.sum()) if front is not None else None,
+        steepest_improvement={m: steepest_direction(result, m) for m in names},
+        chunks=result.chunks,
+        chunk_size=result.chunk_size,
+    )
+
+
+def write_summary(summ: SweepSummary, outdir: Path) -> Path:
+    """``summary.json`` in ``outdir``."""
+    path = outdir / SUMMARY_FILE
+    path.write_text(json.dumps(summ.to_json(), indent=1))
+    return path
 
 
 def write_csv(result: SweepResult, path: Path, *, units: str = "si") -> None:
@@ -203,16 +291,16 @@ def write_outputs(
     units: str = "si",
     plots: bool = True,
     top: int = 5,
-) -> dict[str, Any]:
-    """results.csv, summary.json, and (``plots``) contour_<metric>.png, contour_overlay.png, pareto.png."""
+) -> SweepSummary:
+    """results.csv, summary.json, and (``plots``) contour_<metric>.png, contour_overlay.png, pareto.png;
+    returns the summary with ``files`` (names in ``outdir``)."""
     outdir.mkdir(parents=True, exist_ok=True)
     write_csv(result, outdir / "results.csv", units=units)
-    summ = summary(result, weights=weights, units=units, top=top)
-    files = ["results.csv", "summary.json"]
+    files = ["results.csv", SUMMARY_FILE]
     if plots:
         files += plot_all(result, outdir, units=units)
-    summ["files"] = files
-    (outdir / "summary.json").write_text(json.dumps(summ, indent=1))
+    summ = dataclasses.replace(summary(result, weights=weights, units=units, top=top), files=tuple(files))
+    write_summary(summ, outdir)
     return summ
 
 

@@ -10,20 +10,50 @@ while the prediction uses the nominal model, which is the point of the check.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rig.core.results import JsonFields
 from rig.errors import ConfigError
 from rig.model import CarConfig, save_car
+from rig.study.metrics import SHORT
 from rig.study.params import apply
-from rig.study.report import SHORT
 
 MEASURED = {"peak_heave": "heave", "peak_pitch": "pitch", "peak_roll": "roll"}
 BEST_CAR = "best_car.yaml"
 START_CAR = "start_car.yaml"
+
+
+@dataclass(frozen=True)
+class RigCheckRow(JsonFields):
+    """One metric predicted (nominal model) and measured (rig FRF peaks; None without a rig counterpart)
+    for the start and the best setup, and the change of each in percent."""
+
+    metric: str
+    label: str
+    predicted_start: float
+    predicted_best: float
+    predicted_pct: float
+    measured_start: float | None
+    measured_best: float | None
+    measured_pct: float | None
+
+
+@dataclass(frozen=True)
+class RigCheck(JsonFields):
+    """Result of :func:`check_on_rig`: the plan, the two car files written, the session directories
+    (``start``, ``best``), one row per metric and the sessions' problems."""
+
+    plan: str
+    start_car: str
+    best_car: str
+    sessions: Mapping[str, str]
+    rows: tuple[RigCheckRow, ...]
+    problems: tuple[str, ...]
 
 
 def write_car(
@@ -54,12 +84,9 @@ def check_on_rig(
     predicted_best: np.ndarray,
     run: Callable[..., Any] | None = None,
     log: Callable[[str], None] = lambda line: None,
-) -> dict[str, Any]:
-    """Run the start and the best car on ``plan`` (``rig.session.run_session``) and compare.
-
-    Returns ``{"best_car", "start_car", "sessions", "rows": [{metric, predicted_start, predicted_best,
-    predicted_pct, measured_start, measured_best, measured_pct}], "problems"}``.
-    """
+) -> RigCheck:
+    """Run the start and the best car on ``plan`` (``rig.session.run_session``) and compare them, one
+    :class:`RigCheckRow` per metric."""
     from rig.session import SessionOptions, run_session
 
     runner = run or run_session
@@ -82,25 +109,25 @@ def check_on_rig(
     for j, m in enumerate(metric_names):
         ms, mb = measured["start"].get(m), measured["best"].get(m)
         rows.append(
-            {
-                "metric": m,
-                "label": SHORT.get(m, m),
-                "predicted_start": float(predicted_start[j]),
-                "predicted_best": float(predicted_best[j]),
-                "predicted_pct": float(100 * (predicted_best[j] - predicted_start[j]) / predicted_start[j]),
-                "measured_start": ms,
-                "measured_best": mb,
-                "measured_pct": float(100 * (mb - ms) / ms) if ms and mb is not None else None,
-            }
+            RigCheckRow(
+                metric=m,
+                label=SHORT.get(m, m),
+                predicted_start=float(predicted_start[j]),
+                predicted_best=float(predicted_best[j]),
+                predicted_pct=float(100 * (predicted_best[j] - predicted_start[j]) / predicted_start[j]),
+                measured_start=ms,
+                measured_best=mb,
+                measured_pct=float(100 * (mb - ms) / ms) if ms and mb is not None else None,
+            )
         )
-    return {
-        "plan": plan,
-        "start_car": str(start_path),
-        "best_car": str(best_path),
-        "sessions": sessions,
-        "rows": rows,
-        "problems": problems,
-    }
+    return RigCheck(
+        plan=plan,
+        start_car=str(start_path),
+        best_car=str(best_path),
+        sessions=sessions,
+        rows=tuple(rows),
+        problems=tuple(problems),
+    )
 
 
 def _start_values(car: CarConfig, paths: Sequence[str]) -> list[float]:
@@ -113,14 +140,14 @@ def _start_values(car: CarConfig, paths: Sequence[str]) -> list[float]:
     return [cur[p] for p in paths]
 
 
-def format_rows(rows: Sequence[dict[str, Any]]) -> list[str]:
+def format_rows(rows: Sequence[RigCheckRow]) -> list[str]:
     """Predicted vs measured, one line per metric."""
     out = [f"{'metric':<16}{'predicted':>30}{'measured':>30}"]
     for r in rows:
-        pred = f"{r['predicted_start']:.4g} -> {r['predicted_best']:.4g} ({r['predicted_pct']:+.0f} %)"
-        if r["measured_pct"] is None:
+        pred = f"{r.predicted_start:.4g} -> {r.predicted_best:.4g} ({r.predicted_pct:+.0f} %)"
+        if r.measured_pct is None:
             meas = "n/a (no rig FRF)"
         else:
-            meas = f"{r['measured_start']:.4g} -> {r['measured_best']:.4g} ({r['measured_pct']:+.0f} %)"
-        out.append(f"{r['metric']:<16}{pred:>30}{meas:>30}")
+            meas = f"{r.measured_start:.4g} -> {r.measured_best:.4g} ({r.measured_pct:+.0f} %)"
+        out.append(f"{r.metric:<16}{pred:>30}{meas:>30}")
     return out

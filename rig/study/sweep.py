@@ -28,7 +28,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -79,12 +78,14 @@ class SweepOptions:
             raise ConfigError(f"--fmax {self.f_max_hz:g} Hz: must be below Nyquist {0.5 / self.dt_s:g} Hz")
 
 
-@dataclass
+@dataclass(frozen=True)
 class SweepResult:
-    """Values (setups, params) in SI, metrics (setups, metrics), and the start setup's values/metrics."""
+    """Values (setups, params) in SI, metrics (setups, metrics), and the start setup's values/metrics;
+    how they were computed (``method`` frf | time, ``assembly`` of the FRF path, where the chunks ran,
+    the wall time and the chunking). Its JSON summary is :func:`rig.study.report.summary`."""
 
     car: CarConfig
-    params: list[Param]
+    params: tuple[Param, ...]
     values: np.ndarray
     metric_names: tuple[str, ...]
     metrics: np.ndarray
@@ -95,7 +96,8 @@ class SweepResult:
     assembly: str
     scheduler: str
     wall_s: float
-    info: dict[str, Any] = field(default_factory=dict)
+    chunks: int
+    chunk_size: int
 
     @property
     def paths(self) -> list[str]:
@@ -104,6 +106,17 @@ class SweepResult:
     @property
     def grid_shape(self) -> tuple[int, ...]:
         return tuple(len(p.values) for p in self.params)
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """What every chunk of a sweep shares (pure and picklable, sent once per Dask task): the car, the
+    swept parameter paths, the options and the resolved method (frf | time)."""
+
+    car: CarConfig
+    paths: tuple[str, ...]
+    options: SweepOptions
+    method: str
 
 
 def resolve_method(car: CarConfig, options: SweepOptions) -> str:
@@ -117,81 +130,89 @@ def resolve_method(car: CarConfig, options: SweepOptions) -> str:
 # ------------------------------------------------------------------------------------ linear (FRF) path
 
 
-def _arrays(car: CarConfig, outputs: Sequence[str], inputs: Sequence[str]) -> dict[str, np.ndarray]:
-    """The second-order matrices of a car's (linearised) full7 model that the FRF path needs."""
-    m = build_model(car, "full7").linearised()
-    rows = output_rows(m, outputs)
-    u0, u1 = input_vectors(m, inputs)
-    geo = np.array([car.a_m, car.b_m, car.track_front_m, car.track_rear_m])
-    return {
-        "M": m.M, "C": m.C, "K": m.K, "B": m.B, "G": m.G,
-        "Oq": m.Oq[rows], "Ov": m.Ov[rows], "Oa": m.Oa[rows], "Ou": m.Ou[rows],
-        "U0": u0, "U1": u1, "geo": geo,
-    }  # fmt: skip
+@dataclass(frozen=True)
+class _Build:
+    """What the model builds of one FRF-path chunk share: the car, the swept parameter paths, the model
+    outputs and the named inputs."""
+
+    car: CarConfig
+    paths: tuple[str, ...]
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
+
+    def arrays(self, values: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The second-order matrices of the (linearised) full7 model the FRF path needs, of the car with
+        the paths set to ``values`` (None: the car as it is)."""
+        car = self.car if values is None else apply(self.car, self.paths, values)
+        m = build_model(car, "full7").linearised()
+        rows = output_rows(m, self.outputs)
+        u0, u1 = input_vectors(m, self.inputs)
+        geo = np.array([car.a_m, car.b_m, car.track_front_m, car.track_rear_m])
+        return {
+            "M": m.M, "C": m.C, "K": m.K, "B": m.B, "G": m.G,
+            "Oq": m.Oq[rows], "Ov": m.Ov[rows], "Oa": m.Oa[rows], "Ou": m.Ou[rows],
+            "U0": u0, "U1": u1, "geo": geo,
+        }  # fmt: skip
 
 
 def _assemble(
     car: CarConfig, paths: Sequence[str], values: np.ndarray, outputs: Sequence[str], inputs: Sequence[str]
 ) -> tuple[dict[str, np.ndarray], str]:
     """Stacked arrays (setups, ...) for ``values`` (setups, params): additive assembly, verified."""
+    build = _Build(car, tuple(paths), tuple(outputs), tuple(inputs))
     if len(values) <= 3:
-        return _per_setup(car, paths, values, outputs, inputs), "per-setup"
-    base = _arrays(car, outputs, inputs)
+        return _per_setup(build, values), "per-setup"
+    base = build.arrays()
     start = np.array([_current(car, p) for p in paths])
     stacked = {k: np.broadcast_to(v, (len(values), *v.shape)).copy() for k, v in base.items()}
     for i in range(len(paths)):
         uniq, inv = np.unique(values[:, i], return_inverse=True)
-        deltas = _deltas(car, paths, start, i, uniq, base, outputs, inputs)
+        deltas = _deltas(build, base, start, i, uniq)
         for k in _KEYS:
             stacked[k] += deltas[k][inv]
     picks = sorted({0, len(values) // 2, len(values) - 1})
     for s in picks:
-        direct = _arrays(apply(car, paths, values[s]), outputs, inputs)
+        direct = build.arrays(values[s])
         for k in _KEYS:
             scale = max(float(np.max(np.abs(direct[k]))), 1e-300)
             if np.max(np.abs(direct[k] - stacked[k][s])) > 1e-10 * scale:
-                return _per_setup(car, paths, values, outputs, inputs), "per-setup"
+                return _per_setup(build, values), "per-setup"
     return stacked, "additive"
 
 
 def _deltas(
-    car: CarConfig,
-    paths: Sequence[str],
-    start: np.ndarray,
-    i: int,
-    uniq: np.ndarray,
-    base: dict[str, np.ndarray],
-    outputs: Sequence[str],
-    inputs: Sequence[str],
+    build: _Build, base: dict[str, np.ndarray], start: np.ndarray, i: int, uniq: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """``X(p_i = v) - X_start`` for each distinct value ``v`` of parameter ``i``: from the two end builds when
-    the matrices are affine in the parameter (checked at a middle value), else one build per value."""
+    """``X(p_i = v) - X_start`` (``base``: the start's arrays) for each distinct value ``v`` of parameter
+    ``i``: from the two end builds when the matrices are affine in the parameter (checked at a middle
+    value), else one build per value."""
 
-    def build(val: float) -> dict[str, np.ndarray]:
+    def delta(val: float) -> dict[str, np.ndarray]:
         vals = start.copy()
         vals[i] = val
-        arr = _arrays(apply(car, paths, vals), outputs, inputs)
+        arr = build.arrays(vals)
         return {k: arr[k] - base[k] for k in _KEYS}
 
     if len(uniq) == 1:
-        return {k: v[None] for k, v in build(uniq[0]).items()}
-    lo, hi = build(uniq[0]), build(uniq[-1])
+        return {k: v[None] for k, v in delta(uniq[0]).items()}
+    lo, hi = delta(uniq[0]), delta(uniq[-1])
     frac = (uniq - uniq[0]) / (uniq[-1] - uniq[0])
     affine = {k: lo[k][None] + np.multiply.outer(frac, hi[k] - lo[k]) for k in _KEYS}
     if len(uniq) == 2:
         return affine
     mid = len(uniq) // 2
-    check = build(uniq[mid])
+    check = delta(uniq[mid])
     for k in _KEYS:
         scale = max(float(np.max(np.abs(base[k]))), 1e-300)
         if np.max(np.abs(check[k] - affine[k][mid])) > 1e-11 * scale:
-            per = [build(v) for v in uniq]
+            per = [delta(v) for v in uniq]
             return {kk: np.stack([d[kk] for d in per]) for kk in _KEYS}
     return affine
 
 
-def _per_setup(car, paths, values, outputs, inputs) -> dict[str, np.ndarray]:
-    arrs = [_arrays(apply(car, paths, v), outputs, inputs) for v in values]
+def _per_setup(build: _Build, values: np.ndarray) -> dict[str, np.ndarray]:
+    """Stacked arrays (setups, ...) from one model build per setup."""
+    arrs = [build.arrays(v) for v in values]
     return {k: np.stack([a[k] for a in arrs]) for k in _KEYS}
 
 
@@ -323,7 +344,7 @@ def record_inputs(car: CarConfig, model, options: SweepOptions) -> tuple[np.ndar
     groups = [name for name in model.input_names if name.startswith("zr_")]
     if inp.kind == "iso8608":
         zr = mx.iso_tracks(
-            inp, n, options.dt_s, options.f_min_hz, options.f_max_hz, car.wheelbase_m, options.seed
+            inp, n, options.dt_s, options.f_min_hz, options.f_max_hz, car.wheelbase_m, seed=options.seed
         )
         refs = [zr[0], zr[1]]
     else:
@@ -369,11 +390,11 @@ def evaluate_time(
     return out
 
 
-def evaluate_chunk(
-    car: CarConfig, paths: Sequence[str], values: np.ndarray, options: SweepOptions, method: str, offset: int
-) -> tuple[np.ndarray, str]:
-    """One task: metrics of ``values`` (setups, params) by ``method`` (frf | time); pure and picklable."""
-    if method == "frf":
+def evaluate_chunk(task: SweepTask, values: np.ndarray, offset: int) -> tuple[np.ndarray, str]:
+    """One task: metrics of ``values`` (setups, params; setup ``offset`` of the sweep first, -1 for the
+    start setup) by the task's method, and the assembly; pure and picklable."""
+    car, paths, options = task.car, task.paths, task.options
+    if task.method == "frf":
         return evaluate_frf(car, paths, values, options, offset=offset)
     return evaluate_time(car, paths, values, options, offset=offset), "per-setup"
 
@@ -408,16 +429,16 @@ def run_sweep(
         raise ConfigError("sweep: nothing to vary (give at least one --vary NAME=LO:HI:N)")
     method = resolve_method(car, options)
     vals = grid(params) if values is None else np.atleast_2d(np.asarray(values, dtype=float))
-    paths = [p.path for p in params]
+    task = SweepTask(car, tuple(p.path for p in params), options, method)
     size = options.chunk or (500 if method == "frf" else 20)
     tasks = chunks(len(vals), size)
     t0 = time.perf_counter()
-    start_values = np.array([_current(car, p) for p in paths])
-    start_metrics, _ = evaluate_chunk(car, paths, start_values[None], options, method, -1)
+    start_values = np.array([_current(car, p) for p in task.paths])
+    start_metrics, _ = evaluate_chunk(task, start_values[None], -1)
     if scheduler is None:
         parts = []
         for s0, s1 in tasks:
-            parts.append(evaluate_chunk(car, paths, vals[s0:s1], options, method, s0))
+            parts.append(evaluate_chunk(task, vals[s0:s1], s0))
             if progress:
                 progress(s1, len(vals))
         where = "serial"
@@ -426,7 +447,7 @@ def run_sweep(
 
         parts, where = map_chunks(
             evaluate_chunk,
-            [(car, paths, vals[s0:s1], options, method, s0) for s0, s1 in tasks],
+            [(task, vals[s0:s1], s0) for s0, s1 in tasks],
             sizes=[s1 - s0 for s0, s1 in tasks],
             scheduler=scheduler,
             workers=workers,
@@ -437,7 +458,7 @@ def run_sweep(
     assembly = "+".join(sorted({p[1] for p in parts}))
     return SweepResult(
         car=car,
-        params=list(params),
+        params=tuple(params),
         values=vals,
         metric_names=options.metrics,
         metrics=metrics,
@@ -448,5 +469,6 @@ def run_sweep(
         assembly=assembly,
         scheduler=where,
         wall_s=time.perf_counter() - t0,
-        info={"chunks": len(tasks), "chunk_size": size},
+        chunks=len(tasks),
+        chunk_size=size,
     )
