@@ -93,7 +93,7 @@ def test_the_known_drive_is_recovered_within_10_percent(twr):
     rows = np.loadtxt(result.files["drive"], delimiter=",", skiprows=1)
     recovered = rows[:, 1:].T
     err = drive_recovery_error(
-        recovered, result.info["drive_t0_in_target_s"], known.position_m, target_run.offset_s, known.fs_hz
+        recovered, result.drive_t0_in_target_s, known.position_m, target_run.offset_s, known.fs_hz
     )
     print("drive recovery error per wheelpan (1-20 Hz):", np.round(err, 4))
     assert np.all(err <= 0.10)

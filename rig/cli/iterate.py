@@ -54,7 +54,7 @@ def _cmd_iterate(args: argparse.Namespace) -> int:
         log=lambda line: print(f"rig iterate: {line}", file=sys.stderr, flush=True),
     )
     if args.json:
-        print(json.dumps(result.summary(), indent=1, default=float))
+        print(json.dumps(result.to_json(), indent=1))
     else:
         print((result.outdir / "convergence.md").read_text(), end="")
         for key in ("drive", "plan", "summary"):

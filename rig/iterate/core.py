@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +28,11 @@ from rig.errors import PlanError, RigError
 from rig.iterate import psd as psd_mode
 from rig.iterate import twr
 from rig.iterate.report import (
+    FrfRunInfo,
     IterateOptions,
     IterateResult,
     IterationRecord,
+    TargetInfo,
     band_psd,
     metrics,
     write_outputs,
@@ -78,7 +80,7 @@ def run_iterate(
     target = load_target(
         target_path, roles, fs_hz=run.fs_hz, window_s=window_s, min_duration_s=2 * opts.pad_s + 1.0
     )
-    return _Loop(target, run, Path(outdir), opts, log).run()
+    return _Loop(target, run, Path(outdir), opts=opts, log=log).run()
 
 
 def buffered_rig(rig: str | None, outdir: Path, buffer_s: float, log: Callable[[str], None]) -> str | None:
@@ -103,7 +105,7 @@ def buffered_rig(rig: str | None, outdir: Path, buffer_s: float, log: Callable[[
 
 class _Loop:
     def __init__(
-        self, target: Target, runner: Any, outdir: Path, opts: IterateOptions, log: Callable[[str], None]
+        self, target: Target, runner: Any, outdir: Path, *, opts: IterateOptions, log: Callable[[str], None]
     ) -> None:
         self.target, self.runner, self.outdir, self.opts, self.log = target, runner, outdir, opts, log
         self.fs = target.fs_hz
@@ -119,7 +121,8 @@ class _Loop:
         self.records: list[IterationRecord] = []
         self.drives: dict[int, Drive] = {}
         self.responses: dict[int, Response] = {}
-        self.info: dict[str, Any] = {}
+        self.baseline: str | None = None  # what became of the plain replay, when the target has wheelpans
+        self.frf: FrfRunInfo | None = None
         self.limits = Limits.from_rig(runner.rig)
         self.replay: Drive | None = None  # the plain replay (iteration 0), when the target has wheelpans
 
@@ -208,11 +211,11 @@ class _Loop:
             try:
                 self._check(Drive(self.fs, replay), "replay")
             except PlanError as err:
-                self.info["baseline"] = f"plain replay not run: {err}"
+                self.baseline = f"plain replay not run: {err}"
             else:
                 self.replay = Drive(self.fs, replay)
                 self._run(0, "replay", self.replay)
-                self.info["baseline"] = "plain replay of the target's wheelpan feedback (iteration 0)"
+                self.baseline = "plain replay of the target's wheelpan feedback (iteration 0)"
         strategy = _TimeStrategy(self) if opts.mode == "time" else _PsdStrategy(self)
         drive = strategy.first()
         stop, reason = "max_iter", f"reached --max-iter {opts.max_iter} without converging"
@@ -261,17 +264,7 @@ class _Loop:
 
     def _finish(self, converged: bool, stop: str, reason: str, t_start: float) -> IterateResult:
         best = min(self.records, key=self._score, default=None)
-        result = IterateResult(
-            mode=self.opts.mode,
-            converged=converged,
-            stop=stop,
-            reason=reason,
-            records=self.records,
-            best=None if best is None else best.iteration,
-            outdir=self.outdir,
-            channels=self.target.channels,
-            tolerance=self.opts.tolerance,
-        )
+        files = {}
         if best is not None:
             write_drive(
                 self.drives[best.iteration],
@@ -279,29 +272,37 @@ class _Loop:
                 name="iterate_best",
                 description=f"rig iterate best drive ({best.label})",
             )
-            result.files.update(
-                {"drive": str(self.outdir / DRIVE_FILE), "plan": str(self.outdir / PLAN_FILE)}
-            )
-            result.reason += (
-                f"; kept the best drive ({best.label}, largest error {self._score_text(self._score(best))})"
-            )
+            files = {"drive": str(self.outdir / DRIVE_FILE), "plan": str(self.outdir / PLAN_FILE)}
+            largest = self._score_text(self._score(best))
+            reason += f"; kept the best drive ({best.label}, largest error {largest})"
         else:
-            result.reason += "; no drive ran, so there is no drive file"
-        result.info = {
-            "target": {
-                "source": self.target.source,
-                "duration_s": self.target.duration_s,
-                "fs_hz": self.fs,
-                "t0_s": self.target.t0_s,
-            },
-            "drive_t0_in_target_s": self.target.t0_s - self.pad / self.fs,
-            "pad_s": self.pad / self.fs,
-            "options": asdict(self.opts),
-            "wall_s": time.monotonic() - t_start,
-            **self.info,
-        }
+            reason += "; no drive ran, so there is no drive file"
+        result = IterateResult(
+            mode=self.opts.mode,
+            converged=converged,
+            stop=stop,
+            reason=reason,
+            records=tuple(self.records),
+            best=None if best is None else best.iteration,
+            outdir=self.outdir,
+            channels=self.target.channels,
+            tolerance=self.opts.tolerance,
+            target=TargetInfo(
+                source=self.target.source,
+                duration_s=self.target.duration_s,
+                fs_hz=self.fs,
+                t0_s=self.target.t0_s,
+            ),
+            drive_t0_in_target_s=self.target.t0_s - self.pad / self.fs,
+            pad_s=self.pad / self.fs,
+            options=self.opts,
+            wall_s=time.monotonic() - t_start,
+            baseline=self.baseline,
+            frf=self.frf,
+            files=files,
+        )
         achieved = self.responses[best.iteration].values if best is not None else None
-        write_outputs(
+        return write_outputs(
             result,
             fs_hz=self.fs,
             target=self.t_ext,
@@ -309,13 +310,12 @@ class _Loop:
             window=self.window,
             nperseg=self.nperseg,
         )
-        return result
 
 
-def _frf_run(loop: _Loop, band_hz: tuple[float, float]) -> tuple[Drive, Response]:
+def _frf_run(loop: _Loop, band_hz: tuple[float, float]) -> tuple[Drive, Response, float]:
     """The broadband run both modes learn the rig-plus-car FRF from: an independent random drive per
     wheelpan over ``band_hz`` (rig.iterate.twr.broadband_drive), within 40 % of the stroke and
-    acceleration limits, through the same runner as every iteration."""
+    acceleration limits, through the same runner as every iteration; (drive, response, wall time s)."""
     opts = loop.opts
     n_frf = max(round(opts.frf_s * loop.fs), loop.n_ext)
     drive = twr.broadband_drive(
@@ -331,15 +331,14 @@ def _frf_run(loop: _Loop, band_hz: tuple[float, float]) -> tuple[Drive, Response
     loop._check(drive, "frf")
     t0 = time.monotonic()
     resp = loop.runner.run(drive, loop.outdir / "runs" / "frf", label="frf")
-    loop.info["frf"] = {"duration_s": n_frf / loop.fs, "wall_s": time.monotonic() - t0, "reg": opts.reg}
-    return drive, resp
+    return drive, resp, time.monotonic() - t0
 
 
 def _frf_model(
-    loop: _Loop, drive: Drive, resp: Response, *, n_grid: int, band_hz: tuple[float, float]
+    loop: _Loop, drive: Drive, resp: Response, *, wall_s: float, n_grid: int, band_hz: tuple[float, float]
 ) -> Any:
-    """:func:`rig.iterate.twr.estimate_model` of the FRF run on an ``n_grid`` Fourier grid, its
-    conditioning logged."""
+    """:func:`rig.iterate.twr.estimate_model` of the FRF run (``wall_s`` long) on an ``n_grid`` Fourier
+    grid, its conditioning logged and kept (``loop.frf``)."""
     target = loop.target.values
     model = twr.estimate_model(
         drive,
@@ -351,13 +350,18 @@ def _frf_model(
         channel_scale=1.0 / np.sqrt(np.mean(target**2, axis=-1)),
     )
     band = model.weight >= 1.0
-    loop.info["frf"]["condition_median"] = float(np.median(model.condition[band]))
-    loop.info["frf"]["multiple_coherence_median"] = {
-        c: float(np.median(model.coherence[i, band])) for i, c in enumerate(loop.target.channels)
-    }
+    loop.frf = FrfRunInfo(
+        duration_s=drive.n / loop.fs,
+        wall_s=wall_s,
+        reg=loop.opts.reg,
+        condition_median=float(np.median(model.condition[band])),
+        multiple_coherence_median={
+            c: float(np.median(model.coherence[i, band])) for i, c in enumerate(loop.target.channels)
+        },
+    )
     loop.log(
-        f"frf: {loop.info['frf']['duration_s']:.1f} s broadband run, "
-        f"input condition median {loop.info['frf']['condition_median']:.2f}"
+        f"frf: {loop.frf.duration_s:.1f} s broadband run, "
+        f"input condition median {loop.frf.condition_median:.2f}"
     )
     return model
 
@@ -367,8 +371,9 @@ class _TimeStrategy:
 
     def __init__(self, loop: _Loop) -> None:
         self.loop = loop
-        drive, resp = _frf_run(loop, loop.opts.band_hz)
-        self.model = _frf_model(loop, drive, resp, n_grid=loop.n_ext, band_hz=loop.opts.band_hz)
+        drive, resp, wall_s = _frf_run(loop, loop.opts.band_hz)
+        band_hz = loop.opts.band_hz
+        self.model = _frf_model(loop, drive, resp, wall_s=wall_s, n_grid=loop.n_ext, band_hz=band_hz)
         self.taper = twr.rest_taper(loop.n_ext, loop.ramp)
 
     def first(self) -> Drive:
@@ -410,9 +415,9 @@ class _PsdStrategy:
         )
         bands = self.shaper.bands
         band_hz = (float(bands[0, 0]), float(bands[2, -1]))
-        drive, resp = _frf_run(loop, band_hz)
+        drive, resp, wall_s = _frf_run(loop, band_hz)
         self.shaper.learn(drive, resp.values, nperseg=min(drive.n, round(opts.frf_block_s * loop.fs)))
-        model = _frf_model(loop, drive, resp, n_grid=self.shaper.n_period, band_hz=band_hz)
+        model = _frf_model(loop, drive, resp, wall_s=wall_s, n_grid=self.shaper.n_period, band_hz=band_hz)
         target = loop.target.values - loop.target.values.mean(axis=-1, keepdims=True)
         self.shaper.set_shape(np.einsum("icf,cf->if", model.h_inv, np.fft.rfft(target, axis=-1)))
 

@@ -20,13 +20,17 @@ drive_plan.yaml`` plays it), ``convergence.md`` / ``convergence.json`` (the tabl
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy import signal
+
+from rig.core.results import JsonFields, jsonable
 
 PSD_BANDS_HZ = (0.5, 20.0)
 
@@ -77,20 +81,23 @@ class IterateOptions:
         return self.tol if self.tol is not None else (0.05 if self.mode == "time" else 1.0)
 
 
-@dataclass
-class IterationRecord:
-    """One run: its label, error metrics per channel, drive peaks and wall time."""
+@dataclass(frozen=True)
+class IterationRecord(JsonFields):
+    """One run: its iteration (0: the plain replay) and label, error metrics per channel (module
+    docstring), drive peak and RMS (m), wall time, the response's alignment offset (s) and ``extra``: the
+    runner's information and ``psd_band_db`` (signed dB per channel and third-octave band). JSON: the
+    fields."""
 
     iteration: int
     label: str
-    rms_error: dict[str, float]
-    rms_error_broadband: dict[str, float]
-    psd_error_db: dict[str, float]
+    rms_error: Mapping[str, float]
+    rms_error_broadband: Mapping[str, float]
+    psd_error_db: Mapping[str, float]
     drive_peak_m: float
     drive_rms_m: float
     wall_s: float
     offset_s: float
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def max_rms_error(self) -> float:
@@ -101,21 +108,56 @@ class IterationRecord:
         return max(self.psd_error_db.values())
 
 
-@dataclass
+@dataclass(frozen=True)
+class TargetInfo(JsonFields):
+    """The target: its source file, the window's length and start in it (s) and the sample rate (Hz)."""
+
+    source: str
+    duration_s: float
+    fs_hz: float
+    t0_s: float
+
+
+@dataclass(frozen=True)
+class FrfRunInfo(JsonFields):
+    """The broadband FRF run: its length and wall time (s), the Tikhonov factor, and over the band the
+    median condition number of the inputs and per channel the median multiple coherence."""
+
+    duration_s: float
+    wall_s: float
+    reg: float
+    condition_median: float
+    multiple_coherence_median: Mapping[str, float]
+
+
+@dataclass(frozen=True)
 class IterateResult:
-    """The outcome: converged or why it stopped, every iteration, the best one and the files."""
+    """The outcome: converged or why it stopped, every run, the best one, the target, the grid (pads and
+    where the drive starts in the target, s), the options, the wall time, the baseline note (when a
+    plain replay was tried), the FRF run and the files (name -> path).
+
+    JSON (summary.json, ``rig iterate --json``): ``mode``, ``converged``, ``stop``, ``reason``,
+    ``tolerance``, ``channels``, ``iterations``, ``best_iteration``, ``best`` (the record), ``records``,
+    ``files``, ``target``, ``drive_t0_in_target_s``, ``pad_s``, ``options``, ``wall_s``, and
+    ``baseline`` and ``frf`` when present."""
 
     mode: str
     converged: bool
     stop: str
     reason: str
-    records: list[IterationRecord]
+    records: tuple[IterationRecord, ...]
     best: int | None
     outdir: Path
     channels: tuple[str, ...]
     tolerance: float
-    files: dict[str, str] = field(default_factory=dict)
-    info: dict[str, Any] = field(default_factory=dict)
+    target: TargetInfo
+    drive_t0_in_target_s: float
+    pad_s: float
+    options: IterateOptions
+    wall_s: float
+    baseline: str | None = None
+    frf: FrfRunInfo | None = None
+    files: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def exit_code(self) -> int:
@@ -124,22 +166,28 @@ class IterateResult:
     def best_record(self) -> IterationRecord | None:
         return next((r for r in self.records if r.iteration == self.best), None)
 
-    def summary(self) -> dict[str, Any]:
-        best = self.best_record()
-        return {
+    def to_json(self) -> dict[str, Any]:
+        out = {
             "mode": self.mode,
             "converged": self.converged,
             "stop": self.stop,
             "reason": self.reason,
             "tolerance": self.tolerance,
-            "channels": list(self.channels),
+            "channels": self.channels,
             "iterations": len([r for r in self.records if r.iteration > 0]),
             "best_iteration": self.best,
-            "best": asdict(best) if best else None,
-            "records": [asdict(r) for r in self.records],
+            "best": self.best_record(),
+            "records": self.records,
             "files": self.files,
-            **self.info,
+            "target": self.target,
+            "drive_t0_in_target_s": self.drive_t0_in_target_s,
+            "pad_s": self.pad_s,
+            "options": dataclasses.asdict(self.options),
+            "wall_s": self.wall_s,
+            "baseline": self.baseline,
+            "frf": self.frf,
         }
+        return jsonable({k: v for k, v in out.items() if v is not None or k not in ("baseline", "frf")})
 
 
 def band_weight(f_hz: np.ndarray, band_hz: tuple[float, float]) -> np.ndarray:
@@ -276,8 +324,9 @@ def write_outputs(
     achieved: np.ndarray | None,
     window: slice,
     nperseg: int,
-) -> None:
-    """convergence.md/.json, overlay plots (Agg) and summary.json into ``result.outdir``."""
+) -> IterateResult:
+    """convergence.md/.json, overlay plots (Agg) and summary.json into ``result.outdir``; returns the
+    result with these files (summary.json lists the others)."""
     out = result.outdir
     (out / "convergence.md").write_text(convergence_markdown(result))
     table = {
@@ -294,19 +343,32 @@ def write_outputs(
             for r in result.records
         ],
     }
-    (out / "convergence.json").write_text(json.dumps(table, indent=1))
-    result.files.update(
-        {"convergence_md": str(out / "convergence.md"), "convergence_json": str(out / "convergence.json")}
-    )
+    (out / "convergence.json").write_text(json.dumps(jsonable(table), indent=1))
+    files = {
+        **result.files,
+        "convergence_md": str(out / "convergence.md"),
+        "convergence_json": str(out / "convergence.json"),
+    }
     if achieved is not None:
-        result.files.update(_plots(out, result.channels, fs_hz, target, achieved, window, nperseg))
-    (out / "summary.json").write_text(json.dumps(result.summary(), indent=1, default=float))
-    result.files["summary"] = str(out / "summary.json")
+        plots = _plots(
+            out,
+            result.channels,
+            fs_hz=fs_hz,
+            target=target,
+            achieved=achieved,
+            window=window,
+            nperseg=nperseg,
+        )
+        files.update(plots)
+    result = dataclasses.replace(result, files=files)
+    (out / "summary.json").write_text(json.dumps(result.to_json(), indent=1))
+    return dataclasses.replace(result, files={**files, "summary": str(out / "summary.json")})
 
 
 def _plots(
     out: Path,
     channels: tuple[str, ...],
+    *,
     fs_hz: float,
     target: np.ndarray,
     achieved: np.ndarray,
