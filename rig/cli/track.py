@@ -49,35 +49,19 @@ def _run(args: argparse.Namespace) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     drive = write_drive_files(result, outdir, scale=args.aero_scale, **manoeuvre.drive)
     limits = check_drive_plan(drive.plan, car=vehicle.car, rig=rig)
-    summary = summarise(result)
-    summary["drive"] = {
-        "plan": str(drive.plan),
-        "wheelpan": str(drive.wheelpan),
-        "aero": str(drive.aero),
-        "duration_s": drive.duration_s,
-        "manoeuvre_starts_at_s": drive.pad_in_s,
-        "aero_scale": drive.scale,
-        "within_limits": limits.ok,
-        "limit_message": limits.message,
-        "peaks": limits.peaks,
-        "force_limits_n": list(limits.force_limits_n),
-        "peak_force_rate_n_per_s": limits.peak_rate_n_per_s,
-        "force_rate_limit_n_per_s": limits.rate_limit_n_per_s,
-        "suggested_aero_scale": limits.suggested_scale,
-    }
+    summary = summarise(result).with_drive(drive, limits)
     files = [write_history(result, outdir), write_summary(summary, outdir)]
     if not args.no_plots:
         files += plot_track(result, outdir)
     if args.json:
-        json.dump(summary, sys.stdout, indent=1, default=float)
+        json.dump(summary.to_json(), sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
+        (v0, v1), (ay0, ay1), (ax0, ax1) = summary.speed_m_per_s, summary.ay_m_per_s2, summary.ax_m_per_s2
         print(
-            f"{manoeuvre.name}: {summary['duration_s']:.2f} s, speed {summary['speed_m_per_s'][0]:.2f}-"
-            f"{summary['speed_m_per_s'][1]:.2f} m/s, ay {summary['ay_m_per_s2'][0]:.2f}.."
-            f"{summary['ay_m_per_s2'][1]:.2f}"
-            f" m/s^2, ax {summary['ax_m_per_s2'][0]:.2f}..{summary['ax_m_per_s2'][1]:.2f} m/s^2, "
-            f"diff locked {100 * summary['diff_locked_fraction']:.0f} % of the time"
+            f"{manoeuvre.name}: {summary.duration_s:.2f} s, speed {v0:.2f}-{v1:.2f} m/s, "
+            f"ay {ay0:.2f}..{ay1:.2f} m/s^2, ax {ax0:.2f}..{ax1:.2f} m/s^2, "
+            f"diff locked {100 * summary.diff_locked_fraction:.0f} % of the time"
         )
         for f in (*files, drive.wheelpan, drive.aero, drive.plan):
             print(f"wrote {f}")

@@ -16,7 +16,9 @@ the held values in and out and the manoeuvre itself is replayed unfaded from ``t
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,7 @@ import yaml
 
 from rig.controller.plans import check_limits, geometry_from_car, load_plan, peaks
 from rig.core.corners import CORNERS
+from rig.core.results import jsonable
 from rig.core.rigspec import RigSpec
 from rig.errors import ConfigError, PlanError
 from rig.model import CarConfig
@@ -185,44 +188,115 @@ def check_drive_plan(plan_path: str | Path, *, car: CarConfig, rig: RigSpec) -> 
     )
 
 
-def summarise(result: TrackResult) -> dict[str, Any]:
-    """JSON-able summary: extremes of the main channels, loads, differential state, path tracking."""
+Range = tuple[float, float]
+"""(min, max) of a channel over the run."""
+
+
+@dataclass(frozen=True)
+class TrackSummary:
+    """Summary of a ``rig track`` run (track_summary.json, ``--json``): the run's information (manoeuvre,
+    type, source, ...), duration and step (s), mass (kg) and weight (N), the (min, max) ranges of the main
+    channels (speed, accelerations, yaw rate, steer, slip angles and ratios and tyre loads per corner,
+    the load balance, downforce, actuator forces, torques, speed error), the static loads, wheel-lift
+    samples, the fraction of time the differential is locked; path tracking (offset range, distance)
+    on a path; the drive file and its limit check once written (:meth:`with_drive`).
+
+    JSON: the run's information first, then the fields; ``path_offset_m``/``path_distance_m`` and
+    ``drive`` only when present."""
+
+    info: Mapping[str, str | int | float]
+    duration_s: float
+    dt_s: float
+    mass_kg: float
+    weight_n: float
+    speed_m_per_s: Range
+    ax_m_per_s2: Range
+    ay_m_per_s2: Range
+    yaw_rate_rad_per_s: Range
+    steer_deg: Range
+    slip_angle_deg: Mapping[str, Range]
+    slip_ratio: Mapping[str, Range]
+    tyre_load_n: Mapping[str, Range]
+    static_load_n: Mapping[str, float]
+    wheel_lift_samples: int
+    load_sum_minus_weight_minus_downforce_n: Range
+    downforce_n: Range
+    actuator_force_n: Mapping[str, Range]
+    drive_torque_n_m: Range
+    brake_torque_n_m: Range
+    diff_locked_fraction: float
+    speed_error_m_per_s: Range
+    path_offset_m: Range | None = None
+    path_distance_m: float | None = None
+    drive: DriveFiles | None = None
+    limits: LimitCheck | None = None
+
+    def with_drive(self, drive: DriveFiles, limits: LimitCheck) -> TrackSummary:
+        """The summary with the written drive file and its check against the rig."""
+        return dataclasses.replace(self, drive=drive, limits=limits)
+
+    def to_json(self) -> dict[str, Any]:
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out = {**self.info, **{k: v for k, v in fields.items() if k not in ("info", "drive", "limits")}}
+        if self.path_offset_m is None:
+            del out["path_offset_m"], out["path_distance_m"]
+        if self.drive is not None and self.limits is not None:
+            d, lim = self.drive, self.limits
+            out["drive"] = {
+                "plan": str(d.plan),
+                "wheelpan": str(d.wheelpan),
+                "aero": str(d.aero),
+                "duration_s": d.duration_s,
+                "manoeuvre_starts_at_s": d.pad_in_s,
+                "aero_scale": d.scale,
+                "within_limits": lim.ok,
+                "limit_message": lim.message,
+                "peaks": lim.peaks,
+                "force_limits_n": lim.force_limits_n,
+                "peak_force_rate_n_per_s": lim.peak_rate_n_per_s,
+                "force_rate_limit_n_per_s": lim.rate_limit_n_per_s,
+                "suggested_aero_scale": lim.suggested_scale,
+            }
+        return jsonable(out)
+
+
+def summarise(result: TrackResult) -> TrackSummary:
+    """Summary of a run: extremes of the main channels, loads, differential state, path tracking."""
     ch = result.channels
     fz = ch["fz_n"]
     w = float(sum(result.static_loads_n.values()))
     settle = result.t_s >= min(result.t_s[-1], result.t_s[0] + 1.0)
 
-    def rng(x: np.ndarray) -> list[float]:
-        return [float(np.min(x)), float(np.max(x))]
+    def rng(x: np.ndarray) -> Range:
+        return (float(np.min(x)), float(np.max(x)))
 
-    out: dict[str, Any] = {
-        **{k: v for k, v in result.info.items() if isinstance(v, str | int | float)},
-        "duration_s": float(result.t_s[-1] - result.t_s[0]) if result.t_s.size else 0.0,
-        "dt_s": result.dt_s,
-        "mass_kg": result.mass_kg,
-        "weight_n": w,
-        "speed_m_per_s": rng(np.hypot(ch["vx_m_per_s"][0], ch["vy_m_per_s"][0])),
-        "ax_m_per_s2": rng(ch["ax_m_per_s2"][0]),
-        "ay_m_per_s2": rng(ch["ay_m_per_s2"][0]),
-        "yaw_rate_rad_per_s": rng(ch["yaw_rate_rad_per_s"][0]),
-        "steer_deg": rng(np.degrees(ch["steer_rad"][0])),
-        "slip_angle_deg": {c: rng(np.degrees(ch["slip_angle_rad"][i])) for i, c in enumerate(CORNERS)},
-        "slip_ratio": {c: rng(ch["slip_ratio"][i]) for i, c in enumerate(CORNERS)},
-        "tyre_load_n": {c: rng(fz[i]) for i, c in enumerate(CORNERS)},
-        "static_load_n": dict(result.static_loads_n),
-        "wheel_lift_samples": int(np.sum(fz <= 0.0)),
-        "load_sum_minus_weight_minus_downforce_n": rng((fz.sum(axis=0) - w - ch["downforce_n"][0])[settle]),
-        "downforce_n": rng(ch["downforce_n"][0]),
-        "actuator_force_n": {a: rng(ch["actuator_force_n"][i]) for i, a in enumerate(result.actuator_names)},
-        "drive_torque_n_m": rng(ch["drive_torque_n_m"][0]),
-        "brake_torque_n_m": rng(ch["brake_torque_n_m"][0]),
-        "diff_locked_fraction": float(np.mean(ch["diff_locked"][0])) if fz.size else 0.0,
-        "speed_error_m_per_s": rng(ch["speed_target_m_per_s"][0] - ch["vx_m_per_s"][0]),
-    }
-    if "path_offset_m" in ch:
-        out["path_offset_m"] = rng(ch["path_offset_m"][0])
-        out["path_distance_m"] = float(ch["path_s_m"][0, -1])
-    return out
+    path = "path_offset_m" in ch
+    return TrackSummary(
+        info={k: v for k, v in result.info.items() if isinstance(v, str | int | float)},
+        duration_s=float(result.t_s[-1] - result.t_s[0]) if result.t_s.size else 0.0,
+        dt_s=result.dt_s,
+        mass_kg=result.mass_kg,
+        weight_n=w,
+        speed_m_per_s=rng(np.hypot(ch["vx_m_per_s"][0], ch["vy_m_per_s"][0])),
+        ax_m_per_s2=rng(ch["ax_m_per_s2"][0]),
+        ay_m_per_s2=rng(ch["ay_m_per_s2"][0]),
+        yaw_rate_rad_per_s=rng(ch["yaw_rate_rad_per_s"][0]),
+        steer_deg=rng(np.degrees(ch["steer_rad"][0])),
+        slip_angle_deg={c: rng(np.degrees(ch["slip_angle_rad"][i])) for i, c in enumerate(CORNERS)},
+        slip_ratio={c: rng(ch["slip_ratio"][i]) for i, c in enumerate(CORNERS)},
+        tyre_load_n={c: rng(fz[i]) for i, c in enumerate(CORNERS)},
+        static_load_n=dict(result.static_loads_n),
+        wheel_lift_samples=int(np.sum(fz <= 0.0)),
+        load_sum_minus_weight_minus_downforce_n=rng((fz.sum(axis=0) - w - ch["downforce_n"][0])[settle]),
+        downforce_n=rng(ch["downforce_n"][0]),
+        actuator_force_n={a: rng(ch["actuator_force_n"][i]) for i, a in enumerate(result.actuator_names)},
+        drive_torque_n_m=rng(ch["drive_torque_n_m"][0]),
+        brake_torque_n_m=rng(ch["brake_torque_n_m"][0]),
+        diff_locked_fraction=float(np.mean(ch["diff_locked"][0])) if fz.size else 0.0,
+        speed_error_m_per_s=rng(ch["speed_target_m_per_s"][0] - ch["vx_m_per_s"][0]),
+        path_offset_m=rng(ch["path_offset_m"][0]) if path else None,
+        path_distance_m=float(ch["path_s_m"][0, -1]) if path else None,
+    )
 
 
 def write_history(result: TrackResult, outdir: str | Path) -> Path:
@@ -238,9 +312,10 @@ def write_history(result: TrackResult, outdir: str | Path) -> Path:
     return path
 
 
-def write_summary(summary: dict[str, Any], outdir: str | Path) -> Path:
+def write_summary(summary: TrackSummary, outdir: str | Path) -> Path:
+    """``track_summary.json`` in ``outdir``."""
     path = Path(outdir) / SUMMARY_FILE
-    path.write_text(json.dumps(summary, indent=1, default=float))
+    path.write_text(json.dumps(summary.to_json(), indent=1))
     return path
 
 
@@ -319,6 +394,7 @@ __all__ = [
     "WHEELPAN_FILE",
     "DriveFiles",
     "LimitCheck",
+    "TrackSummary",
     "check_drive_plan",
     "drive_signals",
     "plot_track",
