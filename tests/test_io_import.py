@@ -91,7 +91,7 @@ def test_candump_import_reproduces_the_channels(tmp_path: Path, gen, hammer) -> 
     out = tmp_path / "hammer.mcap"
     result = import_log(log, map_path=CAN_MAP, output=out, dbc=DBC)
     mapping = load_map(CAN_MAP)
-    assert result.rate_hz == 500.0 and result.t0_s == 0.0 and result.warnings == []
+    assert result.rate_hz == 500.0 and result.t0_s == 0.0 and result.warnings == ()
     methods = {r: v["method"] for r, v in result.roles.items()}
     assert {methods[f"acc_unsprung_{c}"] for c in ["fl", "fr", "rl", "rr"]} == {"on-grid"}
     assert methods["gyro_pitch"] == methods["damper_rr"] == "linear"

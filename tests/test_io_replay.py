@@ -94,7 +94,7 @@ def test_replay_paces_on_a_virtual_bus(tmp_path: Path) -> None:
     assert stats.loops == 2
     # two loops at double speed: about the recorded span
     assert stats.duration_s == pytest.approx(2 * (frames[-1].timestamp - frames[0].timestamp) / 2, abs=0.2)
-    assert stats.as_dict()["spacing_error_s"]["p50"] < 1e-3
+    assert stats.spacing_error.p50 < 1e-3
 
 
 ATTEMPTS = 2

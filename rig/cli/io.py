@@ -9,16 +9,21 @@ import argparse
 import gc
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rig.io.replay import Spread
 
 
-def _warn(lines: list[str]) -> None:
+def _warn(lines: Sequence[str]) -> None:
     for line in lines:
         print(f"rig: warning: {line}", file=sys.stderr)
 
 
-def _ms(stats: dict[str, float]) -> str:
-    return f"p50 {stats['p50'] * 1e3:.3f} / p99 {stats['p99'] * 1e3:.3f} / max {stats['max'] * 1e3:.3f} ms"
+def _ms(spread: Spread) -> str:
+    return f"p50 {spread.p50 * 1e3:.3f} / p99 {spread.p99 * 1e3:.3f} / max {spread.max * 1e3:.3f} ms"
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -55,14 +60,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     bar.close()
-    summary = stats.as_dict()
-    summary["log"] = args.log
-    summary["scheduling"] = scheduling
-    print(json.dumps(summary), flush=True)
+    print(json.dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
     print(
-        f"rig replay: {summary['frames_sent']} frames in {summary['duration_s']:.3f} s "
-        f"(recorded {summary['recorded_s']:.3f} s, {summary['loops']} loop(s), {summary['stopped']}); "
-        f"spacing error {_ms(summary['spacing_error_s'])}; lateness {_ms(summary['lateness_s'])}",
+        f"rig replay: {stats.frames_sent} frames in {stats.duration_s:.3f} s "
+        f"(recorded {stats.recorded_s:.3f} s, {stats.loops} loop(s), {stats.stopped}); "
+        f"spacing error {_ms(stats.spacing_error)}; lateness {_ms(stats.lateness)}",
         file=sys.stderr,
     )
     return 0
@@ -81,13 +83,11 @@ def cmd_import(args: argparse.Namespace) -> int:
         rate_hz=args.rate_hz,
     )
     _warn(result.warnings)
-    summary: dict[str, Any] = result.summary()
-    print(json.dumps(summary, default=float), flush=True)
-    methods = sorted({r["method"] for r in result.roles.values()})
+    print(json.dumps(result.to_json()), flush=True)
     print(
         f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
         f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "
-        f"({', '.join(methods)}); {len(result.warnings)} warning(s)",
+        f"({', '.join(result.methods)}); {len(result.warnings)} warning(s)",
         file=sys.stderr,
     )
     return 0

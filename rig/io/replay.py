@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ import numpy as np
 from cantools.database.can import Database
 
 from rig.can.bus import BUS_LOST
+from rig.core.results import JsonFields, jsonable
 from rig.errors import BusError, ConfigError, SessionReadError
 from rig.io.frames import Warnings, iter_frames
 
@@ -89,38 +90,59 @@ def load_frames(
     return out
 
 
-@dataclass
-class ReplayStats:
-    """Result of a replay (times in s)."""
+@dataclass(frozen=True)
+class Spread(JsonFields):
+    """Median, 99th percentile and largest magnitude of a timing error (s; 0 without samples)."""
 
-    frames_sent: int = 0
-    loops: int = 0
-    duration_s: float = 0.0
-    recorded_s: float = 0.0
-    lateness_s: list[float] = field(default_factory=list)
-    spacing_error_s: list[float] = field(default_factory=list)
+    p50: float
+    p99: float
+    max: float
+
+    @classmethod
+    def of(cls, values: Sequence[float]) -> Spread:
+        a = np.abs(np.asarray(values, dtype=float))
+        if a.size == 0:
+            return cls(0.0, 0.0, 0.0)
+        return cls(float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max()))
+
+
+@dataclass(frozen=True)
+class ReplayStats:
+    """Result of a replay (times in s): frames sent, complete loops, wall and recorded (at the speed)
+    durations, how it stopped (completed | interrupted), and per frame the lateness and the spacing
+    error (module docstring).
+
+    JSON (``rig replay`` stdout): ``frames_sent``, ``loops``, ``duration_s``, ``recorded_s``,
+    ``stopped``, and ``lateness_s``/``spacing_error_s`` as :class:`Spread`."""
+
+    frames_sent: int
+    loops: int
+    duration_s: float
+    recorded_s: float
+    lateness_s: np.ndarray
+    spacing_error_s: np.ndarray
     stopped: str = "completed"
 
-    def as_dict(self) -> dict[str, Any]:
-        def pct(values: Sequence[float]) -> dict[str, float]:
-            a = np.abs(np.asarray(values, dtype=float))
-            if a.size == 0:
-                return {"p50": 0.0, "p99": 0.0, "max": 0.0}
-            return {
-                "p50": float(np.percentile(a, 50)),
-                "p99": float(np.percentile(a, 99)),
-                "max": float(a.max()),
-            }
+    @property
+    def lateness(self) -> Spread:
+        return Spread.of(self.lateness_s)
 
-        return {
-            "frames_sent": self.frames_sent,
-            "loops": self.loops,
-            "duration_s": self.duration_s,
-            "recorded_s": self.recorded_s,
-            "stopped": self.stopped,
-            "lateness_s": pct(self.lateness_s),
-            "spacing_error_s": pct(self.spacing_error_s),
-        }
+    @property
+    def spacing_error(self) -> Spread:
+        return Spread.of(self.spacing_error_s)
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(
+            {
+                "frames_sent": self.frames_sent,
+                "loops": self.loops,
+                "duration_s": self.duration_s,
+                "recorded_s": self.recorded_s,
+                "stopped": self.stopped,
+                "lateness_s": self.lateness,
+                "spacing_error_s": self.spacing_error,
+            }
+        )
 
 
 def _scaled(frames: Iterable[can.Message], speed: float) -> Iterable[can.Message]:
@@ -157,7 +179,10 @@ def replay(
     recorded_s)`` is called about every 0.5 s. BusError if the bus goes away."""
     if not speed > 0:
         raise ConfigError(f"--speed must be > 0, got {speed!r}")
-    stats = ReplayStats(recorded_s=(frames[-1].timestamp - frames[0].timestamp) / speed)
+    recorded_s = (frames[-1].timestamp - frames[0].timestamp) / speed
+    lateness: list[float] = []
+    spacing: list[float] = []
+    sent, loops, stopped = 0, 0, "completed"
     r0 = frames[0].timestamp
     wall0 = time.perf_counter()
     next_progress = wall0 + PROGRESS_PERIOD_S
@@ -166,36 +191,42 @@ def replay(
         previous = 0.0
         for msg in can.MessageSync(_scaled(frames, speed), timestamps=True):
             if should_stop():
-                stats.stopped = "interrupted"
+                stopped = "interrupted"
                 break
             try:
                 bus.send(msg)
             except BUS_LOST as err:
-                raise BusError(
-                    f"bus lost after {stats.frames_sent} frames: {type(err).__name__}: {err}"
-                ) from err
+                raise BusError(f"bus lost after {sent} frames: {type(err).__name__}: {err}") from err
             now = time.perf_counter()
             first = t_first is None
             if first:
                 t_first = now
             late = (now - t_first) - (msg.timestamp - r0)
-            stats.lateness_s.append(late)
+            lateness.append(late)
             if not first:
-                stats.spacing_error_s.append(late - previous)
+                spacing.append(late - previous)
             previous = late
-            stats.frames_sent += 1
+            sent += 1
             if progress is not None and now >= next_progress:
-                progress(stats.frames_sent, msg.timestamp - r0, stats.recorded_s)
+                progress(sent, msg.timestamp - r0, recorded_s)
                 next_progress = now + PROGRESS_PERIOD_S
         else:
-            stats.loops += 1
-            if loop and (max_loops is None or stats.loops < max_loops) and not should_stop():
+            loops += 1
+            if loop and (max_loops is None or loops < max_loops) and not should_stop():
                 continue
         break
-    stats.duration_s = time.perf_counter() - wall0
+    duration_s = time.perf_counter() - wall0
     if progress is not None:
-        progress(stats.frames_sent, stats.recorded_s, stats.recorded_s)
-    return stats
+        progress(sent, recorded_s, recorded_s)
+    return ReplayStats(
+        frames_sent=sent,
+        loops=loops,
+        duration_s=duration_s,
+        recorded_s=recorded_s,
+        lateness_s=np.asarray(lateness),
+        spacing_error_s=np.asarray(spacing),
+        stopped=stopped,
+    )
 
 
 def write_log(frames: Iterable[can.Message], path: str | Path) -> int:

@@ -31,7 +31,7 @@ from __future__ import annotations
 import base64
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from fractions import Fraction
 from pathlib import Path
@@ -43,6 +43,7 @@ from mcap.writer import CompressionType, Writer
 
 from rig import __version__
 from rig.core.protocol import ROLES
+from rig.core.results import jsonable
 from rig.daq import format as fmt
 from rig.daq.logger import nominal_car_yaml
 from rig.errors import ConfigError, SessionReadError
@@ -78,31 +79,48 @@ class Uniform:
         return (self.k0 + np.arange(self.n)) * self.dt_s
 
 
-@dataclass
+@dataclass(frozen=True)
 class ImportResult:
-    """What ``rig import`` wrote."""
+    """What ``rig import`` wrote: the session file, the source format, the session rate (Hz), its samples
+    from ``t0_s`` (s after the log's time zero), per role where it came from and how it was resampled
+    (channel, unit, factor, sign, offset, location, method, ...: the session's ``import.resample``),
+    the warnings and the raw CAN frames copied.
+
+    JSON (``rig import`` stdout): ``output``, ``format``, ``rate_hz``, ``samples``, ``t0_s``,
+    ``duration_s``, ``raw_frames``, ``roles``, ``warnings``."""
 
     output: Path
     format: str
     rate_hz: float
     n_samples: int
     t0_s: float
-    roles: dict[str, dict[str, Any]]
-    warnings: list[str] = field(default_factory=list)
+    roles: Mapping[str, Mapping[str, Any]]
+    warnings: tuple[str, ...] = ()
     raw_frames: int = 0
 
-    def summary(self) -> dict[str, Any]:
-        return {
-            "output": str(self.output),
-            "format": self.format,
-            "rate_hz": self.rate_hz,
-            "samples": self.n_samples,
-            "t0_s": self.t0_s,
-            "duration_s": self.n_samples / self.rate_hz,
-            "raw_frames": self.raw_frames,
-            "roles": self.roles,
-            "warnings": self.warnings,
-        }
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.rate_hz
+
+    @property
+    def methods(self) -> list[str]:
+        """The resampling methods used (on-grid, linear, polyphase), each once, sorted."""
+        return sorted({r["method"] for r in self.roles.values()})
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(
+            {
+                "output": str(self.output),
+                "format": self.format,
+                "rate_hz": self.rate_hz,
+                "samples": self.n_samples,
+                "t0_s": self.t0_s,
+                "duration_s": self.duration_s,
+                "raw_frames": self.raw_frames,
+                "roles": self.roles,
+                "warnings": self.warnings,
+            }
+        )
 
 
 def _period_s(t: np.ndarray, where: str) -> float:
@@ -325,7 +343,7 @@ def import_log(
         n_samples=uni.n,
         t0_s=uni.k0 * uni.dt_s,
         roles=info,
-        warnings=warnings,
+        warnings=tuple(warnings),
         raw_frames=len(log.frames),
     )
 
