@@ -99,20 +99,20 @@ def main() -> None:
             t1 = time.perf_counter()
             residuals(State(car), meas)
             t_res = time.perf_counter() - t1
-            total = result["timing_s"]["total"]
+            total = result.timing_s["total"]
             out[case] = {
                 "sessions": len(paths),
-                "route": result["route"],
+                "route": result.route,
                 "multi_input": [list(m.inputs) for m in meas],
-                "verdict": result["verdict"],
-                "fitted": result["final_effects"],
+                "verdict": result.verdict,
+                "fitted": result.to_json()["final_effects"],
                 "write_sessions_s": round(t_write, 2),
-                "timing_s": {k: round(v, 2) for k, v in result["timing_s"].items()},
+                "timing_s": {k: round(v, 2) for k, v in result.timing_s.items()},
                 "total_s_per_session": round(total / len(paths), 2),
                 "within_target": total / len(paths) <= TARGET_S_PER_SESSION,
                 "profile_s": profile(paths, car, Path(tmp) / f"{case}_profiled"),
                 "residual_eval_s": round(t_res, 4),
-                "ratio_diagnose_to_residual": round(result["timing_s"]["diagnose"] / t_res, 1),
+                "ratio_diagnose_to_residual": round(result.timing_s["diagnose"] / t_res, 1),
             }
     print(json.dumps(out))
 
