@@ -136,3 +136,56 @@ def test_check_on_rig_writes_cars_and_compares(tmp_path, monkeypatch):
     assert res.sessions == {"start": str(tmp_path / "session_start"), "best": str(tmp_path / "session_best")}
     lines = rigcheck.format_rows(res.rows)
     assert "(-43 %)" in lines[2] and "n/a" in lines[3]
+
+
+def _fake_sessions(monkeypatch) -> list:
+    """``rig.session.run_session`` replaced by a rig whose measured pitch peak is 0.6 x 5150 / c_rear."""
+    import rig.session
+
+    seen = []
+
+    def fake_run(options):
+        seen.append(options)
+        c = load_car(options.car)
+        frfs = {"pitch": {"peak_magnitude": 0.6 * 5150.0 / c.rear.damper_n_s_per_m}}
+        return SimpleNamespace(summary={"analysis": {"frfs": frfs}}, problems=["late frames"])
+
+    monkeypatch.setattr(rig.session, "run_session", fake_run)
+    return seen
+
+
+def test_sweep_check_on_rig_through_the_cli(tmp_path, monkeypatch, capsys):
+    seen = _fake_sessions(monkeypatch)
+    out = tmp_path / "sw"
+    argv = ["sweep", CHAMP, "--vary", "rear_damping=3000:15000:3", "--metrics", "peak_pitch,peak_heave"]
+    argv += ["--weights", "peak_pitch=1", "--check-on-rig", "plan.yaml", "-o", str(out), "--no-plots"]
+    argv += ["--quiet"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "rig check (predicted vs measured):" in text and "problem: start: late frames" in text
+    summ = json.loads((out / "summary.json").read_text())
+    assert list(summ)[-2:] == ["files", "rig_check"]
+    best = next(r for r in summ["best"] if r["rank"] == "best objective")
+    c_best = best["params"]["rear_damping (N s/m)"]
+    assert load_car(seen[1].car).rear.damper_n_s_per_m == c_best
+    rows = {r["metric"]: r for r in summ["rig_check"]["rows"]}
+    assert rows["peak_pitch"]["measured_pct"] == pytest.approx(100 * (5150.0 / c_best - 1))
+    assert rows["peak_heave"]["measured_pct"] is None
+
+
+def test_optimise_check_on_rig_writes_optimum_json(tmp_path, monkeypatch, capsys):
+    _fake_sessions(monkeypatch)
+    out = tmp_path / "opt"
+    argv = ["optimise", CHAMP, "--vary", "rear_damping=3000:15000", "--metrics", "peak_pitch,peak_heave"]
+    argv += ["--maxiter", "3", "--n-freq", "100", "--check-on-rig", "plan.yaml", "-o", str(out), "--json"]
+    assert main(argv) == 0
+    printed = json.loads(capsys.readouterr().out)
+    written = json.loads((out / "optimum.json").read_text())
+    assert printed == written
+    assert list(written) == [
+        "car", "input", "method", "units", "start", "best", "front", "n_evaluations", "rig_check",
+    ]  # fmt: skip
+    (c_best,) = written["best"]["params"].values()
+    rows = {r["metric"]: r for r in written["rig_check"]["rows"]}
+    assert rows["peak_pitch"]["measured_pct"] == pytest.approx(100 * (5150.0 / c_best - 1))
+    assert load_car(out / "best_car.yaml").rear.damper_n_s_per_m == pytest.approx(c_best)
