@@ -1,9 +1,8 @@
 """Typed results of the session analysis and their JSON (``summary.json`` of ``rig process``).
 
-Every result is a frozen dataclass with ``to_json()``: a JSON-safe mapping (NaN and inf -> null, numpy
-scalars -> Python numbers, complex -> ``[re, im]``, tuples -> lists; :func:`jsonable`) holding exactly
-the keys and nesting ``summary.json`` has always had. :class:`JsonFields` gives a result whose JSON is
-its fields in declaration order, its ``OPTIONAL`` fields left out when None.
+Every result is a frozen dataclass with ``to_json()``: a JSON-safe mapping (rig.core.results: NaN and inf
+-> null, numpy scalars -> Python numbers, complex -> ``[re, im]``, tuples -> lists) holding exactly the keys
+and nesting ``summary.json`` has always had; most are :class:`rig.core.results.JsonFields`.
 
 Layout of :class:`AnalysisSummary` (summary.json)::
 
@@ -26,48 +25,17 @@ This module imports numpy only, so the other analysis modules (and rig.session) 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from rig.core.results import JsonFields, jsonable
 
 if TYPE_CHECKING:
     from rig.analysis.modal_id import CircleFit, DecayFit, PeakPick
     from rig.analysis.output_only import OutputOnlyResult
     from rig.analysis.reader import MessageReport
     from rig.model.modal import Mode
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` made JSON-safe: results through their ``to_json()``, numpy scalars as Python numbers,
-    complex numbers as ``[re, im]``, tuples as lists and non-finite floats as None (NaN -> null)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if hasattr(obj, "to_json") and not isinstance(obj, type):
-        return obj.to_json()
-    return obj
-
-
-class JsonFields:
-    """Base of the result dataclasses whose JSON is their fields, in declaration order, each made
-    JSON-safe by :func:`jsonable`; the fields named in ``OPTIONAL`` are left out when None."""
-
-    OPTIONAL: ClassVar[tuple[str, ...]] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        """The fields by name, JSON-safe (class docstring)."""
-        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
-        return {k: jsonable(v) for k, v in values.items() if v is not None or k not in self.OPTIONAL}
 
 
 @dataclass(frozen=True, kw_only=True)
