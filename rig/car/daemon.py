@@ -14,7 +14,8 @@ Per physics step k (t = k dt from the daemon's start):
    they achieved (zr, vr, aero forces) into the SAME :class:`rig.model.simulate.Stepper` that
    :func:`rig.model.simulate.simulate` uses offline;
 4. :class:`SensorBank` samples the sensor messages whose DBC cycle time is due, with sample index
-   ``k / decimation`` and the configured noise, offset, gain, quantisation and latency; their
+   ``k / decimation`` and the configured noise, offset, gain, quantisation and latency (the one
+   sensor chain, :class:`rig.core.sensors.SensorChain`, that the synthetic sessions use offline); their
    frames go out over the following steps (a few per step, wheelpan feedback first) so that no
    single step pays for encoding them all.
 
@@ -27,21 +28,20 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import can
 import numpy as np
 
 from rig.can import Codec, Status
-from rig.can.codec import SAMPLE_IDX
 from rig.car.actuators import aero_bank, wheelpan_bank
 from rig.core.batch import FrameBatcher
 from rig.core.corners import CORNERS
 from rig.core.pacing import Pacer
-from rig.core.protocol import AERO_SIGNALS, SIGNAL_ROLES, WHEELPAN_COMMANDS, Command, State
+from rig.core.protocol import AERO_SIGNALS, WHEELPAN_COMMANDS, Command, State
 from rig.core.rigspec import RigSpec
-from rig.core.sensors import Imperfection, imperfection_for, role_family
+from rig.core.sensors import Imperfection, SensorChain, sensor_layout
 from rig.errors import ConfigError
 from rig.model import build_model
 from rig.model.config import CarConfig
@@ -318,129 +318,42 @@ class Supervisor:
             self.force_cmd[:] = 0.0
 
 
-@dataclass
-class _Channel:
-    signal: str
-    source: int
-    gain: float
-    offset: float
-    noise_sd: float
-    lsb: float
-    delay: int
-
-
-@dataclass
-class _SensorMessage:
-    name: str
-    decimation: int
-    channels: list[_Channel] = field(default_factory=list)
-
-
 class SensorBank:
-    """Sensor frames from the physics state: the sources, imperfections, latency line and schedule.
+    """The daemon's sensors: the :class:`rig.core.sensors.SensorChain` of the codec's sensor messages over
+    the physics' model outputs ``y`` and achieved inputs ``u`` (wheelpan positions, aero forces).
 
-    Source vector per step: ``[y (model outputs), wheelpan positions (4), aero forces, 0]``; a load
-    cell adds the static corner load (gravity) to the dynamic ``f_cp``.
+    Messages are ordered for sending: wheelpan feedback first.
     """
 
     def __init__(
         self, physics: CarPhysics, codec: Codec, *, imperfections: Mapping[str, Imperfection], seed: int
     ) -> None:
-        model = physics.model
-        outputs = {name: i for i, name in enumerate(model.output_names)}
-        n_y = len(model.output_names)
+        layout = sensor_layout(codec.db.messages, dt_s=physics.dt_s)
         self.physics = physics
         self.codec = codec
-        self.rng = np.random.default_rng(seed)
-        n_sources = n_y + 4 + len(physics.actuator_names) + 1
-        self._zero = n_sources - 1
-        self.unmodelled: list[str] = []
-        self.messages: list[_SensorMessage] = []
-        dt = physics.dt_s
-        max_delay = 0
-        for message in codec.db.messages:
-            names = {s.name for s in message.signals}
-            if SAMPLE_IDX not in names or not message.cycle_time:
-                continue
-            decimation = round(message.cycle_time * 1e-3 / dt)
-            if decimation < 1 or abs(decimation * dt - message.cycle_time * 1e-3) > 1e-9:
-                raise ConfigError(
-                    f"{message.name}: cycle time {message.cycle_time} ms is not a multiple of the "
-                    f"physics step {dt * 1e3:g} ms"
-                )
-            entry = _SensorMessage(message.name, decimation)
-            for sig in message.signals:
-                role = SIGNAL_ROLES.get(sig.name)
-                if role is None:
-                    continue
-                source, offset = self._source(role, outputs, n_y, physics)
-                imp = imperfection_for(role, imperfections)
-                delay = round(imp.latency_s / dt)
-                max_delay = max(max_delay, delay)
-                entry.channels.append(
-                    _Channel(
-                        sig.name,
-                        source,
-                        imp.gain,
-                        offset * imp.gain + imp.offset,
-                        imp.noise_sd,
-                        imp.lsb,
-                        delay,
-                    )
-                )
-            self.messages.append(entry)
-        self.depth = max_delay + 1
-        self.history = np.zeros((self.depth, n_sources))
-
-    def _source(
-        self, role: str, outputs: Mapping[str, int], n_y: int, physics: CarPhysics
-    ) -> tuple[int, float]:
-        family = role_family(role)
-        name = role[len(family) + 1 :]
-        key = {
-            "acc_sprung": f"acc_{name}",
-            "acc_unsprung": f"acc_u_{name}",
-            "gyro": {"pitch": "theta_p_d", "roll": "theta_r_d"}.get(name, ""),
-            "load": f"f_cp_{name}",
-            "damper": f"damper_x_{name}",
-        }.get(family)
-        if family == "wheelpan":
-            return n_y + CORNERS.index(name), 0.0
-        if key in outputs:
-            offset = physics.static_loads_n.get(name, 0.0) if family == "load" else 0.0
-            return outputs[key], offset
-        self.unmodelled.append(role)
-        return self._zero, 0.0
+        self.chain = SensorChain(
+            sorted(layout, key=lambda m: not m.name.startswith("CarWheelpan")),
+            output_names=physics.model.output_names,
+            input_names=physics.model.input_names,
+            static_loads_n=physics.static_loads_n,
+            imperfections=imperfections,
+            seed=seed,
+            dt_s=physics.dt_s,
+        )
+        self.messages = self.chain.messages
+        self.unmodelled = self.chain.unmodelled
 
     def record(self, k: int) -> None:
         """Store this step's sources in the latency line."""
-        physics = self.physics
-        n_y = physics.y.size
-        row = self.history[k % self.depth]  # written in place; its last (zero) source stays 0
-        row[:n_y] = physics.y
-        row[n_y : n_y + 4] = physics.wheelpans.value
-        row[n_y + 4 : self._zero] = physics.aero.value
+        self.chain.record(k, self.physics.y, self.physics.u)
 
     def frames(self, k: int) -> list[can.Message]:
         """Every sensor frame sampled at step ``k`` (sample index k / decimation), encoded now."""
-        return [self.codec.encode(name, values) for name, values in self.sample(k)]
+        return [self.codec.encode(name, values) for name, values in self.chain.sample(k)]
 
     def sample(self, k: int) -> list[tuple[str, dict[str, float]]]:
         """The (message, values) of every sensor message whose sample falls on step ``k``."""
-        out = []
-        for entry in self.messages:
-            if k % entry.decimation:
-                continue
-            values: dict[str, float] = {SAMPLE_IDX: (k // entry.decimation) & 0xFFFF}
-            for ch in entry.channels:
-                v = self.history[(k - ch.delay) % self.depth, ch.source] * ch.gain + ch.offset
-                if ch.noise_sd:
-                    v += ch.noise_sd * self.rng.standard_normal()
-                if ch.lsb:
-                    v = round(v / ch.lsb) * ch.lsb
-                values[ch.signal] = float(v)
-            out.append((entry.name, values))
-        return out
+        return self.chain.sample(k)
 
 
 @dataclass
@@ -492,7 +405,6 @@ class CarDaemon:
         self.sensors = SensorBank(self.physics, codec, imperfections=imperfections, seed=seed)
         # Values are sampled at their instant; the frames of one sample are encoded and sent over the
         # next steps (wheelpan feedback first), a few per step, so no step carries them all.
-        self.sensors.messages.sort(key=lambda m: not m.name.startswith("CarWheelpan"))
         self._per_step = math.ceil(sum(1 / m.decimation for m in self.sensors.messages)) + 1
         self._pending: deque[tuple[str, dict[str, float]]] = deque()
         self.pacer = Pacer(dt_s)
