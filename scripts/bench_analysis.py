@@ -24,9 +24,10 @@ CAR = ROOT / "configs" / "cars" / "champcar_street.yaml"
 
 
 def generate(path: Path, minutes: float) -> None:
-    from rig.analysis.synth import simulated_session
+    from rig.analysis.synth import SynthOptions, simulated_session
 
-    simulated_session(path, CAR, duration_s=60.0 * minutes, kind="heave", raw=True, chunk_size=1 << 20)
+    options = SynthOptions(raw=True, chunk_size=1 << 20)
+    simulated_session(path, CAR, duration_s=60.0 * minutes, kind="heave", options=options)
 
 
 def baseline_pass(path: Path, limit: int) -> tuple[float, int]:
@@ -73,7 +74,7 @@ def main() -> int:
         generated_s = time.perf_counter() - t0
 
     from rig.analysis.pipeline import ProcessOptions, analyse_session
-    from rig.analysis.reader import _json_loads, read_session
+    from rig.analysis.reader import read_session
 
     t0 = time.perf_counter()
     session = read_session(path)
@@ -98,7 +99,6 @@ def main() -> int:
         "frfs": len(analysis.specs),
         "circle_fits": sum(len(v) for v in analysis.circle_fits.values()),
         "decay_fits": sum(len(v) for v in analysis.decays.values()),
-        "json_backend": getattr(_json_loads, "__module__", "json"),
         "target_total_s": 10.0,
         "target_peak_mb": 1024.0,
         "meets_time": t_total <= 10.0,

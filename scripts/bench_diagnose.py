@@ -20,12 +20,11 @@ import time
 from pathlib import Path
 
 from rig.analysis.reader import read_session
-from rig.analysis.synth import write_session
 from rig.diagnose import diagnose_sessions
 from rig.diagnose.effects import with_truth
 from rig.diagnose.fit import State, residuals
 from rig.diagnose.measure import frfs_from_session
-from rig.diagnose.synthetic import nominal_yaml, road_inputs, truth_signals, write_truth_session
+from rig.diagnose.synthetic import road_inputs, write_truth_session
 from rig.model import load_car
 
 SESSION_S = 60.0
@@ -50,9 +49,7 @@ PROFILED = {
 def road_session(path: Path, truth, car) -> Path:
     """A 60 s random-road session (rig.controller.plans road rendered at the 1 kHz physics step)."""
     inputs = road_inputs(car, duration_s=SESSION_S, seed=8608)
-    signals, _ = truth_signals(truth, "road", inputs=inputs, seed=1)
-    meta = {"car_name": car.name, "plan_name": "random_road", "physics_dt_s": "0.001"}
-    return write_session(path, signals, metadata=meta, attachments={"car.yaml": nominal_yaml(truth)})
+    return write_truth_session(path, truth, "road", inputs=inputs, seed=1)
 
 
 def profile(paths: list[Path], car, outdir: Path) -> dict[str, float]:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rig.analysis.reader import read_session
-from rig.analysis.synth import write_session
+from rig.analysis.synth import SynthOptions, write_session
 from rig.cli import main
 from rig.core.protocol import ROLES
 from rig.errors import SessionReadError
@@ -33,11 +33,10 @@ def session_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     write_session(
         path,
         role_signals(),
-        start_index=65000,
-        drop={"CarLoadF": [5, 6, 7, 500]},
-        raw=True,
         attachments={"car.yaml": b"name: x\n", "plan.yaml": b"steps: []\n"},
-        chunk_size=16384,
+        options=SynthOptions(
+            start_index=65000, drop={"CarLoadF": [5, 6, 7, 500]}, raw=True, chunk_size=16384
+        ),
     )
     return path
 
@@ -185,7 +184,8 @@ def test_command_loss_is_counted_from_the_counter_and_agrees_with_the_logger(tmp
     the 4-bit Counter gives the frame numbers (3 + 1 dropped here, fewer than 16 in a row).
     """
     drop = {"RigWheelpanCmdFL": [100, 101, 102, 700], "CarLoadF": [5, 500]}
-    path = write_session(tmp_path / "j.mcap", role_signals(), drop=drop, jitter_s=0.06, seed=3)
+    options = SynthOptions(drop=drop, jitter_s=0.06, seed=3)
+    path = write_session(tmp_path / "j.mcap", role_signals(), options=options)
     s = read_session(path)
     cmd = s.messages["RigWheelpanCmdFL"]
     assert cmd.timed_by == "Counter"

@@ -19,7 +19,7 @@ from rig.analysis.modal_id import CircleFit
 from rig.analysis.pipeline import ProcessOptions, analyse_session, modal_table
 from rig.analysis.reader import read_session
 from rig.analysis.report import write_outputs
-from rig.analysis.synth import simulated_session
+from rig.analysis.synth import SynthOptions, simulated_session
 from rig.model import build_model, load_car
 from rig.model.frf import frf as model_frf
 
@@ -186,7 +186,9 @@ def test_modal_table_takes_one_fit_per_mode_nearest_the_pole_and_flags_unreliabl
 def test_short_session_notes_one_average_and_reports_no_band_edge_peaks(tmp_path: Path) -> None:
     """4 s of random pitch input with the default 8 s blocks: one Welch average, said in the notes;
     every mode has at most one measured fn, none reliable; no FRF or half-power peak on a band edge."""
-    path = simulated_session(tmp_path / "short.mcap", CAR, duration_s=4.0, kind="pitch", jitter_s=0.02)
+    path = simulated_session(
+        tmp_path / "short.mcap", CAR, duration_s=4.0, kind="pitch", options=SynthOptions(jitter_s=0.02)
+    )
     a = analyse_session(read_session(path))
     assert a.summary["frf"]["n_averages"] == 1
     assert any(n.startswith("n_averages = 1: a 4.0 s record with 8 s blocks") for n in a.notes)

@@ -34,7 +34,7 @@ DURATION_S = 20.0
 def drive_for(car, kind: str, role: str, target: float, *, probe=0.05) -> float:
     """Wheelpan velocity RMS that gives the nominal (linear) car ``target`` RMS on ``role``: an engineer
     sets a high-amplitude test to reach a travel or load level."""
-    sig, _ = truth_signals(car, kind, duration_s=DURATION_S, seed=1, velocity_rms_m_per_s=probe, noise={})
+    sig, _ = truth_signals(car, kind, duration_s=DURATION_S, seed=1, velocity_rms_m_per_s=probe)
     return probe * target / float(np.std(sig[role]))
 
 

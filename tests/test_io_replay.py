@@ -15,7 +15,7 @@ import can
 import numpy as np
 import pytest
 
-from rig.analysis.synth import write_session
+from rig.analysis.synth import SynthOptions, write_session
 from rig.can import load_database
 from rig.can.bus import free_port, remote_channel, start_bridge
 from rig.cli import main
@@ -37,7 +37,7 @@ def _session(path: Path, seconds: float = 3.0) -> Path:
         "gyro_pitch": 0.1 * np.sin(t),
         "gyro_roll": 0.05 * np.cos(t),
     }
-    return write_session(path, roles, raw=True, exact=True, seed=1)
+    return write_session(path, roles, options=SynthOptions(raw=True, exact=True, seed=1))
 
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:

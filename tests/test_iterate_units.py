@@ -9,7 +9,7 @@ import pytest
 
 from rig.cli import main
 from rig.errors import RigError
-from rig.io.session import Uniform, write_session
+from rig.io.session import Uniform, write_uniform
 from rig.iterate import load_target, parse_channels
 from rig.iterate.report import band_limit, band_psd, third_octave_bands
 from rig.iterate.runner import estimate_offset, fractional_shift
@@ -26,7 +26,7 @@ def short_log(tmp_path_factory):
     values = {f"damper_{c}": 1e-3 * rng.standard_normal(n) for c in ("fl", "fr", "rl", "rr")}
     values["acc_sprung_front"] = rng.standard_normal(n)
     path = tmp_path_factory.mktemp("iterate_units") / "log.mcap"
-    write_session(
+    write_uniform(
         path,
         Uniform(1 / FS, 0, values, {}),
         t_zero_ns=time.time_ns(),

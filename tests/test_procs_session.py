@@ -362,7 +362,7 @@ def test_ctrl_c_stops_every_process_and_leaves_no_orphans(tmp_path):
 
 
 def test_truth_section_is_never_recorded(tmp_path):
-    from rig.daq.logger import nominal_car_yaml
+    from rig.daq.writer import nominal_car_yaml
 
     raw = yaml.safe_load(Path(CHAMPCAR).read_text())
     raw["truth"] = {"sensors": {"load_fl": {"offset": 50.0}}}

@@ -3,34 +3,53 @@
 :func:`write_session` turns role-keyed signals (SI, one value per cycle) into the frames a logger
 would have recorded: one decoded ``/can/<Message>`` channel per DBC message (values quantised by
 the DBC scaling through :class:`rig.can.codec.Codec`), optionally ``/can/raw`` with the encoded
-frames, the session metadata and the attachments. Frames can be dropped to test gap handling.
-:func:`simulate_roles` produces the role signals from the vehicle model (rig.model.simulate).
+frames, the session metadata and the attachments (:class:`rig.daq.writer.SessionWriter`). Frames can
+be dropped to test gap handling. :func:`recorded_roles` gives the role signals of a model run as the car
+daemon's sensors sample them (the one sensor chain, :class:`rig.core.sensors.SensorChain`);
+:func:`simulate_roles` the true role signals at every physics step.
 """
 
 from __future__ import annotations
 
-import base64
 import json
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from rig.can.codec import Codec
 from rig.core.corners import CORNERS
-from rig.core.protocol import ROLES, VELOCITY_FEEDFORWARD
-from rig.daq.format import (
-    META_SESSION,
-    META_STATS,
-    RAW_FRAME_SCHEMA,
-    TOPIC_RAW,
-    decoded_schema,
-    decoded_topic,
-)
+from rig.core.protocol import DEFAULT_ACTUATORS
+from rig.core.sensors import Imperfection, SensorChain, message_roles, sensor_layout, true_roles
+from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json, session_metadata
 
-HEADER = ("Checksum", "Counter", "SampleIdx")
+
+@dataclass(frozen=True, kw_only=True)
+class SynthOptions:
+    """How :func:`write_session` makes the frames of a synthetic session.
+
+    ``start_index``: SampleIdx of the first sample (16-bit, wraps like the car's); ``t0_ns``: the time of
+    sample index 0 (ns since the Unix epoch); ``drop``: message -> frame numbers (0-based) left out (lost
+    frames); ``raw``: also ``/can/raw``; ``exact``: every frame through ``Codec.encode``/``decode`` (real
+    counters and checksums, about 40 us a frame), else quantised by the DBC scaling with numpy and the raw
+    frames carry the packed little-endian signals with Counter/Checksum left 0 (fast; the analysis reads
+    only the decoded channels); ``chunk_size``: MCAP chunk bytes. Receive times are the sample times plus
+    ``latency_s`` with +-50 % jitter, plus a uniform extra delay in ``[0, jitter_s)`` (bursty delivery,
+    like the controller's command frames; a frame is never received before the previous frame of its
+    message, as on a CAN bus), seeded by ``seed``.
+    """
+
+    start_index: int = 0
+    t0_ns: int = 1_800_000_000 * 10**9
+    drop: Mapping[str, Sequence[int]] = field(default_factory=dict)
+    raw: bool = False
+    exact: bool = False
+    chunk_size: int = 1 << 16
+    latency_s: float = 0.0004
+    jitter_s: float = 0.0
+    seed: int = 0
 
 
 def write_session(
@@ -38,115 +57,77 @@ def write_session(
     role_signals: Mapping[str, np.ndarray],
     *,
     codec: Codec | None = None,
-    start_index: int = 0,
-    t0_ns: int = 1_800_000_000 * 10**9,
-    drop: Mapping[str, Sequence[int]] | None = None,
     metadata: Mapping[str, str] | None = None,
     attachments: Mapping[str, bytes] | None = None,
-    raw: bool = False,
-    exact: bool = False,
-    chunk_size: int = 1 << 16,
-    latency_s: float = 0.0004,
-    jitter_s: float = 0.0,
-    seed: int = 0,
+    options: SynthOptions = SynthOptions(),
 ) -> Path:
     """Write a session file; returns its path.
 
     ``role_signals``: role -> samples, one per cycle of the role's message (the DBC cycle time),
-    starting at sample index ``start_index`` (16-bit SampleIdx wraps like the car's). Model input
-    names ``vr_<c>`` fill the wheelpan command Velocity signals. Every message whose data signals are
-    all given is written; ``drop``: message -> frame numbers (0-based) left out (lost frames).
-    Receive times are the sample times plus ``latency_s`` with +-50 % jitter, plus a uniform extra
-    delay in ``[0, jitter_s)`` (bursty delivery, like the controller's command frames; a frame is
-    never received before the previous frame of its message, as on a CAN bus), all seeded.
-    ``exact``: every frame through ``Codec.encode``/``decode`` (real counters and checksums, about
-    40 us a frame); otherwise values are quantised by the DBC scaling with numpy and the raw frames
-    carry the packed little-endian signals with Counter/Checksum left 0 (fast; the analysis reads
-    only the decoded channels).
+    starting at sample index ``options.start_index``. Model input names ``vr_<c>`` fill the wheelpan
+    command Velocity signals. Every message whose data signals all have a role given is written
+    (:func:`rig.core.sensors.message_roles`); ``metadata`` overrides the defaults of the session record.
     """
     codec = codec or Codec()
-    rng = np.random.default_rng(seed)
-    by_msg: dict[str, dict[str, str]] = {}
-    for (msg, sig), role in {**ROLES, **VELOCITY_FEEDFORWARD}.items():
-        if msg in codec.names:
-            by_msg.setdefault(msg, {})[sig] = role
-    drop = {k: set(v) for k, v in (drop or {}).items()}
-    with Path(path).open("wb") as fh:
-        writer = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        writer.start(profile="", library="rig.analysis.synth")
-        raw_id = None
-        if raw:
-            schema = writer.register_schema(
-                "rig.CanFrame", "jsonschema", json.dumps(RAW_FRAME_SCHEMA).encode()
-            )
-            raw_id = writer.register_channel(TOPIC_RAW, "json", schema)
-        streams = []
-        for msg, sig_roles in by_msg.items():
-            if not all(role in role_signals for role in sig_roles.values()):
-                continue
-            m = codec.message(msg)
-            cycle_s = (m.cycle_time or 0) / 1000.0
-            units = {s.name: s.unit or "" for s in m.signals}
-            schema = writer.register_schema(f"rig.{msg}", "jsonschema", decoded_schema(msg, units))
-            cid = writer.register_channel(
-                decoded_topic(msg),
-                "json",
-                schema,
-                metadata={"frame_id": hex(m.frame_id), "cycle_time_ms": str(m.cycle_time)},
-            )
-            arrays = {sig: np.asarray(role_signals[role], dtype=float) for sig, role in sig_roles.items()}
-            streams.append((msg, cid, cycle_s, arrays, "SampleIdx" in {s.name for s in m.signals}))
-        n = min(min(a.shape[-1] for a in s[3].values()) for s in streams) if streams else 0
-        frames = {
-            msg: _frames(codec, msg, arrays, n, start_index if indexed else None, exact)
-            for msg, _cid, _cycle, arrays, indexed in streams
-        }
-        seq = 0
+    rng = np.random.default_rng(options.seed)
+    drop = {k: set(v) for k, v in options.drop.items()}
+    streams = []
+    for m in codec.db.messages:
+        sig_roles = dict(message_roles(m, actuators=DEFAULT_ACTUATORS))
+        if not sig_roles or not all(role in role_signals for role in sig_roles.values()):
+            continue
+        arrays = {sig: np.asarray(role_signals[role], dtype=float) for sig, role in sig_roles.items()}
+        indexed = "SampleIdx" in {s.name for s in m.signals}
+        streams.append((m, (m.cycle_time or 0) / 1000.0, arrays, indexed))
+    streams.sort(key=lambda s: not s[3])  # sensor frames first at each sample, then the commands
+    n = min(min(a.shape[-1] for a in s[2].values()) for s in streams) if streams else 0
+    frames = {
+        m.name: _frames(codec, m.name, arrays, n, options.start_index if indexed else None, options.exact)
+        for m, _cycle, arrays, indexed in streams
+    }
+    meta = {
+        **session_metadata(
+            dbc_name="rig.dbc", physics_dt_s=0.001, source="rig.analysis.synth", start_ns=options.t0_ns
+        ),
+        **(metadata or {}),
+    }
+    with SessionWriter(
+        path,
+        channels=dbc_channels(m for m, *_ in streams),
+        metadata=meta,
+        attachments=attachments or {},
+        raw=options.raw,
+        attach_time_ns=options.t0_ns,
+        chunk_size=options.chunk_size,
+    ) as writer:
         last_ns: dict[str, int] = {}
         for k in range(n):
-            for msg, cid, cycle_s, _arrays, _indexed in streams:
-                if k in drop.get(msg, ()):
+            for m, cycle_s, _arrays, _indexed in streams:
+                if k in drop.get(m.name, ()):
                     continue
-                decoded_json, frame_id, data = frames[msg][0][k], frames[msg][1], frames[msg][2][k]
-                delay_s = latency_s * (0.5 + rng.random()) + (jitter_s * rng.random() if jitter_s else 0.0)
-                t_ns = max(t0_ns + int(((start_index + k) * cycle_s + delay_s) * 1e9), last_ns.get(msg, 0))
-                last_ns[msg] = t_ns
-                if raw_id is not None:
-                    payload = b'{"id": %d, "extended": false, "fd": false, "dlc": %d, "data": "%s"}' % (
-                        frame_id,
-                        len(data),
-                        base64.b64encode(data),
-                    )
-                    writer.add_message(raw_id, t_ns, payload, t_ns, seq)
-                writer.add_message(cid, t_ns, decoded_json, t_ns, seq)
-                seq += 1
-        meta = {
-            "software_version": "synthetic",
-            "start_time_utc": "2026-01-01T00:00:00Z",
-            "car_name": "",
-            "plan_name": "",
-            "dbc_name": "rig.dbc",
-            "physics_dt_s": "0.001",
-            "source": "rig.analysis.synth",
-        }
-        meta.update(metadata or {})
-        writer.add_metadata(META_SESSION, dict(meta))
-        for name, data in (attachments or {}).items():
-            writer.add_attachment(t0_ns, t0_ns, name, "application/yaml", data)
+                decoded, data = frames[m.name]
+                delay_s = options.latency_s * (0.5 + rng.random()) + (
+                    options.jitter_s * rng.random() if options.jitter_s else 0.0
+                )
+                t_ns = max(
+                    options.t0_ns + int(((options.start_index + k) * cycle_s + delay_s) * 1e9),
+                    last_ns.get(m.name, 0),
+                )
+                last_ns[m.name] = t_ns
+                raw = raw_frame_json(m.frame_id, data[k]) if options.raw else None
+                writer.write(t_ns, raw=raw, message=m.name, values=decoded[k])
         per_message = {
-            msg: {"frames": n - len(drop.get(msg, ())), "lost": len(drop.get(msg, ())), "corrupt": 0}
-            for msg, *_ in streams
+            m.name: {"frames": n - len(drop.get(m.name, ())), "lost": len(drop.get(m.name, ())), "corrupt": 0}
+            for m, *_ in streams
         }
-        stats = {"messages": per_message, "unknown": {}}
-        writer.add_metadata(META_STATS, {"stats": json.dumps(stats)})
-        writer.finish()
+        writer.close({"messages": per_message, "unknown": {}})
     return Path(path)
 
 
 def _frames(
     codec: Codec, msg: str, arrays: Mapping[str, np.ndarray], n: int, start_index: int | None, exact: bool
-) -> tuple[list[bytes], int, list[bytes]]:
-    """(decoded JSON payloads, frame id, raw data bytes) of ``n`` frames of one message."""
+) -> tuple[list[bytes], list[bytes]]:
+    """(decoded JSON payloads, raw data bytes) of ``n`` frames of one message."""
     m = codec.message(msg)
     if exact:
         payloads, datas = [], []
@@ -157,7 +138,7 @@ def _frames(
             frame = codec.encode(msg, values, timestamp=0.0)
             payloads.append(json.dumps(codec.decode(frame).values).encode())
             datas.append(bytes(frame.data))
-        return payloads, m.frame_id, datas
+        return payloads, datas
     ints: dict[str, np.ndarray] = {}
     phys: dict[str, np.ndarray] = {}
     for sig in m.signals:
@@ -184,50 +165,56 @@ def _frames(
     cols = [ints[nm].tolist() if flag else phys[nm].tolist() for nm, flag in zip(names, is_int, strict=True)]
     payloads = [(template % row).encode() for row in zip(*cols, strict=True)]
     datas = [w.to_bytes(8, "little")[: m.length] for w in word.tolist()]
-    return payloads, m.frame_id, datas
+    return payloads, datas
 
 
 def simulate_roles(
+    model: Any, u: np.ndarray, dt_s: float, *, static_loads_n: Mapping[str, float] | None = None
+) -> dict[str, np.ndarray]:
+    """True role signals (SI, no sensor imperfection) at every physics step of a model simulation
+    (rig.model.simulate) under inputs ``u`` (inputs x time): :func:`rig.core.sensors.true_roles`, with
+    ``static_loads_n`` (corner -> N) added to the load cells."""
+    from rig.model.simulate import simulate
+
+    y = simulate(model, u, dt_s)
+    return true_roles(
+        y,
+        u,
+        output_names=model.output_names,
+        input_names=model.input_names,
+        static_loads_n=static_loads_n or {},
+    )
+
+
+def recorded_roles(
     model: Any,
     u: np.ndarray,
     dt_s: float,
     *,
-    car: Any = None,
-    static_loads_n: Mapping[str, float] | None = None,
+    codec: Codec | None = None,
+    imperfections: Mapping[str, Imperfection] = {},
+    seed: int = 0,
+    start_step: int = 0,
 ) -> dict[str, np.ndarray]:
-    """Role signals from a model simulation (rig.model.simulate): inputs ``u`` (inputs x time).
-
-    Roles: ``acc_sprung_<p>`` <- ``acc_<p>``, ``acc_unsprung_<c>`` <- ``acc_u_<c>``, ``load_<c>``
-    <- static load + ``f_cp_<c>``, ``damper_<c>`` <- ``damper_x_<c>``, ``wheelpan_<c>`` and
-    ``cmd_wheelpan_<c>`` <- ``zr_<c>``, ``vr_<c>`` (command feed-forward), gyros from the rates.
-    """
+    """Role signals of a model simulation (inputs ``u``, inputs x time, at the physics step ``dt_s``) as
+    the car daemon records them: the sensor and command messages of ``codec`` (default ``dbc/rig.dbc``)
+    on their DBC schedule through the one sensor chain (:class:`rig.core.sensors.SensorChain`: static
+    loads, ``imperfections``, noise seeded by ``seed``); only samples from physics step ``start_step``
+    on. Role -> samples, one per cycle of its message (what :func:`write_session` takes)."""
     from rig.model.simulate import simulate
 
-    y = simulate(model, u, dt_s)
-    out_ix = {name: i for i, name in enumerate(model.output_names)}
-    in_ix = {name: i for i, name in enumerate(model.input_names)}
-    loads = dict(static_loads_n or {})
-    roles: dict[str, np.ndarray] = {}
-    for p in ("fl", "fr", "rl", "rr", "front", "rear"):
-        if f"acc_{p}" in out_ix:
-            roles[f"acc_sprung_{p}"] = y[out_ix[f"acc_{p}"]]
-    for name, role in (("theta_p_d", "gyro_pitch"), ("theta_r_d", "gyro_roll")):
-        if name in out_ix:
-            roles[role] = y[out_ix[name]]
-    roles["gyro_yaw"] = np.zeros(y.shape[-1])
-    for c in CORNERS:
-        if f"acc_u_{c}" in out_ix:
-            roles[f"acc_unsprung_{c}"] = y[out_ix[f"acc_u_{c}"]]
-        if f"f_cp_{c}" in out_ix:
-            roles[f"load_{c}"] = loads.get(c, 0.0) + y[out_ix[f"f_cp_{c}"]]
-        if f"damper_x_{c}" in out_ix:
-            roles[f"damper_{c}"] = y[out_ix[f"damper_x_{c}"]]
-        if f"zr_{c}" in in_ix:
-            roles[f"wheelpan_{c}"] = u[in_ix[f"zr_{c}"]]
-            roles[f"cmd_wheelpan_{c}"] = u[in_ix[f"zr_{c}"]]
-        if f"vr_{c}" in in_ix:
-            roles[f"vr_{c}"] = u[in_ix[f"vr_{c}"]]
-    return roles
+    codec = codec or Codec()
+    layout = sensor_layout(codec.db.messages, dt_s=dt_s, actuators=tuple(model.car.actuators))
+    chain = SensorChain(
+        layout,
+        output_names=model.output_names,
+        input_names=model.input_names,
+        static_loads_n=model.static_corner_loads_n(),
+        imperfections=imperfections,
+        seed=seed,
+        dt_s=dt_s,
+    )
+    return chain.role_samples(simulate(model, u, dt_s), u, start_step=start_step)
 
 
 def excitation(
@@ -283,15 +270,15 @@ def simulated_session(
     duration_s: float = 60.0,
     kind: str = "heave",
     physics_dt_s: float = 0.001,
-    sample_dt_s: float = 0.005,
     seed: int = 0,
-    raw: bool = False,
-    **write_kw: Any,
+    codec: Codec | None = None,
+    options: SynthOptions | None = None,
 ) -> Path:
     """Simulate the nominal car (rig.model, full7) under a random rig input and write it as a session.
 
-    Physics at ``physics_dt_s`` (first-order hold), sensors sampled every ``sample_dt_s`` (the DBC
-    rate), the car YAML attached as ``car.yaml`` (so the analysis finds its nominal car).
+    Physics at ``physics_dt_s`` (first-order hold), sensors sampled on the DBC schedule of ``codec``
+    (:func:`recorded_roles`, ideal sensors), the car YAML attached as ``car.yaml`` (so the analysis finds
+    its nominal car); ``options`` default to ``SynthOptions(seed=seed)``.
     """
     from rig.model import build_model, load_car
 
@@ -303,14 +290,8 @@ def simulated_session(
     for i, name in enumerate(model.input_names):
         if name in exc:
             u[i] = exc[name]
-    roles = simulate_roles(model, u, physics_dt_s, static_loads_n=model.static_corner_loads_n())
-    step = round(sample_dt_s / physics_dt_s)
-    sampled = {r: v[::step] for r, v in roles.items()}
-    for name in model.input_names:
-        if name.startswith("f_"):
-            sampled[f"cmd_aero_{name[2:]}"] = np.zeros(sampled["wheelpan_fl"].shape[-1])
+    roles = recorded_roles(model, u, physics_dt_s, codec=codec, seed=seed)
     meta = {"car_name": car.name, "plan_name": f"random_{kind}", "physics_dt_s": str(physics_dt_s)}
     attachments = {"car.yaml": Path(car_path).read_bytes()}
-    return write_session(
-        path, sampled, metadata=meta, attachments=attachments, raw=raw, seed=seed, **write_kw
-    )
+    options = options or SynthOptions(seed=seed)
+    return write_session(path, roles, codec=codec, metadata=meta, attachments=attachments, options=options)

@@ -193,7 +193,8 @@ def _cmd_controller(args: argparse.Namespace) -> int:
 
 def _cmd_logger(args: argparse.Namespace) -> int:
     from rig.can.codec import DEFAULT_DBC
-    from rig.daq.logger import SessionRecorder, run_logger, session_attachments, session_metadata
+    from rig.daq.logger import SessionRecorder, run_logger
+    from rig.daq.writer import session_attachments, session_metadata
 
     codec = _codec(args)
     dbc_paths = [Path(p) for p in (args.dbc or [DEFAULT_DBC])]

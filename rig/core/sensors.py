@@ -113,24 +113,24 @@ def car_imperfections(car: HasTruth, nominal: Mapping[str, Imperfection]) -> dic
 
 @dataclass(frozen=True)
 class RoleSource:
-    """Where a role's true value comes from: model output (``output``) or model input ``name``; a load
-    cell adds the static load of corner ``static_corner`` (gravity) to the dynamic ``f_cp``."""
+    """Where a role's true value comes from: the model output or input ``name`` (the two name sets are
+    disjoint); a load cell adds the static load of corner ``static_corner`` (gravity) to the dynamic
+    ``f_cp``."""
 
     name: str
-    output: bool
     static_corner: str | None = None
 
 
 _GYRO_OUTPUTS = {"gyro_pitch": "theta_p_d", "gyro_roll": "theta_r_d"}
-_ROLE_PREFIXES: tuple[tuple[str, str, bool], ...] = (
-    ("acc_sprung_", "acc_{}", True),
-    ("acc_unsprung_", "acc_u_{}", True),
-    ("load_", "f_cp_{}", True),
-    ("damper_", "damper_x_{}", True),
-    ("wheelpan_", "zr_{}", False),  # the achieved wheelpan position is the model's road input
-    ("cmd_wheelpan_", "zr_{}", False),
-    ("cmd_aero_", "f_{}", False),
-    ("vr_", "vr_{}", False),  # the wheelpan commands' velocity feed-forward
+_ROLE_PREFIXES: tuple[tuple[str, str], ...] = (
+    ("acc_sprung_", "acc_{}"),
+    ("acc_unsprung_", "acc_u_{}"),
+    ("load_", "f_cp_{}"),
+    ("damper_", "damper_x_{}"),
+    ("wheelpan_", "zr_{}"),  # the achieved wheelpan position is the model's road input
+    ("cmd_wheelpan_", "zr_{}"),
+    ("cmd_aero_", "f_{}"),
+    ("vr_", "vr_{}"),  # the wheelpan commands' velocity feed-forward
 )
 
 
@@ -144,11 +144,11 @@ def role_source(role: str) -> RoleSource | None:
     ``vr_<c>`` <- ``vr_<c>``.
     """
     if role in _GYRO_OUTPUTS:
-        return RoleSource(_GYRO_OUTPUTS[role], output=True)
-    for prefix, template, output in _ROLE_PREFIXES:
+        return RoleSource(_GYRO_OUTPUTS[role])
+    for prefix, template in _ROLE_PREFIXES:
         if role.startswith(prefix):
             rest = role[len(prefix) :]
-            return RoleSource(template.format(rest), output, rest if prefix == "load_" else None)
+            return RoleSource(template.format(rest), rest if prefix == "load_" else None)
     return None
 
 
@@ -171,22 +171,26 @@ def true_roles(
     """The true value (SI, no imperfection) of every role of :func:`model_roles` at every step, from
     outputs ``y`` (outputs, steps) and inputs ``u`` (inputs, steps) (:func:`role_source`); a role the
     model does not produce reads 0, as the car daemon's sensor of it does."""
-    outputs = {name: i for i, name in enumerate(output_names)}
-    inputs = {name: i for i, name in enumerate(input_names)}
+    rows = {**dict(zip(output_names, y, strict=True)), **dict(zip(input_names, u, strict=True))}
     out: dict[str, np.ndarray] = {}
     for role in model_roles(input_names):
         src = role_source(role)
-        table, rows = (outputs, y) if src is None or src.output else (inputs, u)
-        if src is None or src.name not in table:
+        if src is None or src.name not in rows:
             out[role] = np.zeros(y.shape[-1])
         elif src.static_corner is not None:
-            out[role] = static_loads_n.get(src.static_corner, 0.0) + rows[table[src.name]]
+            out[role] = static_loads_n.get(src.static_corner, 0.0) + rows[src.name]
         else:
-            out[role] = rows[table[src.name]]
+            out[role] = rows[src.name]
     return out
 
 
 # ---- the sample schedule of the DBC messages -------------------------------------------------------
+
+
+_WHEELPAN_COMMAND_ROLES = {
+    **{key: role for key, role in ROLES.items() if key[0] in WHEELPAN_COMMANDS},
+    **VELOCITY_FEEDFORWARD,
+}
 
 
 class _Named(Protocol):
@@ -225,11 +229,7 @@ def message_roles(
         return tuple((sig, SIGNAL_ROLES[sig]) for sig in names if sig in SIGNAL_ROLES)
     if actuators is None:
         return ()
-    commands = {
-        **{key: role for key, role in ROLES.items() if key[0] in WHEELPAN_COMMANDS},
-        **VELOCITY_FEEDFORWARD,
-        **aero_roles(actuators),
-    }
+    commands = {**_WHEELPAN_COMMAND_ROLES, **aero_roles(actuators)}
     return tuple((sig, commands[(message.name, sig)]) for sig in names if (message.name, sig) in commands)
 
 

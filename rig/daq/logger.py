@@ -1,4 +1,5 @@
-"""The DAQ logger: every frame on the bus into an MCAP session file (format: :mod:`rig.daq.format`).
+"""The DAQ logger: every frame on the bus into an MCAP session file (format: :mod:`rig.daq.format`,
+written by :class:`rig.daq.writer.SessionWriter`).
 
 Crash safety (field notes, "MCAP"): messages sit in the writer's chunk until it is closed, so the
 recorder closes the chunk and flushes the stream every ``flush_interval_s`` (default 0.5 s) and
@@ -10,60 +11,25 @@ summary and the footer.
 
 from __future__ import annotations
 
-import base64
 import json
 import time
 from collections.abc import Callable, Mapping
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import can
-import yaml
-from mcap.writer import CompressionType, Writer
 
-from rig import __version__
 from rig.can import Codec, FrameStats
 from rig.core.protocol import State
 from rig.daq import format as fmt
-from rig.errors import ConfigError, SessionReadError
+from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json
 
 _MAX_DRAIN = 2000
 
 
-def nominal_car_yaml(path: str | Path) -> bytes:
-    """The car file without its ``truth`` section (what a session may record)."""
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f"{path}: cannot read car file: {err}") from err
-    if isinstance(raw, dict):
-        raw.pop("truth", None)
-    return yaml.safe_dump(raw, sort_keys=False).encode()
-
-
-def session_metadata(
-    *,
-    car_name: str = "",
-    plan_name: str = "",
-    dbc_name: str = "",
-    physics_dt_s: float = 0.0,
-    source: str = "rig logger",
-) -> dict[str, str]:
-    """The :data:`~rig.daq.format.META_SESSION` record (all values strings)."""
-    return {
-        "software_version": __version__,
-        "start_time_utc": datetime.now(UTC).isoformat(timespec="milliseconds"),
-        "car_name": car_name,
-        "plan_name": plan_name,
-        "dbc_name": dbc_name,
-        "physics_dt_s": repr(float(physics_dt_s)),
-        "source": source,
-    }
-
-
 class SessionRecorder:
-    """Write frames to an MCAP session file: raw channel, decoded channels, metadata, attachments.
+    """Record received frames into a session file (:class:`~rig.daq.writer.SessionWriter`: the raw
+    channel and one decoded channel per message of the codec's database), counting them.
 
     Use as a context manager; :meth:`record` takes one received frame and its receive time.
     """
@@ -79,44 +45,17 @@ class SessionRecorder:
         flush_interval_s: float = 0.5,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.path = Path(path)
         self.codec = codec
         self.stats = FrameStats()
-        self.flush_interval_s = flush_interval_s
-        self._clock = clock
-        try:
-            self._stream = self.path.open("wb")
-        except OSError as err:
-            raise SessionReadError(f"{self.path}: cannot create session file: {err.strerror}") from err
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"rig {__version__}")
-        raw_schema = self._writer.register_schema(
-            "rig.CanFrame", "jsonschema", json.dumps(fmt.RAW_FRAME_SCHEMA).encode()
+        self._writer = SessionWriter(
+            path,
+            channels=dbc_channels(codec.db.messages),
+            metadata=metadata,
+            attachments=attachments,
+            chunk_size=chunk_size,
+            flush_interval_s=flush_interval_s,
+            clock=clock,
         )
-        self._raw_channel = self._writer.register_channel(fmt.TOPIC_RAW, "json", raw_schema)
-        self._channels: dict[str, int] = {}
-        self._sequence = 0
-        for message in codec.db.messages:
-            units = {s.name: s.unit or "" for s in message.signals}
-            schema = self._writer.register_schema(
-                f"rig.{message.name}", "jsonschema", fmt.decoded_schema(message.name, units)
-            )
-            self._channels[message.name] = self._writer.register_channel(
-                fmt.decoded_topic(message.name),
-                "json",
-                schema,
-                metadata={
-                    "frame_id": f"0x{message.frame_id:X}",
-                    "cycle_time_ms": str(message.cycle_time or 0),
-                },
-            )
-        self._writer.add_metadata(fmt.META_SESSION, dict(metadata))
-        for name, data in attachments.items():
-            now = time.time_ns()
-            self._writer.add_attachment(now, now, name, "text/plain", data)
-        self._writer.flush()
-        self._last_flush = clock()
-        self.closed = False
 
     def __enter__(self) -> SessionRecorder:
         return self
@@ -126,46 +65,24 @@ class SessionRecorder:
 
     def record(self, msg: can.Message, rx_time_ns: int) -> None:
         """Write one frame (raw always; decoded when valid) and count it."""
-        data = bytes(msg.data)
-        raw = {
-            "id": msg.arbitration_id,
-            "extended": msg.is_extended_id,
-            "fd": msg.is_fd,
-            "dlc": len(data),
-            "data": base64.b64encode(data).decode(),
-        }
-        publish_ns = int(msg.timestamp * 1e9) if msg.timestamp else rx_time_ns
-        self._sequence += 1
-        self._writer.add_message(
-            self._raw_channel, rx_time_ns, json.dumps(raw).encode(), publish_ns, self._sequence
-        )
+        raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id, fd=msg.is_fd)
         result = self.codec.decode(msg)
         self.stats.add(result)
-        if result.valid:
-            self._writer.add_message(
-                self._channels[result.name],
-                rx_time_ns,
-                json.dumps(result.values).encode(),
-                publish_ns,
-                self._sequence,
-            )
-        self.maybe_flush()
+        self._writer.write(
+            rx_time_ns,
+            raw=raw,
+            message=result.name if result.valid else None,
+            values=json.dumps(result.values).encode() if result.valid else None,
+            publish_time_ns=int(msg.timestamp * 1e9) if msg.timestamp else None,
+        )
 
     def maybe_flush(self) -> None:
         """Close the chunk and flush the stream if ``flush_interval_s`` has passed."""
-        now = self._clock()
-        if now - self._last_flush >= self.flush_interval_s:
-            self._writer.flush()
-            self._last_flush = now
+        self._writer.maybe_flush()
 
     def close(self) -> None:
         """Write :data:`~rig.daq.format.META_STATS` and the footer; close the file."""
-        if self.closed:
-            return
-        self.closed = True
-        self._writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(self.stats.as_dict())})
-        self._writer.finish()
-        self._stream.close()
+        self._writer.close(self.stats.as_dict())
 
 
 def run_logger(
@@ -215,23 +132,6 @@ def run_logger(
         if msg.timestamp >= stopped_at:  # relayed after the stop: the backlog is recorded
             break
     return recorder.stats
-
-
-def session_attachments(
-    *, car: str | Path | None, plan: str | Path | None, dbc: list[Path]
-) -> dict[str, bytes]:
-    """Attachments of a session: ``car.yaml`` (nominal only), ``plan.yaml`` and each DBC file by name."""
-    out: dict[str, bytes] = {}
-    if car is not None:
-        out[fmt.ATTACH_CAR] = nominal_car_yaml(car)
-    if plan is not None:
-        try:
-            out[fmt.ATTACH_PLAN] = Path(plan).read_bytes()
-        except OSError as err:
-            raise ConfigError(f"{plan}: cannot read plan: {err.strerror}") from err
-    for path in dbc:
-        out[Path(path).name] = Path(path).read_bytes()
-    return out
 
 
 def read_stats(path: str | Path) -> dict[str, Any] | None:

@@ -2,38 +2,39 @@
 walkthrough), without the real-time rig.
 
 What the car daemon does per session, offline: the truth model (``build_model(include_truth=True)``) under a
-random wheelpan input (rig.analysis.synth.excitation) at the 1 kHz physics step, the sensor roles
-(rig.analysis.synth.simulate_roles), the ``truth.sensors`` imperfections and sensor noise
-(rig.car.daemon.Imperfection: ``gain * true(t - latency) + offset + noise``, latency rounded to physics
-steps),
-then sampled at the 200 Hz DBC rate. Only the nominal car (truth removed) is attached to the MCAP file.
+random wheelpan input (rig.analysis.synth.excitation) at the 1 kHz physics step, then the car daemon's own
+sensor chain (rig.core.sensors.SensorChain, via rig.analysis.synth.recorded_roles): the roles, the
+nominal DAQ imperfections (:data:`NOMINAL_DAQ`) followed by the car's ``truth.sensors``
+(``gain * true(t - latency) + offset + noise``, latency rounded to physics steps), sampled on the DBC
+schedule (200 Hz for ``dbc/rig.dbc``). Only the nominal car (truth removed) is attached to the MCAP file.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from rig.analysis.synth import excitation, simulate_roles, write_session
+from rig.analysis.synth import excitation, recorded_roles, write_session
+from rig.can.codec import Codec
 from rig.controller.plans import geometry_from_car, plan_from_mapping
 from rig.core.corners import CORNERS
-from rig.core.sensors import car_imperfections, imperfection_for
-from rig.model import CarConfig, build_model, car_to_dict
-from rig.model.config import _plain
+from rig.core.sensors import Imperfection, car_imperfections, sensor_layout
+from rig.daq.format import ATTACH_CAR
+from rig.daq.writer import nominal_car_yaml
+from rig.errors import ConfigError
+from rig.model import CarConfig, build_model
 
-DEFAULT_NOISE = {
-    "acc_sprung": 0.03,
-    "acc_unsprung": 0.15,
-    "load": 4.0,
-    "damper": 2e-5,
-    "gyro": 5e-4,
-    "wheelpan": 0.0,
+NOMINAL_DAQ: dict[str, Imperfection] = {
+    "acc_sprung": Imperfection(noise_sd=0.03),
+    "acc_unsprung": Imperfection(noise_sd=0.15),
+    "load": Imperfection(noise_sd=4.0),
+    "damper": Imperfection(noise_sd=2e-5),
+    "gyro": Imperfection(noise_sd=5e-4),
 }
-"""Sensor noise standard deviations by role family (SI), a few DBC LSBs each."""
+"""The synthetic sessions' DAQ as specified (a rig file's ``daq.sensors``): white noise by role family
+(SI), a few DBC LSBs each; the car's ``truth.sensors`` follow in series (:func:`car_imperfections`)."""
 AERO_LEAD_S = 4.0
 
 
@@ -44,13 +45,17 @@ def truth_signals(
     duration_s: float = 30.0,
     seed: int = 0,
     velocity_rms_m_per_s: float = 0.03,
-    noise: Mapping[str, float] | None = None,
+    daq: Mapping[str, Imperfection] = NOMINAL_DAQ,
     physics_dt_s: float = 0.001,
-    sample_dt_s: float = 0.005,
+    codec: Codec | None = None,
     aero_n: Mapping[str, float] | None = None,
     inputs: Mapping[str, np.ndarray] | None = None,
 ) -> tuple[dict[str, np.ndarray], float]:
-    """Role signals (SI, at ``sample_dt_s``) of the truth car under a ``heave|pitch|roll|<corner>`` input.
+    """Role signals (SI) of the truth car under a ``heave|pitch|roll|<corner>`` input, as recorded, and
+    their sample rate (Hz): the sensor messages of ``codec`` (default ``dbc/rig.dbc``), which must share
+    one cycle time, through the one sensor chain (rig.analysis.synth.recorded_roles) with the
+    imperfections ``daq`` followed by the car's ``truth.sensors``; noise seeded by ``seed``. The command
+    roles are the plan's: ``cmd_wheelpan_<c>`` and, with ``aero_n``, ``cmd_aero_<actuator>``.
 
     ``inputs``: instead of that random input, given model inputs (``zr_<c>``, ``vr_<c>`` -> values at the
     physics step, e.g. a rendered road plan); ``duration_s`` is then their length.
@@ -59,6 +64,11 @@ def truth_signals(
     ``cmd_aero_<actuator>``; it is ramped in (half cosine) during an unrecorded ``AERO_LEAD_S`` lead-in so
     that the recording starts settled on the loaded ride height.
     """
+    codec = codec or Codec()
+    cycles = {m.decimation for m in sensor_layout(codec.db.messages, dt_s=physics_dt_s)}
+    if len(cycles) != 1:
+        shown = ", ".join(f"{d * physics_dt_s * 1e3:g} ms" for d in sorted(cycles))
+        raise ConfigError(f"truth signals need one sensor sample rate; the DBC's sensor messages: {shown}")
     model = build_model(car, "full7", include_truth=True)
     if inputs is None:
         n = round(duration_s / physics_dt_s)
@@ -73,28 +83,18 @@ def truth_signals(
             u[i, lead:] = exc[name]
     for name, force in (aero_n or {}).items():
         u[model.input_index(f"f_{name}")] = force * ramp
-    roles = simulate_roles(model, u, physics_dt_s, static_loads_n=model.static_corner_loads_n())
-    roles = {r: v[lead:] for r, v in roles.items()}
-    for name, force in (aero_n or {}).items():
-        roles[f"cmd_aero_{name}"] = np.full(n, float(force))
-    imps = car_imperfections(car, {})
-    sd = {**DEFAULT_NOISE, **(noise or {})}
-    rng = np.random.default_rng(seed + 7919)
-    step = round(sample_dt_s / physics_dt_s)
-    out = {}
-    for role, x in roles.items():
-        if role.startswith("vr_"):
-            continue
-        imp = imperfection_for(role, imps)
-        lag = round(imp.latency_s / physics_dt_s)
-        y = np.concatenate([np.full(lag, x[0]), x[: x.size - lag]]) if lag else x
-        y = imp.gain * y[::step] + imp.offset
-        family = next((f for f in sd if role.startswith(f + "_")), None)
-        noise_sd = float(np.hypot(imp.noise_sd, sd.get(family, 0.0) if family else 0.0))
-        if noise_sd and not role.startswith("cmd_"):
-            y = y + noise_sd * rng.standard_normal(y.size)
-        out[role] = y
-    return out, 1.0 / sample_dt_s
+    roles = recorded_roles(
+        model,
+        u,
+        physics_dt_s,
+        codec=codec,
+        imperfections=car_imperfections(car, daq),
+        seed=seed,
+        start_step=lead,
+    )
+    held = {f"cmd_aero_{name}" for name in aero_n or {}}
+    signals = {r: v for r, v in roles.items() if not r.startswith(("vr_", "cmd_aero_")) or r in held}
+    return signals, 1.0 / (cycles.pop() * physics_dt_s)
 
 
 def road_inputs(
@@ -134,13 +134,8 @@ def aero_ramp(n: int, physics_dt_s: float) -> tuple[int, np.ndarray]:
     return lead, ramp
 
 
-def nominal_yaml(car: CarConfig) -> bytes:
-    """The car file the diagnosis is handed: the car without its ``truth`` section."""
-    return yaml.safe_dump(_plain(car_to_dict(dataclasses.replace(car, truth=None))), sort_keys=False).encode()
-
-
 def write_truth_session(path: str | Path, car: CarConfig, kind: str, **kw: object) -> Path:
     """A session file (MCAP, rig/daq/format.py) of :func:`truth_signals`; attaches only the nominal car."""
     signals, _ = truth_signals(car, kind, **kw)
     meta = {"car_name": car.name, "plan_name": f"random_{kind}", "physics_dt_s": "0.001"}
-    return write_session(path, signals, metadata=meta, attachments={"car.yaml": nominal_yaml(car)})
+    return write_session(path, signals, metadata=meta, attachments={ATTACH_CAR: nominal_car_yaml(car)})

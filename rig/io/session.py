@@ -28,27 +28,26 @@ The method per role is recorded in the session metadata (``import.resample``, JS
 
 from __future__ import annotations
 
-import base64
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
-from mcap.writer import CompressionType, Writer
 
-from rig import __version__
 from rig.core.protocol import ROLES
 from rig.daq import format as fmt
-from rig.daq.logger import nominal_car_yaml
+from rig.daq.writer import DecodedChannel, SessionWriter, nominal_car_yaml, raw_frame_json, session_metadata
 from rig.errors import ConfigError, SessionReadError
 from rig.io.formats import SourceLog, format_for
 from rig.io.mapping import MapFile, load_map
 from rig.io.units import SI_UNIT, role_quantity, same_unit, si_factor
+
+if TYPE_CHECKING:
+    import can
 
 WRAP = 65536
 SNAP_TOLERANCE = 0.25
@@ -296,15 +295,14 @@ def import_log(
         attachments[fmt.ATTACH_CAR] = car_yaml
     if log.dbc_path is not None:
         attachments[Path(log.dbc_path).name] = Path(log.dbc_path).read_bytes()
-    start_utc = datetime.fromtimestamp(t_zero_ns / 1e9, UTC).isoformat(timespec="milliseconds")
     metadata = {
-        "software_version": __version__,
-        "start_time_utc": start_utc,
-        "car_name": car_name,
-        "plan_name": f"import:{Path(log_path).stem}",
-        "dbc_name": Path(log.dbc_path).name if log.dbc_path else "",
-        "physics_dt_s": "0.0",
-        "source": f"rig import ({log.format})",
+        **session_metadata(
+            car_name=car_name,
+            plan_name=f"import:{Path(log_path).stem}",
+            dbc_name=Path(log.dbc_path).name if log.dbc_path else "",
+            source=f"rig import ({log.format})",
+            start_ns=t_zero_ns,
+        ),
         "import.format": log.format,
         "import.source_file": str(log_path),
         "import.rate_hz": repr(1.0 / uni.dt_s),
@@ -315,7 +313,7 @@ def import_log(
         "import.header": json.dumps(log.header),
         "import.warnings": json.dumps(warnings),
     }
-    write_session(
+    write_uniform(
         output, uni, t_zero_ns=t_zero_ns, metadata=metadata, attachments=attachments, frames=log.frames
     )
     return ImportResult(
@@ -330,95 +328,64 @@ def import_log(
     )
 
 
-def write_session(
+def write_uniform(
     path: str | Path,
     uni: Uniform,
     *,
     t_zero_ns: int,
     metadata: Mapping[str, str],
     attachments: Mapping[str, bytes],
-    frames: list | None = None,
+    frames: Sequence[can.Message] = (),
 ) -> Path:
-    """Write role signals on their grid as a session (module docstring layout)."""
+    """Write role signals on their grid as a session (module docstring layout): each role into the
+    decoded channel of its rig message (:data:`ROLE_SIGNALS`), one record per grid sample at
+    ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them."""
     groups: dict[str, dict[str, str]] = {}
     for role in uni.values:
         msg, sig = ROLE_SIGNALS[role]
         groups.setdefault(msg, {})[sig] = role
-    try:
-        fh = Path(path).open("wb")  # noqa: SIM115 - opened here to turn OSError into a one-line error
-    except OSError as err:
-        raise SessionReadError(f"{path}: cannot create session file: {err.strerror}") from err
-    with fh:
-        writer = Writer(fh, chunk_size=1 << 18, compression=CompressionType.ZSTD)
-        writer.start(profile="", library=f"rig {__version__} (rig import)")
-        cycle_ms = repr(1000.0 * uni.dt_s)
-        channels = {}
-        for msg, sig_roles in groups.items():
-            units = {sig: SI_UNIT[role_quantity(role)] for sig, role in sig_roles.items()}
-            units["SampleIdx"] = ""
-            schema = writer.register_schema(f"rig.{msg}", "jsonschema", fmt.decoded_schema(msg, units))
-            channels[msg] = writer.register_channel(
-                fmt.decoded_topic(msg),
-                "json",
-                schema,
-                metadata={"frame_id": "", "cycle_time_ms": cycle_ms, "source": "rig import"},
-            )
-        raw_id = None
-        if frames:
-            raw_schema = writer.register_schema(
-                "rig.CanFrame", "jsonschema", json.dumps(fmt.RAW_FRAME_SCHEMA).encode()
-            )
-            raw_id = writer.register_channel(fmt.TOPIC_RAW, "json", raw_schema)
-        writer.add_metadata(fmt.META_SESSION, dict(metadata))
-        for name, data in attachments.items():
-            writer.add_attachment(t_zero_ns, t_zero_ns, name, "text/plain", data)
-        columns = {
-            msg: [(sig, uni.values[role].tolist()) for sig, role in sig_roles.items()]
-            for msg, sig_roles in groups.items()
-        }
-        times = [t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9) for k in range(uni.n)]
-        raw_iter = iter(frames or ())
-        pending = next(raw_iter, None)
-        seq = 0
-        for k, t_ns in enumerate(times):
-            while raw_id is not None and pending is not None and round(pending.timestamp * 1e9) <= t_ns:
-                seq += 1
-                writer.add_message(
-                    raw_id,
-                    round(pending.timestamp * 1e9),
-                    _raw_json(pending),
-                    round(pending.timestamp * 1e9),
-                    seq,
-                )
-                pending = next(raw_iter, None)
+    channels = [
+        DecodedChannel(
+            msg,
+            {**{sig: SI_UNIT[role_quantity(role)] for sig, role in sig_roles.items()}, "SampleIdx": ""},
+            cycle_time_ms=1000.0 * uni.dt_s,
+            source="rig import",
+        )
+        for msg, sig_roles in groups.items()
+    ]
+    columns = {
+        msg: [(sig, uni.values[role].tolist()) for sig, role in sig_roles.items()]
+        for msg, sig_roles in groups.items()
+    }
+    raw_times = [round(m.timestamp * 1e9) for m in frames]
+    stats = {
+        "messages": {msg: {"frames": uni.n, "lost": 0, "corrupt": 0} for msg in groups},
+        "unknown": {},
+        "totals": {"frames": uni.n * len(groups), "lost": 0, "corrupt": 0, "unknown": 0},
+    }
+    with SessionWriter(
+        path,
+        channels=channels,
+        metadata=metadata,
+        attachments=attachments,
+        raw=bool(frames),
+        attach_time_ns=t_zero_ns,
+    ) as writer:
+        j = 0
+        for k in range(uni.n):
+            t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
+            while j < len(frames) and raw_times[j] <= t_ns:
+                writer.write(raw_times[j], raw=_raw_json(frames[j]))
+                j += 1
             for msg, cols in columns.items():
                 row = {sig: col[k] for sig, col in cols}
                 row["SampleIdx"] = (uni.k0 + k) % WRAP
-                seq += 1
-                writer.add_message(channels[msg], t_ns, json.dumps(row).encode(), t_ns, seq)
-        while raw_id is not None and pending is not None:
-            seq += 1
-            t_raw = round(pending.timestamp * 1e9)
-            writer.add_message(raw_id, t_raw, _raw_json(pending), t_raw, seq)
-            pending = next(raw_iter, None)
-        stats = {
-            "messages": {msg: {"frames": uni.n, "lost": 0, "corrupt": 0} for msg in groups},
-            "unknown": {},
-            "totals": {"frames": uni.n * len(groups), "lost": 0, "corrupt": 0, "unknown": 0},
-        }
-        writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(stats)})
-        writer.finish()
+                writer.write(t_ns, message=msg, values=json.dumps(row).encode())
+        for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
+            writer.write(t_raw, raw=_raw_json(frame))
+        writer.close(stats)
     return Path(path)
 
 
-def _raw_json(msg: Any) -> bytes:
-    data = bytes(msg.data)
-    return json.dumps(
-        {
-            "id": msg.arbitration_id,
-            "extended": msg.is_extended_id,
-            "fd": msg.is_fd,
-            "dlc": len(data),
-            "data": base64.b64encode(data).decode(),
-        }
-    ).encode()
+def _raw_json(msg: can.Message) -> bytes:
+    return raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id, fd=msg.is_fd)

@@ -395,10 +395,10 @@ class InProcessRunner(_RunnerBase):
         return Response(self.channels, values, wheelpan, offset, directory, time.monotonic() - t_start, info)
 
     def _write_session(self, directory: Path, samples: dict[str, list[float]], n: int, plan: Path) -> None:
-        """The run as a session MCAP (rig/daq/format.py layout, via :func:`rig.io.session.write_session`)."""
+        """The run as a session MCAP (rig/daq/format.py layout, via :func:`rig.io.session.write_uniform`)."""
         from rig.daq.format import ATTACH_CAR, ATTACH_PLAN
-        from rig.daq.logger import nominal_car_yaml
-        from rig.io.session import Uniform, write_session
+        from rig.daq.writer import nominal_car_yaml
+        from rig.io.session import Uniform, write_uniform
 
         uni = Uniform(
             dt_s=1.0 / self.fs_hz,
@@ -406,7 +406,7 @@ class InProcessRunner(_RunnerBase):
             values={r: np.asarray(v[:n]) for r, v in samples.items()},
             methods={},
         )
-        write_session(
+        write_uniform(
             directory / "session.mcap",
             uni,
             t_zero_ns=time.time_ns(),

@@ -1,0 +1,136 @@
+"""The one session writer (rig.daq.writer.SessionWriter): the rig/daq/format.py layout record by record,
+the raw-frame JSON, the one-line error for a file that cannot be created, and the flush-every-interval
+crash safety."""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import pytest
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader, make_reader
+
+from rig.analysis.reader import read_session
+from rig.daq import format as fmt
+from rig.daq.writer import DecodedChannel, SessionWriter, raw_frame_json, session_metadata
+from rig.errors import SessionReadError
+
+LOAD = DecodedChannel("CarLoadF", {"LoadFL": "N", "SampleIdx": ""}, frame_id=0x207, cycle_time_ms=5.0)
+IMPORTED = DecodedChannel(
+    "CarDamperF", {"DamperFL": "m", "SampleIdx": ""}, cycle_time_ms=2.5, source="rig import"
+)
+T0_NS = 1_800_000_000 * 10**9
+
+
+def _write(path: Path, **kw) -> Path:
+    meta = session_metadata(
+        car_name="x", plan_name="p", dbc_name="rig.dbc", physics_dt_s=0.001, start_ns=T0_NS
+    )
+    with SessionWriter(
+        path,
+        channels=[LOAD, IMPORTED],
+        metadata=meta,
+        attachments={"car.yaml": b"name: x\n", "rig.dbc": b"VERSION \"\"\n"},
+        attach_time_ns=T0_NS,
+        **kw,
+    ) as writer:
+        for i in range(400):
+            t = T0_NS + i * 5_000_000
+            load = json.dumps({"LoadFL": 2000.0 + i, "SampleIdx": i}).encode()
+            damper = json.dumps({"DamperFL": 1e-3, "SampleIdx": i}).encode()
+            writer.write(t, raw=raw_frame_json(0x207, bytes([i % 256]) * 8), message="CarLoadF", values=load)
+            writer.write(t, message="CarDamperF", values=damper)
+        writer.close({"messages": {"CarLoadF": {"frames": 400, "lost": 0, "corrupt": 0}}, "unknown": {}})
+    return path
+
+
+def test_layout_record_by_record(tmp_path: Path) -> None:
+    path = _write(tmp_path / "s.mcap")
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        topics = {ch.topic: ch for ch in summary.channels.values()}
+        schemas = {s.id: s for s in summary.schemas.values()}
+        assert set(topics) == {fmt.TOPIC_RAW, "/can/CarLoadF", "/can/CarDamperF"}
+        assert topics["/can/CarLoadF"].metadata == {"frame_id": "0x207", "cycle_time_ms": "5.0"}
+        assert topics["/can/CarDamperF"].metadata == {
+            "frame_id": "", "cycle_time_ms": "2.5", "source": "rig import"
+        }
+        raw_schema = schemas[topics[fmt.TOPIC_RAW].schema_id]
+        assert (raw_schema.name, raw_schema.encoding) == ("rig.CanFrame", "jsonschema")
+        assert json.loads(raw_schema.data) == fmt.RAW_FRAME_SCHEMA
+        load_schema = json.loads(schemas[topics["/can/CarLoadF"].schema_id].data)
+        assert load_schema["properties"]["LoadFL"] == {"type": "number", "description": "N"}
+        by_topic: dict[str, list] = {}
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            by_topic.setdefault(channel.topic, []).append(message)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        attachments = {a.name: a for a in reader.iter_attachments()}
+    raw, load = by_topic[fmt.TOPIC_RAW], by_topic["/can/CarLoadF"]
+    assert len(raw) == len(load) == len(by_topic["/can/CarDamperF"]) == 400
+    # one frame, one sequence number, on its raw and decoded records; publish time = log time
+    assert [m.sequence for m in raw] == [m.sequence for m in load] == list(range(1, 800, 2))
+    assert all(r.log_time == d.log_time == d.publish_time for r, d in zip(raw, load, strict=True))
+    data = base64.b64encode(bytes([3]) * 8).decode()
+    assert json.loads(raw[3].data) == {"id": 0x207, "extended": False, "fd": False, "dlc": 8, "data": data}
+    assert meta[fmt.META_SESSION]["start_time_utc"] == "2027-01-15T08:00:00.000+00:00"
+    assert meta[fmt.META_SESSION]["physics_dt_s"] == "0.001"
+    assert set(meta[fmt.META_SESSION]) == set(fmt.SESSION_KEYS)
+    assert json.loads(meta[fmt.META_STATS]["stats"])["messages"]["CarLoadF"]["frames"] == 400
+    assert attachments["car.yaml"].media_type == "application/yaml"
+    assert attachments["rig.dbc"].media_type == "text/plain"
+    assert attachments["car.yaml"].log_time == T0_NS and attachments["car.yaml"].data == b"name: x\n"
+    session = read_session(path)
+    assert session.channels["load_fl"].values[:3].tolist() == [2000.0, 2001.0, 2002.0]
+    assert session.channels["damper_fl"].t0_s == 0.0 and session.channels["damper_fl"].dt_s == 0.0025
+
+
+@pytest.mark.parametrize(("extended", "fd"), [(False, False), (True, False), (False, True), (True, True)])
+def test_raw_frame_json_is_what_json_dumps_writes(extended: bool, fd: bool) -> None:
+    data = bytes(range(12))
+    text = base64.b64encode(data).decode()
+    record = {"id": 0x1ABCDE, "extended": extended, "fd": fd, "dlc": 12, "data": text}
+    assert raw_frame_json(0x1ABCDE, data, extended=extended, fd=fd) == json.dumps(record).encode()
+
+
+def test_a_file_that_cannot_be_created_is_a_one_line_error(tmp_path: Path) -> None:
+    path = tmp_path / "missing" / "s.mcap"
+    with pytest.raises(SessionReadError, match=r"^\S+/missing/s\.mcap: cannot create session file: No such"):
+        SessionWriter(path, channels=[LOAD], metadata={})
+
+
+def _messages_of_a_cut_copy(path: Path) -> int:
+    """Decoded messages a streaming reader recovers from the file as it is now on disk (a SIGKILL)."""
+    n = 0
+    with path.open("rb") as fh:
+        try:
+            for _schema, channel, _message in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                n += channel.topic == "/can/CarLoadF"
+        except EndOfFile:  # the file ends inside a record: no footer yet
+            pass
+    return n
+
+
+def test_flush_interval_bounds_what_a_crash_loses(tmp_path: Path) -> None:
+    """A 1 MB chunk would hold all 298 frames in memory; with a 4.5 s flush interval (fake clock, 1 s a
+    frame: flushes after frames 5, 10, .. 295) a copy cut before close holds 295 frames; without, none."""
+    for interval, expected in ((4.5, 295), (None, 0)):
+        clock = iter(range(299))
+        path = tmp_path / f"cut_{interval}.mcap"
+        writer = SessionWriter(
+            path,
+            channels=[LOAD],
+            metadata={},
+            raw=False,
+            chunk_size=1 << 20,
+            flush_interval_s=interval,
+            clock=lambda it=clock: float(next(it)),
+        )
+        for i in range(298):
+            writer.write(T0_NS + i, message="CarLoadF", values=b'{"LoadFL": 1.0, "SampleIdx": %d}' % i)
+        assert _messages_of_a_cut_copy(path) == expected
+        writer.close()
+        assert _messages_of_a_cut_copy(path) == 298
+        writer.close()  # a second close does nothing
