@@ -1,4 +1,5 @@
-"""The MCAP session format: the contract between the logger, the importers and the analysis.
+"""The MCAP session format: the contract between the logger, the importers and the analysis (one writer:
+:class:`rig.daq.writer.SessionWriter`).
 
 A session file holds:
 

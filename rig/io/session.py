@@ -1,11 +1,12 @@
 """``rig import``: a car's log + MAP file -> an MCAP session in the rig/daq/format.py layout.
 
-The session is written exactly as the logger writes a rig session, so :func:`rig.analysis.reader.read_session`
-(``rig process``, ``rig modal``) reads it unchanged: each role goes into the decoded channel
-``/can/<Message>`` with the signal name that carries that role on the rig (rig/can/roles.py, the
-``dbc/rig.dbc`` grouping: ``acc_unsprung_fl`` -> ``/can/CarAccUnsprungF`` ``AccUnsprungFL``), SI values,
-a ``SampleIdx`` per sample and the channel metadata ``cycle_time_ms`` = 1000 / rate. Sample ``k`` of the
-uniform time base is at ``t = k / rate`` from the log's time zero (its first frame, or the CSV time 0),
+The session is written by the logger's writer (:class:`rig.daq.writer.SessionWriter`), so
+:func:`rig.analysis.reader.read_session` (``rig process``, ``rig modal``) reads it unchanged: each role goes
+into the decoded channel ``/can/<Message>`` with the signal name that carries that role on the rig
+(rig/core/protocol.py, the ``dbc/rig.dbc`` grouping: ``acc_unsprung_fl`` -> ``/can/CarAccUnsprungF``
+``AccUnsprungFL``), SI values, a ``SampleIdx`` per sample and the channel metadata ``cycle_time_ms`` =
+1000 / rate. Sample ``k`` of the uniform time base is at ``t = k / rate`` from the log's time zero (its
+first frame, or the CSV time 0),
 ``SampleIdx = k`` and ``log_time`` = the log's absolute start + t. A CAN log's frames go to ``/can/raw``
 unchanged (with their recorded times), so ``rig replay SESSION.mcap`` plays the car's own bus.
 
