@@ -114,6 +114,6 @@ def test_root_locus_tracks_the_quarter_car():
     c = np.array([0.0, 4000.0, 8581.0, 20000.0])
     locus = root_locus(car, "front", c, kind="quarter")
     assert locus.poles.shape == (4, 4)
-    zeta = locus.to_dict()["modes"]["heave"]["zeta"]
+    zeta = locus.to_json()["modes"]["heave"]["zeta"]
     assert zeta[0] == pytest.approx(0.0, abs=1e-12) and zeta[2] == pytest.approx(0.20, abs=0.01)
     assert zeta[3] < zeta[2]

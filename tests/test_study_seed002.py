@@ -77,7 +77,7 @@ def test_lower_pitch_needs_more_rear_damping_which_raises_heave(study):
 
 def test_root_locus_front_corner_locks_the_shock(car):
     c = np.linspace(4000.0, 16000.0, 61)
-    tracks = root_locus(car, "front", c, kind="quarter").to_dict()["modes"]
+    tracks = root_locus(car, "front", c, kind="quarter").to_json()["modes"]
     zeta = np.array(tracks["heave"]["zeta"], dtype=float)
     # sprung damping ratio about 0.2 at the paper's 8581 N s/m marker, a maximum near 8.6-10 kN s/m
     assert np.interp(8581.0, c, zeta) == pytest.approx(0.2, abs=0.015)

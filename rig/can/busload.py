@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from cantools.database.can import Message as DbcMessage
@@ -94,7 +94,7 @@ class BusLoad:
     messages: list[MessageLoad]
     skipped: list[str]
 
-    def as_dict(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
 

@@ -124,7 +124,7 @@ def _busload(args: argparse.Namespace) -> int:
     result = bus_load(db.messages, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
                       limit_percent=args.limit)
     if args.json:
-        out = result.as_dict()
+        out = result.to_json()
         out["dbc"] = list(args.dbc)
         print(json.dumps(out, indent=2))
     else:

@@ -75,7 +75,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
     car, model = _model(args)
     result = modes(model)
     if args.json:
-        print(json.dumps({"car": car.name, "kind": model.kind, "modes": [m.to_dict() for m in result]}))
+        print(json.dumps({"car": car.name, "kind": model.kind, "modes": [m.to_json() for m in result]}))
         return 0
     print(f"{car.name} ({model.kind}): {len(result)} modes")
     print(f"{'mode':<28}{'fn_hz':>9}{'fd_hz':>9}{'zeta':>8}  shape")
@@ -148,7 +148,7 @@ def cmd_rootlocus(args: argparse.Namespace) -> int:
     if args.plot:
         plot_root_locus(locus, args.plot, title=f"{car.name} ({kind}): {args.corner} damping")
     if args.json:
-        print(json.dumps({"car": car.name, "kind": kind, **locus.to_dict()}))
+        print(json.dumps({"car": car.name, "kind": kind, **locus.to_json()}))
         return 0
     if args.plot:
         print(f"wrote {args.plot}")

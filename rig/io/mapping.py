@@ -60,7 +60,7 @@ class MapFile:
     format: str | None = None
     text: str = ""
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, Any]:
         """JSON-ready form (session metadata ``import.map``)."""
         return {
             "path": self.path,

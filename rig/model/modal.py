@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -42,7 +43,7 @@ class Mode:
     energy: dict[str, float]
     poles: tuple[complex, ...]
 
-    def to_dict(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "fn_hz": self.fn_hz,
@@ -201,7 +202,7 @@ class RootLocus:
     nominal_c_n_s_per_m: float
     nominal_poles: np.ndarray
 
-    def to_dict(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         names = sorted({mo.name for ms in self.modes for mo in ms})
         tracks = {name: {"zeta": [], "wn_hz": [], "fd_hz": []} for name in names}
         for ms in self.modes:
