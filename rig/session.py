@@ -25,21 +25,22 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
-from rig.analysis.report import process_session
 from rig.analysis.results import AnalysisSummary, FrfSummary, JsonFields
 from rig.can import Codec, load_database
 from rig.can.bus import free_port, port_accepts
 from rig.can.codec import FrameTotals
 from rig.can.options import DEFAULT_HOST, remote_channel
-from rig.car.daemon import DaemonSummary
 from rig.controller.plans import prepare_plan
 from rig.controller.streamer import StreamResult
 from rig.core.procs import stop_process
 from rig.core.rigspec import load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
+
+if TYPE_CHECKING:
+    from rig.car.daemon import DaemonSummary
 
 SESSION_FILE = "session.mcap"
 SUMMARY_FILE = "summary.json"
@@ -376,6 +377,8 @@ def _read_controller(
 
 def _read_car_summary(path: Path) -> DaemonSummary | None:
     """The car daemon's exit summary (``rig car --summary``), None if it wrote none (or not all of it)."""
+    from rig.car.daemon import DaemonSummary
+
     try:
         return DaemonSummary.from_json(json.loads(path.read_text()))
     except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError):
@@ -397,6 +400,8 @@ def _logger_stats(mcap_path: Path) -> FrameTotals | Failure | None:
 
 def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> AnalysisSummary | Failure:
     """:func:`rig.analysis.report.process_session` into ``OUTDIR/analysis``."""
+    from rig.analysis.report import process_session  # matplotlib: only once the test has run
+
     try:
         return process_session(mcap_path, outdir / ANALYSIS_DIR)
     except (RigError, ValueError, ArithmeticError) as err:

@@ -1,6 +1,6 @@
-"""The package layout: the import graph of rig's packages, built from the source, has no cycle; the
-floor (rig.core) imports nothing of rig but rig.errors; the car and the controller do not import each
-other."""
+"""The package layout: the import graph of rig's packages, built from the source, has no cycle; each
+package imports only those above it in the layer order README's "What is where" shows; the floor
+(rig.core) imports nothing of rig but rig.errors; the car and the controller do not import each other."""
 
 from __future__ import annotations
 
@@ -10,6 +10,24 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "rig"
+LAYERS = (
+    ("rig.core",),
+    ("rig.model",),
+    ("rig.can",),
+    ("rig.daq",),
+    ("rig.car", "rig.controller"),
+    ("rig.analysis",),
+    ("rig.io",),
+    ("rig.session",),
+    ("rig.study",),
+    ("rig.diagnose",),
+    ("rig.track",),
+    ("rig.iterate",),
+    ("rig.cli",),
+    ("rig.__main__",),
+)
+"""Bottom first, as README's "What is where" lists them; ``rig`` (the version) and ``rig.errors`` stand
+under everything."""
 
 
 def _unit(module: str) -> str:
@@ -95,3 +113,17 @@ def test_car_and_controller_share_the_floor_not_each_other(a, b):
     graph = import_graph()
     assert b not in graph[a]
     assert "rig.core" in graph[a]
+
+
+def test_each_package_imports_only_packages_below_it():
+    graph = import_graph()
+    level = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
+    assert set(graph) - {"rig", "rig.errors"} == set(level), "a package is missing from LAYERS"
+    sideways_or_up = sorted(
+        f"{a} -> {b}"
+        for a, targets in graph.items()
+        if a in level
+        for b in targets
+        if b in level and level[b] >= level[a]
+    )
+    assert sideways_or_up == []

@@ -52,6 +52,24 @@ def test_top_level_and_estop_help_import_no_heavy_library(argv):
     assert result.stderr.strip() == ""
 
 
+HEAVY_FOR_HELP = ("scipy.signal", "scipy.optimize", "scipy.stats", "matplotlib", "mcap", "cantools", "can_remote")
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_no_command_help_loads_what_only_its_work_needs(command):
+    """``rig <command> --help`` builds the parser only: no signal processing, optimiser, plotting, MCAP,
+    DBC or bridge library, whatever the command later uses."""
+    result = subprocess.run(
+        [sys.executable, "-c", PROBE.format(heavy=HEAVY_FOR_HELP), command, "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
+    assert f"usage: rig {command}" in result.stdout
+    assert result.stderr.strip() == ""
+
+
 def test_rig_help_lists_every_command_with_its_help(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--help"])

@@ -29,7 +29,8 @@ def _ms(spread: Spread) -> str:
 def cmd_replay(args: argparse.Namespace) -> int:
     from rig.can import load_database
     from rig.can.bus import close_bus, open_bus
-    from rig.cli.procs import ProgressBar, StopFlag, set_scheduling
+    from rig.cli.procs import ProgressBar, set_scheduling
+    from rig.core.procs import StopFlag
     from rig.io.frames import Warnings
     from rig.io.replay import load_frames, parse_ids, replay, write_log
 

@@ -13,7 +13,6 @@ from rig.errors import ConfigError
 from rig.model import build_model, load_car
 from rig.model.config import KINDS
 from rig.model.frf import NAMED_INPUTS, frf, plot_frf
-from rig.model.modal import modes, plot_root_locus, root_locus
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
@@ -72,6 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
+    from rig.model.modal import modes  # scipy: only when the command runs
+
     car, model = _model(args)
     result = modes(model)
     if args.json:
@@ -134,6 +135,8 @@ def cmd_frf(args: argparse.Namespace) -> int:
 
 
 def cmd_rootlocus(args: argparse.Namespace) -> int:
+    from rig.model.modal import plot_root_locus, root_locus
+
     car = load_car(args.car)
     kind = args.kind or ("full7" if "full7" in car.kinds else car.kinds[0])
     nominal = car.corner(args.corner).damper_n_s_per_m

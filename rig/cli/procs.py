@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rig.can.options import add_bus_arguments
-from rig.core.procs import StopFlag
+from rig.core.procs import StopFlag, one_thread_each
 from rig.errors import BusError
 
 if TYPE_CHECKING:
@@ -87,6 +87,7 @@ def _cmd_car(args: argparse.Namespace) -> int:
     from rig.core.sensors import car_imperfections
     from rig.model import load_car
 
+    one_thread_each()  # a session's processes share the cores
     car = load_car(args.car)
     rig_file = load_rig_file(args.rig)
     scheduling = set_scheduling(args.sched)
@@ -143,6 +144,7 @@ def _cmd_controller(args: argparse.Namespace) -> int:
     from rig.core.rigspec import load_rig_file
     from rig.model import load_car
 
+    one_thread_each()
     codec = _codec(args)
     plan, traj, limits = prepare_plan(
         args.plan,

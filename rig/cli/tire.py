@@ -6,9 +6,6 @@ import argparse
 from pathlib import Path
 
 from rig.errors import ConfigError
-from rig.track.diff import DIFFERENTIALS, plot_bias_diagram
-from rig.track.tire import load_tire, save_tire
-from rig.track.tirefit import fit_tire, plot_tire_surface, read_tire_csv, write_fit_report
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
+    from rig.track.tire import load_tire, save_tire
+    from rig.track.tirefit import fit_tire, read_tire_csv, write_fit_report
+
     out = Path(args.output)
     if not out.parent.is_dir():
         raise ConfigError(f"{out}: cannot write tyre file: directory {out.parent} does not exist")
@@ -77,6 +77,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from rig.track.tire import load_tire
+    from rig.track.tirefit import plot_tire_surface, read_tire_csv
+
     tire = load_tire(args.tire)
     data = read_tire_csv(args.data) if args.data else None
     print(f"wrote {plot_tire_surface(tire, args.output, data=data)}")
@@ -84,6 +87,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_diff_plot(args: argparse.Namespace) -> int:
+    from rig.track.diff import DIFFERENTIALS, plot_bias_diagram
+
     if args.max_torque <= 0:
         raise ConfigError(f"--max-torque: must be > 0 N m, got {args.max_torque!r}")
     cls = DIFFERENTIALS.get(args.kind, where="--kind")

@@ -1,5 +1,6 @@
-"""Stopping processes: a child (SIGINT, then SIGTERM, then SIGKILL) and a process's own loop (a flag set
-by SIGINT or SIGTERM that the loop polls)."""
+"""Processes: stopping a child (SIGINT, then SIGTERM, then SIGKILL), a process's own loop (a flag set by
+SIGINT or SIGTERM that the loop polls), and one thread per numerical library in processes that share the
+cores with others."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import os
 import signal
 import subprocess
 from types import FrameType
+from typing import Any
 
 
 def stop_process(proc: subprocess.Popen, *, timeout_s: float = 5.0, group: bool = False) -> int:
@@ -30,6 +32,17 @@ def stop_process(proc: subprocess.Popen, *, timeout_s: float = 5.0, group: bool 
         except subprocess.TimeoutExpired:
             continue
     return proc.wait()
+
+
+def one_thread_each() -> Any:
+    """Cap the BLAS and OpenMP thread pools loaded in this process at one thread (threadpoolctl), now and
+    until the returned limiter is restored (it is also a context manager). For the processes of a session
+    and the workers of a sweep: two processes each running a multi-threaded BLAS on two cores spend their
+    time switching threads (field notes: a time-domain setup took 0.18 s against 0.045 s with one thread).
+    Call it after numpy and scipy are imported: threadpoolctl limits the libraries loaded so far."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
 
 
 class StopFlag:

@@ -21,6 +21,15 @@ def available() -> bool:
     return True
 
 
+def _one_thread(func: Callable[..., Any], *args: Any) -> Any:
+    """``func(*args)`` on a worker with one BLAS/OpenMP thread: the workers share the cores
+    (:func:`rig.core.procs.one_thread_each`)."""
+    from rig.core.procs import one_thread_each
+
+    with one_thread_each():
+        return func(*args)
+
+
 def map_chunks(
     func: Callable[..., Any],
     arg_sets: Sequence[tuple[Any, ...]],
@@ -61,7 +70,7 @@ def map_chunks(
     else:
         raise ConfigError(f"--scheduler: expected tcp://HOST:PORT, got {scheduler!r}")
     try:
-        futures = [client.submit(func, *args, pure=False) for args in arg_sets]
+        futures = [client.submit(_one_thread, func, *args, pure=False) for args in arg_sets]
         index = {f.key: i for i, f in enumerate(futures)}
         total, done = sum(sizes), 0
         for fut in as_completed(futures):

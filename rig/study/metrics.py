@@ -40,7 +40,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 
 from rig.core.corners import CORNERS
 from rig.errors import ConfigError
@@ -239,6 +238,8 @@ def iso_tracks(
 def h1_peak(x: np.ndarray, y: np.ndarray, fs_hz: float, f1_hz: float, f2_hz: float) -> float:
     """Peak in [f1, f2] of the H1 estimate ``G_xy / G_xx`` (seed 002 eq 12), Hann window, 50 % overlap,
     4 s segments (or the whole record when shorter)."""
+    import scipy.signal  # here: FRF sweeps and `rig sweep --help` need not load it
+
     nper = min(x.size, round(4.0 * fs_hz))
     f, gxy = scipy.signal.csd(x, y, fs=fs_hz, nperseg=nper)
     _, gxx = scipy.signal.welch(x, fs=fs_hz, nperseg=nper)

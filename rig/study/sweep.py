@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rig.core.procs import one_thread_each
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model
 from rig.model.frf import frf_batch_modal, input_vectors, invariant_basis, output_rows
@@ -359,7 +360,15 @@ def record_inputs(car: CarConfig, model, options: SweepOptions) -> tuple[np.ndar
 def evaluate_time(
     car: CarConfig, paths: Sequence[str], values: np.ndarray, options: SweepOptions, *, offset: int = 0
 ) -> np.ndarray:
-    """Metrics (setups, metrics) by time-domain simulation of each setup (module docstring)."""
+    """Metrics (setups, metrics) by time-domain simulation of each setup (module docstring), with one BLAS
+    thread (the 14-state step is far too small to gain from more; :func:`rig.core.procs.one_thread_each`)."""
+    with one_thread_each():
+        return _evaluate_time(car, paths, values, options, offset=offset)
+
+
+def _evaluate_time(
+    car: CarConfig, paths: Sequence[str], values: np.ndarray, options: SweepOptions, *, offset: int
+) -> np.ndarray:
     outputs = mx.outputs_for(options.metrics)
     out = np.empty((len(values), len(options.metrics)))
     for s, vals in enumerate(np.atleast_2d(values)):
