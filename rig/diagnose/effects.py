@@ -200,6 +200,31 @@ def _wheel_rate(axle: str) -> Effect:
     )
 
 
+def _damper_rate(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        return (ParamSpec("damper_scale", 0.3, 2.5, 1.0, "1"),)
+
+    def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
+        delta = (float(v[0]) - 1.0) * car.corner(axle).damper_n_s_per_m
+        return {"elements": [_corner_spec(SuspensionDamping.type_name, axle, c_n_s_per_m=delta)]}
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return car.with_corner(axle, damper_n_s_per_m=car.corner(axle).damper_n_s_per_m * float(v[0]))
+
+    return Effect(
+        name=f"damper_rate_{axle}",
+        title=f"{axle} damper rate error (worn, set softer or stiffer)",
+        kind="linear",
+        signature=(
+            "the axle's damping scales, signed: body-mode peaks (heave, pitch, that axle's roll share) lower "
+            "and wider with more damping, higher and narrower with less; frequencies barely move"
+        ),
+        bounds=bounds,
+        truth=truth,
+        apply=apply,
+    )
+
+
 def _unsprung(axle: str) -> Effect:
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
         m = car.corner(axle).unsprung_kg or 1.0
@@ -717,6 +742,7 @@ def _library() -> Registry[Effect]:
         *(_heave_spring(a) for a in AXLE_CORNERS),
         *(_tyre_damping(a) for a in AXLE_CORNERS),
         *(_wheel_rate(a) for a in AXLE_CORNERS),
+        *(_damper_rate(a) for a in AXLE_CORNERS),
         *(_unsprung(a) for a in AXLE_CORNERS),
         *(_friction(a) for a in AXLE_CORNERS),
         *(_digressive(a) for a in AXLE_CORNERS),
