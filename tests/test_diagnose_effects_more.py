@@ -14,14 +14,8 @@ from test_diagnose_workflow import random_car, sessions
 
 from rig.analysis.frf import estimate_frf
 from rig.analysis.synth import excitation
-from rig.diagnose.effects import (
-    EFFECTS,
-    bump_stop_equivalent,
-    bump_stop_k_eq,
-    bump_stop_mean_force,
-    with_truth,
-)
-from rig.diagnose.fit import diagnose
+from rig.diagnose.effects import EFFECTS, with_truth
+from rig.diagnose.fit import diagnose, law_input, realise
 from rig.diagnose.measure import DIAGNOSE_FRF, frfs_from_signals, input_frf, unloaded_fraction
 from rig.diagnose.synthetic import aero_ramp, truth_signals
 from rig.model import build_model, car_from_dict, car_to_dict, load_car
@@ -92,14 +86,32 @@ def test_input_frf_equals_the_welch_estimator():
     assert np.max(np.abs(input_frf(meas, force) - ref)) <= 1e-9 * np.max(np.abs(ref))
 
 
-def test_bump_stop_equivalent_matches_gaussian_closed_form():
-    """On Gaussian travel the least-squares rate is k Q(g/s) (Price's theorem) and the mean force
-    k (s phi(g/s) - g Q(g/s)); 10^6 samples: sampling error well below 1 %."""
-    x = np.random.default_rng(5).normal(0.0, 0.002, 1_000_000)
-    k_eq, mean_f = bump_stop_equivalent(0.003, 8e4, x)
-    assert k_eq == pytest.approx(bump_stop_k_eq(0.003, 8e4, 0.002), rel=0.01)
-    assert mean_f == pytest.approx(bump_stop_mean_force(0.003, 8e4, 0.002), rel=0.01)
-    assert bump_stop_k_eq(0.003, 8e4, 0.002) == pytest.approx(8e4 * stats.norm.sf(1.5), rel=1e-9)
+def test_pot_fed_bump_stop_matches_gaussian_closed_form():
+    """A bump stop ``F = k max(x - g, 0)`` enters the fit as its own law on the recorded damper travel: on a
+    Gaussian travel (a wheelpan of band-limited noise, 0.5-20 Hz, 2000 s at 200 Hz, the pot recording
+    0.3 x it) its mean force is ``k (s phi(g/s) - g Q(g/s))`` and its H1 against the wheelpan, over the
+    travel's, is the equivalent rate ``k Q(g/s)`` (Price's theorem). At ``g = s / 2`` the mean's sampling
+    error is about 0.7 % (78000 independent samples), so both are held to 3 %."""
+    car = load_car("configs/cars/fsae.yaml")
+    fs, n = 200.0, 400_000
+    spec = np.fft.rfft(np.random.default_rng(6).standard_normal(n))
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    spec[(f < 0.5) | (f > 20.0)] = 0.0
+    road = np.fft.irfft(spec, n)
+    s_x, k = 0.002, 8e4
+    gap = 0.5 * s_x
+    road *= s_x / 0.3 / np.std(road)
+    sig = {f"wheelpan_{c}": road for c in ("fl", "fr", "rl", "rr")} | {"damper_fl": 0.3 * road}
+    meas = frfs_from_signals("gauss", sig, fs, car)
+    state = realise(car, [("bump_stop_front", [gap, k])])
+    stop = next(e for e in meas.model(state.car).nonlinear if e.corner == "fl")
+    weight, mean = law_input(stop, meas, (1.0, 0.0))
+    z = gap / s_x
+    assert mean == pytest.approx(k * (s_x * stats.norm.pdf(z) - gap * stats.norm.sf(z)), rel=0.03)
+    band = (meas.f_hz > 1.0) & (meas.f_hz < 15.0)
+    ratio = (weight / input_frf(meas, sig["damper_fl"]))[band]
+    assert np.median(ratio.real) == pytest.approx(k * stats.norm.sf(z), rel=0.03)
+    assert abs(np.median(ratio.imag)) <= 0.01 * k * stats.norm.sf(z)  # a static law: no phase lag
 
 
 def test_unloaded_fraction_sees_a_floor_not_a_tail():

@@ -1,15 +1,18 @@
-"""Non-linear effects (issue 7 Must-show): friction and a digressive damper hidden in the truth car, recorded
-at two heave amplitudes (their signature: damping that changes with amplitude); the diagnosis must flag the
-amplitude dependence, name the effect first, remove >= 80 % of the excess gap and fit the parameters within
-15 %. The fit is on FRFs through the effect's statistical linearisation at each session's measured damper
-velocity; the truth car is simulated with the non-linear element itself (rig.model Stepper, 1 kHz)."""
+"""Non-linear effects (issue 7 Must-show, issue 15 item 8): friction and a digressive damper hidden in the
+truth car, recorded at two heave amplitudes (their signature: damping that changes with amplitude); the
+diagnosis must flag the amplitude dependence, name the effect first, remove >= 80 % of the excess gap and
+fit the parameters within 15 %. The fit is on FRFs with each non-linear element's own force law evaluated
+on the recorded damper travel and velocity as one more input (rig.diagnose.fit.session_model); the truth
+car is simulated with the non-linear element itself (rig.model Stepper, 1 kHz). With their hidden values,
+the effects must leave no gap over the noise floor (a statistical linearisation at each session's RMS
+velocity left 0.8-1.5 dB, issue 15)."""
 
 import numpy as np
 import pytest
 from test_diagnose_workflow import random_car
 
-from rig.diagnose.effects import friction_c_eq, with_truth
-from rig.diagnose.fit import diagnose
+from rig.diagnose.effects import with_truth
+from rig.diagnose.fit import State, diagnose, realise, resimulated_gaps, session_gaps
 from rig.diagnose.measure import frfs_from_signals
 from rig.diagnose.synthetic import truth_signals
 
@@ -22,9 +25,23 @@ def amplitude_sessions(truth, nominal, seed):
     return out
 
 
-def test_friction_linearisation_matches_closed_form():
-    """Booton's E[dF/dv] for F tanh(v/v0) tends to F sqrt(2/pi)/sigma when sigma >> v0."""
-    assert friction_c_eq(30.0, 1e-5, 0.05) == pytest.approx(30.0 * np.sqrt(2 / np.pi) / 0.05, rel=1e-3)
+@pytest.mark.parametrize(
+    ("name", "values", "seed"), [("friction_rear", [30.0], 57), ("digressive_damper_front", [0.012, 0.35], 58)]
+)
+def test_true_nonlinear_values_leave_no_gap(name, values, seed):
+    """The nominal car plus the hidden effect at its hidden values (the answer, not a fit) predicts every
+    session at the noise floor: excess gap <= 0.1 dB and chi2 per residual <= 1.1 in each session, where the
+    nominal car leaves >= 0.3 dB in some session. In the time domain too: the same car re-simulated on the
+    recorded wheelpans at 0.5 ms leaves <= 0.15 dB of excess (issue 15: 0.03 dB at 0.5 ms)."""
+    car = random_car(seed)
+    meas = amplitude_sessions(with_truth(car, [(name, values)]), car, seed)
+    nominal = session_gaps(State(car), meas)
+    exact = realise(car, [(name, values)])
+    assert max(g.excess_db for g in nominal) >= 0.3, nominal
+    for g in session_gaps(exact, meas):
+        assert g.excess_db <= 0.1 and g.chi2 / g.n <= 1.1, g
+    for sg in resimulated_gaps(exact.car, meas[:2]):
+        assert sg.gap.excess_db <= 0.15, sg
 
 
 @pytest.mark.parametrize(("name", "seed"), [("friction_front", 51), ("digressive_damper_rear", 53)])

@@ -99,7 +99,9 @@ def sessions(truth, nominal, seed: int, kinds=("heave", "pitch", "roll")):
 def test_hidden_effect_named_fitted_and_gap_closed(name, seed):
     car = random_car(seed)
     value = hidden_value(name, car, np.random.default_rng(seed))
-    d = diagnose(car, sessions(with_truth(car, [(name, [value])]), car, seed))
+    # the latency effect has one delay per sensor family: here the accelerometers' alone
+    values = [value, 0.0, 0.0, 0.0] if name == "sensor_latency" else [value]
+    d = diagnose(car, sessions(with_truth(car, [(name, values)]), car, seed))
     assert d.named and d.named[0] == name, (d.named, value)
     assert d.excess_reduction >= 0.8, (d.gap_before, d.gap_after)
     fitted = d.final.added[0][1][0]

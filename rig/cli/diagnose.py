@@ -12,8 +12,7 @@ import sys
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rig.diagnose.fit import Candidate
-    from rig.diagnose.modal_only import FittedEffect, ModalDiagnosis
+    from rig.diagnose.modal_only import ModalDiagnosis
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,24 +41,19 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if result.route == "modal_only":
         return _print_modal(result.diagnosis, args)
+    from rig.diagnose.report import values_text
+
     d = result.diagnosis
     print(d.verdict)
-    for step in d.steps:
-        w = step.winner
-        if w:
-            print(f"  {w.effect}: {_values(w)} (delta BIC {w.delta_bic:.0f})")
+    checks = {c.effect: c for c in d.checks}
+    for e in d.final_effects:
+        print(f"  {e.effect}: {values_text(e, sep='')} (joint delta BIC {checks[e.effect].delta_bic:.0f})")
     g0, g1 = d.gap_before, d.gap_after
     print(
-        f"gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB, excess over noise floor {g0.excess_db:.3f} -> "
-        f"{g1.excess_db:.3f} dB; outputs in {args.outdir}"
+        f"complex gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (floor {g0.floor_db:.3f}), excess over the noise "
+        f"floor {g0.excess_db:.3f} -> {g1.excess_db:.3f} dB; outputs in {args.outdir}"
     )
     return 0
-
-
-def _values(fit: Candidate | FittedEffect) -> str:
-    """``name=value+-std unit, ...`` of a fitted effect."""
-    rows = zip(fit.params, fit.values, fit.std, fit.units, strict=True)
-    return ", ".join(f"{p}={v:.4g}+-{e:.2g} {u}" for p, v, e, u in rows)
 
 
 def _fmt(x: float | None, spec: str = ".2f") -> str:
@@ -67,9 +61,11 @@ def _fmt(x: float | None, spec: str = ".2f") -> str:
 
 
 def _print_modal(d: ModalDiagnosis, args: argparse.Namespace) -> int:
+    from rig.diagnose.report import values_text
+
     print(f"{d.verdict} (modal-only: no road input)")
     for e in d.final_effects:
-        print(f"  {e.effect}: {_values(e)}")
+        print(f"  {e.effect}: {values_text(e, sep='')}")
     print(f"  {'mode':22s} {'measured fn/zeta':>18s} {'nominal':>14s} {'corrected':>14s}")
     for r in d.table:
         print(

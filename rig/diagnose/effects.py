@@ -1,21 +1,24 @@
 """Effect library of the discrepancy workflow: candidate missing effects, each with physical parameters,
 bounds, a data signature, how to hide it in a car's ``truth`` section and how to add it to a car.
 
-Every effect acts through the model's element interface (:mod:`rig.model.elements`): the hidden (truth)
-form is a list of element specs (``truth.elements``) of the optional element types of
+Every model effect acts through the model's element interface (:mod:`rig.model.elements`): the hidden
+(truth) form is a list of element specs (``truth.elements``) of the optional element types of
 :mod:`rig.model.library` (all in :data:`rig.model.elements.ELEMENTS`, so any car YAML may hold them), and
-the corrected
-model is the nominal car with the fitted change (an element spec, or the car parameter the element
-perturbs, so the corrected YAML reads like a set-up sheet). Sensor effects act on the recorded channels
-(``truth.sensors``, the daemon's :class:`rig.car.daemon.Imperfection`) and are applied to the model's
-predicted FRFs. ``tests/test_diagnose_effects.py`` checks that both forms give the same FRFs.
+the corrected model is the nominal car with the fitted change (an element spec, or the car parameter the
+element perturbs, so the corrected YAML reads like a set-up sheet). A non-linear effect adds its non-linear
+element and nothing else: how a non-linear element enters the model of a session (its force from the
+recorded signals, or its linear form at the session's static aero load) is decided per element by
+:mod:`rig.diagnose.fit`, the same for the effects being fitted and for the elements the nominal car
+already holds. Sensor effects act on the recorded channels (``truth.sensors``, the sensor chain's
+:class:`rig.core.sensors.Imperfection` per role family) and are applied to the model's predicted FRFs.
+``tests/test_diagnose_effects.py`` checks that both forms give the same FRFs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,7 +40,6 @@ from rig.model.library import (
     SuspensionDamping,
     TyreDamping,
     TyreLiftoff,
-    TyreRate,
     UnsprungMassDelta,
     WheelRate,
     axle_actuators,
@@ -46,27 +48,55 @@ from rig.model.library import (
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One effect parameter: SI name, bounds, starting value and the typical scale of the fit."""
+    """One effect parameter: SI name, bounds, starting value (no effect, where there is one) and unit.
+
+    ``lo_is_limit``: the lower bound is a limit of the library's search range, so a fit that ends on it
+    wants more than the library can express (as the upper bound always is); False where ``lo`` is a
+    physical zero (no spring, no friction, a stop touching at static)."""
 
     name: str
     lo: float
     hi: float
     start: float
     unit: str
+    lo_is_limit: bool = True
 
 
-DcForce = Callable[[CarConfig, Sequence[float], Any], dict[str, float]]
+Applies = Callable[[CarConfig, str, tuple[str, ...]], str | None]
+"""``applies(car, kind, corners)``: None when the effect applies to a model of ``kind`` holding ``corners``
+of ``car``, else why not (one phrase)."""
+
+
+def applies_to(
+    *, kinds: tuple[str, ...] | None = None, axle: str | None = None, wheel: bool = False
+) -> Applies:
+    """An :data:`Applies` for effects that need one of ``kinds``, a corner of ``axle`` in the model, or
+    tyres and unsprung masses (``wheel``)."""
+
+    def check(car: CarConfig, kind: str, corners: tuple[str, ...]) -> str | None:
+        if kinds is not None and kind not in kinds:
+            return f"not part of a {kind} model (only {', '.join(kinds)})"
+        if axle is not None and not set(AXLE_CORNERS[axle]) & set(corners):
+            return f"the {kind} model holds no {axle} corner (only {', '.join(corners)})"
+        if wheel and not car.front.has_wheel:
+            return "the car has no tyres or unsprung masses"
+        return None
+
+    return check
+
+
+EVERYWHERE = applies_to()
+"""The :data:`Applies` of an effect that exists in every model kind."""
 
 
 @dataclass(frozen=True)
 class Effect:
-    """A candidate missing effect (module docstring). ``kind``: ``linear`` (fitted on FRFs) or ``sensor``.
+    """A candidate missing effect (module docstring). ``kind``: ``linear``, ``nonlinear`` or ``sensor``.
 
-    ``kind`` ``nonlinear``: fitted on FRFs through its statistical linearisation per session (``linearise``).
     ``bounds(car)`` gives the parameters for a car; ``truth(car, values)`` the ``truth`` section entries
     that hide the effect (``{"elements": [...], "sensors": {...}}``); ``apply(car, values)`` the corrected
-    nominal car; ``sensor(values)`` for sensor effects: role prefix -> (gain, latency_s) applied to the
-    model's predicted channels.
+    nominal car; ``sensor(values)`` for sensor effects: role family -> (gain, latency_s) applied to the
+    model's predicted channels of that family.
     """
 
     name: str
@@ -77,29 +107,16 @@ class Effect:
     truth: Callable[[CarConfig, Sequence[float]], dict[str, Any]]
     apply: Callable[[CarConfig, Sequence[float]], CarConfig]
     sensor: Callable[[Sequence[float]], dict[str, tuple[float, float]]] | None = None
-    linearise: Callable[[CarConfig, Sequence[float], Mapping[str, tuple[float, float]]], CarConfig] | None = (
-        None
-    )
-    """Non-linear effects: the car with the effect's statistical linearisation for a session whose damper
-    travel and velocity standard deviations (at the damper) are ``stats[corner] = (sigma_x, sigma_v)``."""
-    dc_force: DcForce | None = None
-    """Effects with an even (asymmetric) force law: the mean force ``E[law]`` (N, at the damper, the element's
-    sign) per corner for a session (:class:`rig.diagnose.measure.SessionFrfs`: its damper statistics or
-    recorded travels); it jacks the car off its static ride height."""
-    session: Callable[[CarConfig, Sequence[float], Any], CarConfig] | None = None
-    """Effects whose linear form depends on the session's plan (static aero load): the car for one
-    :class:`rig.diagnose.measure.SessionFrfs` (used instead of ``linearise``)."""
-    feedback: Callable[[CarConfig, Sequence[float], Any], dict[str, np.ndarray]] | None = None
-    """Non-linear effects whose force is a function of recorded signals (a bump stop of the damper travel):
-    ``damper_<c>`` (force at the damper, the element's sign) or ``tyre_<c>`` (force on the tyre connection,
-    adds to the contact load) -> N on the session's samples. The fit treats
-    it as one more measured input of the linear model (internal feedback of the outputs, Adams & Allemang
-    2000, "NIFO"): exact at any amplitude, where a statistical linearisation is not."""
     signatures: tuple[str, ...] | None = None
-    """Data signatures that make a non-linear or plan-dependent effect a candidate (any of ``amplitude``:
-    FRFs change between amplitudes, ``jacking``: mean damper travel off the model's, ``clipping``: a
-    contact load clipped at zero, ``aero``: a session with static aero load); None: linear effects always,
-    non-linear ones by ``dc_force`` (jacking) or else amplitude dependence."""
+    """Data signatures a non-linear or plan-dependent effect needs to be a candidate (any of
+    ``amplitude``: FRFs change between amplitudes, ``jacking``: mean damper travel off the model's,
+    ``clipping``: a contact load clipped at a floor, ``aero``: a session with static aero load); None:
+    always a candidate (linear and sensor effects)."""
+    applies: Applies = EVERYWHERE
+    """Whether the effect exists in a model kind (:data:`Applies`)."""
+    scan: Callable[[CarConfig], list[list[float]]] | None = None
+    """The points of the hypothesis scan, when the default grid over the bounds does not suit (several
+    parameters that move together); None: :func:`rig.diagnose.fit.grid_scan`."""
 
     def params(self, car: CarConfig) -> tuple[ParamSpec, ...]:
         return self.bounds(car)
@@ -109,14 +126,18 @@ def _corner_spec(type_name: str, corner: Any, **params: float) -> dict[str, Any]
     return {"type": type_name, "name": f"truth_{type_name}", "corner": corner, **params}
 
 
+def _add(car: CarConfig, *specs: dict[str, Any]) -> CarConfig:
+    return dataclasses.replace(car, elements=(*car.elements, *specs))
+
+
 def _arb(axle: str) -> Effect:
     attr = f"arb_{axle}_n_m_per_rad"
 
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
         nominal = getattr(car, attr)
-        wheel = car.corner(axle).wheel_rate_n_per_m * car.track_m(axle) ** 2 / 2  # springs' roll stiffness
+        wheel = car.corner(axle).wheel_rate_n_per_m * (car.track_m(axle) or 0.0) ** 2 / 2  # springs' roll
         span = max(nominal, wheel)
-        return (ParamSpec("delta_roll_n_m_per_rad", -nominal, 3.0 * span, 0.0, "N m/rad"),)
+        return (ParamSpec("delta_roll_n_m_per_rad", -nominal, 3.0 * span, 0.0, "N m/rad", lo_is_limit=False),)
 
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         spec = {
@@ -141,13 +162,14 @@ def _arb(axle: str) -> Effect:
         bounds=bounds,
         truth=truth,
         apply=apply,
+        applies=applies_to(kinds=("full7", "roll4"), axle=axle),
     )
 
 
 def _heave_spring(axle: str) -> Effect:
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
         rate = car.corner(axle).wheel_rate_n_per_m
-        return (ParamSpec("rate_n_per_m", 0.0, 4.0 * rate, 0.5 * rate, "N/m"),)
+        return (ParamSpec("rate_n_per_m", 0.0, 4.0 * rate, 0.5 * rate, "N/m", lo_is_limit=False),)
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
@@ -157,28 +179,23 @@ def _heave_spring(axle: str) -> Effect:
             "rate_n_per_m": max(float(v[0]), 1e-9),
         }
 
-    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
-        name = f"heave_spring_{axle}_{len(car.elements)}"
-        return dataclasses.replace(car, elements=(*car.elements, spec(v, name)))
-
     return Effect(
         name=f"heave_spring_{axle}",
         title=f"{axle} heave (third) spring",
         kind="linear",
         signature=(
-            "heave and pitch stiffer (the axle's bounce frequency up), roll FRF unchanged; "
+            "heave and pitch stiffer (the axle's bounce frequency up), roll and warp FRFs unchanged; "
             "the axle's loads and damper travels in heave/pitch change, not in roll"
         ),
         bounds=bounds,
         truth=lambda car, v: {"elements": [spec(v, f"truth_heave_spring_{axle}")]},
-        apply=apply,
+        apply=lambda car, v: _add(car, spec(v, f"heave_spring_{axle}_{len(car.elements)}")),
+        # one corner cannot tell a spring on the axle's mean travel from one on its own travel
+        applies=applies_to(kinds=("full7", "bounce_pitch", "roll4"), axle=axle),
     )
 
 
 def _wheel_rate(axle: str) -> Effect:
-    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
-        return (ParamSpec("rate_scale", 0.5, 1.8, 1.0, "1"),)
-
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         delta = (float(v[0]) - 1.0) * car.corner(axle).wheel_rate_n_per_m
         return {"elements": [_corner_spec(WheelRate.type_name, axle, rate_n_per_m=delta)]}
@@ -194,16 +211,14 @@ def _wheel_rate(axle: str) -> Effect:
             "the axle's ride (heave, pitch) and roll stiffness scale together: heave, pitch and roll "
             "frequencies move, the wheel-hop frequency barely"
         ),
-        bounds=bounds,
+        bounds=lambda car: (ParamSpec("rate_scale", 0.5, 1.8, 1.0, "1"),),
         truth=truth,
         apply=apply,
+        applies=applies_to(axle=axle),
     )
 
 
 def _damper_rate(axle: str) -> Effect:
-    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
-        return (ParamSpec("damper_scale", 0.3, 2.5, 1.0, "1"),)
-
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         delta = (float(v[0]) - 1.0) * car.corner(axle).damper_n_s_per_m
         return {"elements": [_corner_spec(SuspensionDamping.type_name, axle, c_n_s_per_m=delta)]}
@@ -219,9 +234,10 @@ def _damper_rate(axle: str) -> Effect:
             "the axle's damping scales, signed: body-mode peaks (heave, pitch, that axle's roll share) lower "
             "and wider with more damping, higher and narrower with less; frequencies barely move"
         ),
-        bounds=bounds,
+        bounds=lambda car: (ParamSpec("damper_scale", 0.3, 2.5, 1.0, "1"),),
         truth=truth,
         apply=apply,
+        applies=applies_to(axle=axle),
     )
 
 
@@ -245,6 +261,7 @@ def _unsprung(axle: str) -> Effect:
             "elements": [_corner_spec(UnsprungMassDelta.type_name, axle, mass_kg=float(v[0]))]
         },
         apply=apply,
+        applies=applies_to(axle=axle, wheel=True),
     )
 
 
@@ -252,7 +269,7 @@ def _tyre_damping(axle: str) -> Effect:
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
         cc = car.corner(axle)
         crit = 2 * math.sqrt((cc.tyre_k_n_per_m or 1.0) * (cc.unsprung_kg or 1.0))
-        return (ParamSpec("delta_c_n_s_per_m", -cc.tyre_c_n_s_per_m, 0.5 * crit, 0.0, "N s/m"),)
+        return (ParamSpec("delta_c_n_s_per_m", -cc.tyre_c_n_s_per_m, 0.5 * crit, 0.0, "N s/m", False),)
 
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
         return car.with_corner(axle, tyre_c_n_s_per_m=car.corner(axle).tyre_c_n_s_per_m + float(v[0]))
@@ -270,56 +287,22 @@ def _tyre_damping(axle: str) -> Effect:
             "elements": [_corner_spec(TyreDamping.type_name, axle, c_n_s_per_m=float(v[0]))]
         },
         apply=apply,
+        applies=applies_to(axle=axle, wheel=True),
     )
 
 
-def friction_c_eq(force_n: float, smoothing_m_per_s: float, sigma_v: float) -> float:
-    """Statistical (Booton) linearisation of ``F tanh(v / v0)`` under Gaussian velocity: ``E[dF/dv]``."""
-    v0 = smoothing_m_per_s
-    u = np.linspace(-25.0, 25.0, 2001)  # the derivative lives within a few v0 of zero
-    dens = np.exp(-0.5 * (u * v0 / sigma_v) ** 2) / (math.sqrt(2 * math.pi) * sigma_v)
-    return float(force_n * np.trapezoid(np.cosh(u) ** -2 * dens, u))
-
-
-def _q(x: float) -> float:
-    return 0.5 * math.erfc(x / math.sqrt(2))
-
-
-def _per_corner(
-    car: CarConfig,
-    axle: str,
-    stats: Mapping[str, tuple[float, float]],
-    fn: Callable[[str, float, float], dict],
-) -> CarConfig:
-    specs = []
-    for c in AXLE_CORNERS[axle]:
-        sx, sv = stats.get(c, (0.0, 0.0))
-        if sx > 0 and sv > 0:
-            specs.append({"name": f"lin_{c}_{len(car.elements)}_{len(specs)}", "corner": c, **fn(c, sx, sv)})
-    return dataclasses.replace(car, elements=(*car.elements, *specs))
+FRICTION_SMOOTHING_M_PER_S = 0.005
+"""The friction effect's smoothing velocity ``v0`` (``F tanh(v / v0)``): below what a damper pot resolves."""
 
 
 def _friction(axle: str) -> Effect:
-    v0 = 0.005
-
-    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
-        return _per_corner(
-            car,
-            axle,
-            stats,
-            lambda c, sx, sv: {
-                "type": SuspensionDamping.type_name,
-                "c_n_s_per_m": friction_c_eq(v[0], v0, sv),
-            },
-        )
-
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
             "type": Friction.type_name,
             "name": name,
             "corner": axle,
-            "force_n": float(v[0]),
-            "smoothing_m_per_s": v0,
+            "force_n": max(float(v[0]), 0.0),
+            "smoothing_m_per_s": FRICTION_SMOOTHING_M_PER_S,
         }
 
     return Effect(
@@ -327,38 +310,25 @@ def _friction(axle: str) -> Effect:
         title=f"{axle} suspension Coulomb friction (smoothed, at the damper)",
         kind="nonlinear",
         signature=(
-            "extra damping that falls with amplitude (equivalent c = E[dF/dv] ~ F sqrt(2/pi) / sigma_v): the "
-            "axle's body-mode peaks lower at small inputs, close to nominal at large ones"
+            "extra damping that falls with amplitude (equivalent c ~ F sqrt(2/pi) / sigma_v): the axle's "
+            "body-mode peaks lower at small inputs, close to nominal at large ones"
         ),
-        bounds=lambda car: (ParamSpec("force_n", 0.0, 300.0, 20.0, "N"),),
+        bounds=lambda car: (ParamSpec("force_n", 0.0, 300.0, 20.0, "N", lo_is_limit=False),),
         truth=lambda car, v: {"elements": [spec(v, f"truth_friction_{axle}")]},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"friction_{axle}_{len(car.elements)}"))
-        ),
-        linearise=linearise,
+        apply=lambda car, v: _add(car, spec(v, f"friction_{axle}_{len(car.elements)}")),
+        signatures=("amplitude",),
+        applies=applies_to(axle=axle),
     )
 
 
 def _digressive(axle: str) -> Effect:
-    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
-        c0 = car.corner(axle).damper_n_s_per_m
-        return _per_corner(
-            car,
-            axle,
-            stats,
-            lambda c, sx, sv: {
-                "type": SuspensionDamping.type_name,
-                "c_n_s_per_m": -(1 - v[1]) * c0 * 2 * _q(v[0] / sv),
-            },
-        )
-
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
             "type": DigressiveDamper.type_name,
             "name": name,
             "corner": axle,
             "knee_m_per_s": max(float(v[0]), 1e-6),
-            "high_slope_ratio": float(v[1]),
+            "high_slope_ratio": max(float(v[1]), 0.0),
         }
 
     return Effect(
@@ -374,28 +344,20 @@ def _digressive(axle: str) -> Effect:
             ParamSpec("high_slope_ratio", 0.0, 1.0, 0.5, "1"),
         ),
         truth=lambda car, v: {"elements": [spec(v, f"truth_digressive_{axle}")]},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"digressive_damper_{axle}_{len(car.elements)}"))
-        ),
-        linearise=linearise,
+        apply=lambda car, v: _add(car, spec(v, f"digressive_damper_{axle}_{len(car.elements)}")),
+        signatures=("amplitude",),
+        applies=applies_to(axle=axle),
     )
 
 
 def _asymmetry(axle: str) -> Effect:
-    def linearise(car: CarConfig, v: Sequence[float], stats: Mapping[str, tuple[float, float]]) -> CarConfig:
-        return _per_corner(
-            car,
-            axle,
-            stats,
-            lambda c, sx, sv: {"type": SuspensionDamping.type_name, "c_n_s_per_m": 0.5 * (v[0] + v[1])},
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        c0 = car.corner(axle).damper_n_s_per_m
+        # either coefficient may take the corner's damper down to zero in its direction
+        return (
+            ParamSpec("bump_n_s_per_m", -c0, 1.5 * c0, 0.0, "N s/m"),
+            ParamSpec("rebound_n_s_per_m", -c0, 1.5 * c0, 0.0, "N s/m"),
         )
-
-    def dc_force(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, float]:
-        # E[c_b v+ + c_r v-] for v ~ N(0, sigma_v^2): (c_b - c_r) sigma_v / sqrt(2 pi)
-        stats = meas.stats
-        return {
-            c: (v[0] - v[1]) * stats[c][1] / math.sqrt(2 * math.pi) for c in AXLE_CORNERS[axle] if c in stats
-        }
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
@@ -408,41 +370,55 @@ def _asymmetry(axle: str) -> Effect:
 
     return Effect(
         name=f"damper_asymmetry_{axle}",
-        title=f"{axle} damper bump/rebound asymmetry (extra bump and rebound coefficients at the damper)",
+        title=f"{axle} damper bump/rebound asymmetry (bump and rebound coefficients added at the damper)",
         kind="nonlinear",
         signature=(
-            "the FRFs see the mean of the extra bump and rebound damping; the difference jacks the car: the "
-            "axle's mean damper travel moves off static (down with more rebound), with even harmonics"
+            "the FRFs see the mean of the bump and rebound changes; their difference jacks the car: the "
+            "axle's mean damper travel moves off static (down with more rebound than bump), with even "
+            "harmonics"
         ),
-        bounds=lambda car: (
-            ParamSpec("bump_n_s_per_m", 0.0, 1.5 * car.corner(axle).damper_n_s_per_m, 0.0, "N s/m"),
-            ParamSpec("rebound_n_s_per_m", 0.0, 1.5 * car.corner(axle).damper_n_s_per_m, 0.0, "N s/m"),
-        ),
+        bounds=bounds,
         truth=lambda car, v: {"elements": [spec(v, f"truth_asymmetry_{axle}")]},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"damper_asymmetry_{axle}_{len(car.elements)}"))
-        ),
-        linearise=linearise,
-        dc_force=dc_force,
+        apply=lambda car, v: _add(car, spec(v, f"damper_asymmetry_{axle}_{len(car.elements)}")),
+        signatures=("jacking",),
+        applies=applies_to(axle=axle),
     )
 
 
-ACC_FAMILIES = ("acc_sprung", "acc_unsprung")
+SENSOR_LATENCY_FAMILIES = {
+    "latency_s": ("acc_sprung", "acc_unsprung"),
+    "damper_latency_s": ("damper",),
+    "load_latency_s": ("load",),
+    "gyro_latency_s": ("gyro",),
+}
+"""The latency effect's parameters (the accelerometers' first, as before the other families had theirs)
+and the role families (rig.core.sensors.ROLE_FAMILIES) each delays."""
+LATENCY_MAX_S = 0.03
 
 
 def _latency() -> Effect:
+    def families(v: Sequence[float]) -> dict[str, float]:
+        return {
+            fam: float(t) for t, fams in zip(v, SENSOR_LATENCY_FAMILIES.values(), strict=True) for fam in fams
+        }
+
     return Effect(
         name="sensor_latency",
-        title="accelerometer latency (sprung and unsprung)",
+        title="sensor latency per channel family (accelerometers, damper pots, load cells, gyros)",
         kind="sensor",
         signature=(
-            "accelerometer FRFs lag by a phase growing linearly with frequency (2 pi f tau), magnitudes "
-            "unchanged; load cell and damper channels unaffected"
+            "each family's FRFs lag by a phase growing linearly with frequency (2 pi f tau, its own tau), "
+            "magnitudes unchanged; the wheelpan reference is the time base"
         ),
-        bounds=lambda car: (ParamSpec("latency_s", 0.0, 0.05, 0.002, "s"),),
-        truth=lambda car, v: {"sensors": {fam: {"latency_s": float(v[0])} for fam in ACC_FAMILIES}},
+        bounds=lambda car: tuple(
+            ParamSpec(name, 0.0, LATENCY_MAX_S, 0.0, "s", lo_is_limit=False)
+            for name in SENSOR_LATENCY_FAMILIES
+        ),
+        truth=lambda car, v: {"sensors": {fam: {"latency_s": t} for fam, t in families(v).items() if t > 0}},
         apply=lambda car, v: car,
-        sensor=lambda v: {fam: (1.0, float(v[0])) for fam in ACC_FAMILIES},
+        sensor=lambda v: {fam: (1.0, t) for fam, t in families(v).items()},
+        # one delay for all families first; the fit then frees each
+        scan=lambda car: [[t] * len(SENSOR_LATENCY_FAMILIES) for t in np.arange(0.0, LATENCY_MAX_S, 0.0025)],
     )
 
 
@@ -453,7 +429,7 @@ def _acc_gain() -> Effect:
         kind="sensor",
         signature=(
             "every sprung-acceleration FRF (heave, pitch, roll, corners) off by one constant factor at all "
-            "frequencies, phase unchanged; loads, dampers and unsprung accelerometers agree"
+            "frequencies, phase unchanged; loads, dampers, gyros and unsprung accelerometers agree"
         ),
         bounds=lambda car: (ParamSpec("gain", 0.5, 1.5, 1.0, "1"),),
         truth=lambda car, v: {"sensors": {"acc_sprung": {"gain": float(v[0])}}},
@@ -473,9 +449,7 @@ def _chassis_torsion() -> Effect:
     def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
         if float(v[0]) <= 1e-9:  # k_t > 1e9 N m/rad: rigid
             return car
-        return dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"chassis_torsion_{len(car.elements)}"))
-        )
+        return _add(car, spec(v, f"chassis_torsion_{len(car.elements)}"))
 
     return Effect(
         name="chassis_torsion",
@@ -486,60 +460,23 @@ def _chassis_torsion() -> Effect:
             "second peak, roll frequency slightly down); front and rear body roll differ, so the warp "
             "(diagonal) response grows; heave and pitch unchanged"
         ),
-        bounds=lambda car: (ParamSpec("compliance_rad_per_n_m", 0.0, 1.0 / k_min, 0.0, "rad/(N m)"),),
+        bounds=lambda car: (ParamSpec("compliance_rad_per_n_m", 0.0, 1.0 / k_min, 0.0, "rad/(N m)", False),),
         truth=lambda car, v: {"elements": [spec(v, "truth_chassis_torsion")]} if float(v[0]) > 1e-9 else {},
         apply=apply,
+        applies=applies_to(kinds=("full7",)),
     )
 
 
 # ------------------------------------------------------------------ bump stop, inertia, aero, tyre lift-off
 
 
-def _phi(x: float) -> float:
-    return math.exp(-0.5 * x * x) / math.sqrt(2 * math.pi)
-
-
-def bump_stop_k_eq(gap_m: float, rate_n_per_m: float, sigma_x: float) -> float:
-    """Closed form of :func:`bump_stop_equivalent` for Gaussian travel ``x ~ N(0, s^2)``:
-    ``E[dF/dx] = k Q(g / s)`` (the fraction of time on the stop)."""
-    return rate_n_per_m * _q(gap_m / sigma_x) if sigma_x > 0 else 0.0
-
-
-def bump_stop_mean_force(gap_m: float, rate_n_per_m: float, sigma_x: float) -> float:
-    """``E[k max(x - g, 0)] = k (s phi(g / s) - g Q(g / s))`` for ``x ~ N(0, s^2)`` (N, pushes the car up)."""
-    if sigma_x <= 0:
-        return 0.0
-    z = gap_m / sigma_x
-    return rate_n_per_m * (sigma_x * _phi(z) - gap_m * _q(z))
-
-
-def bump_stop_equivalent(gap_m: float, rate_n_per_m: float, travel_m: np.ndarray) -> tuple[float, float]:
-    """Equivalent linearisation of a bump stop ``F = k max(x - g, 0)`` over a recorded damper travel ``x``
-    (m about static, compression positive): the least-squares rate ``E[F x'] / E[x'^2]`` (``x'`` = x minus
-    its mean; Caughey's criterion, = ``E[dF/dx]`` for Gaussian travel) and the mean force ``E[F]``. The
-    recorded travel, not a Gaussian of its RMS: the stop itself narrows the compression side."""
-    x = np.asarray(travel_m, float)
-    f = rate_n_per_m * np.maximum(x - gap_m, 0.0)
-    xc = x - np.mean(x)
-    return float(np.mean(f * xc) / max(float(np.mean(xc * xc)), 1e-30)), float(np.mean(f))
-
-
 def _bump_stop(axle: str) -> Effect:
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
         k = car.corner(axle).spring_n_per_m
         return (
-            ParamSpec("gap_m", 0.0, 0.008, 0.002, "m"),
-            ParamSpec("rate_n_per_m", 0.0, 6.0 * k, 1.5 * k, "N/m"),
+            ParamSpec("gap_m", 0.0, 0.008, 0.002, "m", lo_is_limit=False),
+            ParamSpec("rate_n_per_m", 0.0, 6.0 * k, 1.5 * k, "N/m", lo_is_limit=False),
         )
-
-    def travels(meas: Any) -> dict[str, np.ndarray]:
-        return {c: meas.signals[f"damper_{c}"] for c in AXLE_CORNERS[axle] if f"damper_{c}" in meas.signals}
-
-    def feedback(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, np.ndarray]:
-        return {f"damper_{c}": v[1] * np.maximum(x - v[0], 0.0) for c, x in travels(meas).items()}
-
-    def dc_force(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, float]:
-        return {c: bump_stop_equivalent(v[0], v[1], x)[1] for c, x in travels(meas).items()}
 
     def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
@@ -555,20 +492,15 @@ def _bump_stop(axle: str) -> Effect:
         title=f"{axle} bump stop or packer (gap from static ride height and rate, at the damper)",
         kind="nonlinear",
         signature=(
-            "stiffening only in high-amplitude sessions (equivalent rate k Q(gap / sigma_x): the axle's "
-            "bounce frequency up and the FRFs differ between amplitudes), the axle's mean damper travel "
-            "pushed into rebound (E[F] = k (s phi - g Q)) with even harmonics; small-amplitude sessions "
-            "nominal"
+            "stiffening only in high-amplitude sessions (the axle's bounce frequency up and the FRFs differ "
+            "between amplitudes, equivalent rate k Q(gap / sigma_x) for Gaussian travel), the axle's mean "
+            "damper travel pushed into rebound, with even harmonics; small-amplitude sessions nominal"
         ),
         bounds=bounds,
         truth=lambda car, v: {"elements": [spec(v, f"truth_bump_stop_{axle}")]},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"bump_stop_{axle}_{len(car.elements)}"))
-        ),
-        session=lambda car, v, meas: car,  # all of the stop's force is in ``feedback``
-        dc_force=dc_force,
-        feedback=feedback,
+        apply=lambda car, v: _add(car, spec(v, f"bump_stop_{axle}_{len(car.elements)}")),
         signatures=("amplitude", "jacking"),
+        applies=applies_to(axle=axle),
     )
 
 
@@ -596,24 +528,24 @@ def _inertia(dof: str) -> Effect:
         bounds=lambda car: (ParamSpec("scale", 0.6, 1.6, 1.0, "1"),),
         truth=truth,
         apply=lambda car, v: dataclasses.replace(car, **{attr: (getattr(car, attr) or 0.0) * float(v[0])}),
+        applies=applies_to(kinds=("full7", "bounce_pitch") if dof == "pitch" else ("full7", "roll4")),
     )
 
 
 def _aero(axle: str) -> Effect:
-    def spec(v: Sequence[float], name: str, f_lin: float = 0.0) -> dict[str, Any]:
+    def spec(v: Sequence[float], name: str) -> dict[str, Any]:
         return {
             "type": AeroRideHeight.type_name,
             "name": name,
             "axle": axle,
             "sensitivity_per_m": float(v[0]),
-            "linear_downforce_n": float(f_lin),
         }
 
-    def session(car: CarConfig, v: Sequence[float], meas: Any) -> CarConfig:
-        f0 = sum(float(meas.aero_n.get(a, 0.0)) for a in axle_actuators(car, axle))
-        return dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"lin_aero_{len(car.elements)}", f0))
-        )
+    base = applies_to(kinds=("full7", "bounce_pitch", "roll4"), axle=axle)
+
+    def applies(car: CarConfig, kind: str, corners: tuple[str, ...]) -> str | None:
+        why = base(car, kind, corners)
+        return why or (None if axle_actuators(car, axle) else f"the car has no {axle} aero actuator")
 
     return Effect(
         name=f"aero_ride_height_{axle}",
@@ -627,29 +559,22 @@ def _aero(axle: str) -> Effect:
         ),
         bounds=lambda car: (ParamSpec("sensitivity_per_m", -50.0, 80.0, 0.0, "1/m"),),
         truth=lambda car, v: {"elements": [spec(v, f"truth_aero_{axle}")]},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, spec(v, f"aero_ride_height_{axle}_{len(car.elements)}"))
-        ),
-        session=session,
+        apply=lambda car, v: _add(car, spec(v, f"aero_ride_height_{axle}_{len(car.elements)}")),
         signatures=("aero",),
+        applies=applies,
     )
 
 
-UNLOADED_BAND = 0.03
-"""Load-cell samples within this fraction of the static load above the record's floor count as in the air."""
-CLIPPED_FRACTION = 0.005
-"""A contact load piled up at its floor this often (rig.diagnose.measure.unloaded_fraction) is clipped."""
-
-
-def car_to_key(car: CarConfig) -> tuple:
-    """A hashable identity of the car's masses and geometry (what its static corner loads depend on)."""
-    return (car.name, car.sprung_kg, car.a_m, car.b_m, *(car.corner(c).unsprung_kg for c in AXLE_CORNERS))
-
-
-def _static_loads(car: CarConfig) -> dict[str, float]:
+def static_corner_loads(car: CarConfig) -> dict[str, float]:
+    """Static contact-patch load per corner (N) of the car's richest model kind (a quarter-only car: its
+    one corner, as each of fl..rr)."""
+    from rig.core.corners import CORNERS
     from rig.model import build_model
 
-    return build_model(car, "full7").static_corner_loads_n()
+    if car.quarter_only:
+        return {c: build_model(car, "quarter", corner=c).static_corner_loads_n()[c] for c in CORNERS}
+    kind = next(k for k in ("full7", "bounce_pitch", "roll4") if k in car.kinds)
+    return build_model(car, kind).static_corner_loads_n()
 
 
 def _liftoff(axle: str) -> Effect:
@@ -657,61 +582,22 @@ def _liftoff(axle: str) -> Effect:
     (1: contact is lost when the total load reaches zero; less: the tyre unloads earlier, e.g. a static load
     below the model's). What the data identify: the preload, from the level of the floor the load cell sits
     on while the tyre is in the air (the fit compares the hypothesised floor with the recorded one through
-    the FRFs). What they cannot: the tyre's law while in the air (no contact), and, in sessions where the
-    tyre leaves the ground, a tyre rate or damping error of that corner (its contact force is taken from
-    the load cell there); a preload at which no session lifts off is not identifiable at all (the effect
-    is then not a candidate: no clipped load)."""
-
-    def preloads(car: CarConfig, v: Sequence[float]) -> dict[str, float]:
-        static = _static_loads(car)
-        return {c: max(float(v[0]), 1e-3) * static[c] for c in AXLE_CORNERS[axle] if c in static}
+    the FRFs, rig.diagnose.fit). What they cannot: the tyre's law while in the air (no contact), and, in
+    sessions where the tyre leaves the ground, a tyre rate or damping error of that corner (its contact
+    force is taken from the load cell there); a preload at which no session lifts off is not identifiable
+    at all (the effect is then not a candidate: no clipped load)."""
 
     def spec(car: CarConfig, v: Sequence[float], name: str) -> list[dict[str, Any]]:
+        static = static_corner_loads(car)
         return [
-            {"type": TyreLiftoff.type_name, "name": f"{name}_{c}", "corner": c, "preload_n": f0}
-            for c, f0 in preloads(car, v).items()
+            {
+                "type": TyreLiftoff.type_name,
+                "name": f"{name}_{c}",
+                "corner": c,
+                "preload_n": max(float(v[0]), 1e-3) * static[c],
+            }
+            for c in AXLE_CORNERS[axle]
         ]
-
-    def in_air(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, tuple[np.ndarray, float, float]]:
-        """Per corner of the axle whose load record sits on a floor in this session (rig.diagnose.measure
-        ``unloaded``): (samples on the floor, static load, hypothesised preload)."""
-        key = ("static_loads", car_to_key(car))
-        if key not in meas.cache:
-            meas.cache[key] = _static_loads(car)
-        static = meas.cache[key]
-        out = {}
-        for c in AXLE_CORNERS[axle]:
-            if meas.unloaded.get(c, 0.0) > CLIPPED_FRACTION and c in static:
-                load = np.asarray(meas.signals[f"load_{c}"], float)
-                air = load <= float(np.min(load)) + UNLOADED_BAND * static[c]
-                out[c] = (air, static[c], max(float(v[0]), 1e-3) * static[c])
-        return out
-
-    def session(car: CarConfig, v: Sequence[float], meas: Any) -> CarConfig:
-        specs: list[dict[str, Any]] = []
-        for c in in_air(car, v, meas):
-            cc, name = car.corner(c), f"lin_liftoff_{c}_{len(car.elements)}"
-            specs += [
-                {
-                    "type": TyreRate.type_name,
-                    "name": f"{name}_k",
-                    "corner": c,
-                    "rate_n_per_m": -cc.tyre_k_n_per_m,
-                },
-                {
-                    "type": TyreDamping.type_name,
-                    "name": f"{name}_c",
-                    "corner": c,
-                    "c_n_s_per_m": -cc.tyre_c_n_s_per_m,
-                },
-            ]
-        return dataclasses.replace(car, elements=(*car.elements, *specs))
-
-    def feedback(car: CarConfig, v: Sequence[float], meas: Any) -> dict[str, np.ndarray]:
-        out = {}
-        for c, (air, static, f0) in in_air(car, v, meas).items():
-            out[f"tyre_{c}"] = np.where(air, -f0, np.asarray(meas.signals[f"load_{c}"], float) - static)
-        return out
 
     return Effect(
         name=f"tyre_liftoff_{axle}",
@@ -725,12 +611,9 @@ def _liftoff(axle: str) -> Effect:
         ),
         bounds=lambda car: (ParamSpec("preload_fraction", 0.2, 1.5, 1.0, "1"),),
         truth=lambda car, v: {"elements": spec(car, v, f"truth_liftoff_{axle}")},
-        apply=lambda car, v: dataclasses.replace(
-            car, elements=(*car.elements, *spec(car, v, f"tyre_liftoff_{axle}_{len(car.elements)}"))
-        ),
-        session=session,
-        feedback=feedback,
+        apply=lambda car, v: _add(car, *spec(car, v, f"tyre_liftoff_{axle}_{len(car.elements)}")),
         signatures=("clipping",),
+        applies=applies_to(axle=axle, wheel=True),
     )
 
 
@@ -782,15 +665,3 @@ def with_truth(car: CarConfig, hidden: Sequence[tuple[str, Sequence[float]]]) ->
     if sensors:
         truth["sensors"] = sensors
     return dataclasses.replace(car, truth=truth or None)
-
-
-def sensor_factor(
-    corrections: Mapping[str, tuple[float, float]], channel: str, f_hz: np.ndarray
-) -> np.ndarray | float:
-    """Gain x exp(-j w tau) of the sensor corrections that apply to a derived channel (1 if none)."""
-    fam = "acc_sprung" if channel in ("heave_acc", "pitch_acc", "roll_acc") else channel.rsplit("_", 1)[0]
-    factor: np.ndarray | float = 1.0
-    for prefix, (gain, tau) in corrections.items():
-        if fam == prefix:
-            factor = factor * gain * np.exp(-2j * np.pi * np.asarray(f_hz) * tau)
-    return factor

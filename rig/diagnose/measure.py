@@ -1,17 +1,33 @@
 """Measured FRFs of the sessions a diagnosis runs on, with their noise floor, and the model's twins.
 
-Per session: the H1 FRFs of the derived channels (rig.analysis.frf: body heave/pitch/roll, unsprung
-accelerations, contact-patch loads, damper velocities) against the most driven wheelpan, the input weights
-``G_rc / G_rr`` of the other wheelpans (so the model prediction is ``sum_c H_yc w_c``, rig.analysis.compare),
-and the noise floor from the coherence: the H1 estimate's relative standard deviation in magnitude (and its
-phase standard deviation in radians) is (Bendat & Piersol)
+Per session: the model kind that the car file and the recorded wheelpans allow (:func:`model_kind`:
+quarter car, bounce-pitch half car, roll plane or 7-DoF), then the H1 FRFs of the derived channels
+(rig.analysis.frf: body heave/pitch/roll, the gyros' pitch and roll, unsprung accelerations,
+contact-patch loads, damper velocities; a quarter car's body accelerometer) against the most driven
+wheelpan, each paired with the output of that model kind that predicts it, the input weights
+``G_rc / G_rr`` of the other wheelpans (so the model prediction is ``sum_c H_yc w_c``,
+rig.analysis.compare), and the noise floor from the coherence: the H1 estimate's relative standard
+deviation in magnitude (and its phase standard deviation in radians) is (Bendat & Piersol)
 
     sigma = sqrt((1 - gamma^2) / (2 n_d gamma^2)),
 
 with ``n_d`` the number of independent averages: Welch blocks overlapping by 75 % with a Hann window are
 not independent; their variance is that of ``n_d ~= 0.53 n_avg`` blocks (Welch 1967; checked on the null
 sessions of tests/test_diagnose_workflow.py, where the normalised residual of the true model has unit
-variance). A floor ``sigma_min`` stands for what the estimator cannot resolve (leakage, quantisation).
+variance). What the estimator cannot resolve adds in quadrature: a relative floor ``SIGMA_MIN``
+(quantisation, the differentiators) and the Welch estimate's resolution bias, which grows as the line
+spacing over the frequency squared (Bendat & Piersol 8.5: a smoothed spectrum is biased by about
+``B_e^2 G'' / (24 G)``, ``B_e`` = 1.5 line spacings for a Hann window; for a spectrum ``G ~ f^-k`` that
+is ``0.09 k (k + 1) (df / f)^2``, and H1 sees the difference of its output's and input's bias:
+``LEAKAGE (df / f)^2``; ``SIGMA_MIN`` and ``LEAKAGE`` calibrated on the null sessions of
+tests/test_diagnose_workflow.py, where the true model's chi2 per residual is then 0.75-1.1 in every 2 Hz
+band from 0.75 to 22 Hz):
+
+    sigma_total = sqrt(sigma^2 + SIGMA_MIN^2 + (LEAKAGE (df / f)^2)^2).
+The band is where the reference wheelpan is driven: from ``f_min_hz`` up to the last line whose input
+velocity PSD is within ``EXCITED_INPUT`` of its peak (at most ``f_max_hz`` and 0.4 of the sample rate),
+less the two lines the Hann window's main lobe carries across a sharp band edge, so the wheel-hop modes
+take part whenever the rig drives them.
 
 Road sessions: when the moving wheelpans are not fully coherent with each other (independent left and
 right tracks, rig.analysis.frf.inputs_fully_coherent), a single-input H1 against one of them blames the
@@ -35,10 +51,15 @@ null road sessions of tests/test_diagnose_road.py the true model's chi2 per resi
 with only the front wheelpans driven, full rank; a single-input heave session at the road's 0.11 m/s RMS
 gives 0.56-0.79), the unexplained ``1 - gamma^2`` holding more than the sensor noise at these input
 levels; rig.diagnose.fit therefore does not read chi2 / N below 1 of such a session as the noise floor.
+
+Model kinds with tied wheels (bounce-pitch: left and right of an axle; roll plane: front and rear of a
+side) have one road input per group: a group's input is the mean of its recorded wheelpans (a half-car
+rig records one per axle, a four-post rig driving a half-car model records both, equal).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -59,27 +80,92 @@ from rig.analysis.frf import (
     frf_specs,
     shown_frf,
 )
-from rig.analysis.pipeline import body_geometry, input_weights, road_inputs, wheelpan_inputs
+from rig.analysis.pipeline import body_geometry, road_inputs, wheelpan_inputs
 from rig.analysis.reader import Session
+from rig.core.corners import CORNERS
 from rig.core.results import jsonable
-from rig.diagnose.effects import sensor_factor
 from rig.errors import ConfigError
-from rig.model import CarConfig, Model
+from rig.model import CarConfig, Model, build_model
 from rig.model.frf import NAMED_INPUTS
 from rig.model.frf import frf as model_frf
 
 FIT_FRFS = ("heave", "pitch", "roll", "unsprung_", "cp_load_", "damper_vel_")
+"""The FRFs a diagnosis fits (by name prefix), besides the gyro rows; a quarter car's body is its corner's
+sprung accelerometer (``sprung_<c>``)."""
+GYRO_SPECS = (
+    FrfSpec("pitch_rate", "gyro_pitch", 1, 0, 0, "rad/m", "pitch (gyro) / input", "theta_p", 0),
+    FrfSpec("roll_rate", "gyro_roll", 1, 0, 0, "rad/m", "roll (gyro) / input", "theta_r", 0),
+)
+"""The pitch and roll gyros as FRFs (rad/s measured, shown as rad per m of input like the
+accelerometer-derived pitch and roll)."""
 OVERLAP_EFFICIENCY = 0.53
-SIGMA_MIN = 0.01
+SIGMA_MIN = 0.005
+LEAKAGE = 0.5
 EXCITED_COHERENCE = 0.7
 """An FRF takes part only if its median coherence in band reaches this (a roll test's heave FRF does not)."""
-DIAGNOSE_FRF = FrfOptions(block_s=4.0, f_min_hz=0.75, f_max_hz=20.0, coherence_min=0.8)
+EXCITED_INPUT = 0.01
+"""The band ends where the reference input's velocity PSD falls below this fraction of its peak."""
+DIAGNOSE_FRF = FrfOptions(block_s=4.0, f_min_hz=0.75, f_max_hz=45.0, coherence_min=0.8)
+FAMILY_OF_CHANNEL = (
+    (("heave_acc", "pitch_acc", "roll_acc", "acc_sprung_"), "acc_sprung"),
+    (("acc_unsprung_",), "acc_unsprung"),
+    (("cp_load_",), "load"),
+    (("damper_",), "damper"),
+    (("gyro_",), "gyro"),
+)
+"""Derived channel (by prefix) -> the role family of the sensors it comes from (rig.core.sensors)."""
+KIND_PREFERENCE = {
+    1: ("quarter",),
+    "side": ("bounce_pitch", "full7"),
+    "axle": ("roll4", "full7"),
+    4: ("full7", "bounce_pitch", "roll4"),
+}
+"""Model kinds by the recorded wheelpans, most fitting first: one wheelpan (a quarter-car rig), a front
+and a rear one (a half-car rig: left and right tied), a left and a right one (a roll-plane rig), or more."""
+
+
+def channel_family(channel: str) -> str:
+    """The role family (``acc_sprung``, ``acc_unsprung``, ``load``, ``damper``, ``gyro``) of a derived
+    channel, whose sensor corrections (gain, latency) apply to it."""
+    for prefixes, family in FAMILY_OF_CHANNEL:
+        if channel.startswith(prefixes):
+            return family
+    raise ConfigError(f"channel {channel!r}: no sensor family")
+
+
+def model_kind(car: CarConfig, roles: Sequence[str], *, source: str = "") -> tuple[str, str]:
+    """(model kind, corner) a session of these ``roles`` is diagnosed with: the first kind of
+    :data:`KIND_PREFERENCE` for its recorded wheelpans that the car file supports; ``corner`` is a quarter
+    car's (the recorded wheelpan's, else ``fl``). ConfigError (one line) when the car supports none."""
+    corners = sorted({r.rsplit("_", 1)[-1] for r in wheelpan_inputs(roles)}, key=CORNERS.index)
+    if not corners:
+        raise ConfigError(
+            f"{source or car.path}: no wheelpan input channels (wheelpan_<c> or cmd_wheelpan_<c>)"
+        )
+    if car.quarter_only:
+        return "quarter", corners[0]
+    if len(corners) == 1:
+        prefer = KIND_PREFERENCE[1]
+    elif len(corners) == 2 and corners[0][1] == corners[1][1]:
+        prefer = KIND_PREFERENCE["side"]
+    elif len(corners) == 2 and corners[0][0] == corners[1][0]:
+        prefer = KIND_PREFERENCE["axle"]
+    else:
+        prefer = KIND_PREFERENCE[4]
+    kind = next((k for k in prefer if k in car.kinds), None)
+    if kind is None:
+        raise ConfigError(
+            f"{car.path}: kind: this car supports {', '.join(car.kinds)}; sessions with wheelpans at "
+            f"{', '.join(corners)} need {' or '.join(prefer)}"
+        )
+    return kind, corners[0]
 
 
 @dataclass
 class SessionFrfs:
     """One session's measured FRFs (``h``, ``coherence``, ``sigma``: (n_frf, freq)) and input weights
-    (model input -> ``(freq,)``, or ``(n_frf, freq)`` per row for a multi-input estimate)."""
+    (model input -> ``(freq,)``, or ``(n_frf, freq)`` per row for a multi-input estimate), with the model
+    kind (and a quarter car's corner) it is compared with."""
 
     name: str
     f_hz: np.ndarray
@@ -92,14 +178,15 @@ class SessionFrfs:
     reference: str
     n_averages: int
     input_rms_m_per_s: float
-    stats: dict[str, tuple[float, float]] = field(default_factory=dict)
     dc: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """Per corner with a damper pot: its mean travel about static and the standard error
+    (:func:`damper_mean`)."""
     signals: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     fs_hz: float = 0.0
     aero_n: dict[str, float] = field(default_factory=dict)
     """Mean commanded aero force per actuator (N, ``cmd_aero_<actuator>``): the plan's static aero load."""
     cache: dict = field(repr=False, compare=False, default_factory=dict)
-    """Per-session work of the fit (:func:`input_frf`)."""
+    """Per-session work of the fit (:func:`input_frf`, the model's predictions)."""
     unloaded: dict[str, float] = field(default_factory=dict)
     """Per corner with a load cell: fraction of samples piled up at the load's floor, the tyre in the air
     (:func:`unloaded_fraction`)."""
@@ -110,10 +197,66 @@ class SessionFrfs:
     """Multi-input estimate: per FRF row, its column (index into ``inputs``)."""
     dependent: tuple[str, ...] = ()
     """Multi-input estimate: the wheelpan roles that follow the selected ones (``T``)."""
+    kind: str = "full7"
+    """The model kind of this session (:func:`model_kind`)."""
+    corner: str = "fl"
+    """A quarter car's corner."""
 
     @property
     def names(self) -> list[str]:
         return [s.name for s in self.specs]
+
+    @property
+    def families(self) -> list[str]:
+        """Per FRF row, the sensor family of its output channel (:func:`channel_family`)."""
+        return [channel_family(s.channel) for s in self.specs]
+
+    def model(self, car: CarConfig) -> Model:
+        """``car``'s model of this session's kind."""
+        return build_model(car, self.kind, corner=self.corner)
+
+
+def corner_group(model: Model, corner: str) -> str | None:
+    """The wheelpan input group that carries ``corner`` in ``model``'s kind (the corner itself, its axle
+    in a bounce-pitch model, its side in a roll-plane model; None: not in the model)."""
+    axle = "front" if corner[0] == "f" else "rear"
+    return next((g for g in (corner, axle, _side(corner)) if f"zr_{g}" in model.input_names), None)
+
+
+def _model_spec(spec: FrfSpec, model: Model) -> FrfSpec | None:
+    """``spec`` with its model twin renamed to the output of ``model``'s kind that predicts it (a tied
+    wheel's acceleration is its group's; a quarter car's body accelerometer is ``z_s``''s), or None when
+    the kind has no such output (pitch in a roll-plane model)."""
+    out = spec.model_output
+    if out in model.output_names:
+        return spec
+    if model.kind == "quarter" and out.startswith("acc_") and not out.startswith("acc_u_"):
+        return replace(spec, model_output="z_s_dd")
+    if out.startswith("acc_u_"):
+        group = corner_group(model, out[len("acc_u_") :])
+        return (
+            replace(spec, model_output=f"acc_u_{group}") if f"acc_u_{group}" in model.output_names else None
+        )
+    return None
+
+
+def _side(corner: str) -> str:
+    return "left" if corner[1] == "l" else "right"
+
+
+def excited_band(
+    reference: np.ndarray, fs_hz: float, options: FrfOptions = DIAGNOSE_FRF
+) -> tuple[float, float]:
+    """(f_min, f_top) Hz: where the reference wheelpan is driven (module docstring), from the Welch PSD
+    of its velocity (``np.gradient``) with the FRF's blocks."""
+    kw = options.welch_kwargs(fs_hz, reference.size)
+    f, p = signal.welch(np.gradient(np.asarray(reference, float), 1.0 / fs_hz), **kw)
+    cap = min(options.f_max_hz, 0.4 * fs_hz)
+    sel = (f >= options.f_min_hz) & (f <= cap)
+    if not sel.any() or p[sel].max() <= 0:
+        return options.f_min_hz, cap
+    driven = f[sel][p[sel] >= EXCITED_INPUT * p[sel].max()]
+    return options.f_min_hz, float(driven.max()) - 2 * float(f[1] - f[0])
 
 
 def frfs_from_signals(
@@ -130,24 +273,34 @@ def frfs_from_signals(
 
     ``multi_input=False``: the single-input estimate against the most driven wheelpan even when the
     wheelpans are not coherent (what a road session gave before the multi-input path)."""
+    kind, corner = model_kind(car, list(signals), source=name)
     inputs = wheelpan_inputs(signals)
-    if not inputs:
-        raise ConfigError(f"{name}: no wheelpan input channels (wheelpan_<c> or cmd_wheelpan_<c>)")
     spread = {r: float(np.std(signals[r])) for r in inputs}
     reference = max(spread, key=lambda r: spread[r])
     if spread[reference] <= 0:
         raise ConfigError(f"{name}: no wheelpan moves (std 0)")
+    band_hz = excited_band(np.asarray(signals[reference], float), fs_hz, options)
+    options = dataclasses.replace(options, f_max_hz=band_hz[1])
+    model = build_model(car, kind, corner=corner)
     outputs = {
         r: v for r, v in signals.items() if r.startswith(("acc_sprung_", "acc_unsprung_", "load_", "damper_"))
     }
-    derived = derived_signals(outputs, body_geometry(car))
-    specs = [s for s in frf_specs(list(derived)) if s.name.startswith(FIT_FRFS)]
+    derived = derived_signals(outputs, body_geometry(car) if kind != "quarter" else None)
+    derived.update(
+        {s.channel: np.asarray(signals[s.channel], float) for s in GYRO_SPECS if s.channel in signals}
+    )
+    derived = {c: v for c, v in derived.items() if np.all(np.isfinite(v))}
+    wanted = (*FIT_FRFS, "sprung_") if kind == "quarter" else FIT_FRFS
+    candidates = [*(s for s in frf_specs(list(derived)) if s.name.startswith(wanted)), *GYRO_SPECS]
+    specs = [m for s in candidates if s.channel in derived and (m := _model_spec(s, model)) is not None]
     channels = sorted({s.channel for s in specs})
     y = np.stack([derived[c] for c in channels])
-    orders = [2 if c.endswith("_acc") or c.startswith("acc_") else 0 for c in channels]
+    orders = [
+        2 if c.endswith("_acc") or c.startswith("acc_") else 1 if c.startswith("gyro_") else 0
+        for c in channels
+    ]
     excited = [r for r in inputs if spread[r] > 1e-3 * spread[reference]]
     model_input_of = {r: inputs[r] for r in excited}
-    band_hz = (options.f_min_hz, options.f_max_hz)
     selected, dependent, _ = (
         road_inputs(signals, excited, fs_hz, options=options) if multi_input else ([], [], 0.0)
     )
@@ -166,7 +319,7 @@ def frfs_from_signals(
             input_orders=[0],
             output_orders=orders,
         )
-        weights = input_weights(signals, reference, model_input_of, fs_hz, options=options)
+        weights = wheelpan_weights(signals, reference, model_input_of, fs_hz, options=options)
         f = frfs.f_hz
         h = np.stack([shown_frf(frfs, s, reference) for s in specs])
         coh = np.stack([frfs.coherence[frfs.index(s.channel, reference)] for s in specs])
@@ -174,18 +327,14 @@ def frfs_from_signals(
         n_d = max(OVERLAP_EFFICIENCY * n_avg, 1.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             sigma = np.sqrt((1 - coh) / (2 * n_d * np.maximum(coh, 1e-12)))
-        sigma = np.hypot(sigma, SIGMA_MIN)
+        sigma = resolution_floor(sigma, f)
     band = (f >= band_hz[0]) & (f <= band_hz[1])
     f, h, coh, sigma = f[band], h[:, band], coh[:, band], sigma[:, band]
     weights = {k: v[..., band] for k, v in weights.items()}
     excited_frf = np.median(coh, axis=-1) >= EXCITED_COHERENCE
     mask = excited_frf[:, None] & (coh >= coherence_fit_min) & np.isfinite(h) & (np.abs(h) > 0)
     vel = np.gradient(signals[reference], 1.0 / fs_hz)
-    stats = {
-        c: damper_stats(signals[f"damper_{c}"], fs_hz)
-        for c in compare.CORNER_INPUTS
-        if f"damper_{c}" in signals
-    }
+    pots = [c for c in CORNERS if f"damper_{c}" in signals and f"damper_x_{c}" in model.output_names]
     return SessionFrfs(
         name=name,
         f_hz=f,
@@ -198,22 +347,49 @@ def frfs_from_signals(
         reference=selected[0] if selected else reference,
         n_averages=n_avg,
         input_rms_m_per_s=float(np.std(vel)),
-        stats=stats,
-        dc={c: damper_mean(signals[f"damper_{c}"], fs_hz) for c in stats},
+        dc={c: damper_mean(signals[f"damper_{c}"], fs_hz) for c in pots},
         signals=dict(signals),
         fs_hz=fs_hz,
         aero_n={
             r[len("cmd_aero_") :]: float(np.mean(v)) for r, v in signals.items() if r.startswith("cmd_aero_")
         },
-        unloaded={
-            c: unloaded_fraction(signals[f"load_{c}"])
-            for c in compare.CORNER_INPUTS
-            if f"load_{c}" in signals
-        },
+        unloaded={c: unloaded_fraction(signals[f"load_{c}"]) for c in CORNERS if f"load_{c}" in signals},
         inputs=tuple(selected),
         row_input=tuple(row_input),
         dependent=tuple(dependent),
+        kind=kind,
+        corner=corner,
     )
+
+
+def wheelpan_weights(
+    signals: Mapping[str, np.ndarray],
+    reference: str,
+    model_input_of: Mapping[str, str],
+    fs_hz: float,
+    *,
+    options: FrfOptions,
+) -> dict[str, np.ndarray]:
+    """Single-input weights ``G_rc / G_rr`` of each moving wheelpan role against ``reference``, keyed by
+    model input (as rig.analysis.pipeline.input_weights), with each wheelpan differentiated like the
+    reference (``options.differentiate_input``, rig.analysis.frf.estimate_frf) and the differentiator's
+    exact response divided out: the Welch estimate then sees two spectra of one shape, so a wheelpan that
+    copies the reference gets a weight of 1 on every line (estimated against the differentiated
+    reference alone, the steep displacement spectrum's leakage leaves errors of several per cent at
+    2-4 Hz, where the FRFs of accelerations are unbiased)."""
+    roles = list(model_input_of)
+    q = options.differentiate_input
+    y = np.stack([np.asarray(signals[r], float) for r in roles])
+    diff = bool(q) and y.shape[-1] > SAVGOL_WINDOW
+    est = estimate_frf(
+        np.asarray(signals[reference], float)[None],
+        differentiate(y, fs_hz, q) if diff else y,
+        fs_hz,
+        options=options,
+    )
+    resp = differentiator_response(est.f_hz, fs_hz, q) if diff else np.ones(est.f_hz.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return {model_input_of[r]: est.h1[i, 0] / resp for i, r in enumerate(roles)}
 
 
 @dataclass(frozen=True)
@@ -262,7 +438,8 @@ def _mimo_rows(side: _Outputs, selected: list[str], dependent: list[str]) -> tup
     transfer = np.zeros((len(dependent), q, f.size), complex)
     if dependent:
         xd = np.stack([np.asarray(side.signals[r], float) for r in dependent])
-        transfer = estimate_mimo_frf(x, xd, side.fs_hz, options=side.options).frfs.h1[:, :q]
+        xd = differentiate(xd, side.fs_hz, q_diff) if diff else xd  # like the inputs (wheelpan_weights)
+        transfer = estimate_mimo_frf(x, xd, side.fs_hz, options=side.options).frfs.h1[:, :q] / resp
     with np.errstate(divide="ignore", invalid="ignore"):
         # |H_j| in the differentiated input's units, like G_xx
         var = g_nn[:, None, :] * ginv[None] * np.abs(resp) ** 2 / np.abs(frfs.h1[:, :q]) ** 2
@@ -278,7 +455,7 @@ def _mimo_rows(side: _Outputs, selected: list[str], dependent: list[str]) -> tup
             )
             h.append(shown_frf(frfs, s, ref))
             coh.append(coh_eq[o, j])
-            sigma.append(np.hypot(sig_raw[o, j], SIGMA_MIN))
+            sigma.append(resolution_floor(sig_raw[o, j], f))
             row_input.append(j)
             for k, r in enumerate(selected):
                 weights[side.corner_of[r]].append(np.full(f.size, 1.0 if k == j else 0.0, complex))
@@ -286,6 +463,16 @@ def _mimo_rows(side: _Outputs, selected: list[str], dependent: list[str]) -> tup
                 weights[side.corner_of[r]].append(transfer[d, j])
     w = {k: np.stack(v) for k, v in weights.items()}
     return f, rows, np.stack(h), np.stack(coh), np.stack(sigma), w, n_avg, row_input
+
+
+def resolution_floor(sigma: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
+    """``sigma`` with what the estimator cannot resolve added in quadrature (module docstring):
+    ``sqrt(sigma^2 + SIGMA_MIN^2 + (LEAKAGE (df / f)^2)^2)`` on the lines ``f_hz`` (spacing ``df``)."""
+    f = np.asarray(f_hz, float)
+    df = float(f[1] - f[0]) if f.size > 1 else 0.0
+    with np.errstate(divide="ignore"):
+        leak = np.where(f > 0, LEAKAGE * (df / np.where(f > 0, f, 1.0)) ** 2, np.inf)
+    return np.sqrt(np.asarray(sigma) ** 2 + SIGMA_MIN**2 + leak**2)
 
 
 UNLOADED_LEVEL = 0.03
@@ -348,19 +535,6 @@ def input_frf(meas: SessionFrfs, values: np.ndarray, *, options: FrfOptions = DI
     return h[0] if pick is None else h[pick]
 
 
-def damper_stats(
-    x: np.ndarray, fs_hz: float, band_hz: tuple[float, float] = (0.3, 25.0)
-) -> tuple[float, float]:
-    """Standard deviations of damper travel and velocity (m, m/s) from the travel's Welch PSD over ``band_hz``
-    (velocity PSD = (2 pi f)^2 x travel PSD; the band keeps pot noise out of the velocity)."""
-    f, p = signal.welch(np.asarray(x, float), fs=fs_hz, nperseg=min(1024, len(x)), detrend="linear")
-    sel = (f >= band_hz[0]) & (f <= band_hz[1])
-    df = float(f[1] - f[0])
-    return float(np.sqrt(np.sum(p[sel]) * df)), float(
-        np.sqrt(np.sum(p[sel] * (2 * np.pi * f[sel]) ** 2) * df)
-    )
-
-
 def damper_mean(x: np.ndarray, fs_hz: float) -> tuple[float, float]:
     """Mean damper travel about static (m; the pots are zeroed on the static car) and its standard error,
     ``sqrt(G(f -> 0) / (2 T))`` with ``G`` the one-sided Welch PSD (largest value below 1 Hz)."""
@@ -384,24 +558,39 @@ def predict(
     meas: SessionFrfs,
     sensors: Mapping[str, tuple[float, float]] | None = None,
     *,
+    weights: Mapping[str, np.ndarray] | None = None,
     h: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds:
-    ``sum_c H_yc w_c`` over the model inputs ``c`` of the session's (per-row) input weights.
+    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds, as the
+    session's sensors record them: :func:`response` times :func:`sensor_factors`."""
+    return response(model, meas, weights=weights, h=h) * sensor_factors(meas, sensors or {})
 
-    ``h``: the model's corner FRFs (:func:`model_outputs` x FL..RR x the session's lines), when already
-    computed for another session on the same lines (only for weights on the wheelpans alone).
+
+def response(
+    model: Model,
+    meas: SessionFrfs,
+    *,
+    weights: Mapping[str, np.ndarray] | None = None,
+    h: tuple[list[str], np.ndarray] | None = None,
+) -> np.ndarray:
+    """The model's FRFs for the session's excitation, (n_frf, freq), in the measured FRFs' kinds:
+    ``sum_c H_yc w_c`` over the model inputs ``c`` of the (per-row) input ``weights`` (default the
+    session's; e.g. with a non-linear element's feedback force as one more input), the wheelpans of a
+    tied group as their mean (module docstring).
+
+    ``h``: (inputs, the model's FRFs of :func:`model_outputs` x those inputs x the session's lines), when
+    already computed for another session on the same lines (:func:`responses`).
     """
+    weights = grouped_weights(model, meas.weights if weights is None else weights)
     outputs = model_outputs(meas)
-    if h is None or any(k not in CORNER_INPUTS for k in meas.weights):
-        inputs = [k for k in meas.weights if k in NAMED_INPUTS or k in model.input_names]
-        h = model_frf(model, meas.f_hz, inputs=inputs, outputs=outputs)
-    else:
-        inputs = list(CORNER_INPUTS)
+    inputs = [k for k in weights if k in NAMED_INPUTS or k in model.input_names]
+    if h is None or not set(inputs) <= set(h[0]):
+        h = (inputs, model_frf(model, meas.f_hz, inputs=inputs, outputs=outputs))
+    names, hh = h
     n, nf = len(meas.specs), meas.f_hz.size
-    w = np.stack([np.broadcast_to(np.asarray(meas.weights.get(k, 0.0)), (n, nf)) for k in inputs])
+    w = np.stack([np.broadcast_to(np.asarray(weights[k]), (n, nf)) for k in inputs])
     rows = [outputs.index(s.model_output) for s in meas.specs]
-    eff = np.einsum("rif,irf->rf", h[rows], w)
+    eff = np.einsum("rif,irf->rf", hh[rows][:, [names.index(k) for k in inputs]], w)
     out = np.empty_like(meas.h)
     for i, s in enumerate(meas.specs):
         out[i] = convert_order(
@@ -409,7 +598,36 @@ def predict(
             meas.f_hz,
             output_shift=s.shown_output_order - s.model_order,
             input_shift=s.shown_input_order,
-        ) * sensor_factor(sensors or {}, s.channel, meas.f_hz)
+        )
+    return out
+
+
+def grouped_weights(model: Model, weights: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The input weights with each tied group's recorded wheelpans (``FL`` .. ``RR``) replaced by their
+    mean on the group's first recorded corner (a model input ``FL`` of a bounce-pitch model moves the
+    whole front axle, rig.model.frf); unchanged for a 7-DoF or quarter model."""
+    groups: dict[str | None, list[str]] = {}
+    for k in weights:
+        if k in CORNER_INPUTS:
+            groups.setdefault(corner_group(model, k.lower()), []).append(k)
+    if all(len(v) == 1 for v in groups.values()):
+        return dict(weights)
+    out = {k: v for k, v in weights.items() if k not in CORNER_INPUTS}
+    for keys in groups.values():
+        out[keys[0]] = sum(np.asarray(weights[k]) for k in keys) / len(keys)
+    return out
+
+
+def sensor_factors(meas: SessionFrfs, sensors: Mapping[str, tuple[float, float]]) -> np.ndarray | float:
+    """Per FRF row, the gain x ``exp(-j w tau)`` of the sensor corrections (role family -> (gain,
+    latency_s)) of its output channel's family, (n_frf, freq); 1.0 without corrections."""
+    if not sensors:
+        return 1.0
+    out = np.ones(meas.h.shape, complex)
+    for i, fam in enumerate(meas.families):
+        if fam in sensors:
+            gain, tau = sensors[fam]
+            out[i] = gain * np.exp(-2j * np.pi * meas.f_hz * tau)
     return out
 
 
@@ -421,33 +639,42 @@ def model_outputs(meas: SessionFrfs) -> list[str]:
     return list(dict.fromkeys(s.model_output for s in meas.specs))
 
 
-def corner_frfs(model: Model, f_hz: np.ndarray, outputs: Sequence[str]) -> np.ndarray:
-    """Model FRFs of ``outputs`` for each wheelpan alone (outputs, FL..RR, freq)."""
-    return model_frf(model, f_hz, inputs=list(CORNER_INPUTS), outputs=list(outputs))
-
-
 def predict_all(
     model: Model, meas: Sequence[SessionFrfs], sensors: Mapping[str, tuple[float, float]] | None = None
 ) -> list[np.ndarray]:
     """:func:`predict` for several sessions of one model, computing the model FRFs once per frequency grid
     and output list."""
-    cache: dict[tuple, np.ndarray] = {}
+    return [r * sensor_factors(m, sensors or {}) for r, m in zip(responses(model, meas), meas, strict=True)]
+
+
+def responses(
+    model: Model, meas: Sequence[SessionFrfs], weights: Sequence[Mapping[str, np.ndarray]] | None = None
+) -> list[np.ndarray]:
+    """:func:`response` of one model for several sessions (of its kind) with their ``weights`` (default
+    each session's), the model FRFs computed once per frequency grid and output list for the wheelpans
+    and every other input any session weights."""
+    weights = weights or [m.weights for m in meas]
+    extra = sorted({k for w in weights for k in w if k not in CORNER_INPUTS and k in model.input_names})
+    inputs = [*(k for k in CORNER_INPUTS if corner_group(model, k.lower())), *extra]
+    cache: dict[tuple, tuple[list[str], np.ndarray]] = {}
     out = []
-    for m in meas:
+    for m, w in zip(meas, weights, strict=True):
         outputs = model_outputs(m)
         key = (m.f_hz.size, float(m.f_hz[0]), float(m.f_hz[-1]), tuple(outputs))
         if key not in cache:
-            cache[key] = corner_frfs(model, m.f_hz, outputs)
-        out.append(predict(model, m, sensors, h=cache[key]))
+            cache[key] = (inputs, model_frf(model, m.f_hz, inputs=inputs, outputs=outputs))
+        out.append(response(model, m, weights=w, h=cache[key]))
     return out
 
 
-def residual(pred: np.ndarray, meas: SessionFrfs) -> np.ndarray:
-    """Normalised log-magnitude and phase errors on the usable lines: ``[ln|Hm/H| ; arg(Hm/H)] / sigma``."""
+def residual(pred: np.ndarray, meas: SessionFrfs, mask: np.ndarray | None = None) -> np.ndarray:
+    """Normalised log-magnitude and phase errors on the usable lines (or those of ``mask``, a subset):
+    ``[ln|Hm/H| ; arg(Hm/H)] / sigma``."""
+    m = meas.mask if mask is None else mask
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = pred[meas.mask] / meas.h[meas.mask]
+        ratio = pred[m] / meas.h[m]
     lr = np.log(ratio)
-    s = meas.sigma[meas.mask]
+    s = meas.sigma[m]
     return np.concatenate([lr.real / s, lr.imag / s])
 
 
@@ -455,11 +682,15 @@ def residual(pred: np.ndarray, meas: SessionFrfs) -> np.ndarray:
 class Gap:
     """Model-measurement gap over a set of lines.
 
-    ``gap_db``: the coherence-weighted RMS log-magnitude error (rig.analysis.compare.gap_db);
-    ``floor_db``: the same average of the H1 standard deviation (what noise alone gives). ``excess_db``:
+    ``gap_db``: the coherence-weighted RMS complex error, magnitude and phase, in dB:
+    ``(20 / ln 10) sqrt(sum w |ln(H_model / H_meas)|^2 / sum w)`` (``|ln ratio|^2 = ln^2|ratio| + arg^2``:
+    for small errors the relative complex error ``|dH / H|``, so a pure delay shows as a gap);
+    ``floor_db``: the same average of what noise alone gives, ``|ln ratio|^2 = 2 sigma^2``. ``excess_db``:
     the part of the gap noise cannot explain, from the inverse-variance-weighted residual
     (``chi2`` over ``n`` normalised log-magnitude and phase residuals, ``info = sum 1/sigma^2``):
-    ``excess_db = (20 / ln 10) sqrt(max(chi2 - n, 0) / info)``, 0 for a model at the noise floor.
+    ``excess_db = (20 / ln 10) sqrt(max(chi2 - floor_chi2, 0) / info)``, 0 for a model at the noise floor;
+    ``floor_chi2`` is what noise alone gives, ``n`` unless the diagnosis knows better (a corrected model
+    that reaches below ``n``, rig.diagnose.fit.excess_reduction).
     """
 
     gap_db: float
@@ -467,10 +698,12 @@ class Gap:
     chi2: float = 0.0
     n: int = 0
     info: float = 1.0
+    floor_chi2: float | None = None
 
     @property
     def excess_db(self) -> float:
-        return float(20 / np.log(10) * np.sqrt(max(self.chi2 - self.n, 0.0) / self.info)) if self.n else 0.0
+        floor = self.n if self.floor_chi2 is None else self.floor_chi2
+        return float(20 / np.log(10) * np.sqrt(max(self.chi2 - floor, 0.0) / self.info)) if self.n else 0.0
 
     def to_json(self) -> dict[str, float | None]:
         """``gap_db``, ``floor_db``, ``excess_db`` and ``chi2_per_residual`` (null without residuals)."""
@@ -491,8 +724,8 @@ def _gap_terms(
     with np.errstate(divide="ignore", invalid="ignore"):
         lr = np.log(np.where(m, pred, 1.0) / np.where(m, meas.h, 1.0))
     s = np.where(m, meas.sigma, 1.0)
-    err_db = 20 / np.log(10) * lr.real
-    floor_db = 20 / np.log(10) * s
+    err_db = 20 / np.log(10) * np.abs(lr)
+    floor_db = 20 / np.log(10) * np.sqrt(2) * s
     chi2 = float(np.sum(np.where(m, (lr.real**2 + lr.imag**2) / s**2, 0.0)))
     info = float(np.sum(np.where(m, 2 / s**2, 0.0)))
     return (

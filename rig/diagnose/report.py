@@ -3,21 +3,25 @@ the before/after tables (report.md) and overlay plots (matplotlib, Agg)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
 from rig.core.results import jsonable
-from rig.diagnose.fit import Diagnosis, State, diagnose, predictions, realise
+from rig.diagnose.fit import Diagnosis, FinalEffect, diagnose, predictions, realise
 from rig.diagnose.measure import frfs_from_session
 from rig.diagnose.result import DiagnosisResult
 from rig.model import CarConfig, load_car, save_car
+
+if TYPE_CHECKING:
+    from rig.diagnose.modal_only import FittedEffect
 
 PLOT_FRFS = ("heave", "pitch", "roll", "unsprung_fl", "unsprung_rl", "cp_load_fl", "cp_load_rl")
 
@@ -32,6 +36,8 @@ class FrfDiagnosisResult(DiagnosisResult):
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "-"
     if isinstance(x, float):
         return f"{x:.{digits}g}" if np.isfinite(x) else "-"
     if isinstance(x, list | tuple):
@@ -39,15 +45,55 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
+def values_text(fit: FinalEffect | FittedEffect, sep: str = " ") -> str:
+    """``name = value +- std unit, ...`` of a fitted effect, of either route (``sep`` around ``=`` and
+    ``+-``)."""
+    rows = zip(fit.params, fit.values, fit.std, fit.units, strict=True)
+    return ", ".join(f"{p}{sep}={sep}{v:.4g}{sep}+-{sep}{_fmt(e, 2)} {u}" for p, v, e, u in rows)
+
+
 def markdown(d: Diagnosis, images: Sequence[str]) -> str:
     lines = [f"# Diagnosis: {d.verdict}", ""]
     g0, g1 = d.gap_before, d.gap_after
     lines += [
-        f"Pooled gap {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (noise floor {g0.floor_db:.3f} dB); "
-        "excess over the "
-        f"floor {g0.excess_db:.3f} -> {g1.excess_db:.3f} dB ({100 * d.excess_reduction:.0f} % removed).",
+        f"Pooled complex gap (magnitude and phase) {g0.gap_db:.3f} -> {g1.gap_db:.3f} dB (noise floor "
+        f"{g0.floor_db:.3f} dB); excess over the floor {g0.excess_db:.3f} -> {g1.excess_db:.3f} dB "
+        f"({100 * d.excess_reduction:.0f} % removed). Model kind per session: {', '.join(d.model_kinds)}.",
         "",
     ]
+    if d.final_effects:
+        lines += [
+            "## Final joint re-fit (car_corrected.yaml)",
+            "",
+            "| effect | values | joint delta BIC | held-out gain |",
+            "| --- | --- | --- | --- |",
+        ]
+        checks = {c.effect: c for c in d.checks}
+        for e in d.final_effects:
+            c = checks.get(e.effect)
+            lines.append(
+                f"| {e.effect} | {values_text(e)} | {_fmt(c.delta_bic if c else None, 4)} | "
+                f"{_fmt(c.heldout_gain if c else None, 4)} |"
+            )
+        lines.append("")
+    dropped = [c for c in d.checks if not c.named]
+    if dropped:
+        lines += [
+            "Added by the loop but not named (the joint re-fit or the held-out bands do not keep them):",
+            "",
+        ]
+        lines += [
+            f"- {c.effect}: joint delta BIC {c.delta_bic:.0f}, held-out gain {_fmt(c.heldout_gain, 4)}"
+            for c in dropped
+        ]
+        lines.append("")
+    if d.unexplained:
+        lines += ["## Residual left above the noise floor", ""]
+        lines += [
+            f"- {u.text} (sessions {', '.join(Path(x).name for x in u.sessions)}; {u.sigmas:.0f} sigma)"
+            for u in d.unexplained
+        ]
+        lines.append("")
     for i, s in enumerate(d.steps, 1):
         if s.winner is None:
             continue
@@ -59,7 +105,7 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
         lines += [
             f"## Step {i}: {w.title} ({w.effect})",
             "",
-            f"Fitted: {vals}; delta BIC {w.delta_bic:.0f}.",
+            f"Fitted in this step: {vals}; delta BIC {w.delta_bic:.0f}.",
             "",
         ]
         lines += ["| candidate | values | delta BIC | gap after (dB) |", "| --- | --- | --- | --- |"]
@@ -117,7 +163,7 @@ def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    before = predictions(State(d.base), d.meas)
+    before = predictions(realise(d.base, []), d.meas)
     after = predictions(d.final, d.meas)
     out = []
     for k, (m, pb, pa) in enumerate(zip(d.meas, before, after, strict=True)):
@@ -141,6 +187,17 @@ def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
     return out
 
 
+def corrected_car(d: Diagnosis) -> CarConfig:
+    """The final corrected car, its fitted sensor corrections (gain, latency per role family) in
+    ``truth.sensors``: what the real car's DAQ does besides the rig file's, so the car daemon reproduces
+    the recordings with it and a diagnosis against it starts from them (rig.diagnose.fit.known_sensors)."""
+    if not d.sensor_corrections:
+        return d.final.car
+    return dataclasses.replace(
+        d.final.car, truth={**(d.final.car.truth or {}), "sensors": d.sensor_corrections}
+    )
+
+
 def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tuple[str, ...]:
     """Corrected car per step (``car_step<i>.yaml``) and final (``car_corrected.yaml``), ``report.md``,
     overlay plots and ``diagnosis.json`` (the diagnosis' JSON and ``files``); returns the written paths
@@ -156,9 +213,7 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tu
         )
         files.append(str(path))
     header = f"rig diagnose: {d.verdict}"
-    if d.sensor_corrections:
-        header += "\nsensor corrections (not part of the ride model): " + json.dumps(d.sensor_corrections)
-    save_car(d.final.car, out / "car_corrected.yaml", header=header)
+    save_car(corrected_car(d), out / "car_corrected.yaml", header=header)
     files.append(str(out / "car_corrected.yaml"))
     images = plot_overlays(d, out) if plots else []
     (out / "report.md").write_text(markdown(d, images))

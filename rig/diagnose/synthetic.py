@@ -7,11 +7,16 @@ sensor chain (rig.core.sensors.SensorChain, via rig.analysis.synth.recorded_role
 nominal DAQ imperfections (:data:`NOMINAL_DAQ`) followed by the car's ``truth.sensors``
 (``gain * true(t - latency) + offset + noise``, latency rounded to physics steps), sampled on the DBC
 schedule (200 Hz for ``dbc/rig.dbc``). Only the nominal car (truth removed) is attached to the MCAP file.
+
+Other model kinds than the 7-DoF car (a quarter-car rig, a half car on two wheelpans, a roll-plane rig):
+the truth model of that kind (:func:`role_model` gives its tied wheels and a quarter car's body the
+sensor roles of their corners), and only the roles the kind has, of the corners the rig records.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +25,12 @@ from rig.analysis.synth import excitation, recorded_roles, write_session
 from rig.can.codec import Codec
 from rig.controller.plans import geometry_from_car, plan_from_mapping
 from rig.core.corners import CORNERS
-from rig.core.sensors import Imperfection, car_imperfections, sensor_layout
+from rig.core.sensors import Imperfection, car_imperfections, role_source, sensor_layout
 from rig.daq.format import ATTACH_CAR
 from rig.daq.writer import nominal_car_yaml
+from rig.diagnose.measure import corner_group
 from rig.errors import ConfigError
-from rig.model import CarConfig, build_model
+from rig.model import CarConfig, Model, build_model
 
 NOMINAL_DAQ: dict[str, Imperfection] = {
     "acc_sprung": Imperfection(noise_sd=0.03),
@@ -36,6 +42,45 @@ NOMINAL_DAQ: dict[str, Imperfection] = {
 """The synthetic sessions' DAQ as specified (a rig file's ``daq.sensors``): white noise by role family
 (SI), a few DBC LSBs each; the car's ``truth.sensors`` follow in series (:func:`car_imperfections`)."""
 AERO_LEAD_S = 4.0
+
+
+def role_model(model: Model) -> Model:
+    """``model`` with the outputs its kind lacks for the sensor roles of its corners
+    (rig.core.sensors.role_source): a tied wheel's accelerometer reads its group's wheel (``acc_u_fl`` =
+    ``acc_u_front`` in a bounce-pitch model), a quarter car's body accelerometers its sprung mass
+    (``acc_<point>`` = ``z_s_dd``), a tied corner's wheelpan its group's input (``zr_fl`` = ``zr_front``,
+    and ``vr_fl``). Unchanged for a 7-DoF model."""
+    names, rows = list(model.output_names), [model.Oq, model.Ov, model.Oa, model.Ou]
+    extra: list[tuple[str, list[np.ndarray]]] = []
+    zero_n, zero_m = np.zeros(model.n_dof), np.zeros(len(model.input_names))
+
+    def copy_of(name: str) -> list[np.ndarray]:
+        i = names.index(name)
+        return [r[i] for r in rows]
+
+    for c in model.corners:
+        g = corner_group(model, c)
+        if f"acc_u_{c}" not in names and f"acc_u_{g}" in names:
+            extra.append((f"acc_u_{c}", copy_of(f"acc_u_{g}")))
+        for q in ("zr", "vr"):
+            if f"{q}_{c}" not in model.input_names:
+                ou = zero_m.copy()
+                ou[model.input_index(f"{q}_{g}")] = 1.0
+                extra.append((f"{q}_{c}", [zero_n, zero_n, zero_n, ou]))
+    if model.kind == "quarter":
+        extra += [
+            (f"acc_{p}", copy_of("z_s_dd")) for p in (*CORNERS, "front", "rear") if f"acc_{p}" not in names
+        ]
+    if not extra:
+        return model
+    return dataclasses.replace(
+        model,
+        output_names=(*names, *(n for n, _ in extra)),
+        **{
+            k: np.vstack([r, *(e[i] for _, e in extra)])
+            for i, (k, r) in enumerate(zip(("Oq", "Ov", "Oa", "Ou"), rows, strict=True))
+        },
+    )
 
 
 def truth_signals(
@@ -50,6 +95,8 @@ def truth_signals(
     codec: Codec | None = None,
     aero_n: Mapping[str, float] | None = None,
     inputs: Mapping[str, np.ndarray] | None = None,
+    model_kind: str = "full7",
+    corners: Sequence[str] | None = None,
 ) -> tuple[dict[str, np.ndarray], float]:
     """Role signals (SI) of the truth car under a ``heave|pitch|roll|<corner>`` input, as recorded, and
     their sample rate (Hz): the sensor messages of ``codec`` (default ``dbc/rig.dbc``), which must share
@@ -63,13 +110,20 @@ def truth_signals(
     ``aero_n``: a static aero load (actuator -> N, downforce positive) held through the session, recorded as
     ``cmd_aero_<actuator>``; it is ramped in (half cosine) during an unrecorded ``AERO_LEAD_S`` lead-in so
     that the recording starts settled on the loaded ride height.
+
+    ``model_kind``: the truth model's kind (full7, bounce_pitch, roll4, quarter; a quarter car's corner is
+    the first of ``corners``); ``corners``: the corners whose channels the rig records (default the
+    model's), e.g. ``("fl", "rl")`` for a half car on two wheelpans. A tied group's input is the mean of
+    its corners' inputs; only roles the kind has are recorded (no gyro on a quarter car).
     """
     codec = codec or Codec()
     cycles = {m.decimation for m in sensor_layout(codec.db.messages, dt_s=physics_dt_s)}
     if len(cycles) != 1:
         shown = ", ".join(f"{d * physics_dt_s * 1e3:g} ms" for d in sorted(cycles))
         raise ConfigError(f"truth signals need one sensor sample rate; the DBC's sensor messages: {shown}")
-    model = build_model(car, "full7", include_truth=True)
+    corner = corners[0] if corners else "fl"
+    model = role_model(build_model(car, model_kind, corner=corner, include_truth=True))
+    recorded = set(corners or model.corners)
     if inputs is None:
         n = round(duration_s / physics_dt_s)
         exc = excitation(kind, n, physics_dt_s, car=car, seed=seed, velocity_rms_m_per_s=velocity_rms_m_per_s)
@@ -79,8 +133,9 @@ def truth_signals(
     lead, ramp = aero_ramp(n, physics_dt_s) if aero_n else (0, np.ones(n))
     u = np.zeros((len(model.input_names), lead + n))
     for i, name in enumerate(model.input_names):
-        if name in exc:
-            u[i, lead:] = exc[name]
+        if name[:3] in ("zr_", "vr_"):
+            tied = [f"{name[:3]}{c}" for c in CORNERS if corner_group(model, c) == name[3:]]
+            u[i, lead:] = np.mean([exc[k] for k in tied if k in exc] or [np.zeros(n)], axis=0)
     for name, force in (aero_n or {}).items():
         u[model.input_index(f"f_{name}")] = force * ramp
     roles = recorded_roles(
@@ -93,8 +148,20 @@ def truth_signals(
         start_step=lead,
     )
     held = {f"cmd_aero_{name}" for name in aero_n or {}}
-    signals = {r: v for r, v in roles.items() if not r.startswith(("vr_", "cmd_aero_")) or r in held}
+    sources = {*model.output_names, *model.input_names}
+    signals = {
+        r: v
+        for r, v in roles.items()
+        if (not r.startswith(("vr_", "cmd_aero_")) or r in held) and _recorded(r, sources, recorded)
+    }
     return signals, 1.0 / (cycles.pop() * physics_dt_s)
+
+
+def _recorded(role: str, sources: set[str], corners: set[str]) -> bool:
+    """Whether a rig of these model ``sources`` recording ``corners`` has the sensor of ``role``."""
+    src = role_source(role)
+    corner = role.rsplit("_", 1)[-1]
+    return src is not None and src.name in sources and (corner not in CORNERS or corner in corners)
 
 
 def road_inputs(

@@ -6,8 +6,8 @@ here lazily: this module is imported the first time a car uses one of them.
 Set-up elements:
 
 - ``bump_stop`` (corner; ``gap_m``, ``rate_n_per_m``): a bump stop or packer at the damper (non-linear).
-- ``bilinear_damper`` (corner; ``bump_n_s_per_m``, ``rebound_n_s_per_m``): extra damping with different
-  bump and rebound coefficients (non-linear).
+- ``bilinear_damper`` (corner; ``bump_n_s_per_m``, ``rebound_n_s_per_m``, any sign): extra damping with
+  different bump and rebound coefficients (non-linear; negative: less than the corner's damper).
 - ``friction`` (corner; ``force_n``, ``smoothing_m_per_s``): smoothed Coulomb friction (non-linear).
 - ``heave_spring`` (axle; ``rate_n_per_m``): a third spring on the axle's mean wheel travel.
 - ``chassis_torsion`` (car; ``k_t_n_m_per_rad``, ``c_t_n_m_s_per_rad``, ``front_share``): the chassis as
@@ -68,13 +68,15 @@ class BumpStop(ConnectionElement):
 
 
 class BilinearDamper(ConnectionElement):
-    """Extra damper in parallel at the damper with different bump (compression) and rebound coefficients.
+    """Extra damper in parallel at the damper with different bump (compression) and rebound coefficients,
+    either sign (a negative coefficient takes damping off the corner's damper in that direction: a damper
+    with less bump than rebound damping is ``c0`` plus ``bump < 0 < rebound``).
 
     Linearised as the mean of the two coefficients.
     """
 
     type_name = "bilinear_damper"
-    params: ClassVar[dict[str, str]] = {"bump_n_s_per_m": "nonneg", "rebound_n_s_per_m": "nonneg"}
+    params: ClassVar[dict[str, str]] = {"bump_n_s_per_m": "any", "rebound_n_s_per_m": "any"}
 
     def __init__(self, name: str, corner: str, bump_n_s_per_m: float, rebound_n_s_per_m: float):
         super().__init__(name, corner)
@@ -361,7 +363,8 @@ class AeroRideHeight(NonlinearElement):
         return (self.s * f * float(self.d @ q - self.e @ u)) * self.d
 
     def linearise(self, asm: Assembly) -> None:
-        self._connection(asm)
+        """The spring ``-s F0`` on the ride height for ``F0 = linear_downforce_n`` (on the connection
+        ``bind`` found; a diagnosis sets ``f_lin`` to a session's static downforce and stamps again)."""
         if self.f_lin and self.forces:
             asm.add_stiffness(self.d, self.e, -self.s * self.f_lin)
 
