@@ -42,10 +42,27 @@ def test_cli_names_hidden_heave_spring(tmp_path):
     assert result["named"][0] == "heave_spring_rear"
     fitted = result["steps"][0]["winner"]["values"][0]
     assert abs(fitted - 25000.0) <= 0.15 * 25000.0
+    final = result["final_effects"][0]
+    assert final["effect"] == "heave_spring_rear" and abs(final["values"][0] - 25000.0) <= 0.15 * 25000.0
+    assert final["std"][0] > 0 and final["params"] == ["rate_n_per_m"] and final["units"] == ["N/m"]
     corrected = load_car(out / "car_corrected.yaml")
     assert any(e["type"] == "heave_spring" and e["axle"] == "rear" for e in corrected.elements)
     assert corrected.truth is None
     assert (out / "report.md").read_text().startswith("# Diagnosis: missing effect(s): heave_spring_rear")
+    # the round trip, as a user runs it: the same sessions against the written car name nothing more; the
+    # text output's first line is the verdict
+    args = ["--model", str(out / "car_corrected.yaml"), "-o", str(tmp_path / "again"), "--no-plots"]
+    again = subprocess.run(
+        [sys.executable, "-m", "rig", "diagnose", *paths, *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert again.returncode == 0, again.stderr
+    lines = again.stdout.splitlines()
+    assert lines[0] == "no significant missing effect", again.stdout
+    assert lines[-1].startswith("complex gap ") and "excess over the noise floor" in lines[-1]
 
 
 def test_cli_bad_model_path_is_one_line_error(tmp_path):

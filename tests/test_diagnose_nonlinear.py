@@ -26,7 +26,8 @@ def amplitude_sessions(truth, nominal, seed):
 
 
 @pytest.mark.parametrize(
-    ("name", "values", "seed"), [("friction_rear", [30.0], 57), ("digressive_damper_front", [0.012, 0.35], 58)]
+    ("name", "values", "seed"),
+    [("friction_rear", [30.0], 57), ("digressive_damper_front", [0.012, 0.35], 58)],
 )
 def test_true_nonlinear_values_leave_no_gap(name, values, seed):
     """The nominal car plus the hidden effect at its hidden values (the answer, not a fit) predicts every

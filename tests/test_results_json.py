@@ -17,7 +17,9 @@ from rig.core.results import JsonFields, jsonable
 from rig.diagnose.fit import (
     AmplitudeCheck,
     Candidate,
+    Check,
     Diagnosis,
+    FinalEffect,
     FrfGap,
     LocalGap,
     ModalComparison,
@@ -26,6 +28,7 @@ from rig.diagnose.fit import (
     SessionGap,
     State,
     StepResult,
+    Unexplained,
 )
 from rig.diagnose.measure import Gap
 from rig.diagnose.modal_only import (
@@ -103,9 +106,10 @@ CANDIDATE_KEYS = [
     "signature",
 ]  # fmt: skip
 DIAGNOSIS_KEYS = [
-    "verdict", "named", "gap_before", "gap_after", "excess_reduction", "steps", "final_effects",
-    "sensor_corrections", "localisation", "modal", "frf_table", "amplitude_dependence",
-    "time_domain_resimulation", "not_tested",
+    "verdict", "named", "approximate", "caveats", "notes", "unexplained", "model_kinds", "gap_before",
+    "gap_after",
+    "excess_reduction", "steps", "checks", "final_effects", "sensor_corrections", "localisation", "modal",
+    "frf_table", "amplitude_dependence", "time_domain_resimulation", "not_tested",
 ]  # fmt: skip
 
 
@@ -164,6 +168,13 @@ def diagnosis() -> Diagnosis:
         excess_reduction=0.975,
         resimulated=Resimulation((SessionGap("a.mcap", g0),), (SessionGap("a.mcap", g1),)),
         not_tested={"friction_front": "needs amplitude dependence"},
+        final_effects=(
+            FinalEffect(
+                "heave_spring_rear", "rear heave spring", ("rate_n_per_m",), ("N/m",), (25000.0,), (900.0,)
+            ),
+        ),
+        checks=(Check("heave_spring_rear", 380.0, 350.0, True), Check("arb_rear", 12.0, None, False)),
+        model_kinds=("full7",),
     )
 
 
@@ -176,7 +187,18 @@ def test_diagnosis_json_holds_the_documented_keys(diagnosis):
     assert list(step) == ["winner", "candidates", "gap_before", "gap_after"]
     assert list(step["winner"]) == CANDIDATE_KEYS and step["winner"]["values"] == [25000.0]
     assert list(step["winner"]["gap"]) == GAP_KEYS
-    assert j["final_effects"] == [{"effect": "heave_spring_rear", "values": [25000.0]}]
+    assert j["final_effects"] == [
+        {
+            "effect": "heave_spring_rear", "title": "rear heave spring", "params": ["rate_n_per_m"],
+            "units": ["N/m"], "values": [25000.0], "std": [900.0], "at_bound": [],
+        }
+    ]  # fmt: skip
+    assert j["checks"] == [
+        {"effect": "heave_spring_rear", "delta_bic": 380.0, "heldout_gain": 350.0, "named": True},
+        {"effect": "arb_rear", "delta_bic": 12.0, "heldout_gain": None, "named": False},
+    ]
+    assert j["approximate"] is False and j["caveats"] == [] and j["notes"] == [] and j["unexplained"] == []
+    assert j["model_kinds"] == ["full7"]
     assert j["sensor_corrections"] == {"acc_sprung": {"gain": 1.02, "latency_s": 0.004}}
     # only the significant rows; the whole band is "all"
     assert [r["band_hz"] for r in j["localisation"]] == ["all"]
@@ -205,6 +227,24 @@ def test_diagnosis_json_holds_the_documented_keys(diagnosis):
     assert list(j["time_domain_resimulation"]) == ["nominal", "corrected"]
     assert list(j["time_domain_resimulation"]["nominal"][0]) == ["session", *GAP_KEYS]
     assert j["not_tested"] == {"friction_front": "needs amplitude dependence"}
+
+
+def test_approximate_diagnosis_says_where_the_residual_is(diagnosis):
+    """With residual left (issue 15): the verdict calls the named effects an approximation and says where;
+    with nothing named it says that nothing in the library explains it."""
+    left = Unexplained((6.0, 9.0), ("pitch", "damper-velocity"), ("pitch.mcap",), 420.0, 9.5)
+    note = "unexplained residual at 6-9 Hz in the pitch and damper-velocity FRFs"
+    d = dataclasses.replace(diagnosis, unexplained=(left,), caveats=(note,))
+    j = dumped(d)
+    assert j["verdict"] == f"best approximation: heave_spring_rear ({note})" and j["approximate"] is True
+    assert j["unexplained"] == [
+        {
+            "band_hz": [6.0, 9.0], "frfs": ["pitch", "damper-velocity"], "sessions": ["pitch.mcap"],
+            "excess_chi2": 420.0, "sigmas": 9.5,
+        }
+    ]  # fmt: skip
+    none = dataclasses.replace(d, final=dataclasses.replace(d.final, added=[]), final_effects=())
+    assert none.verdict == f"no effect of the library explains the residual: {note}"
 
 
 def test_no_resimulation_and_no_winner_give_empty_json(diagnosis):

@@ -252,7 +252,7 @@ def excitation(
     base = fade * base
     weights = {
         "heave": dict.fromkeys(CORNERS, 1.0),
-        "pitch": {"fl": car.a_m, "fr": car.a_m, "rl": -car.b_m, "rr": -car.b_m},
+        "pitch": {"fl": car.a_m, "fr": car.a_m, "rl": -car.b_m, "rr": -car.b_m} if kind == "pitch" else {},
         "roll": {"fl": 0.5, "fr": -0.5, "rl": 0.5, "rr": -0.5},
     }.get(kind, {kind: 1.0})
     out = {}

@@ -40,6 +40,7 @@ from rig.model.library import (
     SuspensionDamping,
     TyreDamping,
     TyreLiftoff,
+    TyreRate,
     UnsprungMassDelta,
     WheelRate,
     axle_actuators,
@@ -286,6 +287,29 @@ def _tyre_damping(axle: str) -> Effect:
         truth=lambda car, v: {
             "elements": [_corner_spec(TyreDamping.type_name, axle, c_n_s_per_m=float(v[0]))]
         },
+        apply=apply,
+        applies=applies_to(axle=axle, wheel=True),
+    )
+
+
+def _tyre_rate(axle: str) -> Effect:
+    def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
+        k = car.corner(axle).tyre_k_n_per_m or 1.0
+        return (ParamSpec("rate_n_per_m", -0.5 * k, 0.5 * k, 0.0, "N/m"),)
+
+    def apply(car: CarConfig, v: Sequence[float]) -> CarConfig:
+        return car.with_corner(axle, tyre_k_n_per_m=car.corner(axle).tyre_k_n_per_m + float(v[0]))
+
+    return Effect(
+        name=f"tyre_rate_{axle}",
+        title=f"{axle} tyre vertical rate error (pressure, construction)",
+        kind="linear",
+        signature=(
+            "the axle's wheel-hop frequency moves as sqrt(k_t + k_w) and its contact-load FRF above the body "
+            "modes scales with the tyre rate; the body modes move a little (tyre in series with the spring)"
+        ),
+        bounds=bounds,
+        truth=lambda car, v: {"elements": [_corner_spec(TyreRate.type_name, axle, rate_n_per_m=float(v[0]))]},
         apply=apply,
         applies=applies_to(axle=axle, wheel=True),
     )
@@ -627,6 +651,7 @@ def _library() -> Registry[Effect]:
         *(_wheel_rate(a) for a in AXLE_CORNERS),
         *(_damper_rate(a) for a in AXLE_CORNERS),
         *(_unsprung(a) for a in AXLE_CORNERS),
+        *(_tyre_rate(a) for a in AXLE_CORNERS),
         *(_friction(a) for a in AXLE_CORNERS),
         *(_digressive(a) for a in AXLE_CORNERS),
         *(_asymmetry(a) for a in AXLE_CORNERS),

@@ -61,6 +61,7 @@ from rig.diagnose.measure import (
     corner_group,
     gap,
     input_frf,
+    log_ratio,
     pooled_gap,
     residual,
     response,
@@ -158,6 +159,11 @@ def known_sensors(car: CarConfig) -> dict[str, tuple[float, float]]:
     }
 
 
+def sensor_table(sensors: Mapping[str, tuple[float, float]]) -> dict[str, dict[str, float]]:
+    """Sensor corrections (role family -> gain, latency_s) as a ``truth.sensors`` mapping."""
+    return {fam: {"gain": g, "latency_s": t} for fam, (g, t) in sensors.items()}
+
+
 def realise(base: CarConfig, added: Sequence[tuple[str, Sequence[float]]]) -> State:
     """The state of ``base`` (with the sensor corrections its file states, :func:`known_sensors`) with
     ``added`` effects (name, values) applied in order."""
@@ -232,9 +238,12 @@ def _on_pot(e: Any, model: Model, meas: SessionFrfs) -> bool:
         or f"damper_{e.corner}" not in meas.signals
     ):
         return False
-    d, ez, _ = e.connection
-    i = model.output_index(f"damper_x_{e.corner}")
-    return bool(np.allclose(d, model.Oq[i]) and np.allclose(-ez, model.Ou[i]))
+    key = ("on_pot", model.kind, type(e).__name__, e.corner)
+    if key not in meas.cache:  # the connection is geometry: the same for every car of the fit
+        d, ez, _ = e.connection
+        i = model.output_index(f"damper_x_{e.corner}")
+        meas.cache[key] = bool(np.allclose(d, model.Oq[i]) and np.allclose(-ez, model.Ou[i]))
+    return meas.cache[key]
 
 
 def law_input(
@@ -265,15 +274,28 @@ def _mirror(a: ConnectionElement, b: ConnectionElement, meas: SessionFrfs) -> bo
     independent noise would otherwise feign an asymmetric force, a roll input that a heave test lacks)."""
     if type(a) is not type(b) or a.corner[0] != b.corner[0] or a.corner == b.corner:
         return False
-    params = [{k: v for k, v in vars(e).items() if isinstance(v, int | float)} for e in (a, b)]
-    if params[0] != params[1]:
-        return False
-    wa, wb = (meas.weights.get(c.upper()) for c in (a.corner, b.corner))
-    if wa is None or wb is None:
-        return False
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.abs(np.asarray(wa) - np.asarray(wb)) / np.abs(np.asarray(wa))
-    return bool(np.nanmedian(rel) <= SYMMETRIC_INPUT)
+    return _law_params(a) == _law_params(b) and a.corner[0] in _symmetric_axles(meas)
+
+
+def _law_params(e: ConnectionElement) -> tuple[tuple[str, float], ...]:
+    """The numbers an element's law depends on (its parameters and what it bound)."""
+    return tuple((k, v) for k, v in vars(e).items() if isinstance(v, int | float) and not isinstance(v, bool))
+
+
+def _symmetric_axles(meas: SessionFrfs) -> set[str]:
+    """The axles (``f``, ``r``) whose two wheelpans the session moves alike (input weights within
+    ``SYMMETRIC_INPUT``, median relative)."""
+    if "symmetric_axles" not in meas.cache:
+        out = set()
+        for left, right in (("FL", "FR"), ("RL", "RR")):
+            wa, wb = meas.weights.get(left), meas.weights.get(right)
+            if wa is not None and wb is not None:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    rel = np.abs(np.asarray(wa) - np.asarray(wb)) / np.abs(np.asarray(wa))
+                if np.nanmedian(rel) <= SYMMETRIC_INPUT:
+                    out.add(left[0].lower())
+        meas.cache["symmetric_axles"] = out
+    return meas.cache["symmetric_axles"]
 
 
 def _in_air(e: TyreLiftoff, meas: SessionFrfs, static_n: float) -> np.ndarray | None:
@@ -672,6 +694,9 @@ class StepResult:
     evidence: tuple[str, ...] = ()
     """The effects whose scan beat their BIC price in this step (the next step scans the non-linear ones
     only if they are here)."""
+    alternatives: tuple[str, ...] = ()
+    """Candidates whose delta BIC is within ``TIE_BIC`` of the winner's: the sessions cannot tell them apart
+    (e.g. a wheel rate is a heave spring plus a roll stiffness on the same axle, for every input)."""
 
     def to_json(self) -> dict[str, Any]:
         """``winner`` (null when none passed), ``candidates``, ``gap_before``, ``gap_after``."""
@@ -685,35 +710,105 @@ class StepResult:
         )
 
 
+TIE_BIC = 5.0
+TIE_FRACTION = 1e-3
+"""Two candidates of a step tie (the data cannot tell them apart) within ``max(TIE_BIC, TIE_FRACTION x the
+winner's delta BIC)``: exact equivalences fit to the optimiser's tolerance, not exactly."""
+JACOBIAN_STEP = 1e-3
+"""Forward-difference step of the score test, in parameters normalised to their bounds."""
+
+
+def jacobian(
+    base: CarConfig,
+    added: Sequence[tuple[str, Sequence[float]]],
+    meas: Sequence[SessionFrfs],
+    r0: np.ndarray,
+    *,
+    first: int = 0,
+) -> np.ndarray:
+    """``d r / d x`` (residuals x parameters) of the parameters of the ``added`` effects from index
+    ``first`` on, each normalised to its bounds (``x = (v - lo) / (hi - lo)``), by forward differences of
+    ``JACOBIAN_STEP`` (backward at the upper bound) from the residuals ``r0`` at ``added``."""
+    cols = []
+    for i, (name, values) in list(enumerate(added))[first:]:
+        for j, p in enumerate(EFFECTS[name].params(base)):
+            h = JACOBIAN_STEP if values[j] + JACOBIAN_STEP * (p.hi - p.lo) <= p.hi else -JACOBIAN_STEP
+            v = list(values)
+            v[j] += h * (p.hi - p.lo)
+            trial = [*added[:i], (name, v), *added[i + 1 :]]
+            cols.append((residuals(realise(base, trial), meas) - r0) / h)
+    return np.array(cols).T.reshape(r0.size, len(cols))
+
+
+def score_test(r0: np.ndarray, j_added: np.ndarray, j_new: np.ndarray) -> tuple[float, np.ndarray]:
+    """The chi2 a new effect removes when the added effects re-fit with it, linearised (the score test of
+    stepwise regression, Rao 1948): ``|P_[J_A J_c] r|^2 - |P_J_A r|^2`` (``P``: projection on the columns),
+    and the new effect's normalised step. Where the added effects were fitted, ``P_J_A r`` is about 0: the
+    gain is what the new effect's signature, with the others free to move, explains (a heave spring that
+    took a wheel rate's heave share gives some back when the wheel rate's roll share is seen)."""
+
+    def gain(x: np.ndarray) -> tuple[float, np.ndarray]:
+        coef = np.linalg.lstsq(x, -r0, rcond=None)[0]
+        fit = r0 + x @ coef
+        return float(r0 @ r0 - fit @ fit), coef
+
+    joint, coef = gain(np.hstack([j_added, j_new]))
+    alone = gain(j_added)[0] if j_added.size else 0.0
+    return joint - alone, coef[j_added.shape[1] :]
+
+
 def step(
     base: CarConfig, state: State, meas: Sequence[SessionFrfs], *, effects: Sequence[str] | None = None
 ) -> StepResult:
-    """Hypothesise, fit and rank every effect not yet added; add the winner and re-fit all added jointly."""
+    """Hypothesise, fit and rank every effect not yet added; add the winner and re-fit all added jointly.
+
+    Hypothesis test of each candidate: the better of its scan with the added effects held
+    (:func:`scan`) and, with effects already added, the score test with them free (:func:`score_test`):
+    a second effect whose signature the first absorbed in part is seen. The best ``N_FIT`` are fitted
+    jointly with the added effects (all free) and ranked by delta BIC."""
     r0 = residuals(state, meas)
     chi0, n = float(r0 @ r0), r0.size
     g0 = pooled_gap(predictions(state, meas), meas)
     done = {a for a, _ in state.added}
+    j_added = jacobian(base, state.added, meas, r0) if state.added else np.zeros((n, 0))
     scans = {}
     for name in effects if effects is not None else list(EFFECTS):
-        if name not in done:
-            start, c_scan = scan(state, base, name, meas)
-            if chi0 - c_scan - len(EFFECTS[name].params(base)) * math.log(n) > 0:
-                scans[name] = (start, c_scan)
+        if name in done:
+            continue
+        specs = EFFECTS[name].params(base)
+        start, c_scan = scan(state, base, name, meas)
+        if state.added:
+            at = [p.start for p in specs]
+            r_at = residuals(realise(base, [*state.added, (name, at)]), meas)
+            trial = [*state.added, (name, at)]
+            gain, step_x = score_test(
+                r_at, j_added, jacobian(base, trial, meas, r_at, first=len(state.added))
+            )
+            gain += chi0 - float(r_at @ r_at)
+            if chi0 - gain < c_scan:
+                start = [
+                    float(np.clip(v + x * (p.hi - p.lo), p.lo, p.hi))
+                    for v, x, p in zip(at, step_x, specs, strict=True)
+                ]
+                c_scan = chi0 - gain
+        if chi0 - c_scan - len(specs) * math.log(n) > 0:
+            scans[name] = (start, c_scan)
     cands = []
     for name in sorted(scans, key=lambda nm: scans[nm][1])[:N_FIT]:
         eff: Effect = EFFECTS[name]
         k = len(eff.params(base))
         start, c_scan = scans[name]
-        values, std, chi2, _ = fit_effects(base, state.added, [(name, start)], meas)
-        trial = realise(base, [*state.added, (name, values[0])])
+        free = [*state.added, (name, start)]
+        values, std, chi2, _ = fit_effects(base, [], free, meas)
+        trial = realise(base, [(nm, v) for (nm, _), v in zip(free, values, strict=True)])
         cands.append(
             Candidate(
                 effect=name,
                 title=eff.title,
                 params=tuple(p.name for p in eff.params(base)),
                 units=tuple(p.unit for p in eff.params(base)),
-                values=tuple(values[0]),
-                std=tuple(std[0]),
+                values=tuple(values[-1]),
+                std=tuple(std[-1]),
                 chi2=chi2,
                 delta_bic=chi0 - chi2 - k * math.log(n),
                 signature_fit=(chi0 - c_scan) / max(chi0 - n, chi0 - c_scan, 1e-12),
@@ -721,15 +816,16 @@ def step(
                 signature=eff.signature,
             )
         )
+        scans[name] = (start, c_scan, trial)
     cands.sort(key=lambda c: -c.delta_bic)
     winner = cands[0] if cands and cands[0].delta_bic > BIC_MIN else None
     if winner is None:
         return StepResult(tuple(cands), None, state, g0, g0, tuple(scans))
-    free = [*state.added, (winner.effect, winner.values)]
-    values, std, chi2, _ = fit_effects(base, [], free, meas)
-    new = realise(base, [(nm, v) for (nm, _), v in zip(free, values, strict=True)])
-    winner = dataclasses.replace(winner, values=tuple(values[-1]), std=tuple(std[-1]), chi2=chi2)
-    return StepResult(tuple(cands), winner, new, g0, pooled_gap(predictions(new, meas), meas), tuple(scans))
+    new = scans[winner.effect][2]
+    tie = max(TIE_BIC, TIE_FRACTION * winner.delta_bic)
+    ties = tuple(c.effect for c in cands[1:] if winner.delta_bic - c.delta_bic <= tie)
+    gap_after = pooled_gap(predictions(new, meas), meas)
+    return StepResult(tuple(cands), winner, new, g0, gap_after, tuple(scans), ties)
 
 
 def _chi2(state: State, meas: Sequence[SessionFrfs], fold: Fold = ALL) -> float:
@@ -933,8 +1029,7 @@ def unexplained(state: State, meas: Sequence[SessionFrfs]) -> tuple[Unexplained,
     where: dict[tuple[str, int], set[str]] = {}
     for pred, m in zip(predictions(state, meas), meas, strict=True):
         trusted = m.mask & (m.coherence >= TRUSTED_COHERENCE)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lr = np.log(pred / m.h)
+        lr = log_ratio(pred, m.h)
         cap = LOCAL_CAP**2
         r2 = np.where(
             trusted,
@@ -982,6 +1077,18 @@ def unexplained(state: State, meas: Sequence[SessionFrfs]) -> tuple[Unexplained,
     return tuple(sorted(out, key=lambda u: -u.excess_chi2))
 
 
+def alternatives(final: Sequence[FinalEffect], steps: Sequence[StepResult]) -> tuple[str, ...]:
+    """Notes on named effects that other candidates fitted as well in their step
+    (``StepResult.alternatives``): not an approximation, another answer the sessions cannot rule out."""
+    named = {e.effect for e in final}
+    return tuple(
+        f"{s.winner.effect} fits as well as {' or '.join(s.alternatives)}: "
+        "these sessions cannot tell them apart"
+        for s in steps
+        if s.winner is not None and s.winner.effect in named and s.alternatives
+    )
+
+
 def caveats(
     final: Sequence[FinalEffect], corr: np.ndarray, residual_bands: Sequence[Unexplained]
 ) -> tuple[str, ...]:
@@ -1001,16 +1108,17 @@ def caveats(
     return tuple(out)
 
 
-def verdict(named: Sequence[str], *, caveats: Sequence[str] = ()) -> str:
+def verdict(named: Sequence[str], *, caveats: Sequence[str] = (), notes: Sequence[str] = ()) -> str:
     """The one-line verdict of a diagnosis (FRF or modal-only) that named the effects ``named``, with the
-    ``caveats`` that make them an approximation (or, with nothing named, that say where the residual is)."""
-    notes = "; ".join(caveats)
-    if named and notes:
-        return f"best approximation: {', '.join(named)} ({notes})"
+    ``caveats`` that make them an approximation (or, with nothing named, that say where the residual is)
+    and other ``notes`` (equally good alternatives)."""
+    both = "; ".join([*caveats, *notes])
+    if named and caveats:
+        return f"best approximation: {', '.join(named)} ({both})"
     if named:
-        return "missing effect(s): " + ", ".join(named)
-    if notes:
-        return f"no effect of the library explains the residual: {notes}"
+        return "missing effect(s): " + ", ".join(named) + (f" ({both})" if both else "")
+    if caveats:
+        return f"no effect of the library explains the residual: {'; '.join(caveats)}"
     return "no significant missing effect"
 
 
@@ -1157,6 +1265,8 @@ class Diagnosis:
     checks: tuple[Check, ...] = ()
     unexplained: tuple[Unexplained, ...] = ()
     caveats: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    """Named effects that other candidates fitted as well (:func:`alternatives`)."""
     model_kinds: tuple[str, ...] = ()
     """The model kind of each session (rig.diagnose.measure.model_kind)."""
 
@@ -1171,16 +1281,16 @@ class Diagnosis:
 
     @property
     def verdict(self) -> str:
-        return verdict(self.named, caveats=self.caveats)
+        return verdict(self.named, caveats=self.caveats, notes=self.notes)
 
     @property
     def sensor_corrections(self) -> dict[str, dict[str, float]]:
         """Per sensor family the fitted ``gain`` and ``latency_s`` (not part of the ride model)."""
-        return {k: {"gain": g, "latency_s": t} for k, (g, t) in self.final.sensors.items()}
+        return sensor_table(self.final.sensors)
 
     def to_json(self) -> dict[str, Any]:
-        """``verdict``, ``named``, ``approximate``, ``caveats``, ``unexplained`` (bands left above the
-        noise floor), ``model_kinds``, ``gap_before``/``gap_after`` (:class:`Gap`), ``excess_reduction``,
+        """``verdict``, ``named``, ``approximate``, ``caveats``, ``notes``, ``unexplained`` (bands left above
+        the noise floor), ``model_kinds``, ``gap_before``/``gap_after`` (:class:`Gap`), ``excess_reduction``,
         ``steps``, ``checks``, ``final_effects`` (the final joint re-fit: :class:`FinalEffect`),
         ``sensor_corrections``, ``localisation`` (the significant rows), ``modal``, ``frf_table``,
         ``amplitude_dependence``, ``time_domain_resimulation`` ({} unless run), ``not_tested``."""
@@ -1190,6 +1300,7 @@ class Diagnosis:
                 "named": self.named,
                 "approximate": self.approximate,
                 "caveats": self.caveats,
+                "notes": self.notes,
                 "unexplained": self.unexplained,
                 "model_kinds": self.model_kinds,
                 "gap_before": self.gap_before,
@@ -1246,7 +1357,7 @@ def localise(state: State, meas: Sequence[SessionFrfs]) -> list[LocalGap]:
                 sel = m.mask[i] & ((m.f_hz >= band[0]) & (m.f_hz <= band[1]) if band else True)
                 if sel.sum() < 3:
                     continue
-                lr = np.log(pred[i, sel] / m.h[i, sel]) / m.sigma[i, sel]
+                lr = log_ratio(pred[i, sel], m.h[i, sel]) / m.sigma[i, sel]
                 chi = float(np.mean(lr.real**2 + lr.imag**2) / 2)
                 g = gap(pred, m, [i], band)
                 out.append(
@@ -1306,7 +1417,7 @@ def amplitude_dependence(meas: Sequence[SessionFrfs]) -> list[AmplitudeCheck]:
                 continue
             m = a.mask[:, ia] & b.mask[:, ib]
             ha, hb = a.h[:, ia][m], b.h[:, ib][m]
-            lr = np.log(ha / hb) / np.hypot(a.sigma[:, ia][m], b.sigma[:, ib][m])
+            lr = log_ratio(ha, hb) / np.hypot(a.sigma[:, ia][m], b.sigma[:, ib][m])
             chi = float(np.mean(lr.real**2 + lr.imag**2) / 2) if lr.size else float("nan")
             out.append(
                 AmplitudeCheck(
@@ -1449,6 +1560,13 @@ def resimulated_gaps(car: CarConfig, meas: Sequence[SessionFrfs]) -> tuple[Sessi
     return tuple(out)
 
 
+def resimulation(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> Resimulation:
+    """The time-domain check of the nominal and the corrected car (once when they are one car)."""
+    nominal = resimulated_gaps(base, meas)
+    same = repr(state.car) == repr(base)
+    return Resimulation(nominal, nominal if same else resimulated_gaps(state.car, meas))
+
+
 def signature_flags(
     base: CarConfig, meas: Sequence[SessionFrfs], amp: Sequence[AmplitudeCheck]
 ) -> dict[str, bool]:
@@ -1530,16 +1648,13 @@ def diagnose(
         gap_after=g1,
         amplitude=tuple(amp),
         excess_reduction=excess_reduction(base, state, meas),
-        resimulated=(
-            Resimulation(resimulated_gaps(base, meas), resimulated_gaps(state.car, meas))
-            if resimulate_check or has_nonlinear(state.car)
-            else None
-        ),
+        resimulated=resimulation(base, state, meas) if resimulate_check or has_nonlinear(state.car) else None,
         meas=tuple(meas),
         not_tested=not_tested,
         final_effects=final_effects,
         checks=checks,
         unexplained=left,
         caveats=caveats(final_effects, corr, left) if final_effects else tuple(u.text for u in left[:2]),
+        notes=alternatives(final_effects, steps),
         model_kinds=tuple(m.kind for m in meas),
     )

@@ -60,6 +60,7 @@ rig records one per axle, a four-post rig driving a half-car model records both,
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -212,8 +213,39 @@ class SessionFrfs:
         return [channel_family(s.channel) for s in self.specs]
 
     def model(self, car: CarConfig) -> Model:
-        """``car``'s model of this session's kind."""
-        return build_model(car, self.kind, corner=self.corner)
+        """``car``'s model of this session's kind, with the roll its accelerometers sense
+        (:func:`sensed_roll`)."""
+        return sensed_roll(build_model(car, self.kind, corner=self.corner))
+
+
+SENSED_ROLL = "roll_sensed"
+"""The model output the measured roll FRF is compared with (:func:`sensed_roll`)."""
+
+
+def sensed_roll(model: Model) -> Model:
+    """``model`` with the output ``roll_sensed``: the body roll as rig.analysis.frf.derived_signals takes it
+    from the corner accelerometers, the mean over axles of ``(z_l - z_r) / track`` of their points (a
+    displacement). For a rigid body with the accelerometers at half track it is ``theta_r``; with chassis
+    torsion it is the axles' mean roll ``theta_r + (1/2 - s) theta_t`` (rig.model.library.ChassisTorsion),
+    which ``theta_r`` alone misses. Unchanged for a kind without roll or without both accelerometers of an
+    axle."""
+    car = model.car
+    rows = [
+        (model.Oa[model.output_index(f"acc_{lft}")] - model.Oa[model.output_index(f"acc_{rgt}")]) / track
+        for lft, rgt, track in (("fl", "fr", car.track_front_m), ("rl", "rr", car.track_rear_m))
+        if {f"acc_{lft}", f"acc_{rgt}"} <= set(model.output_names) and track
+    ]
+    if "theta_r" not in model.output_names or not rows or SENSED_ROLL in model.output_names:
+        return model
+    zero = np.zeros((1, model.Oq.shape[1]))
+    return dataclasses.replace(
+        model,
+        output_names=(*model.output_names, SENSED_ROLL),
+        Oq=np.vstack([model.Oq, np.mean(rows, axis=0)[None]]),
+        Ov=np.vstack([model.Ov, zero]),
+        Oa=np.vstack([model.Oa, zero]),
+        Ou=np.vstack([model.Ou, np.zeros((1, model.Ou.shape[1]))]),
+    )
 
 
 def corner_group(model: Model, corner: str) -> str | None:
@@ -228,6 +260,8 @@ def _model_spec(spec: FrfSpec, model: Model) -> FrfSpec | None:
     wheel's acceleration is its group's; a quarter car's body accelerometer is ``z_s``''s), or None when
     the kind has no such output (pitch in a roll-plane model)."""
     out = spec.model_output
+    if spec.channel == "roll_acc" and SENSED_ROLL in model.output_names:
+        return replace(spec, model_output=SENSED_ROLL)
     if out in model.output_names:
         return spec
     if model.kind == "quarter" and out.startswith("acc_") and not out.startswith("acc_u_"):
@@ -281,7 +315,7 @@ def frfs_from_signals(
         raise ConfigError(f"{name}: no wheelpan moves (std 0)")
     band_hz = excited_band(np.asarray(signals[reference], float), fs_hz, options)
     options = dataclasses.replace(options, f_max_hz=band_hz[1])
-    model = build_model(car, kind, corner=corner)
+    model = sensed_roll(build_model(car, kind, corner=corner))
     outputs = {
         r: v for r, v in signals.items() if r.startswith(("acc_sprung_", "acc_unsprung_", "load_", "damper_"))
     }
@@ -667,13 +701,25 @@ def responses(
     return out
 
 
+LOG_RATIO_MAX = math.log(1e6)
+"""The log-magnitude error saturates here: a model that predicts no response where one is measured (a
+symmetric model under a warp input of an asymmetric car) is far off, not infinitely."""
+
+
+def log_ratio(pred: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``ln(pred / h)`` (complex: log-magnitude and phase error), the magnitude part within
+    +-``LOG_RATIO_MAX``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.asarray(pred) / np.asarray(h)
+        mag = np.clip(np.log(np.abs(ratio)), -LOG_RATIO_MAX, LOG_RATIO_MAX)
+    return np.where(np.isfinite(mag), mag, 0.0) + 1j * np.angle(ratio)
+
+
 def residual(pred: np.ndarray, meas: SessionFrfs, mask: np.ndarray | None = None) -> np.ndarray:
     """Normalised log-magnitude and phase errors on the usable lines (or those of ``mask``, a subset):
-    ``[ln|Hm/H| ; arg(Hm/H)] / sigma``."""
+    ``[ln|Hm/H| ; arg(Hm/H)] / sigma`` (:func:`log_ratio`)."""
     m = meas.mask if mask is None else mask
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = pred[m] / meas.h[m]
-    lr = np.log(ratio)
+    lr = log_ratio(pred[m], meas.h[m])
     s = meas.sigma[m]
     return np.concatenate([lr.real / s, lr.imag / s])
 
@@ -721,8 +767,7 @@ def _gap_terms(
     pred: np.ndarray, meas: SessionFrfs, m: np.ndarray
 ) -> tuple[float, float, float, float, float, int]:
     w = np.where(m, meas.coherence, 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lr = np.log(np.where(m, pred, 1.0) / np.where(m, meas.h, 1.0))
+    lr = log_ratio(np.where(m, pred, 1.0), np.where(m, meas.h, 1.0))
     s = np.where(m, meas.sigma, 1.0)
     err_db = 20 / np.log(10) * np.abs(lr)
     floor_db = 20 / np.log(10) * np.sqrt(2) * s

@@ -15,7 +15,7 @@ import numpy as np
 
 from rig.analysis.reader import Session, read_session
 from rig.core.results import jsonable
-from rig.diagnose.fit import Diagnosis, FinalEffect, diagnose, predictions, realise
+from rig.diagnose.fit import Diagnosis, FinalEffect, State, diagnose, predictions, realise, sensor_table
 from rig.diagnose.measure import frfs_from_session
 from rig.diagnose.result import DiagnosisResult
 from rig.model import CarConfig, load_car, save_car
@@ -187,14 +187,14 @@ def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
     return out
 
 
-def corrected_car(d: Diagnosis) -> CarConfig:
-    """The final corrected car, its fitted sensor corrections (gain, latency per role family) in
+def corrected_car(state: State) -> CarConfig:
+    """The corrected car of a state, its sensor corrections (gain, latency per role family) in
     ``truth.sensors``: what the real car's DAQ does besides the rig file's, so the car daemon reproduces
     the recordings with it and a diagnosis against it starts from them (rig.diagnose.fit.known_sensors)."""
-    if not d.sensor_corrections:
-        return d.final.car
+    if not state.sensors:
+        return state.car
     return dataclasses.replace(
-        d.final.car, truth={**(d.final.car.truth or {}), "sensors": d.sensor_corrections}
+        state.car, truth={**(state.car.truth or {}), "sensors": sensor_table(state.sensors)}
     )
 
 
@@ -213,7 +213,7 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tu
         )
         files.append(str(path))
     header = f"rig diagnose: {d.verdict}"
-    save_car(corrected_car(d), out / "car_corrected.yaml", header=header)
+    save_car(corrected_car(d.final), out / "car_corrected.yaml", header=header)
     files.append(str(out / "car_corrected.yaml"))
     images = plot_overlays(d, out) if plots else []
     (out / "report.md").write_text(markdown(d, images))

@@ -25,6 +25,7 @@ from rig.analysis.synth import excitation, recorded_roles, write_session
 from rig.can.codec import Codec
 from rig.controller.plans import geometry_from_car, plan_from_mapping
 from rig.core.corners import CORNERS
+from rig.core.protocol import DEFAULT_ACTUATORS
 from rig.core.sensors import Imperfection, car_imperfections, role_source, sensor_layout
 from rig.daq.format import ATTACH_CAR
 from rig.daq.writer import nominal_car_yaml
@@ -138,6 +139,10 @@ def truth_signals(
             u[i, lead:] = np.mean([exc[k] for k in tied if k in exc] or [np.zeros(n)], axis=0)
     for name, force in (aero_n or {}).items():
         u[model.input_index(f"f_{name}")] = force * ramp
+    if not model.car.actuators:  # a quarter-car file: the DBC's aero command still has its three slots
+        model = dataclasses.replace(
+            model, car=dataclasses.replace(car, actuators=dict.fromkeys(DEFAULT_ACTUATORS))
+        )
     roles = recorded_roles(
         model,
         u,
