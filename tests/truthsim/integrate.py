@@ -1,7 +1,7 @@
 """Fixed-step classical Runge-Kutta (RK4) integration of :class:`truthsim.model.Model`, batched.
 
 ``x' = f(x, t) = A x + B u(t) + [0; M^-1 N(x, u(t))]`` with ``x = [q, q']`` (:meth:`Model.matrices`,
-:meth:`Model.nonlinear_force`). One step of length ``h`` (Kutta 1901)::
+:meth:`Model.nonlinear_forces`). One step of length ``h`` (Kutta 1901)::
 
     k1 = f(x_n, t_n),             k2 = f(x_n + h k1 / 2, t_n + h / 2),
     k3 = f(x_n + h k2 / 2, t_n + h / 2),   k4 = f(x_n + h k3, t_n + h),
@@ -56,14 +56,13 @@ def simulate(
     nq = model.n_q
     a, b = model.matrices(layout)
     lifts = model.lifts | (unilateral if unilateral is not None else np.zeros_like(model.lifts))
-    nonlinear = model.nonlinear(layout, unilateral=unilateral)
-    static = model.static_loads()
+    nonlinear = model.nonlinear_forces(layout, model.static_loads(), lifts)
     minv = 1.0 / model.mass[:, None]
 
     def f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         dx = a @ x + b @ u
-        if nonlinear:
-            dx[nq:] += minv * model.nonlinear_force(x[:nq], x[nq:], u, layout, static, lifts)
+        if nonlinear is not None:
+            dx[nq:] += minv * nonlinear(x[:nq], x[nq:], u)
         return dx
 
     x = np.zeros((2 * nq, batch)) if x0 is None else np.array(x0, float)
@@ -84,7 +83,7 @@ def simulate(
     xs = out.transpose(1, 0, 2).reshape(2 * nq, -1)
     us = u.transpose(1, 0, 2).reshape(u.shape[1], -1)
     xd = a @ xs + b @ us
-    if nonlinear:
-        xd[nq:] += minv * model.nonlinear_force(xs[:nq], xs[nq:], us, layout, static, lifts)
+    if nonlinear is not None:
+        xd[nq:] += minv * nonlinear(xs[:nq], xs[nq:], us)
     xd = xd.reshape(2 * nq, n + 1, batch).transpose(1, 0, 2)
     return Trajectory(h_s, out, xd, u, layout, lifts)

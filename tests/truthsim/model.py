@@ -35,12 +35,14 @@ tests)::
 
 The linear part is assembled once into ``x' = A x + B u`` (``x = [q, q']``, ``u = [r, r', F_a, Q]``) by
 evaluating these equations' maps; the non-linear forces (damper law beyond its linear coefficient,
-friction, bump stop, tyre lift-off, aero sensitivity) are added at every evaluation (:meth:`Model.rhs`).
+friction, bump stop, tyre lift-off, aero sensitivity) are added at every evaluation
+(:meth:`Model.nonlinear_forces`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,7 +80,7 @@ def tyre_force(
     (m) and rate ``dd``: zero once the tyre is no longer compressed (``static + k d <= 0``), never
     negative (a tyre cannot pull)."""
     spring = static_n + k * d
-    return np.where(spring > 0.0, np.maximum(spring + c * dd, 0.0), 0.0)
+    return np.maximum(spring + c * dd, 0.0) * (spring > 0.0)
 
 
 @dataclass(frozen=True)
@@ -265,12 +267,6 @@ class Model:
         self.friction = col([a.friction_n for a in ax])
         self.gap = col([a.bump_gap_m for a in ax])
         self.bump_rate = col([a.bump_rate_n_per_m for a in ax])
-        self.corner_nonlinear = bool(
-            np.any(self.c_bump != self.c_rebound)
-            or np.any(np.isfinite(self.knee))
-            or np.any(self.friction > 0)
-            or np.any(self.bump_rate > 0)
-        )
         self.lifts = np.array([a.tyre_lifts for a in ax]) & (not self.rigid)
         self.aero_rows, self.aero_s, self.aero_e = [], [], []
         for _, x, _y in self.actuators:
@@ -280,7 +276,6 @@ class Model:
             self.aero_s.append(car.axle(axle).aero_per_m)
             e = np.array([1.0 if c[0] == axle[0] else 0.0 for c in self.corners])
             self.aero_e.append(e / max(e.sum(), 1.0))
-        self.aero_nonlinear = any(self.aero_s)
 
     # ---- static equilibrium -------------------------------------------------------------------------
 
@@ -327,46 +322,82 @@ class Model:
             b[nq:, sl["q"]] = minv * np.eye(nq)
         return a, b
 
-    def nonlinear(self, layout: Layout, *, unilateral: np.ndarray | None = None) -> bool:
-        """Whether :meth:`rhs` has non-linear forces for this layout (``unilateral``: corners whose tyres
-        are unilateral besides those the car's lift-off sets)."""
-        lifts = self.lifts | (unilateral if unilateral is not None else False)
-        return self.corner_nonlinear or bool(np.any(lifts)) or (self.aero_nonlinear and layout.n_aero > 0)
-
-    def nonlinear_force(
-        self,
-        q: np.ndarray,
-        qd: np.ndarray,
-        u: np.ndarray,
-        layout: Layout,
-        static: np.ndarray,
-        lifts: np.ndarray,
-    ) -> np.ndarray:
-        """Generalised non-linear forces (n_q, N) at positions ``q``, velocities ``qd`` (n_q, N) and
-        inputs ``u`` (n_u, N): everything the linear part leaves out (module docstring)."""
+    def nonlinear_forces(
+        self, layout: Layout, static: np.ndarray, lifts: np.ndarray
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None:
+        """The generalised non-linear forces as a function ``(q, qd, u) -> (n_q, N)`` of positions and
+        velocities (n_q, N) and inputs (n_u, N), everything the linear part leaves out (module
+        docstring), for one layout, the static loads and the corners whose tyres are unilateral
+        (``lifts``); None when there are none. The per-corner laws, index sets and sub-matrices are
+        prepared once here: the integrator calls the function at every stage."""
         sl = layout.slices(self.n_q)
-        r, rd = u[sl["r"]], u[sl["rd"]]
-        gen = np.zeros_like(q)
-        if self.corner_nonlinear:
-            w, wd = self.W @ q + self.Wr @ r, self.W @ qd + self.Wr @ rd
-            s, v = self.mr * w, self.mr * wd
-            extra = damper_force(v, self.c_bump, self.c_rebound, self.knee, self.ratio) - self.c_lin * v
-            extra = extra + friction_force(v, self.friction)
-            extra = extra + self.bump_rate * np.maximum(s - self.gap, 0.0)
-            gen += self.EP @ (self.mr * extra)
-        if np.any(lifts):
+        r_sl, rd_sl, fa_sl = sl["r"], sl["rd"], sl["fa"]
+        terms: list[Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = []
+        nonlinear_corner = (
+            (self.c_bump != self.c_rebound)
+            | np.isfinite(self.knee)
+            | (self.friction > 0)
+            | (self.bump_rate > 0)
+        )[:, 0]
+        if nonlinear_corner.any():
+            i = np.flatnonzero(nonlinear_corner)
+            w_q, w_r, mr = self.W[i], self.Wr[i][:, i] if self.rigid else None, self.mr[i]
+            gen_map = self.EP[:, i] * mr[:, 0]
+            cb, cr, c_lin, knee, ratio = (
+                self.c_bump[i],
+                self.c_rebound[i],
+                self.c_lin[i],
+                self.knee[i],
+                self.ratio[i],
+            )
+            damper = bool(np.any(cb != cr) or np.any(np.isfinite(knee)))
+            fric = self.friction[i] if np.any(self.friction[i] > 0) else None
+            bump = (self.bump_rate[i], self.gap[i]) if np.any(self.bump_rate[i] > 0) else None
+            road = i if self.rigid else None
+
+            def corner(q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+                w, wd = w_q @ q, w_q @ qd
+                if road is not None:
+                    w = w + w_r @ u[r_sl][road]
+                    wd = wd + w_r @ u[rd_sl][road]
+                v = mr * wd
+                extra = damper_force(v, cb, cr, knee, ratio) - c_lin * v if damper else 0.0 * v
+                if fric is not None:
+                    extra = extra + friction_force(v, fric)
+                if bump is not None:
+                    extra = extra + bump[0] * np.maximum(mr * w - bump[1], 0.0)
+                return gen_map @ extra
+
+            terms.append(corner)
+        if np.any(lifts) and not self.rigid:
             i = np.flatnonzero(lifts)
-            d = self.Tq[i] @ q + r[i]
-            dd = self.Tq[i] @ qd + rd[i]
+            t_q, gen_t = self.Tq[i], self.ET[:, i]
             k, c, f0 = self.kt[i, None], self.ct[i, None], static[i, None]
-            gen += self.ET[:, i] @ (tyre_force(f0, k, c, d, dd) - f0 - k * d - c * dd)
-        if self.aero_nonlinear and layout.n_aero:
-            fa = u[sl["fa"]]
-            for i, row in enumerate(self.aero_rows):
-                if self.aero_s[i]:
-                    h = row @ q - self.aero_e[i] @ r
-                    gen += self.EA[:, i, None] * (-self.aero_s[i] * fa[i] * h)
-        return gen
+            r_i = np.arange(r_sl.start, r_sl.stop)[i]
+            rd_i = np.arange(rd_sl.start, rd_sl.stop)[i]
+
+            def tyres(q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+                d, dd = t_q @ q + u[r_i], t_q @ qd + u[rd_i]
+                return gen_t @ (tyre_force(f0, k, c, d, dd) - f0 - k * d - c * dd)
+
+            terms.append(tyres)
+        sens = np.array(self.aero_s)
+        if layout.n_aero and np.any(sens != 0):
+            a = np.flatnonzero(sens)
+            rows, e = np.stack(self.aero_rows)[a], np.stack(self.aero_e)[a]
+            gen_a = self.EA[:, a] * -sens[a]
+            fa_i = np.arange(fa_sl.start, fa_sl.stop)[a]
+
+            def aero(q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+                h = rows @ q - e @ u[r_sl]
+                return gen_a @ (u[fa_i] * h)
+
+            terms.append(aero)
+        if not terms:
+            return None
+        if len(terms) == 1:
+            return terms[0]
+        return lambda q, qd, u: sum(term(q, qd, u) for term in terms)
 
     # ---- outputs ------------------------------------------------------------------------------------
 
