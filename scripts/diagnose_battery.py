@@ -22,8 +22,8 @@ approximation or unexplained.
 
 Usage (from any rig checkout; the simulator and car files are found next to this file)::
 
-    python scripts/diagnose_battery.py [--cases NAME,...] [--duration-s 30] [-o OUTDIR] [--keep]
-                                       [--markdown FILE] [--list]
+    python scripts/diagnose_battery.py [--cases NAME,...] [--sessions NAME,...] [--duration-s 30]
+                                       [-o OUTDIR] [--keep] [--markdown FILE] [--list]
 
 Prints one JSON object. Deterministic (every case seeded). A full run of the default cases at 30 s per
 session took about 35 min on 2 shared cores (simulation ~5 s per case, each diagnosis 5-60 s).
@@ -32,6 +32,7 @@ session took about 35 min on 2 shared cores (simulation ~5 s per case, each diag
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fnmatch
 import json
 import math
@@ -592,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "-o", "--outdir", default=None, help="where the case folders go (default: a temporary one)"
     )
+    p.add_argument("--sessions", default=None, help="keep only these sessions of each case (heave,pitch)")
     p.add_argument("--keep", action="store_true", help="keep the CSV, MAP, MCAP and diagnosis files")
     p.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
     p.add_argument("--list", action="store_true", help="list the cases and exit")
@@ -608,6 +610,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(known)}", file=sys.stderr)
             return 2
         table = [known[n] for n in wanted]
+    if args.sessions:
+        keep = {n.strip() for n in args.sessions.split(",")}
+        table = [dataclasses.replace(c, sessions=[s for s in c.sessions if s.name in keep]) for c in table]
+        empty = [c.name for c in table if not c.sessions]
+        if empty:
+            print(f"--sessions {args.sessions}: no session left in {', '.join(empty)}", file=sys.stderr)
+            return 2
     root = Path(args.outdir) if args.outdir else Path(tempfile.mkdtemp(prefix="diagnose_battery_"))
     root.mkdir(parents=True, exist_ok=True)
     lib = library()

@@ -17,6 +17,7 @@ The wheelpans stay still in drop and hammer tests (no road input: the modal-only
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass, field
 
@@ -94,11 +95,11 @@ class HammerTest:
     unilateral = False
 
 
-Test = RigTest | DropTest | HammerTest
+Session = RigTest | DropTest | HammerTest
 
 
 @dataclass(frozen=True)
-class TestInputs:
+class SessionInputs:
     """One test's inputs on the half-step grid: wheelpan positions ``r`` and velocities ``rd`` (n, corners),
     aero forces ``fa`` (n, actuators), external generalised forces ``q`` (n, n_q) or None, the initial
     state ``x0`` (2 n_q,) or None (static equilibrium), and the hammer force record (n,) or None."""
@@ -129,21 +130,30 @@ def band_random(
     t: np.ndarray, rms: float, band_hz: tuple[float, float], rng: np.random.Generator, delay_s: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position (m) and velocity (m/s) whose velocity is white in ``band_hz`` with RMS ``rms``, on the
-    uniform grid ``t``, both from one spectrum (the position is the velocity's spectral integral, zero
-    mean), optionally delayed by ``delay_s`` (a phase ramp, exact for the periodic signal)."""
-    n, dt = t.size, float(t[1] - t[0])
-    f = np.fft.rfftfreq(n, dt)
-    spec = np.fft.rfft(rng.standard_normal(n))
-    spec[(f < band_hz[0]) | (f > band_hz[1])] = 0.0
-    vel = np.fft.irfft(spec, n)
-    spec *= rms / np.std(vel)
-    spec *= np.exp(-2j * np.pi * f * delay_s)
-    w = 2j * np.pi * np.where(f > 0, f, 1.0)
-    pos_spec = np.where(f > 0, spec / w, 0.0)
-    return np.fft.irfft(pos_spec, n), np.fft.irfft(spec, n)
+    uniform grid ``t`` (``t[0] = 0``), both from one Fourier series of period ``T = t[-1]`` (lines
+    ``k / T``, Gaussian coefficients on the lines in band, the position its term-by-term integral, zero
+    mean), optionally delayed by ``delay_s`` (a phase ramp, exact for the periodic signal). The series
+    depends on ``T``, ``band_hz`` and ``rng`` only, not on the grid's step: a finer grid samples the same
+    motion (what the step-halving check needs)."""
+    n_p = t.size - 1  # one period; the last grid point repeats the first
+    period = float(t[-1])
+    k = np.arange(math.ceil(band_hz[0] * period), math.floor(band_hz[1] * period) + 1)
+    k = k[k > 0]
+    coef = rng.standard_normal(k.size) + 1j * rng.standard_normal(k.size)
+    f = k / period
+    coef = coef * np.exp(-2j * np.pi * f * delay_s)
+    spec = np.zeros(n_p // 2 + 1, complex)
+    spec[k] = coef
+    vel = np.fft.irfft(spec, n_p)
+    scale = rms / np.sqrt(np.mean(vel**2))
+    pos_spec = np.zeros_like(spec)
+    pos_spec[k] = coef / (2j * np.pi * f)
+    pos = np.fft.irfft(pos_spec, n_p) * scale
+    vel = vel * scale
+    return np.append(pos, pos[0]), np.append(vel, vel[0])
 
 
-def _rig_inputs(test: RigTest, model: Model, t: np.ndarray) -> TestInputs:
+def _rig_inputs(test: RigTest, model: Model, t: np.ndarray) -> SessionInputs:
     corners = model.corners
     r, rd = np.zeros((t.size, len(corners))), np.zeros((t.size, len(corners)))
     fade, fade_rate = _fade(t, 1.0)
@@ -174,7 +184,7 @@ def _rig_inputs(test: RigTest, model: Model, t: np.ndarray) -> TestInputs:
     unknown = set(test.aero_n) - {a for a, _x, _y in model.actuators}
     if unknown:
         raise ValueError(f"{test.name}: aero_n: unknown actuators {sorted(unknown)}")
-    return TestInputs(r, rd, fa, None, None)
+    return SessionInputs(r, rd, fa, None, None)
 
 
 def lift_point(model: Model, target: str) -> tuple[float, float]:
@@ -211,7 +221,7 @@ def _hanging_state(model: Model, height_m: float) -> tuple[np.ndarray, np.ndarra
     return np.concatenate([q, np.zeros(nq)]), slings
 
 
-def _drop_inputs(test: DropTest, model: Model, t: np.ndarray) -> TestInputs:
+def _drop_inputs(test: DropTest, model: Model, t: np.ndarray) -> SessionInputs:
     nc, na, nq = len(model.corners), len(model.actuators), model.n_q
     zeros = np.zeros((t.size, nc))
     q = np.zeros((t.size, nq))
@@ -227,7 +237,7 @@ def _drop_inputs(test: DropTest, model: Model, t: np.ndarray) -> TestInputs:
             ramp, _ = _fade(t - t0, 1.0)
             held = (t >= t0) & (t < t0 + 2.5)
             q[held] += np.outer(ramp[held], gen)
-    return TestInputs(zeros, zeros.copy(), np.zeros((t.size, na)), q, x0)
+    return SessionInputs(zeros, zeros.copy(), np.zeros((t.size, na)), q, x0)
 
 
 def hammer_point(model: Model, target: str) -> tuple[np.ndarray, str]:
@@ -242,7 +252,7 @@ def hammer_point(model: Model, target: str) -> tuple[np.ndarray, str]:
     raise ValueError(f"hammer target {target!r}: expected a corner of {model.corners} or body_<corner>")
 
 
-def _hammer_inputs(test: HammerTest, model: Model, t: np.ndarray) -> TestInputs:
+def _hammer_inputs(test: HammerTest, model: Model, t: np.ndarray) -> SessionInputs:
     nc, na = len(model.corners), len(model.actuators)
     gen, _ = hammer_point(model, test.target)
     force = np.zeros(t.size)
@@ -251,10 +261,10 @@ def _hammer_inputs(test: HammerTest, model: Model, t: np.ndarray) -> TestInputs:
         on = (t >= t0) & (t <= t0 + test.pulse_s)
         force[on] += test.peak_n * np.sin(np.pi * (t[on] - t0) / test.pulse_s)
     zeros = np.zeros((t.size, nc))
-    return TestInputs(zeros, zeros.copy(), np.zeros((t.size, na)), -np.outer(force, gen), None, force)
+    return SessionInputs(zeros, zeros.copy(), np.zeros((t.size, na)), -np.outer(force, gen), None, force)
 
 
-def test_inputs(test: Test, model: Model, t: np.ndarray) -> TestInputs:
+def session_inputs(test: Session, model: Model, t: np.ndarray) -> SessionInputs:
     """The test's inputs on the half-step grid ``t`` (s)."""
     if isinstance(test, RigTest):
         return _rig_inputs(test, model, t)
@@ -263,7 +273,7 @@ def test_inputs(test: Test, model: Model, t: np.ndarray) -> TestInputs:
     return _hammer_inputs(test, model, t)
 
 
-def stack_inputs(model: Model, inputs: list[TestInputs]) -> tuple[np.ndarray, Layout, np.ndarray | None]:
+def stack_inputs(model: Model, inputs: list[SessionInputs]) -> tuple[np.ndarray, Layout, np.ndarray | None]:
     """The batch's ``u`` (n, n_u, batch) in :meth:`truthsim.model.Layout.slices` order, its layout and
     the initial states (2 n_q, batch) or None."""
     external = any(i.q is not None for i in inputs)

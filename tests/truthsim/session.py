@@ -15,7 +15,7 @@ import yaml
 from truthsim.car import CarTruth, car_from_mapping
 from truthsim.daq import Channel, DaqTruth, channels, map_mapping, quantities, record, write_csv
 from truthsim.effects import Effect, real_car, real_daq
-from truthsim.excitation import LEAD_S, RigTest, Test, grid, stack_inputs, test_inputs
+from truthsim.excitation import LEAD_S, RigTest, Session, grid, session_inputs, stack_inputs
 from truthsim.integrate import simulate
 from truthsim.model import Model
 
@@ -29,7 +29,7 @@ NOMINAL_DAQ = DaqTruth()
 class Recorded:
     """One test as logged: its channels and their samples (raw units)."""
 
-    test: Test
+    test: Session
     channels: list[Channel]
     data: dict[str, np.ndarray]
     rate_hz: float
@@ -38,7 +38,7 @@ class Recorded:
 def simulate_tests(
     nominal: CarTruth,
     effects: tuple[Effect, ...],
-    tests: list[Test],
+    tests: list[Session],
     *,
     kind: str = "full7",
     corner: str = "fl",
@@ -56,7 +56,7 @@ def simulate_tests(
         groups.setdefault((test.external, test.unilateral), []).append(i)
     out: list[Recorded | None] = [None] * len(tests)
     for (_external, unilateral), members in groups.items():
-        inputs = [test_inputs(tests[i], model, t) for i in members]
+        inputs = [session_inputs(tests[i], model, t) for i in members]
         u, layout, x0 = stack_inputs(model, inputs)
         lifts = np.full(len(model.corners), unilateral)
         traj = simulate(model, u, layout, h_s=h_s, x0=x0, unilateral=lifts)
@@ -127,7 +127,7 @@ def write_case(
     car_mapping: dict[str, Any],
     source: str | Path,
     effects: tuple[Effect, ...],
-    tests: list[Test],
+    tests: list[Session],
     kind: str = "full7",
     duration_s: float = 30.0,
     daq: DaqTruth = NOMINAL_DAQ,
