@@ -101,6 +101,16 @@ def big(seed: int) -> list[RigTest]:
     ]
 
 
+def road(seed: int) -> list[RigTest]:
+    """A replayed road (left and right tracks independent, the rear following the front) at two speeds,
+    and a heave test."""
+    return [
+        RigTest("road_fast", "road", 0.05, seed, speed_m_per_s=25.0),
+        RigTest("road_slow", "road", 0.04, seed + 1, speed_m_per_s=12.0),
+        RigTest("heave", "heave", 0.03, seed + 2),
+    ]
+
+
 def half_tests(seed: int) -> list[RigTest]:
     return [
         RigTest("heave", "heave", 0.03, seed),
@@ -208,6 +218,12 @@ def cases() -> list[Case]:
             (fx.DamperRate("rear", 1118.0), fx.ArbRate("front", 183060.0)),
             standard(47),
             note="rear dampers 0.65 x, front bar +20 %",
+        ),
+        Case(
+            "road_damper_rear_worn",
+            (fx.DamperRate("rear", 1204.0),),
+            road(52),
+            note="road replay sessions, rear dampers 0.7 x",
         ),
         Case(
             "half_damper_rear",

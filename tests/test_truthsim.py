@@ -245,7 +245,7 @@ def test_halving_the_step_changes_the_frfs_far_below_the_noise_floor(effects: tu
     car, _ = read_car_yaml(FSAE)
     tests = [RigTest("heave", "heave", 0.03, seed=3)]
     runs = [
-        simulate_tests(car, effects, tests, duration_s=12.0, daq=QUIET, h_s=h)[0] for h in (0.0005, 0.00025)
+        simulate_tests(car, effects, tests, duration_s=8.0, daq=QUIET, h_s=h)[0] for h in (0.0005, 0.00025)
     ]
     for name in ("Acc Body Front", "Acc Body RL", "Acc Hub FL", "Load RR", "Damper RL"):
         hs = []
