@@ -11,6 +11,7 @@ rig's ``damper_rate_<axle>`` with ``damper_scale = c_true / c_nominal``.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -384,7 +385,7 @@ class ChassisTorsion(Effect):
         return (RigTerm("chassis_torsion", {"compliance_rad_per_n_m": 1.0 / self.k_n_m_per_rad}),)
 
     def describe(self) -> str:
-        return f"chassis torsional stiffness {self.k_n_m_per_rad * 3.14159265 / 180:.0f} N m/deg"
+        return f"chassis torsional stiffness {self.k_n_m_per_rad * math.pi / 180:.0f} N m/deg"
 
 
 @dataclass(frozen=True)

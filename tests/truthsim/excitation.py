@@ -217,7 +217,7 @@ def _hanging_state(model: Model, height_m: float) -> tuple[np.ndarray, np.ndarra
     q[:n_body] = body
     for i, c in enumerate(model.corners):
         q[model.index[f"z_{c}"]] = body_rows[i, :n_body] @ body + droop[i]
-    slings = sum(static[i] * model.body_force(*model.corner_point(c)) for i, c in enumerate(model.corners))
+    slings = sum(static[i] * model.point(*model.corner_point(c)) for i, c in enumerate(model.corners))
     return np.concatenate([q, np.zeros(nq)]), slings
 
 
@@ -230,7 +230,7 @@ def _drop_inputs(test: DropTest, model: Model, t: np.ndarray) -> SessionInputs:
         x0, slings = _hanging_state(model, test.height_m)
         q[t < LEAD_S + RELEASE_S] = slings
     else:
-        gen = model.body_force(*lift_point(model, test.target)) * test.lift_n
+        gen = model.point(*lift_point(model, test.target)) * test.lift_n
         cycle = 6.0
         for k in range(test.repeats):
             t0 = LEAD_S - 2.0 + k * cycle  # lift over 1 s, hold 1.5 s, release at t0 + 2.5
@@ -248,7 +248,7 @@ def hammer_point(model: Model, target: str) -> tuple[np.ndarray, str]:
         gen[model.index[f"z_{target}"]] = 1.0
         return gen, "wheel"
     if target.startswith("body_") and target[5:] in model.corners:
-        return model.body_force(*model.corner_point(target[5:])), "body"
+        return model.point(*model.corner_point(target[5:])), "body"
     raise ValueError(f"hammer target {target!r}: expected a corner of {model.corners} or body_<corner>")
 
 

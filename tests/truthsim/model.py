@@ -100,6 +100,11 @@ class Layout:
         return out
 
 
+def _column(values: list[float]) -> np.ndarray:
+    """Per-corner values as a column (corners, 1), broadcast over a batch."""
+    return np.array(values, float)[:, None]
+
+
 class Model:
     """The real car of one kind (module docstring): DoFs, the kinematic and Newton maps, the static
     equilibrium and the right-hand side ``x' = A x + B u + N(x, u)``."""
@@ -154,7 +159,10 @@ class Model:
         return car.sprung_kg * share
 
     def point(self, x: float, y: float) -> np.ndarray:
-        """Row over q: the rise of the body point (x, y) (module docstring kinematics)."""
+        """Row over q: the rise of the body point (x, y) (module docstring kinematics). By virtual work
+        (``dW = F dz_point``) it is also the generalised force of a unit upward force there, i.e. the
+        right-hand sides of the body's Newton equations: heave 1, pitch moment ``x``, roll moment ``y``
+        (with torsion shared ``w(x)`` to the front half and ``1 - w`` to the rear)."""
         row = np.zeros(self.n_q)
         row[0] = 1.0
         if self.kind == "quarter":
@@ -171,22 +179,6 @@ class Model:
     def twist_weight(self, x: float) -> float:
         car = self.car
         return min(max((x + car.b_m) / (car.a_m + car.b_m), 0.0), 1.0)
-
-    def body_force(self, x: float, y: float) -> np.ndarray:
-        """Generalised force of a unit upward force on the body at (x, y), by Newton: heave 1, pitch
-        moment ``x``, roll moment ``y`` (with torsion shared ``w(x)`` front, ``1 - w`` rear)."""
-        gen = np.zeros(self.n_q)
-        gen[0] = 1.0
-        if self.kind == "quarter":
-            return gen
-        gen[1] = x
-        if self.kind == "full7":
-            if self.torsion:
-                w = self.twist_weight(x)
-                gen[2], gen[3] = w * y, (1.0 - w) * y
-            else:
-                gen[2] = y
-        return gen
 
     def corner_point(self, c: str) -> tuple[float, float]:
         if self.kind == "quarter":
@@ -207,7 +199,7 @@ class Model:
         for i, c in enumerate(self.corners):
             x, y = self.corner_point(c)
             self.W[i] -= self.point(x, y)
-            self.EP[:, i] += self.body_force(x, y)
+            self.EP[:, i] += self.point(x, y)
             if self.rigid:
                 self.Wr[i, i] = 1.0
             else:
@@ -217,7 +209,7 @@ class Model:
                 self.ET[j, i] += 1.0
                 self.Tq[i, j] = -1.0
         self.EA = (
-            np.stack([-self.body_force(x, y) for _, x, y in self.actuators], axis=1)
+            np.stack([-self.point(x, y) for _, x, y in self.actuators], axis=1)
             if self.actuators
             else np.zeros((nq, 0))
         )
@@ -257,16 +249,15 @@ class Model:
     def _laws(self) -> None:
         car = self.car
         ax = [car.axle(c) for c in self.corners]
-        col = lambda vals: np.array(vals, float)[:, None]  # noqa: E731 (per corner, broadcast on batch)
-        self.mr = col([a.motion_ratio for a in ax])
-        self.c_bump = col([a.damper_bump_n_s_per_m for a in ax])
-        self.c_rebound = col([a.damper_rebound_n_s_per_m for a in ax])
+        self.mr = _column([a.motion_ratio for a in ax])
+        self.c_bump = _column([a.damper_bump_n_s_per_m for a in ax])
+        self.c_rebound = _column([a.damper_rebound_n_s_per_m for a in ax])
         self.c_lin = 0.5 * (self.c_bump + self.c_rebound)
-        self.knee = col([a.damper_knee_m_per_s for a in ax])
-        self.ratio = col([a.damper_high_ratio for a in ax])
-        self.friction = col([a.friction_n for a in ax])
-        self.gap = col([a.bump_gap_m for a in ax])
-        self.bump_rate = col([a.bump_rate_n_per_m for a in ax])
+        self.knee = _column([a.damper_knee_m_per_s for a in ax])
+        self.ratio = _column([a.damper_high_ratio for a in ax])
+        self.friction = _column([a.friction_n for a in ax])
+        self.gap = _column([a.bump_gap_m for a in ax])
+        self.bump_rate = _column([a.bump_rate_n_per_m for a in ax])
         self.lifts = np.array([a.tyre_lifts for a in ax]) & (not self.rigid)
         self.aero_rows, self.aero_s, self.aero_e = [], [], []
         for _, x, _y in self.actuators:
@@ -285,7 +276,7 @@ class Model:
 
     def gravity(self) -> np.ndarray:
         """Generalised gravity force from the unloaded state (N, N m)."""
-        g = -self.mass[0] * G0 * self.body_force(0.0, 0.0)
+        g = -self.mass[0] * G0 * self.point(0.0, 0.0)
         for c in self.corners if not self.rigid else ():
             j = self.index[f"z_{c}"]
             g[j] -= self.mass[j] * G0
