@@ -96,7 +96,7 @@ def big(seed: int) -> list[RigTest]:
     """Standard plus a large heave and roll input (tyre lift-off)."""
     return [
         *standard(seed),
-        RigTest("heave_big", "heave", 0.2, seed + 4),
+        RigTest("heave_big", "heave", 0.25, seed + 4),
         RigTest("roll_big", "roll", 0.1, seed + 5),
     ]
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from truthsim.car import CarTruth
 from truthsim.integrate import Trajectory
 from truthsim.model import G0, Model
 
@@ -82,110 +83,105 @@ class Channel:
 
 
 def channels(model: Model, *, rig: bool, aero: bool, lvdt: bool, hammer: bool) -> list[Channel]:
-    """The DAQ's channels for a car of ``model``'s kind (module docstring)."""
+    """The DAQ's channels for a car of ``model``'s kind (module docstring): ``rig`` adds the wheelpan
+    LVDTs, ``aero`` the aero force commands, ``lvdt`` the height LVDTs of drop and hammer tests, ``hammer``
+    the hammer's load cell. A quarter car's channels carry no location (it has no body geometry); a half
+    car's are named Front and Rear."""
     car, kind = model.car, model.kind
-    out: list[Channel] = []
-    if kind == "full7":
-        body_points = ("fl", "fr", "rl", "rr", "front", "rear")
-    elif kind == "half":
-        body_points = ("front", "rear")
-    else:
-        body_points = ("fl",)
-    corner_tag = {c: TAG[c] for c in model.corners}
-    if kind == "half":
-        corner_tag = {"fl": "Front", "rl": "Rear"}
-    for p in body_points:
-        tag = TAG[p] if kind != "quarter" else ""
-        loc = model.corner_point(p) if kind == "quarter" else car.sensors.get(p) or _axle_point(car, p)
-        out.append(
-            Channel(
-                f"Acc Body {tag}".strip(),
-                "g",
-                "acc_body",
-                f"acc_body:{p}",
-                f"acc_sprung_{p}",
-                1.0,
-                1.0,
-                (float(loc[0]), float(loc[1])),
-            )
+    body_points = {"full7": ("fl", "fr", "rl", "rr", "front", "rear"), "half": ("front", "rear")}.get(
+        kind, ("fl",)
+    )
+    names = {**TAG, "fl": "Front", "rl": "Rear"} if kind == "half" else TAG
+
+    def tag(p: str) -> str:
+        return "" if kind == "quarter" else f" {names[p]}"
+
+    def loc(point: tuple[float, float]) -> tuple[float, float] | None:
+        return None if kind == "quarter" else (float(point[0]), float(point[1]))
+
+    corners = model.corners
+    out = [
+        Channel(
+            f"Acc Body{tag(p)}",
+            "g",
+            "acc_body",
+            f"acc_body:{p}",
+            f"acc_sprung_{p}",
+            1.0,
+            1.0,
+            loc(car.sensors.get(p) or _axle_point(car, p)),
         )
-    for c in model.corners if not model.rigid else ():
-        tag = corner_tag[c] if kind != "quarter" else ""
-        loc = model.corner_point(c)
+        for p in body_points
+    ]
+    for c in corners if not model.rigid else ():
         sign = -1.0 if c[0] == "f" else 1.0  # front hub accelerometers mounted upside down
         out.append(
             Channel(
-                f"Acc Hub {tag}".strip(), "g", "acc_hub", f"acc_hub:{c}", f"acc_unsprung_{c}", sign, sign, loc
+                f"Acc Hub{tag(c)}",
+                "g",
+                "acc_hub",
+                f"acc_hub:{c}",
+                f"acc_unsprung_{c}",
+                sign,
+                sign,
+                loc(model.corner_point(c)),
             )
         )
     if kind != "quarter":
         out.append(Channel("Pitch Rate", "deg/s", "gyro", "rate:pitch", "gyro_pitch", -1.0, 0.0, (0.0, 0.0)))
     if kind == "full7":
         out.append(Channel("Roll Rate", "deg/s", "gyro", "rate:roll", "gyro_roll", 1.0, 0.0, (0.0, 0.0)))
-    for c in model.corners:
-        tag = corner_tag[c] if kind != "quarter" else ""
+    for c in corners:
         sign = 1.0 if c[0] == "f" else -1.0  # rear pots mounted reversed
         out.append(
             Channel(
-                f"Damper {tag}".strip(),
+                f"Damper{tag(c)}",
                 "mm",
                 "damper",
                 f"travel:{c}",
                 f"damper_{c}",
                 sign,
                 POT_STATIC_MM[c[0]],
-                model.corner_point(c),
+                loc(model.corner_point(c)),
             )
         )
-    for c in model.corners:
-        tag = corner_tag[c] if kind != "quarter" else ""
-        out.append(
-            Channel(
-                f"Load {tag}".strip(), "N", "load", f"load:{c}", f"load_{c}", 1.0, 0.0, model.corner_point(c)
-            )
-        )
+    out += [
+        Channel(f"Load{tag(c)}", "N", "load", f"load:{c}", f"load_{c}", 1.0, 0.0, loc(model.corner_point(c)))
+        for c in corners
+    ]
     if rig:
-        for c in model.corners:
-            tag = corner_tag[c] if kind != "quarter" else ""
-            out.append(
-                Channel(
-                    f"Pan {tag}".strip(),
-                    "mm",
-                    "pan",
-                    f"pan:{c}",
-                    f"wheelpan_{c}",
-                    1.0,
-                    PAN_MID_MM,
-                    model.corner_point(c),
-                )
+        out += [
+            Channel(
+                f"Pan{tag(c)}",
+                "mm",
+                "pan",
+                f"pan:{c}",
+                f"wheelpan_{c}",
+                1.0,
+                PAN_MID_MM,
+                loc(model.corner_point(c)),
             )
+            for c in corners
+        ]
     if aero:
-        for name, x, y in model.actuators:
-            tag = AERO_TAG.get(name, name)
-            out.append(
-                Channel(f"Aero {tag}", "N", "aero", f"aero:{name}", f"cmd_aero_{name}", 1.0, 0.0, (x, y))
-            )
+        out += [
+            Channel(f"Aero {AERO_TAG.get(n, n)}", "N", "aero", f"aero:{n}", f"cmd_aero_{n}", 1.0, 0.0, (x, y))
+            for n, x, y in model.actuators
+        ]
     if lvdt:
-        for part in ("body", "hub", "ground"):
-            for c in model.corners:
-                tag = corner_tag[c] if kind != "quarter" else ""
-                out.append(
-                    Channel(
-                        f"{part.capitalize()} Height {tag}".strip(),
-                        "mm",
-                        "lvdt",
-                        f"{part}:{c}",
-                        None,
-                        1.0,
-                        HEIGHT_MM[part],
-                    )
-                )
+        out += [
+            Channel(
+                f"{part.capitalize()} Height{tag(c)}", "mm", "lvdt", f"{part}:{c}", None, 1.0, HEIGHT_MM[part]
+            )
+            for part in ("body", "hub", "ground")
+            for c in corners
+        ]
     if hammer:
         out.append(Channel("Hammer", "N", "hammer", "hammer", None))
     return out
 
 
-def _axle_point(car: object, p: str) -> tuple[float, float]:
+def _axle_point(car: CarTruth, p: str) -> tuple[float, float]:
     return (car.a_m, 0.0) if p == "front" else (-car.b_m, 0.0)
 
 
