@@ -1,7 +1,8 @@
 """The truth simulator (tests/truthsim) against closed forms and independent references, never against
 rig.model: the quarter car's 2-DoF characteristic polynomial, seed 001's bounce-pitch frequencies, statics,
 energy conservation of the undamped car, low-frequency transmissibility, a heave spring's closed-form
-frequency shift, the integrator's step, sensor latency, and the CSV + MAP through ``rig import``."""
+frequency shift, the integrator's step, sensor latency, Newton for the whole car in a drop onto the
+wheels, and the CSV + MAP through ``rig import``."""
 
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 from truthsim import DaqTruth, Model, RigTest, read_car_yaml, simulate_tests
+from truthsim.daq import quantities
 from truthsim.effects import ArbRate, Friction, HeaveSpring, SensorLatency, real_car
+from truthsim.excitation import LEAD_S, RELEASE_S, DropTest, grid, session_inputs, stack_inputs
 from truthsim.integrate import simulate
 from truthsim.model import G0, Layout, natural_frequencies_hz
 from truthsim.session import write_case
@@ -339,3 +342,33 @@ def test_csv_and_map_go_through_rig_import_with_the_roles_in_si(tmp_path: Path) 
         low = signal.filtfilt(b, a, sig[role] - np.mean(sig[role]))
         assert np.corrcoef(low[200:-200], signal.filtfilt(b, a, acc_pan)[200:-200])[0, 1] > 0.9, role
     assert car_path.exists()
+
+
+def test_car_dropped_onto_its_wheels_obeys_newton_for_the_whole_car() -> None:
+    """A drop from 20 mm (tyres unilateral): at every step the masses' specific forces sum to the contact
+    loads, ``m_s (a_cg + g) + sum m_u (a_u + g) = sum F_c`` (Newton for the whole car, from the
+    simulator's recorded quantities); all loads are zero until the first tyre touches down, which cannot be
+    before the free-fall time ``sqrt(2 h / g)``; the car comes to rest on its static loads."""
+    car, _ = read_car_yaml(FSAE)
+    model = Model(car)
+    h = 0.0005
+    t = grid(4.0, h)
+    drop = DropTest("drop", "car", height_m=0.02)
+    u, layout, x0 = stack_inputs(model, [session_inputs(drop, model, t)])
+    traj = simulate(model, u, layout, h_s=h, x0=x0, unilateral=np.ones(4, bool))
+    v = {k: a[:, 0] for k, a in quantities(model, traj).items()}
+    a_cg = (car.b_m * v["acc_body:front"] + car.a_m * v["acc_body:rear"]) / (car.a_m + car.b_m)
+    lhs = car.sprung_kg * (a_cg + G0) + sum(
+        car.axle(c).unsprung_kg * (v[f"acc_hub:{c}"] + G0) for c in ("fl", "fr", "rl", "rr")
+    )
+    loads = sum(v[f"load:{c}"] for c in ("fl", "fr", "rl", "rr"))
+    release = LEAD_S + RELEASE_S
+    t_steps = t[::2]
+    after = t_steps > release
+    assert np.allclose(lhs[after], loads[after], atol=1e-6 * loads[-1])
+    touch = t_steps[after][np.argmax(loads[after] > 0)]
+    assert touch - release >= math.sqrt(2 * 0.02 / G0) - h
+    assert np.all(loads[(t_steps > release) & (t_steps < touch)] == 0.0)
+    assert np.allclose(
+        [v[f"load:{c}"][-1] for c in ("fl", "fr", "rl", "rr")], model.static_loads(), rtol=1e-3
+    )

@@ -62,16 +62,25 @@ def _ax(car: CarTruth, axle: str) -> AxleTruth:
     return getattr(car, axle)
 
 
+class AxleSetting(Effect):
+    """An effect that sets parameters of one axle: ``sets`` maps the effect's fields to the
+    :class:`truthsim.car.AxleTruth` fields they replace."""
+
+    sets: ClassVar[dict[str, str]] = {}
+    axle: str
+
+    def apply(self, car: CarTruth) -> CarTruth:
+        return _with_axle(car, self.axle, **{dst: getattr(self, src) for src, dst in self.sets.items()})
+
+
 @dataclass(frozen=True)
-class ArbRate(Effect):
+class ArbRate(AxleSetting):
     """The axle's anti-roll bar has roll stiffness ``roll_n_m_per_rad`` (body to axle), not the YAML's."""
 
     kind: ClassVar[str] = "arb_rate"
+    sets: ClassVar[dict[str, str]] = {"roll_n_m_per_rad": "arb_n_m_per_rad"}
     axle: str
     roll_n_m_per_rad: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, arb_n_m_per_rad=self.roll_n_m_per_rad)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         delta = self.roll_n_m_per_rad - _ax(nominal, self.axle).arb_n_m_per_rad
@@ -101,15 +110,13 @@ class HeaveSpring(Effect):
 
 
 @dataclass(frozen=True)
-class TyreDamping(Effect):
+class TyreDamping(AxleSetting):
     """The axle's tyres have vertical damping ``c_n_s_per_m`` (per tyre), not the YAML's."""
 
     kind: ClassVar[str] = "tyre_damping"
+    sets: ClassVar[dict[str, str]] = {"c_n_s_per_m": "tyre_c_n_s_per_m"}
     axle: str
     c_n_s_per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, tyre_c_n_s_per_m=self.c_n_s_per_m)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         delta = self.c_n_s_per_m - _ax(nominal, self.axle).tyre_c_n_s_per_m
@@ -120,15 +127,13 @@ class TyreDamping(Effect):
 
 
 @dataclass(frozen=True)
-class SpringRate(Effect):
+class SpringRate(AxleSetting):
     """The axle's springs are ``spring_n_per_m`` (at the damper), not the YAML's: a wheel rate error."""
 
     kind: ClassVar[str] = "spring_rate"
+    sets: ClassVar[dict[str, str]] = {"spring_n_per_m": "spring_n_per_m"}
     axle: str
     spring_n_per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, spring_n_per_m=self.spring_n_per_m)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         scale = self.spring_n_per_m / _ax(nominal, self.axle).spring_n_per_m
@@ -160,15 +165,13 @@ class DamperRate(Effect):
 
 
 @dataclass(frozen=True)
-class UnsprungMass(Effect):
+class UnsprungMass(AxleSetting):
     """The axle's unsprung mass is ``unsprung_kg`` per corner (with its weight), not the YAML's."""
 
     kind: ClassVar[str] = "unsprung_mass"
+    sets: ClassVar[dict[str, str]] = {"unsprung_kg": "unsprung_kg"}
     axle: str
     unsprung_kg: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, unsprung_kg=self.unsprung_kg)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         delta = self.unsprung_kg - (_ax(nominal, self.axle).unsprung_kg or 0.0)
@@ -179,15 +182,13 @@ class UnsprungMass(Effect):
 
 
 @dataclass(frozen=True)
-class TyreRate(Effect):
+class TyreRate(AxleSetting):
     """The axle's tyres have vertical rate ``tyre_k_n_per_m`` (e.g. another pressure), not the YAML's."""
 
     kind: ClassVar[str] = "tyre_rate"
+    sets: ClassVar[dict[str, str]] = {"tyre_k_n_per_m": "tyre_k_n_per_m"}
     axle: str
     tyre_k_n_per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, tyre_k_n_per_m=self.tyre_k_n_per_m)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         delta = self.tyre_k_n_per_m - (_ax(nominal, self.axle).tyre_k_n_per_m or 0.0)
@@ -198,16 +199,14 @@ class TyreRate(Effect):
 
 
 @dataclass(frozen=True)
-class Friction(Effect):
+class Friction(AxleSetting):
     """Coulomb friction ``force_n`` at each damper of the axle (seals, bushes): ``-F sgn(v)``,
     regularised as ``F v / sqrt(v^2 + v_eps^2)`` with ``v_eps`` = :data:`truthsim.model.FRICTION_EPS`."""
 
     kind: ClassVar[str] = "friction"
+    sets: ClassVar[dict[str, str]] = {"force_n": "friction_n"}
     axle: str
     force_n: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, friction_n=self.force_n)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         return (RigTerm(f"friction_{self.axle}", {"force_n": self.force_n}),)
@@ -217,19 +216,18 @@ class Friction(Effect):
 
 
 @dataclass(frozen=True)
-class Digressive(Effect):
+class Digressive(AxleSetting):
     """The axle's dampers blow off at ``knee_m_per_s`` (damper velocity): above it the slope is
     ``high_slope_ratio`` x the low-speed coefficient (force continuous at the knee)."""
 
     kind: ClassVar[str] = "digressive"
+    sets: ClassVar[dict[str, str]] = {
+        "knee_m_per_s": "damper_knee_m_per_s",
+        "high_slope_ratio": "damper_high_ratio",
+    }
     axle: str
     knee_m_per_s: float
     high_slope_ratio: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(
-            car, self.axle, damper_knee_m_per_s=self.knee_m_per_s, damper_high_ratio=self.high_slope_ratio
-        )
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         values = {"knee_m_per_s": self.knee_m_per_s, "high_slope_ratio": self.high_slope_ratio}
@@ -243,22 +241,18 @@ class Digressive(Effect):
 
 
 @dataclass(frozen=True)
-class DamperAsymmetry(Effect):
+class DamperAsymmetry(AxleSetting):
     """The axle's dampers have ``bump_n_s_per_m`` in compression and ``rebound_n_s_per_m`` in extension
     (at the damper) instead of the YAML's one coefficient."""
 
     kind: ClassVar[str] = "damper_asymmetry"
+    sets: ClassVar[dict[str, str]] = {
+        "bump_n_s_per_m": "damper_bump_n_s_per_m",
+        "rebound_n_s_per_m": "damper_rebound_n_s_per_m",
+    }
     axle: str
     bump_n_s_per_m: float
     rebound_n_s_per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(
-            car,
-            self.axle,
-            damper_bump_n_s_per_m=self.bump_n_s_per_m,
-            damper_rebound_n_s_per_m=self.rebound_n_s_per_m,
-        )
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         c0 = _ax(nominal, self.axle).damper_bump_n_s_per_m
@@ -275,17 +269,15 @@ class DamperAsymmetry(Effect):
 
 
 @dataclass(frozen=True)
-class BumpStop(Effect):
+class BumpStop(AxleSetting):
     """A bump stop (packer) on each damper of the axle: ``rate_n_per_m`` at the damper once its travel
     from the static ride height passes ``gap_m``."""
 
     kind: ClassVar[str] = "bump_stop"
+    sets: ClassVar[dict[str, str]] = {"gap_m": "bump_gap_m", "rate_n_per_m": "bump_rate_n_per_m"}
     axle: str
     gap_m: float
     rate_n_per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, bump_gap_m=self.gap_m, bump_rate_n_per_m=self.rate_n_per_m)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         values = {"gap_m": self.gap_m, "rate_n_per_m": self.rate_n_per_m}
@@ -330,17 +322,15 @@ class RollInertia(Effect):
 
 
 @dataclass(frozen=True)
-class AeroSensitivity(Effect):
+class AeroSensitivity(AxleSetting):
     """The downforce on the axle's aero actuators grows as the axle's ride height falls:
     ``F = F_cmd (1 - s h)``, ``h`` the body's height on the axle's centre line above the mean of the
     axle's wheelpans, from the static car (m); ``s = per_m`` (1/m; 20 /m is 2 % per mm lower)."""
 
     kind: ClassVar[str] = "aero_sensitivity"
+    sets: ClassVar[dict[str, str]] = {"per_m": "aero_per_m"}
     axle: str
     per_m: float
-
-    def apply(self, car: CarTruth) -> CarTruth:
-        return _with_axle(car, self.axle, aero_per_m=self.per_m)
 
     def rig_terms(self, nominal: CarTruth) -> tuple[RigTerm, ...]:
         return (RigTerm(f"aero_ride_height_{self.axle}", {"sensitivity_per_m": self.per_m}),)
