@@ -16,9 +16,9 @@ named (in order) with the final joint re-fit (diagnosis.json ``final_effects``),
 came first, spurious names, the excess over the noise floor before/after and the fraction removed, the
 verdict, what the round trip named, wall times, and the error line of a step that failed (the battery
 goes on). ``summary``: right first n/N (cases whose hidden effects are in the caller's library, and the
-clean cases), spurious names in total, median excess removed, round trips clean n/N. Cases whose hidden
-effect the library does not hold are scored apart: right = nothing named, or the verdict says it is an
-approximation or unexplained.
+clean cases; a failed case counts as not right), also per route, spurious names in total, median excess
+removed (FRF route), round trips clean n/N. Cases whose hidden effect the library does not hold are
+scored apart: right = nothing named, or the verdict says it is an approximation or unexplained.
 
 Usage (from any rig checkout; the simulator and car files are found next to this file)::
 
@@ -357,6 +357,7 @@ class Outcome:
     excess_before_db: float | None = None
     excess_after_db: float | None = None
     removed: float | None = None
+    modal_chi2: tuple[float, float, float] | None = None
     comparison: list[dict[str, Any]] = field(default_factory=list)
     round_trip: list[str] | None = None
     round_trip_verdict: str = ""
@@ -385,6 +386,7 @@ class Outcome:
                 "excess_before_db": self.excess_before_db,
                 "excess_after_db": self.excess_after_db,
                 "excess_removed": self.removed,
+                "modal_chi2_before_after_n": self.modal_chi2,
                 "fitted_vs_hidden": self.comparison,
                 "round_trip_named": self.round_trip,
                 "round_trip_verdict": self.round_trip_verdict,
@@ -415,7 +417,12 @@ def score(out: Outcome, result: dict[str, Any], nominal: Any, lib: list[str]) ->
     out.fitted = final_fit(result)
     out.excess_before_db, out.excess_after_db = excess(result, "gap_before"), excess(result, "gap_after")
     out.removed = result.get("excess_reduction")
-    if out.removed is None and out.excess_before_db:
+    if "chi2_before" in result:  # the modal-only route: the excess of the modal deltas' chi2 over N
+        n = float(result.get("n_residuals") or 0)
+        out.modal_chi2 = (float(result["chi2_before"]), float(result["chi2_after"]), n)
+        before, after = max(out.modal_chi2[0] - n, 0.0), max(out.modal_chi2[1] - n, 0.0)
+        out.removed = 1.0 - after / before if before > 0 else None
+    elif out.removed is None and out.excess_before_db:
         out.removed = 1.0 - (out.excess_after_db or 0.0) / out.excess_before_db
     if not c.effects:
         out.right_first = not out.named
@@ -522,17 +529,29 @@ def run_case(case: Case, outdir: Path, duration_s: float, lib: list[str]) -> Out
 
 
 def summary(outcomes: list[Outcome]) -> dict[str, Any]:
-    scored = [o for o in outcomes if o.right_first is not None and (o.in_library or not o.case.effects)]
-    apart = [o for o in outcomes if o.case.effects and not o.in_library and o.right_first is not None]
-    removed = [o.removed for o in outcomes if o.removed is not None and o.case.effects and o.error is None]
+    """Totals over the cases (module docstring). A case that failed counts as not right first; cases
+    whose hidden effect the library lacks are counted apart; the median excess removed is over the FRF
+    route's cases with a hidden effect (the modal-only route's chi2 reduction is listed per case)."""
+    scored = [o for o in outcomes if o.in_library or not o.case.effects]
+    apart = [o for o in outcomes if o.case.effects and not o.in_library]
+    removed = [
+        o.removed
+        for o in outcomes
+        if o.removed is not None and o.case.effects and o.error is None and o.modal_chi2 is None
+    ]
     trips = [o for o in outcomes if o.round_trip is not None]
+    by_route = {}
+    for route in dict.fromkeys(o.case.route for o in scored):
+        mine = [o for o in scored if o.case.route == route]
+        by_route[route] = f"{sum(bool(o.right_first) for o in mine)}/{len(mine)}"
     return _finite(
         {
             "cases": len(outcomes),
             "failed": [o.case.name for o in outcomes if o.error],
-            "right_first": f"{sum(o.right_first for o in scored)}/{len(scored)}",
-            "right_first_n": sum(o.right_first for o in scored),
+            "right_first": f"{sum(bool(o.right_first) for o in scored)}/{len(scored)}",
+            "right_first_n": sum(bool(o.right_first) for o in scored),
             "scored_n": len(scored),
+            "right_first_by_route": by_route,
             "outside_library": {o.case.name: o.right_first for o in apart},
             "spurious_names_total": sum(len(o.spurious) for o in outcomes),
             "median_excess_removed": statistics.median(removed) if removed else None,
@@ -550,7 +569,7 @@ def _fmt(x: float | None, spec: str = ".3g") -> str:
 def markdown(outcomes: list[Outcome], summ: dict[str, Any]) -> str:
     rows = [
         "| case | hidden (physical) | hidden (rig terms) | named | final fit vs hidden | right first "
-        "| spurious | excess dB before -> after (removed) | round trip | s |",
+        "| spurious | excess dB (modal: chi2) before -> after (removed) | round trip | s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for o in outcomes:
@@ -579,6 +598,9 @@ def markdown(outcomes: list[Outcome], summ: dict[str, Any]) -> str:
         trip = "-" if o.round_trip is None else (", ".join(o.round_trip) or "clean")
         removed = o.removed * 100 if o.removed is not None and o.case.effects else None
         excess_s = f"{_fmt(o.excess_before_db)} -> {_fmt(o.excess_after_db)} ({_fmt(removed, '.0f')} %)"
+        if o.modal_chi2 is not None:
+            before, after, n = o.modal_chi2
+            excess_s = f"chi2 {before:.0f} -> {after:.0f} of N={n:.0f} ({_fmt(removed, '.0f')} %)"
         named = ", ".join(o.named) or "none"
         if o.error:
             named += f" **error: {o.error}**"
@@ -592,7 +614,8 @@ def markdown(outcomes: list[Outcome], summ: dict[str, Any]) -> str:
     rows.append(
         f"Right first {s['right_first']}, spurious names {s['spurious_names_total']}, median excess "
         f"removed {_fmt(med * 100 if med is not None else None, '.0f')} %, "
-        f"round trips clean {s['round_trips_clean']}; outside the library: {s['outside_library'] or '-'}; "
+        f"round trips clean {s['round_trips_clean']}; by route {s['right_first_by_route']}; outside the "
+        f"library: {s['outside_library'] or '-'}; "
         f"failed: {', '.join(s['failed']) or '-'}."
     )
     return "\n".join(rows) + "\n"
