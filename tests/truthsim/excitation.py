@@ -1,8 +1,8 @@
 """What the rig plays and what the workshop does: the tests of one session, as model inputs on the
 integrator's half-step grid (:mod:`truthsim.integrate`).
 
-* :class:`RigTest`: band-limited random wheelpan motion, velocity white between ``band_hz`` (a road
-  profile with PSD ~ n^-2, seed 002 eqs 20-23) at ``velocity_rms_m_per_s`` per moving wheelpan, in a
+* :class:`RigTest`: band-limited random wheelpan motion, velocity white between ``band_hz`` (seed 002's
+  constant-velocity rig input, its eqs 20-23) at ``velocity_rms_m_per_s`` per moving wheelpan, in a
   pattern (``heave``: all in phase; ``pitch``: front against rear; ``roll``: left against right;
   ``warp``: one diagonal against the other; a single corner; ``road``: independent left and right
   tracks, the rear following the front after wheelbase / speed), with an optional static aero load
