@@ -25,8 +25,9 @@ Usage (from any rig checkout; the simulator and car files are found next to this
     python scripts/diagnose_battery.py [--cases NAME,...] [--sessions NAME,...] [--duration-s 30]
                                        [-o OUTDIR] [--keep] [--markdown FILE] [--list]
 
-Prints one JSON object. Deterministic (every case seeded). A full run of the default cases at 30 s per
-session took about 35 min on 2 shared cores (simulation ~5 s per case, each diagnosis 5-60 s).
+Prints one JSON object. Deterministic (every case seeded). A full run of the 34 default cases at 30 s
+per session took 36 min on 2 cores shared with other work (per case: simulation 3-31 s, the imports
+3-34 s, each diagnosis 4-61 s).
 """
 
 from __future__ import annotations
