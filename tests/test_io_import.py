@@ -185,6 +185,26 @@ def test_plain_csv_import_reproduces_the_channels(tmp_path: Path, hammer) -> Non
     _check(out, load_map(map_file), truth, atol_raw=0.5e-6 + 1e-12, units={"acc_unsprung_rl": "g"})
 
 
+def test_a_quarter_car_log_with_sensor_locations_attaches_a_loadable_car(tmp_path: Path) -> None:
+    """A quarter-car-only file has one body point: the MAP's sprung locations do not go into its car.yaml
+    (a ``sensors:`` section would make the attached car unloadable)."""
+    from rig.analysis.pipeline import nominal_car
+    from rig.analysis.reader import read_session
+
+    t = np.arange(0, 2.0, 0.005)
+    rows = ["time,acc body", "s,g"] + [f"{a:.4f},{0.01 * np.sin(20 * a):.6f}" for a in t]
+    csv = tmp_path / "quarter.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    map_file = tmp_path / "quarter.yaml"
+    map_file.write_text(
+        "channels:\n  acc_sprung_fl: {channel: acc body, sign: 1, location: {x_m: 0.0, y_m: 0.0}}\n"
+    )
+    out = tmp_path / "q.mcap"
+    import_log(csv, map_path=map_file, output=out, car=ROOT / "configs/cars/passenger_quarter.yaml")
+    car = nominal_car(read_session(out))
+    assert car is not None and car.quarter_only and car.name == "passenger_quarter"
+
+
 def test_resampling_against_closed_forms() -> None:
     rng = np.random.default_rng(3)
     t500 = np.arange(2500) / 500.0

@@ -256,20 +256,22 @@ def _si_series(
 
 
 def _car_attachment(mapping: MapFile, car: str | Path | None) -> tuple[bytes | None, str]:
-    """The nominal car YAML (truth removed) with the MAP's sprung sensor locations as its sensor points."""
+    """The nominal car YAML (truth removed) with the MAP's sprung sensor locations as its sensor points (not for
+    a quarter-car-only file, whose body is the one point it moves)."""
     path = car if car is not None else mapping.car
     if path is None:
         return None, ""
-    data = yaml.safe_load(nominal_car_yaml(path))
-    sensors = dict(data.get("sensors") or {})
-    for role, spec in mapping.channels.items():
-        if role.startswith("acc_sprung_") and spec.location is not None:
-            sensors[role[len("acc_sprung_") :]] = {"x_m": spec.location[0], "y_m": spec.location[1]}
-    if sensors:
-        data["sensors"] = sensors
     from rig.model import car_from_dict
 
-    car_from_dict(data, path=str(path))
+    data = yaml.safe_load(nominal_car_yaml(path))
+    if not car_from_dict(data, path=str(path)).quarter_only:  # a quarter car's body is one point
+        sensors = dict(data.get("sensors") or {})
+        for role, spec in mapping.channels.items():
+            if role.startswith("acc_sprung_") and spec.location is not None:
+                sensors[role[len("acc_sprung_") :]] = {"x_m": spec.location[0], "y_m": spec.location[1]}
+        if sensors:
+            data["sensors"] = sensors
+            car_from_dict(data, path=str(path))
     return yaml.safe_dump(data, sort_keys=False).encode(), str(data.get("name", ""))
 
 
