@@ -52,7 +52,9 @@ def test_top_level_and_estop_help_import_no_heavy_library(argv):
     assert result.stderr.strip() == ""
 
 
-HEAVY_FOR_HELP = ("scipy.signal", "scipy.optimize", "scipy.stats", "matplotlib", "mcap", "cantools", "can_remote")
+HEAVY_FOR_HELP = (
+    "scipy.signal", "scipy.optimize", "scipy.stats", "matplotlib", "mcap", "cantools", "can_remote",
+)  # fmt: skip
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))

@@ -256,8 +256,8 @@ def _si_series(
 
 
 def _car_attachment(mapping: MapFile, car: str | Path | None) -> tuple[bytes | None, str]:
-    """The nominal car YAML (truth removed) with the MAP's sprung sensor locations as its sensor points (not for
-    a quarter-car-only file, whose body is the one point it moves)."""
+    """The nominal car YAML (truth removed) with the MAP's sprung sensor locations as its sensor points
+    (not for a quarter-car-only file, whose body is the one point it moves)."""
     path = car if car is not None else mapping.car
     if path is None:
         return None, ""
