@@ -186,8 +186,10 @@ def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> N
         "nperseg": 0, "n_averages": 0, "df_hz": None, "overlap": None, "window": None, "band_hz": [0.5, 20.0],
     }  # fmt: skip
     assert list(summary["output_only"]) == [
-        "blows", "wheel_poles", "hop_poles", "body_poles", "road_events_s",
+        "blows", "wheel_poles", "hop_poles", "body_poles", "road_events_s", "drop_events_s", "drop_hop_poles",
+        "drop_body_poles", "plan",
     ]  # fmt: skip
+    assert summary["output_only"]["drop_events_s"] == [] and summary["output_only"]["road_events_s"] == []
     assert list(summary["output_only"]["blows"][0]) == ["struck", "start", "t_s", "peaks_m_s2"]
     assert summary["files"] == {"summary": "summary.json", "report": "report.md", "plots": []}
     assert set(summary["decay_fits"]) == {f"acc_unsprung_{c}" for c in CORNERS}

@@ -116,7 +116,7 @@ def test_shipped_logs_no_false_positive(tmp_path, capsys):
     )
     assert result["verdict"] == "no significant missing effect", result["steps"]
     assert result["chi2_before"] <= result["n_residuals"]
-    sources = {r["source"] for r in result["modes"]}
+    sources = {src for r in result["modes"] for src in r["sources"]}
     assert sources == {"hammer", "bump"}
     for r in result["modes"]:
         assert r["fn_nominal_hz"] is not None, r
@@ -142,8 +142,7 @@ def test_hidden_effect_named_and_fitted(gen, tmp_path, name, seed):
     session = read_session(
         imported_hammer(gen, with_truth(car, [(name, [value])]), tmp_path / "s.mcap", seed)
     )
-    meas, _notes = measure([session], car)
-    d = diagnose_modal(car, meas)
+    d = diagnose_modal(car, measure([session], car))
     print(f"\n{name}: hidden {value:.4g}, fitted {d.added}; chi2 {d.chi2_before:.1f} -> {d.chi2_after:.1f}")
     for r in d.table:
         print(

@@ -1,47 +1,62 @@
-"""Output-only modal analysis of car logs without a rig input (seed 000: hammer blows and bump runs).
+"""Output-only modal analysis of car logs without a rig input (seed 000: hammer blows, drop tests and
+bump runs).
 
 A session imported from a car's DAQ (``rig import``) holds responses only: no wheelpan or actuator
 channel to reference an FRF to. Everything here is identified from free responses.
 
-Hammer blows (seed 000 Figs 5-6). Events are peaks of the combined unsprung-acceleration envelope
-``sqrt(sum_c |hilbert(a_u,c)|^2)``. An event is a blow on wheel ``c`` when that wheel's peak |a_u|
-within ``dominance_window_s`` of it is at least ``dominance_min`` times every other wheel's (the
-struck-wheel rule); the other wheels' responses to that blow are cross-talk (through the anti-roll
-bar and the body) and are not fitted. Events where several wheels respond alike (a road bump) are
-road events, not blows. Two fits:
+Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hilbert(a_u,c)|^2)``
+(of the sprung accelerometers on a car without wheel sensors), classified by :func:`classify_events`:
+
+* a *hammer blow* on wheel ``c`` when that wheel's peak |a_u| within ``dominance_window_s`` of it is at
+  least ``dominance_min`` times every other wheel's (the struck-wheel rule; the other wheels' responses
+  are cross-talk through the anti-roll bar and the body and are not fitted);
+* a *road event* (a bump run) when several wheels respond alike but the rear axle's peak follows the
+  front's by more than ``drop_max_lag_s`` (the rear wheels meet the bump wheelbase / speed later);
+* a *drop* (the car dropped or pushed down and released, at rest) when both axles peak together, and
+  every event of a log with one wheel sensor (a quarter car: a blow and a drop look alike there) or
+  without wheel sensors.
+
+Fits, each on the free responses that follow the events:
 
 * per blow, the seed 000 single-DoF decay fit (rig.analysis.modal_id.fit_decay) of the struck
   wheel's acceleration from its peak until its envelope falls to ``end_level`` of it (at least
   ``min_decay_s``), 1-sigma from the fit covariance. The struck wheel's free response is a sum of
   all four wheel-hop modes of the car with comparable residues (zeta 0.3-0.7), so this is an
   effective frequency and damping, not one pole;
-* over all blows together, the Eigensystem Realization Algorithm (Juang & Pappa 1985) on the free
-  response of every accelerometer over ``era_window_s`` from each blow (each blow one initial
-  condition; Hankel matrices side by side; channels scaled to unit RMS), the SVD truncated to each
-  model order of ``era_orders``, poles ``ln(z) fs``. A pole is kept when it recurs within
-  ``stable_fn_rel`` in fn and ``stable_zeta_rel`` in zeta in at least ``stable_fraction`` of the
-  orders (stabilisation); fn and zeta are the medians over the orders, the uncertainty the larger of
-  their spread over the orders and the leave-one-blow-out jackknife spread. Each wheel's ERA row is
-  the pole contributing most to the struck wheel's response in its own blow.
+* wheel hop, over all blows together and over all drops together: the Eigensystem Realization
+  Algorithm (Juang & Pappa 1985) on the free response of every accelerometer over the hop window from
+  each event's peak (each event one initial condition; Hankel matrices side by side; channels scaled
+  to unit RMS), the SVD truncated to each model order of ``era_orders``, poles ``ln(z) fs``. A pole is
+  kept when it recurs within ``stable_fn_rel`` in fn and ``stable_zeta_rel`` in zeta in at least
+  ``stable_fraction`` of the orders (stabilisation); fn and zeta are the medians over the orders, the
+  uncertainty the larger of their spread over the orders and the leave-one-event-out jackknife spread.
+  Each struck wheel's ERA row is the pole contributing most to its response in its own blow;
+* body modes after road events and after drops: the same ERA on the body signals (sprung
+  accelerometers, gyros; decimated to ``body_fs_hz``) over the body window from ``settle_s`` after
+  each event (the wheel hop has died out by then). A body mode without such a pole is reported as not
+  identifiable (the FSAE car's heave, zeta 0.34, and pitch, zeta 0.5, decay within a cycle under the
+  road roughness). Transmissibility ratios body / unsprung are not circle-fitted: on a road run the
+  rear wheels see the fronts' input delayed by wheelbase / speed, so the four unsprung motions span
+  two road profiles and the ratios carry wheelbase-filter zeros (heave at ``f = v / 2L``, 3.9 Hz at
+  12 m/s for a 1.53 m wheelbase) over the body modes.
 
-Bump runs: after each road event the car vibrates freely (up to road roughness). The same ERA on the
-body signals (sprung accelerometers, gyros; decimated to ``body_fs_hz``) over ``body_window_s`` from
-``bump_settle_s`` after each event gives the body modes that recur across model orders; a body mode
-without such a pole is reported as not identifiable (the FSAE car's heave, zeta 0.34, and pitch,
-zeta 0.5, decay within a cycle under the roughness). Transmissibility ratios body / unsprung are not
-circle-fitted: on a road run the rear wheels see the fronts' input delayed by wheelbase / speed, so
-the four unsprung motions span two road profiles and the ratios carry wheelbase-filter zeros (heave
-at ``f = v / 2L``, 3.9 Hz at 12 m/s for a 1.53 m wheelbase) over the body modes.
+Where to look (:func:`search_plan`) follows from the nominal model's modes: the hop and body bands
+reach ``BAND_MARGIN`` beyond the model's wheel (wheel hop, chassis twist) and body (heave, pitch, roll)
+modes and meet at the geometric mean of the highest body and the lowest wheel mode; an ERA window is
+``hop_cycles`` (``body_cycles``) periods of the lowest wheel (body) mode, its Hankel rows one period.
+The model's kind follows from the channels (:func:`choose_kind`). Without a model: the generic
+:data:`GENERIC_PLAN`.
 
-Theoretical column: the nominal model's pole nearest the measured one among its wheel-hop modes
-(wheel rows) or body modes (body rows), ``|lambda| / 2 pi`` as in rig.analysis.pipeline.modal_table.
+Theoretical column: the nominal model's pole nearest the measured one among its wheel modes (wheel
+rows) or body modes (body rows), ``|lambda| / 2 pi`` as in rig.analysis.pipeline.modal_table.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-from collections.abc import Sequence
+import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -54,15 +69,108 @@ from rig.analysis.reader import Session
 from rig.analysis.results import AnalysisSummary, FrfSettings, JsonFields, ModalRow, TheoryMode
 from rig.core.corners import CORNERS
 from rig.errors import ConfigError, RigError
-from rig.model import CarConfig, Model
+from rig.model import CarConfig, Model, build_model
 from rig.model.modal import Mode, modes
 
 if TYPE_CHECKING:
     from rig.analysis.pipeline import Analysis
 
-HOP_BAND_HZ = (12.0, 45.0)
-BODY_BAND_HZ = (1.0, 14.0)
 BODY_MODES = ("heave", "pitch", "roll")
+"""Modes of the sprung body; every other mode (wheel hop, chassis twist, an element's own DoF) is a wheel
+mode, looked for in the hop band."""
+BAND_MARGIN = 1.5
+TOL_HOP = 0.15
+TOL_BODY = 0.25
+"""A measured pole is a model mode's when within this fraction of its fn (wheel and body modes)."""
+SPRUNG_POINTS = (*CORNERS, "front", "rear")
+KIND_ORDER = ("full7", "bounce_pitch", "roll4", "quarter")
+
+
+def choose_kind(car: CarConfig, roles: Iterable[str]) -> tuple[str, str]:
+    """The model kind the session's channels observe, and the quarter car's corner: wheel (else sprung)
+    accelerometers on both axles and both sides -> ``full7``, both axles -> ``bounce_pitch`` (a half-car
+    rig), both sides -> ``roll4``, one corner -> ``quarter``; the first of these the car supports, in that
+    order after the wanted one. The corner is the first instrumented one (``fl`` when none is)."""
+    roles = set(roles)
+    points = [c for c in CORNERS if f"acc_unsprung_{c}" in roles] or [
+        p for p in SPRUNG_POINTS if f"acc_sprung_{p}" in roles
+    ]
+    axles = {p[0] for p in points}
+    sides = {p[1] for p in points if p in CORNERS}
+    if len(axles) == 2:
+        wanted = "full7" if len(sides) == 2 else "bounce_pitch"
+    else:
+        wanted = "roll4" if len(sides) == 2 else "quarter"
+    corner = next((p for p in points if p in CORNERS), None)
+    if corner is None:
+        corner = "rl" if points and points[0] == "rear" else "fl"
+    kinds = [wanted, *(k for k in KIND_ORDER if k != wanted)]
+    usable = [k for k in kinds if k in car.kinds and (k != "quarter" or car.front.has_wheel)]
+    if not usable:
+        raise ConfigError(f"{car.path}: kind: no model kind of {car.kinds} fits these channels")
+    return usable[0], corner
+
+
+def model_for(car: CarConfig, roles: Iterable[str]) -> Model:
+    """The nominal model of the kind the channels observe (:func:`choose_kind`)."""
+    kind, corner = choose_kind(car, roles)
+    return build_model(car, kind, corner=corner)
+
+
+@dataclass(frozen=True)
+class SearchPlan(JsonFields):
+    """Where the ERA looks (Hz) and over how long (s): the hop band (None: no wheel modes to look for),
+    the body band, the windows and Hankel row spans of both, and ``basis``: what they were derived from."""
+
+    hop_band_hz: tuple[float, float] | None
+    body_band_hz: tuple[float, float]
+    hop_window_s: float
+    hop_rows_s: float
+    body_window_s: float
+    body_rows_s: float
+    basis: str
+
+
+GENERIC_PLAN = SearchPlan(
+    hop_band_hz=(8.0, 60.0),
+    body_band_hz=(0.5, 15.0),
+    hop_window_s=5 / 12.0,
+    hop_rows_s=1 / 12.0,
+    body_window_s=4 / 0.75,
+    body_rows_s=1 / 0.75,
+    basis="no model: generic bands (hop 8-60 Hz, body 0.5-15 Hz)",
+)
+"""Used only without a nominal model (``rig modal`` of a log without a car): road cars to race cars."""
+
+
+def search_plan(theory: Sequence[Mode], *, options: OutputOnlyOptions | None = None) -> SearchPlan:
+    """The search plan of a model's modes (module docstring): the modes' pole frequencies ``|lambda| /
+    2 pi`` (underdamped modes; all when none is), split into body (:data:`BODY_MODES`) and wheel modes;
+    ``GENERIC_PLAN`` without modes."""
+    o = options or OutputOnlyOptions()
+    under = [m for m in theory if m.zeta < 1.0] or list(theory)
+    body = sorted(m.wn_hz for m in under if m.name in BODY_MODES)
+    wheel = sorted(m.wn_hz for m in under if m.name not in BODY_MODES)
+    if not body and not wheel:
+        return GENERIC_PLAN
+    if body and wheel and body[-1] < wheel[0]:
+        body_hi = hop_lo = math.sqrt(body[-1] * wheel[0])
+    else:
+        body_hi = body[-1] * BAND_MARGIN if body else wheel[0] / BAND_MARGIN
+        hop_lo = wheel[0] / BAND_MARGIN if wheel else body_hi
+    body_lo = body[0] / BAND_MARGIN if body else body_hi / BAND_MARGIN**2
+    low_body = body[0] if body else body_lo * BAND_MARGIN
+    low_wheel = wheel[0] if wheel else hop_lo * BAND_MARGIN
+    names = ", ".join(f"{m.name} {m.wn_hz:.3g}" for m in under)
+    return SearchPlan(
+        hop_band_hz=(hop_lo, wheel[-1] * BAND_MARGIN) if wheel else None,
+        body_band_hz=(body_lo, body_hi),
+        hop_window_s=o.hop_cycles / low_wheel,
+        hop_rows_s=1 / low_wheel,
+        body_window_s=o.body_cycles / low_body,
+        body_rows_s=1 / low_body,
+        basis=f"the model's modes (Hz): {names}",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,14 +181,13 @@ class OutputOnlyOptions:
     snr_min: float = 10.0
     dominance_window_s: tuple[float, float] = (-0.05, 0.25)
     dominance_min: float = 3.0
+    drop_max_lag_s: float = 0.03
     end_level: float = 0.03
     min_decay_s: float = 0.08
     max_decay_s: float = 0.3
-    era_window_s: float = 0.3
-    era_rows_s: float = 0.06
-    body_window_s: float = 1.2
-    body_rows_s: float = 0.3
-    bump_settle_s: float = 0.2
+    hop_cycles: float = 5.0
+    body_cycles: float = 4.0
+    settle_s: float = 0.2
     era_orders: tuple[int, ...] = (10, 12, 14, 16, 18, 20)
     stable_fn_rel: float = 0.03
     stable_zeta_rel: float = 0.3
@@ -115,9 +222,10 @@ class StablePole(JsonFields):
 
 @dataclass(frozen=True, kw_only=True)
 class OutputOnlyResult:
-    """Blows, fits and poles of one session: the struck-wheel decay fits by role, each blow's ERA pole
+    """Events, fits and poles of one session: the struck-wheel decay fits by role, each blow's ERA pole
     dominant at its struck wheel (by role), every stable wheel-hop pole of the blows, the body poles
-    after the road events and those events' times (s)."""
+    after the road events and those events' times (s), the drops' times (s) with the wheel-hop and body
+    poles of their free responses, and the search plan used."""
 
     blows: tuple[Blow, ...] = ()
     decays: dict[str, tuple[DecayFit, ...]] = field(default_factory=dict)
@@ -125,6 +233,10 @@ class OutputOnlyResult:
     hop_poles: tuple[StablePole, ...] = ()
     body_poles: tuple[StablePole, ...] = ()
     road_events_s: tuple[float, ...] = ()
+    drop_events_s: tuple[float, ...] = ()
+    drop_hop_poles: tuple[StablePole, ...] = ()
+    drop_body_poles: tuple[StablePole, ...] = ()
+    plan: SearchPlan = GENERIC_PLAN
 
     def to_json(self) -> dict[str, Any]:
         """summary.json's ``output_only`` block: everything but ``decays``, which summary.json lists
@@ -135,6 +247,10 @@ class OutputOnlyResult:
             "hop_poles": [p.to_json() for p in self.hop_poles],
             "body_poles": [p.to_json() for p in self.body_poles],
             "road_events_s": list(self.road_events_s),
+            "drop_events_s": list(self.drop_events_s),
+            "drop_hop_poles": [p.to_json() for p in self.drop_hop_poles],
+            "drop_body_poles": [p.to_json() for p in self.drop_body_poles],
+            "plan": self.plan.to_json(),
         }
 
 
@@ -154,38 +270,67 @@ def find_events(
     return peaks
 
 
-def classify_blows(
-    unsprung: dict[str, np.ndarray],
+@dataclass(frozen=True)
+class Events:
+    """The events of a log (:func:`classify_events`): hammer blows, and drop and road events as the
+    index of their combined-envelope peak."""
+
+    blows: tuple[Blow, ...]
+    drops: tuple[int, ...]
+    road: tuple[int, ...]
+
+
+def axle_lag_s(x: np.ndarray, points: Sequence[str], peak: int, fs_hz: float, span_s: float) -> float:
+    """|t_front - t_rear| (s) of the two axles' largest |response| over ``span_s`` from ``peak``: about 0
+    for a drop, wheelbase / speed for a road bump; 0 with one axle instrumented."""
+    seg = np.abs(x[:, peak : peak + max(1, round(span_s * fs_hz))])
+    front = [i for i, p in enumerate(points) if p.startswith("f")]
+    rear = [i for i, p in enumerate(points) if p.startswith("r")]
+    if not front or not rear:
+        return 0.0
+    t_front = int(np.argmax(seg[front].max(axis=0)))
+    t_rear = int(np.argmax(seg[rear].max(axis=0)))
+    return abs(t_front - t_rear) / fs_hz
+
+
+def classify_events(
+    responses: dict[str, np.ndarray],
     fs_hz: float,
     *,
+    wheels: bool,
     t0_s: float = 0.0,
     options: OutputOnlyOptions | None = None,
-) -> tuple[list[Blow], list[int]]:
-    """Split events into hammer blows (one wheel dominant: the struck-wheel rule) and road events."""
+) -> Events:
+    """Split the events of ``responses`` (point -> acceleration; the wheels' when ``wheels``, else the
+    body's) into hammer blows (one of several wheels dominant: the struck-wheel rule), road events (the
+    rear axle's peak ``drop_max_lag_s`` or more after the front's) and drops (module docstring)."""
     o = options or OutputOnlyOptions()
-    names = list(unsprung)
-    x = np.stack([unsprung[c] for c in names])
+    names = list(responses)
+    x = np.stack([responses[c] for c in names])
     x = x - np.median(x, axis=-1, keepdims=True)
-    blows, road = [], []
+    blows, drops, road = [], [], []
     lo_n, hi_n = (round(s * fs_hz) for s in o.dominance_window_s)
     for p in find_events(x, fs_hz, min_separation_s=o.min_separation_s, snr_min=o.snr_min):
-        seg = np.abs(x[:, max(0, p + lo_n) : p + hi_n])
+        a = max(0, p + lo_n)
+        seg = np.abs(x[:, a : p + hi_n])
         peaks = seg.max(axis=-1)
         k = int(np.argmax(peaks))
         others = np.delete(peaks, k)
-        if others.size and peaks[k] < o.dominance_min * others.max():
-            road.append(int(p))
-            continue
-        start = max(0, p + lo_n) + int(np.argmax(seg[k]))
-        blows.append(
-            Blow(
-                struck=names[k],
-                start=start,
-                t_s=t0_s + start / fs_hz,
-                peaks_m_s2={c: float(v) for c, v in zip(names, peaks, strict=True)},
+        if wheels and others.size and peaks[k] >= o.dominance_min * others.max():
+            start = a + int(np.argmax(seg[k]))
+            blows.append(
+                Blow(
+                    struck=names[k],
+                    start=start,
+                    t_s=t0_s + start / fs_hz,
+                    peaks_m_s2={c: float(v) for c, v in zip(names, peaks, strict=True)},
+                )
             )
-        )
-    return blows, road
+        elif axle_lag_s(x, names, a, fs_hz, o.min_separation_s) > o.drop_max_lag_s:
+            road.append(int(p))
+        else:
+            drops.append(a + int(np.argmax(seg.max(axis=0))))
+    return Events(blows=tuple(blows), drops=tuple(drops), road=tuple(road))
 
 
 def decay_window(
@@ -351,27 +496,56 @@ def jackknifed_poles(
     return out
 
 
-def identify(session: Session, options: OutputOnlyOptions | None = None) -> OutputOnlyResult:
-    """Blows, struck-wheel decay fits, ERA wheel poles and ERA body poles (module docstring)."""
+def _body_poles(
+    sig: dict[str, np.ndarray],
+    body: list[str],
+    fs_hz: float,
+    events: Sequence[int],
+    plan: SearchPlan,
+    o: OutputOnlyOptions,
+) -> list[StablePole]:
+    """ERA body poles of the free responses ``settle_s`` after ``events`` (module docstring): the body
+    channels decimated to about ``max(body_fs_hz, 5 x the band's top)``."""
+    if not body or not events:
+        return []
+    q = max(1, int(fs_hz // max(o.body_fs_hz, 5 * plan.body_band_hz[1])))
+    yb = np.stack([sig[r] for r in body])
+    yb = signal.decimate(yb, q, axis=-1, zero_phase=True) if q > 1 else yb
+    fb = fs_hz / q
+    nb = round(plan.body_window_s * fb)
+    starts = [(p + round(o.settle_s * fs_hz)) // q for p in events]
+    wins = [yb[:, a : a + nb] for a in starts if a + nb <= yb.shape[-1]]
+    if not wins:
+        return []
+    return jackknifed_poles(
+        wins, fb, body, band_hz=plan.body_band_hz, rows=round(plan.body_rows_s * fb), options=o
+    )
+
+
+def identify(
+    session: Session, plan: SearchPlan = GENERIC_PLAN, options: OutputOnlyOptions | None = None
+) -> OutputOnlyResult:
+    """Events, struck-wheel decay fits, ERA wheel-hop poles of blows and drops and ERA body poles of drops
+    and road events (module docstring), searched where ``plan`` says (:func:`search_plan`)."""
     o = options or OutputOnlyOptions()
     uns = [f"acc_unsprung_{c}" for c in CORNERS if f"acc_unsprung_{c}" in session.channels]
-    body = [
-        r for r in (*(f"acc_sprung_{c}" for c in CORNERS), "gyro_pitch", "gyro_roll") if r in session.channels
-    ]
-    if not uns:
-        return OutputOnlyResult()
+    sprung = [f"acc_sprung_{p}" for p in SPRUNG_POINTS if f"acc_sprung_{p}" in session.channels]
+    body = sprung + [r for r in ("gyro_pitch", "gyro_roll") if r in session.channels]
+    trigger = uns or sprung
+    if not trigger:
+        return OutputOnlyResult(plan=plan)
     roles = uns + body
     t, values = session.aligned(roles)
     fs_hz = 1.0 / float(t[1] - t[0])
     sig = dict(zip(roles, values - np.median(values, axis=-1, keepdims=True), strict=True))
-    blows, road = classify_blows(
-        {r[len("acc_unsprung_") :]: sig[r] for r in uns}, fs_hz, t0_s=float(t[0]), options=o
+    events = classify_events(
+        {r.rsplit("_", 1)[1]: sig[r] for r in trigger}, fs_hz, wheels=bool(uns), t0_s=float(t[0]), options=o
     )
     acc = [r for r in roles if r.startswith("acc_")]
     y_all = np.stack([sig[r] for r in acc])
-    n = round(o.era_window_s * fs_hz)
+    n = round(plan.hop_window_s * fs_hz)
     decays: dict[str, list[DecayFit]] = {}
-    for b in blows:
+    for b in events.blows:
         role = f"acc_unsprung_{b.struck}"
         x = sig[role]
         stop = decay_window(
@@ -379,43 +553,39 @@ def identify(session: Session, options: OutputOnlyOptions | None = None) -> Outp
         )
         with contextlib.suppress(ConfigError, ValueError, np.linalg.LinAlgError):
             decays.setdefault(role, []).append(fit_decay(x[b.start : stop], fs_hz, t_start_s=b.t_s))
-    full = [b for b in blows if b.start + n <= y_all.shape[-1]]
-    hop_poles: list[StablePole] = []
-    wheel_poles: dict[str, list[StablePole]] = {}
-    if full:
-        hop_poles = jackknifed_poles(
-            [y_all[:, b.start : b.start + n] for b in full],
+
+    def hop(starts: Sequence[int]) -> list[StablePole]:
+        full = [a for a in starts if a + n <= y_all.shape[-1]]
+        if not uns or plan.hop_band_hz is None or not full:
+            return []
+        return jackknifed_poles(
+            [y_all[:, a : a + n] for a in full],
             fs_hz,
             acc,
-            band_hz=HOP_BAND_HZ,
-            rows=round(o.era_rows_s * fs_hz),
+            band_hz=plan.hop_band_hz,
+            rows=round(plan.hop_rows_s * fs_hz),
             options=o,
         )
-        for w, b in enumerate(full):
-            role = f"acc_unsprung_{b.struck}"
-            if hop_poles:
-                top = max(hop_poles, key=lambda p, w=w, role=role: p.contribution[w][role])
-                wheel_poles.setdefault(role, []).append(top)
-    body_poles: list[StablePole] = []
-    if body and road:
-        q = max(1, int(fs_hz // o.body_fs_hz))
-        yb = np.stack([sig[r] for r in body])
-        yb = signal.decimate(yb, q, axis=-1, zero_phase=True) if q > 1 else yb
-        fb = fs_hz / q
-        nb = round(o.body_window_s * fb)
-        starts = [(p + round(o.bump_settle_s * fs_hz)) // q for p in road]
-        wins = [yb[:, a : a + nb] for a in starts if a + nb <= yb.shape[-1]]
-        if wins:
-            body_poles = jackknifed_poles(
-                wins, fb, body, band_hz=BODY_BAND_HZ, rows=round(o.body_rows_s * fb), options=o
-            )
+
+    full_blows = [b for b in events.blows if b.start + n <= y_all.shape[-1]]
+    hop_poles = hop([b.start for b in full_blows])
+    wheel_poles: dict[str, list[StablePole]] = {}
+    for w, b in enumerate(full_blows):
+        role = f"acc_unsprung_{b.struck}"
+        if hop_poles:
+            top = max(hop_poles, key=lambda p, w=w, role=role: p.contribution[w][role])
+            wheel_poles.setdefault(role, []).append(top)
     return OutputOnlyResult(
-        blows=tuple(blows),
+        blows=events.blows,
         decays={k: tuple(v) for k, v in decays.items()},
         wheel_poles={k: tuple(v) for k, v in wheel_poles.items()},
         hop_poles=tuple(hop_poles),
-        body_poles=tuple(body_poles),
-        road_events_s=tuple(float(t[p]) for p in road),
+        body_poles=tuple(_body_poles(sig, body, fs_hz, events.road, plan, o)),
+        road_events_s=tuple(float(t[p]) for p in events.road),
+        drop_events_s=tuple(float(t[p]) for p in events.drops),
+        drop_hop_poles=tuple(hop(events.drops)),
+        drop_body_poles=tuple(_body_poles(sig, body, fs_hz, events.drops, plan, o)),
+        plan=plan,
     )
 
 
@@ -448,10 +618,32 @@ def _assign(poles: list[StablePole], theory: list[Mode], *, tol: float) -> dict[
     return out
 
 
+def _era_rows(
+    poles: Sequence[StablePole], theory: list[Mode], *, tol: float, method: str, source: str
+) -> tuple[list[ModalRow], list[str]]:
+    """One row per model mode of ``theory``: the heaviest stable pole assigned to it within ``tol``
+    (:func:`_assign`), or why there is none (a row reason and a note)."""
+    fit = _assign(list(poles), theory, tol=tol)
+    rows, notes = [], []
+    for m in theory:
+        sel = [fit[m.name]] if m.name in fit else []
+        if sel:
+            note = "pole recurring across ERA model orders (+- spread over the orders)"
+        else:
+            note = (
+                f"not identifiable from this data: no ERA pole recurring across model orders within "
+                f"{tol:.0%} of the model's {m.wn_hz:.2f} Hz (model zeta {m.zeta:.2f}: its free response "
+                f"decays to 1/e in {1 / (2 * np.pi * max(m.zeta, 1e-6)):.1f} cycles)"
+            )
+            notes.append(f"{m.name}: {note}")
+        rows.append(_row(m.name, m, method, source, sel, note))
+    return rows, notes
+
+
 def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[ModalRow], list[str]]:
     """Seed 000 table rows (output-only rows of rig.analysis.results.ModalRow: ``fn_std_hz`` and
     ``note``) and notes saying what each number is."""
-    hops = [m for m in theory if m.name.startswith("wheel_hop")]
+    hops = [m for m in theory if m.name not in BODY_MODES]
     bodies = [m for m in theory if m.name in BODY_MODES]
     rows, notes = [], []
     for c in CORNERS:
@@ -477,23 +669,15 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             source = f"{role}, {n_blows} blow(s) on {c}" + (", poles of all blows" if "ERA" in method else "")
             rows.append(_row(label, m, method, source, fits, note))
     if res.blows:
-        hop_fit = _assign(res.hop_poles, hops, tol=0.15)
-        for m in hops:
-            sel = [hop_fit[m.name]] if m.name in hop_fit else []
-            if not sel:
-                notes.append(f"{m.name}: not identified (no stable ERA pole within 15 % of {m.wn_hz:.2f} Hz)")
-            rows.append(
-                _row(
-                    m.name,
-                    m,
-                    "ERA free decay, all blows",
-                    "all accelerometers",
-                    sel,
-                    "pole recurring across ERA model orders (+- spread over the orders)"
-                    if sel
-                    else "not identified: no stable ERA pole within 15 % of the model's",
-                )
-            )
+        hop_rows, _ = _era_rows(
+            res.hop_poles, hops, tol=TOL_HOP, method="ERA free decay, all blows", source="all accelerometers"
+        )
+        rows += hop_rows
+        notes += [
+            f"{r.mode}: not identified (no stable ERA pole within {TOL_HOP:.0%} of {r.fn_theory_hz:.2f} Hz)"
+            for r in hop_rows
+            if not r.fn_measured_hz
+        ]
         notes.append(
             f"hammer: {len(res.blows)} blow(s) at "
             + ", ".join(f"{b.t_s:.2f} s on {b.struck}" for b in res.blows)
@@ -505,35 +689,42 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             "a struck wheel responds in all four wheel-hop modes with comparable amplitudes, so the SDoF "
             "decay fit gives an effective frequency and damping between them; the ERA rows separate them"
         )
+    if res.drop_events_s:
+        notes.append(
+            f"drops (both axles at once, or one wheel sensor): {len(res.drop_events_s)} at "
+            + ", ".join(f"{t:.2f} s" for t in res.drop_events_s)
+            + "; wheel hop by ERA from each drop's peak (all accelerometers), body modes after it"
+        )
+        for poles, modes_, tol, what in (
+            (res.drop_hop_poles, hops if res.plan.hop_band_hz else [], TOL_HOP, "all accelerometers"),
+            (res.drop_body_poles, bodies, TOL_BODY, "sprung accelerometers + gyros"),
+        ):
+            more, why = _era_rows(poles, modes_, tol=tol, method="ERA free decay, drops", source=what)
+            rows += more
+            notes += why
     if res.road_events_s:
         notes.append(
             f"road events (several wheels alike): {len(res.road_events_s)} at "
             + ", ".join(f"{t:.2f} s" for t in res.road_events_s)
             + "; body modes by ERA on the free responses after them (sprung accelerometers, gyros)"
         )
-        body_fit = _assign(res.body_poles, bodies, tol=0.25)
-        for m in bodies:
-            sel = [body_fit[m.name]] if m.name in body_fit else []
-            if sel:
-                note = "pole recurring across ERA model orders (+- spread over the orders)"
-            else:
-                note = (
-                    f"not identifiable from this data: no ERA pole recurring across model orders within "
-                    f"25 % of the model's {m.wn_hz:.2f} Hz (model zeta {m.zeta:.2f}: its free response "
-                    f"decays to 1/e in {1 / (2 * np.pi * max(m.zeta, 1e-6)):.1f} cycles, under the road "
-                    "roughness)"
-                )
-                notes.append(f"{m.name}: {note}")
-            rows.append(
-                _row(m.name, m, "ERA free decay, road events", "sprung accelerometers + gyros", sel, note)
-            )
+        more, why = _era_rows(
+            res.body_poles,
+            bodies,
+            tol=TOL_BODY,
+            method="ERA free decay, road events",
+            source="sprung accelerometers + gyros",
+        )
+        rows += more
+        notes += [f"{w} under the road roughness" for w in why]
         notes.append(
             "no body / unsprung transmissibility circle fits: on a road run the rear inputs are the fronts' "
             "delayed by wheelbase / speed, so the four unsprung motions span two road profiles and the "
             "ratios carry wheelbase-filter zeros (heave at v / 2L) over the body modes"
         )
-    if not res.blows and not res.road_events_s:
-        notes.append("no hammer blow or road event found in the unsprung accelerations: nothing to identify")
+    if not res.blows and not res.road_events_s and not res.drop_events_s:
+        notes.append("no hammer blow, drop or road event found in the accelerations: nothing to identify")
+    notes.append(f"search plan: {res.plan.basis}")
     return rows, notes
 
 
@@ -547,24 +738,28 @@ def analyse_output_only(
     options: OutputOnlyOptions | None = None,
 ) -> Analysis:
     """rig.analysis.pipeline.Analysis of a session without input channels (module docstring): no
-    FRFs, the modal table from blows and road events."""
+    FRFs, the modal table from blows, drops and road events. With a ``car`` the model is the car's of the
+    kind the channels observe (:func:`model_for`), else ``model``; the search plan is its modes'."""
     from rig.analysis.pipeline import Analysis
 
-    if not any(r.startswith("acc_unsprung_") for r in session.channels):
+    wheels = any(r.startswith("acc_unsprung_") for r in session.channels)
+    if not wheels and not (car is not None and not car.front.has_wheel):
         raise ConfigError(
             f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>) and no "
             f"acc_unsprung_<c> for an output-only analysis; have {sorted(session.channels)}"
         )
     theory: list[Mode] = []
-    if model is not None:
-        try:
+    try:
+        if car is not None:
+            model = model_for(car, session.channels)
+        if model is not None:
             theory = modes(model)
-        except RigError as err:
-            notes.append(f"model modes unavailable: {err}")
+    except RigError as err:
+        notes.append(f"model modes unavailable: {err}")
     notes.insert(
         0, "no input channels (car log): output-only analysis (rig/analysis/output_only.py), no FRFs"
     )
-    res = identify(session, options)
+    res = identify(session, search_plan(theory, options=options), options)
     table, extra = output_only_table(res, theory)
     notes.extend(extra)
     empty = FrfSet(

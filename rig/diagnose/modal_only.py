@@ -1,35 +1,52 @@
-"""Modal-only diagnosis of sessions without a known road input: car logs of hammer and bump tests
-(``rig import``), seed 000's experimental modal analysis (issue 7, "works on sessions imported from car
-logs").
+"""Modal-only diagnosis of sessions without a known road input: car logs of hammer blows, drop tests and
+bump runs (``rig import``), seed 000's experimental modal analysis (issue 7, "works on sessions imported
+from car logs"; issue 15, every model kind).
 
 No input channel means no FRF, so the comparison is between modal parameters and response ratios:
 
-1. *measure*: rig.analysis.output_only.identify gives the poles that recur across ERA model orders
-   (Juang & Pappa 1985): wheel-hop poles from the hammer blows, body poles from the free responses after
-   road events, each with fn, zeta, their 1-sigma spreads and its contribution to every accelerometer.
-   Response ratios of a pole (front/rear unsprung, sprung/unsprung, front/rear sprung) are ratios of its
-   summed contributions. One pole's contributions at two channels are ``C_a psi`` and ``C_b psi`` times the
-   same modal amplitude, so the ratio is a property of the mode shape alone, whatever the blow or the road
-   (the model gives it from its eigenvector, ``|C_a psi| / |C_b psi|``).
-2. *localise*: each measured pole is assigned to a distinct model pole within ``TOL_HOP`` (hammer) or
-   ``TOL_BODY`` (bump) of its fn, minimising the summed squared normalised deltas (Hungarian assignment; a
-   mode no pole explains costs its tolerance in fn, :func:`assign`); poles carrying less than
-   ``MIN_WEIGHT`` of their source's heaviest pole are left out (order-stable but too weak to trust). The
-   normalised deltas ``(model - measured) / sigma`` per mode say where the nominal model is off; a
-   measured mode without a nominal pole is a mode the model lacks (a split mode).
-3. *hypothesise and fit*: every linear effect of the library (rig.diagnose.effects) is scanned over its
-   bounds and fitted (scipy.optimize.least_squares, bounded, normalised) to the modal deltas, the
-   assignment redone on the modified model's poles (which follows modes whose character changes, and
-   lets a new DoF's mode, e.g. the chassis twist, explain a split mode). ``chi2 = sum r^2``; effects are
-   ranked by ``delta_BIC = chi2_0 - chi2 - k ln N`` (Schwarz 1978), a winner needs ``BIC_MIN``; the winner
-   is added, all added effects are re-fitted jointly, and the loop repeats until nothing passes
-   (``max_effects`` at most). No winner: "no significant missing effect".
+1. *model*: the model kind follows from the channels (rig.analysis.output_only.choose_kind: four wheels
+   -> 7-DoF, two axles -> bounce-pitch half car, two sides -> roll plane, one corner -> quarter car), and
+   so do the search bands and windows (rig.analysis.output_only.search_plan, from the nominal model's
+   poles) and the session roles the model predicts (:func:`role_output`).
+2. *measure*: rig.analysis.output_only.identify gives the poles that recur across ERA model orders
+   (Juang & Pappa 1985): wheel-hop poles from hammer blows and from drops, body poles from the free
+   responses after drops and road events, each with fn, zeta, their 1-sigma spreads and its
+   contribution to every accelerometer. Response ratios of a pole (front/rear unsprung,
+   sprung/unsprung, front/rear sprung) are ratios of its summed contributions over the roles a session
+   has. One pole's contributions at two channels are ``C_a psi`` and ``C_b psi`` times the same modal
+   amplitude, so the ratio is a property of the mode shape alone, whatever the blow, drop or road (the
+   model gives it from its eigenvector, ``|C_a psi| / |C_b psi|``). Poles carrying less than
+   ``MIN_WEIGHT`` of their identification's heaviest pole are left out (order-stable but too weak).
+3. *pool*: the same mode measured again (another session, another test) is one mode: the poles of the
+   identifications (session, source, band) are clustered (:func:`pool`; a pole joins the cluster within
+   ``POOL_SIGMA`` in fn and zeta that holds nothing of its own identification, Hungarian assignment per
+   identification), and a cluster's fn and zeta are the inverse-variance means of its repeats with the
+   spread between them (:func:`pooled`).
+4. *localise*: each pooled mode is assigned to a distinct model pole within ``TOL_HOP`` (wheel modes) or
+   ``TOL_BODY`` (body modes) of its fn, minimising the summed squared normalised deltas (Hungarian
+   assignment; a mode no pole explains costs its tolerance in fn, :func:`assign`). The normalised deltas
+   ``(model - measured) / sigma`` per mode say where the nominal model is off; a measured mode without a
+   nominal pole is a mode the model lacks (a split mode).
+5. *hypothesise and fit*: every linear effect of the library (rig.diagnose.effects) that changes this
+   model kind's poles (:func:`testable_effects`; damping ones included: the signed damper scale per axle
+   and tyre damping move the measured damping ratios) is scanned over its bounds and fitted
+   (scipy.optimize.least_squares, bounded, normalised) to the modal deltas, the assignment redone on the
+   modified model's poles (which follows modes whose character changes, and lets a new DoF's mode, e.g.
+   the chassis twist, explain a split mode). ``chi2 = sum r^2``; effects are ranked by ``delta_BIC =
+   chi2_0 - chi2 - k ln N`` (Schwarz 1978), a winner needs ``BIC_MIN``; the winner is added, all added
+   effects are re-fitted jointly, and the loop repeats until nothing passes (``max_effects`` at most).
+6. *verdict*: the named effects, and, while chi2 stays above the ``NOISE_LEVEL`` quantile of the chi2
+   distribution with N degrees of freedom, the modes whose deltas remain beyond ``UNEXPLAINED_SIGMA``
+   (:func:`unexplained`): the verdict never says "no significant missing effect" over residuals above
+   the noise.
 
-Sigmas: the ERA spread (over model orders and the leave-one-window-out jackknife) combined with floors
+Sigmas: the ERA spread (over model orders and the leave-one-event-out jackknife) combined with floors
 for what the spread does not see: ``FN_FLOOR_REL`` of fn and ``ZETA_FLOOR_REL`` of zeta plus
 ``ZETA_FLOOR_ABS`` (output_only's module docstring: the identification's bias on the shipped sample logs,
 which the nominal model generated, reaches 1.7 % in fn and 25 % in a light zeta), ``RATIO_SIGMA`` in
-log ratio. Checked by tests/test_diagnose_modal_only.py: the nominal model on its own logs is not flagged.
+log ratio. Pooling divides the statistical part by sqrt(repeats), never the floors (a bias does not
+average out). Checked by tests/test_diagnose_modal_only.py: the nominal model on its own logs is not
+flagged.
 """
 
 from __future__ import annotations
@@ -38,15 +55,27 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 import scipy.optimize
+import scipy.stats
 
-from rig.analysis.output_only import OutputOnlyOptions, StablePole, identify
+from rig.analysis.output_only import (
+    BODY_MODES,
+    SPRUNG_POINTS,
+    TOL_BODY,
+    TOL_HOP,
+    OutputOnlyOptions,
+    SearchPlan,
+    StablePole,
+    choose_kind,
+    identify,
+    search_plan,
+)
 from rig.analysis.reader import Session, read_session
 from rig.core.corners import CORNERS
 from rig.core.results import JsonFields, jsonable
@@ -54,42 +83,40 @@ from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
 from rig.diagnose.result import DiagnosisResult
 from rig.errors import ConfigError
-from rig.model import CarConfig, build_model, load_car, save_car
+from rig.model import CarConfig, Model, build_model, load_car, save_car
 from rig.model.modal import modes
 
-TOL_HOP = 0.15
-TOL_BODY = 0.25
 MIN_WEIGHT = 0.3
 FN_FLOOR_REL = 0.015
 ZETA_FLOOR_REL = 0.15
 ZETA_FLOOR_ABS = 0.005
 RATIO_SIGMA = 0.15
+POOL_SIGMA = 3.0
 BIC_MIN = 10.0
 GRID = 9
-ROLE_OUTPUTS = {
-    **{f"acc_unsprung_{c}": f"acc_u_{c}" for c in CORNERS},
-    **{f"acc_sprung_{p}": f"acc_{p}" for p in (*CORNERS, "front", "rear")},
-    "gyro_roll": "theta_r_d",
-    "gyro_pitch": "theta_p_d",
-}
-"""Session role -> the model output with the same quantity (magnitudes only: signs do not matter)."""
+NOISE_LEVEL = 0.99
+UNEXPLAINED_SIGMA = 3.0
 RATIOS = {
     "front/rear unsprung": (
         ("acc_unsprung_fl", "acc_unsprung_fr"),
         ("acc_unsprung_rl", "acc_unsprung_rr"),
     ),
     "sprung/unsprung": (
-        tuple(f"acc_sprung_{c}" for c in CORNERS),
+        tuple(f"acc_sprung_{p}" for p in SPRUNG_POINTS),
         tuple(f"acc_unsprung_{c}" for c in CORNERS),
     ),
-    "front/rear sprung": (("acc_sprung_fl", "acc_sprung_fr"), ("acc_sprung_rl", "acc_sprung_rr")),
+    "front/rear sprung": (
+        ("acc_sprung_fl", "acc_sprung_fr", "acc_sprung_front"),
+        ("acc_sprung_rl", "acc_sprung_rr", "acc_sprung_rear"),
+    ),
 }
-"""Response ratios: (numerator roles, denominator roles) of summed pole contributions."""
-SOURCE_RATIOS = {
-    "hammer": ("front/rear unsprung", "sprung/unsprung"),
-    "bump": ("front/rear sprung",),
-}
-"""Ratios used per source: a wheel-hop pole barely moves the body, so its sprung front/rear ratio is noise."""
+"""Response ratios: (numerator roles, denominator roles) of summed pole contributions, over the roles a
+measurement has."""
+BAND_RATIOS = {"hop": ("front/rear unsprung", "sprung/unsprung"), "body": ("front/rear sprung",)}
+"""Ratios used per band: a wheel-hop pole barely moves the body, so its sprung front/rear ratio is noise;
+the body ERA sees the sprung channels only."""
+SOURCES = (("hammer", "hop"), ("drop", "hop"), ("drop", "body"), ("bump", "body"))
+"""(source, band) of the identifications: hammer blows, drops and road bumps (rig.analysis.output_only)."""
 
 
 def has_road_input(session: Session) -> bool:
@@ -97,103 +124,275 @@ def has_road_input(session: Session) -> bool:
     return any(r.startswith(("wheelpan_", "cmd_wheelpan_")) for r in session.channels)
 
 
+def role_output(model: Model, role: str, *, corner: str) -> str | None:
+    """The model output with the quantity of a session role (magnitudes only: signs do not matter), or
+    None when the model kind does not predict it: wheel accelerometers by corner, axle (half car) or side
+    (roll plane); sprung accelerometers at their point (the quarter car's one sprung mass for its corner
+    and axle); gyros as body rates."""
+    kind = model.kind
+    if role.startswith("acc_unsprung_"):
+        c = role.removeprefix("acc_unsprung_")
+        names = [f"acc_u_{c}", f"acc_u_{'front' if c[0] == 'f' else 'rear'}"]
+        names.append(f"acc_u_{'left' if c[1] == 'l' else 'right'}")
+    elif role.startswith("acc_sprung_"):
+        p = role.removeprefix("acc_sprung_")
+        axle = "front" if corner[0] == "f" else "rear"
+        names = (["z_s_dd"] if p in (corner, axle) else []) if kind == "quarter" else [f"acc_{p}"]
+    else:
+        names = {"gyro_roll": ["theta_r_d"], "gyro_pitch": ["theta_p_d"]}.get(role, [])
+    return next((n for n in names if n in model.output_names), None)
+
+
+@dataclass(frozen=True)
+class ModalView(JsonFields):
+    """What the sessions are compared with: the model ``kind``, the quarter car's ``corner`` and the
+    session ``roles`` that model predicts (:func:`role_output`)."""
+
+    kind: str
+    corner: str
+    roles: tuple[str, ...]
+
+    def model(self, car: CarConfig) -> Model:
+        return build_model(car, self.kind, corner=self.corner)
+
+
+def choose_view(car: CarConfig, sessions: Sequence[Session]) -> ModalView:
+    """The view of the sessions' channels (all sessions together) on ``car``."""
+    channels = sorted({r for s in sessions for r in s.channels})
+    kind, corner = choose_kind(car, channels)
+    model = build_model(car, kind, corner=corner)
+    roles = tuple(r for r in channels if role_output(model, r, corner=corner) is not None)
+    return ModalView(kind=kind, corner=corner, roles=roles)
+
+
 @dataclass(frozen=True)
 class Pole:
     """A model pole: ``fn_hz = |lambda| / 2 pi`` (as the ERA reports), zeta and ``response``: ``|C_y psi|``
-    per session role (ROLE_OUTPUTS), the eigenvector's acceleration at each sensor."""
+    per session role of the view, the eigenvector's quantity at each sensor."""
 
     fn_hz: float
     zeta: float
     response: dict[str, float]
 
 
-def model_poles(car: CarConfig) -> list[Pole]:
-    """Underdamped poles of the car's linearised full model, by frequency."""
-    model = build_model(car, "full7").linearised()
+def model_poles(car: CarConfig, view: ModalView) -> list[Pole]:
+    """Underdamped poles of the car's linearised model of the view's kind, by frequency."""
+    model = view.model(car).linearised()
     ss = model.state_space()
     lam, vec = np.linalg.eig(ss.A)
-    rows = {r: model.output_index(o) for r, o in ROLE_OUTPUTS.items() if o in model.output_names}
+    rows = {r: model.output_index(role_output(model, r, corner=view.corner)) for r in view.roles}
     tol = 1e-9 * max(1.0, float(np.max(np.abs(lam))))
     out = []
     for k in np.flatnonzero(lam.imag > tol):
         psi = vec[:, k]
-        resp = {r: float(abs(ss.C[i] @ psi)) for r, i in rows.items()}
         out.append(
             Pole(
                 fn_hz=float(abs(lam[k]) / (2 * np.pi)),
                 zeta=float(-lam[k].real / abs(lam[k])),
-                response=resp,
+                response={r: float(abs(ss.C[i] @ psi)) for r, i in rows.items()},
             )
         )
     return sorted(out, key=lambda p: p.fn_hz)
 
 
-def ratios(amplitude: Mapping[str, float], names: Sequence[str] = tuple(RATIOS)) -> dict[str, float]:
-    """Natural-log response ratios (RATIOS, those in ``names``) available from per-role amplitudes."""
+def ratios(amplitude: Mapping[str, float], names: Iterable[str], roles: Iterable[str]) -> dict[str, float]:
+    """Natural-log response ratios (:data:`RATIOS` in ``names``) of per-role amplitudes, each over the
+    roles of its groups that are in ``roles`` (both groups non-empty)."""
+    have = set(roles)
     out = {}
-    for name, (num, den) in RATIOS.items():
-        if name not in names:
-            continue
-        if all(r in amplitude for r in (*num, *den)):
+    for name in names:
+        num, den = ([r for r in group if r in have] for group in RATIOS[name])
+        if num and den:
             a, b = sum(amplitude[r] for r in num), sum(amplitude[r] for r in den)
             if a > 0 and b > 0:
                 out[name] = float(np.log(a / b))
     return out
 
 
+def _sigma_fn(fn_hz: float, std_hz: float) -> float:
+    return float(np.hypot(std_hz, FN_FLOOR_REL * fn_hz))
+
+
+def _sigma_zeta(zeta: float, std: float) -> float:
+    return float(np.hypot(std, ZETA_FLOOR_REL * zeta + ZETA_FLOOR_ABS))
+
+
 @dataclass(frozen=True)
 class MeasuredMode:
-    """A measured pole of one session (``source``: hammer or bump) with its sigmas and log response ratios;
-    ``label``: the nominal model pole it is assigned to (:func:`assign`), or ``unmatched_<fn>hz``. JSON:
-    the fields, the ratios as plain ratios (not their logs)."""
+    """A stable pole of one identification: ``session``, ``source`` (hammer, drop or bump) and ``band``
+    (hop or body), fn and zeta with their ERA spreads (``fn_std_hz``, ``zeta_std``) and sigmas (spreads
+    with the floors), ``amplitude``: its summed contribution per role the view predicts, and ``weight``.
+    JSON: the fields, with the ratios (:data:`BAND_RATIOS`) as plain ratios."""
 
     session: str
     source: str
-    label: str
+    band: str
     fn_hz: float
     zeta: float
-    sigma_fn_hz: float
-    sigma_zeta: float
-    ratios: dict[str, float]
+    fn_std_hz: float
+    zeta_std: float
+    amplitude: dict[str, float]
     weight: float
 
     @property
-    def tol(self) -> float:
-        return TOL_HOP if self.source == "hammer" else TOL_BODY
+    def sigma_fn_hz(self) -> float:
+        return _sigma_fn(self.fn_hz, self.fn_std_hz)
+
+    @property
+    def sigma_zeta(self) -> float:
+        return _sigma_zeta(self.zeta, self.zeta_std)
+
+    @property
+    def identification(self) -> tuple[str, str, str]:
+        return (self.session, self.source, self.band)
+
+    def ratios(self, roles: Iterable[str] | None = None) -> dict[str, float]:
+        """Log response ratios of its band over ``roles`` (default: all it has)."""
+        return ratios(self.amplitude, BAND_RATIOS[self.band], self.amplitude if roles is None else roles)
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        d["ratios"] = {k: math.exp(v) for k, v in self.ratios.items()}
+        d |= {"sigma_fn_hz": self.sigma_fn_hz, "sigma_zeta": self.sigma_zeta}
+        d["ratios"] = {k: math.exp(v) for k, v in self.ratios().items()}
         return jsonable(d)
 
 
-def measured_mode(session: str, source: str, p: StablePole) -> MeasuredMode:
-    """A stable ERA pole as a measured mode: sigmas with their floors, ratios of its summed contributions."""
+def measured_mode(session: str, source: str, band: str, p: StablePole, roles: Sequence[str]) -> MeasuredMode:
+    """A stable ERA pole as a measured mode: its contributions summed over the events, at ``roles``."""
     amp: dict[str, float] = {}
     for window in p.contribution:
         for r, v in window.items():
-            amp[r] = amp.get(r, 0.0) + v
+            if r in roles:
+                amp[r] = amp.get(r, 0.0) + v
     return MeasuredMode(
         session=session,
         source=source,
-        label="",
+        band=band,
         fn_hz=p.fn_hz,
         zeta=p.zeta,
-        sigma_fn_hz=float(np.hypot(p.fn_std_hz, FN_FLOOR_REL * p.fn_hz)),
-        sigma_zeta=float(np.hypot(p.zeta_std, ZETA_FLOOR_REL * p.zeta + ZETA_FLOOR_ABS)),
-        ratios=ratios(amp, SOURCE_RATIOS[source]),
+        fn_std_hz=p.fn_std_hz,
+        zeta_std=p.zeta_std,
+        amplitude=amp,
         weight=p.weight,
     )
 
 
-def label_poles(car: CarConfig, poles: Sequence[Pole]) -> list[str]:
+@dataclass(frozen=True)
+class PooledMode:
+    """One physical mode: the repeats of it (:class:`MeasuredMode`, one per identification at most),
+    their inverse-variance means of fn and zeta, sigmas (statistical part over sqrt(repeats), floors
+    kept), the spread (sample standard deviation) between repeats, the log response ratios over the roles
+    all repeats share (mean over repeats) and ``label``: the nominal model pole it is assigned to
+    (:func:`assign`), or ``unmatched_<fn>hz``."""
+
+    label: str
+    band: str
+    fn_hz: float
+    zeta: float
+    sigma_fn_hz: float
+    sigma_zeta: float
+    spread_fn_hz: float
+    spread_zeta: float
+    ratios: dict[str, float]
+    repeats: tuple[MeasuredMode, ...]
+
+    @property
+    def tol(self) -> float:
+        return TOL_HOP if self.band == "hop" else TOL_BODY
+
+    @property
+    def sessions(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(m.session for m in self.repeats))
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(m.source for m in self.repeats))
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields (ratios as plain ratios), ``n_repeats``, ``sessions`` and ``sources``."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["ratios"] = {k: math.exp(v) for k, v in self.ratios.items()}
+        return jsonable(
+            {**d, "n_repeats": len(self.repeats), "sessions": self.sessions, "sources": self.sources}
+        )
+
+
+def pooled(repeats: Sequence[MeasuredMode], label: str = "") -> PooledMode:
+    """The pooled mode of ``repeats`` (class docstring): ``x = sum w_i x_i / sum w_i`` with ``w_i =
+    1 / sigma_i^2``; statistical sigma ``max(rms(std_i), spread) / sqrt(n)`` combined with the floors of
+    the pooled value; ratios over the roles every repeat has."""
+    n = len(repeats)
+    fns = np.array([m.fn_hz for m in repeats])
+    zetas = np.array([m.zeta for m in repeats])
+    w_fn = np.array([m.sigma_fn_hz for m in repeats]) ** -2
+    w_z = np.array([m.sigma_zeta for m in repeats]) ** -2
+    fn, zeta = float(w_fn @ fns / w_fn.sum()), float(w_z @ zetas / w_z.sum())
+    spread_fn = float(np.std(fns, ddof=1)) if n > 1 else 0.0
+    spread_z = float(np.std(zetas, ddof=1)) if n > 1 else 0.0
+    rms_fn = float(np.sqrt(np.mean([m.fn_std_hz**2 for m in repeats])))
+    rms_z = float(np.sqrt(np.mean([m.zeta_std**2 for m in repeats])))
+    common = set.intersection(*(set(m.amplitude) for m in repeats))
+    each = [m.ratios(common) for m in repeats]
+    names = [k for k in each[0] if all(k in e for e in each)]
+    bands = {m.band for m in repeats}
+    return PooledMode(
+        label=label,
+        band="hop" if bands == {"hop"} else "body",
+        fn_hz=fn,
+        zeta=zeta,
+        sigma_fn_hz=_sigma_fn(fn, max(rms_fn, spread_fn) / math.sqrt(n)),
+        sigma_zeta=_sigma_zeta(zeta, max(rms_z, spread_z) / math.sqrt(n)),
+        spread_fn_hz=spread_fn,
+        spread_zeta=spread_z,
+        ratios={k: float(np.mean([e[k] for e in each])) for k in names},
+        repeats=tuple(repeats),
+    )
+
+
+def pool(meas: Sequence[MeasuredMode]) -> list[PooledMode]:
+    """Cluster the measured modes of all identifications into physical modes (module docstring, step 3):
+    identification by identification (heaviest pole first), each pole to the cluster within
+    ``POOL_SIGMA`` in fn and in zeta (combined sigmas) that holds nothing of its identification,
+    minimising the summed squared normalised distances, else a new cluster; by fn."""
+    clusters: list[list[MeasuredMode]] = []
+    groups: dict[tuple[str, str, str], list[MeasuredMode]] = {}
+    for m in sorted(meas, key=lambda m: -m.weight):
+        groups.setdefault(m.identification, []).append(m)
+    for key, members in groups.items():
+        centres = [pooled(c) for c in clusters]
+        big = 1e12
+        cost = np.full((len(members), len(centres) + len(members)), big)
+        for i, m in enumerate(members):
+            for j, (c, members_j) in enumerate(zip(centres, clusters, strict=True)):
+                if any(x.identification == key for x in members_j):
+                    continue
+                d_fn = (m.fn_hz - c.fn_hz) / math.hypot(m.sigma_fn_hz, c.sigma_fn_hz)
+                d_z = (m.zeta - c.zeta) / math.hypot(m.sigma_zeta, c.sigma_zeta)
+                if abs(d_fn) <= POOL_SIGMA and abs(d_z) <= POOL_SIGMA:
+                    cost[i, j] = d_fn**2 + d_z**2
+            cost[i, len(centres) + i] = 2 * POOL_SIGMA**2
+        rows, cols = scipy.optimize.linear_sum_assignment(cost)
+        for r, c in zip(rows, cols, strict=True):
+            if c < len(centres):
+                clusters[c].append(members[r])
+            else:
+                clusters.append([members[r]])
+    return sorted((pooled(c) for c in clusters), key=lambda p: p.fn_hz)
+
+
+def label_poles(car: CarConfig, poles: Sequence[Pole], view: ModalView) -> list[str]:
     """rig.model.modal names of the poles (nearest |lambda|)."""
-    named = modes(build_model(car, "full7"))
+    named = modes(view.model(car))
     return [min(named, key=lambda m: abs(m.wn_hz - p.fn_hz)).name for p in poles]
 
 
-def _terms(m: MeasuredMode, p: Pole) -> np.ndarray:
-    model_ratios = ratios(p.response, tuple(m.ratios))
+def _term_names(m: PooledMode) -> list[str]:
+    return ["fn", "zeta", *m.ratios]
+
+
+def _terms(m: PooledMode, p: Pole) -> np.ndarray:
+    roles = set.intersection(*(set(r.amplitude) for r in m.repeats))
+    model_ratios = ratios(p.response, m.ratios, roles)
     return np.array(
         [
             (p.fn_hz - m.fn_hz) / m.sigma_fn_hz,
@@ -203,13 +402,13 @@ def _terms(m: MeasuredMode, p: Pole) -> np.ndarray:
     )
 
 
-def _missing(m: MeasuredMode) -> np.ndarray:
+def _missing(m: PooledMode) -> np.ndarray:
     """A measured mode no model pole explains costs its pairing tolerance in fn."""
     return np.array([m.tol * m.fn_hz / m.sigma_fn_hz, 0.0, *([0.0] * len(m.ratios))])
 
 
-def assign(poles: Sequence[Pole], meas: Sequence[MeasuredMode]) -> list[int | None]:
-    """Each measured mode -> a distinct model pole within its tolerance (or None), minimising the summed
+def assign(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[int | None]:
+    """Each pooled mode -> a distinct model pole within its tolerance (or None), minimising the summed
     squared normalised deltas (Hungarian assignment; "none" costs :func:`_missing`)."""
     n, k = len(meas), len(poles)
     big = 1e12
@@ -228,14 +427,43 @@ def assign(poles: Sequence[Pole], meas: Sequence[MeasuredMode]) -> list[int | No
     return out
 
 
-def residuals(poles: Sequence[Pole], meas: Sequence[MeasuredMode]) -> np.ndarray:
-    """Normalised modal deltas ``(model - measured) / sigma`` of every measured mode against the model pole
+def deltas(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[np.ndarray]:
+    """Normalised modal deltas ``(model - measured) / sigma`` of every pooled mode against the model pole
     assigned to it (fn, zeta, response ratios; module docstring)."""
-    parts = [
+    return [
         _terms(m, poles[j]) if j is not None else _missing(m)
         for m, j in zip(meas, assign(poles, meas), strict=True)
     ]
+
+
+def residuals(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> np.ndarray:
+    """All modal deltas (:func:`deltas`) in one vector."""
+    parts = deltas(poles, meas)
     return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def unexplained(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[str]:
+    """The pooled modes whose deltas against ``poles`` stay beyond ``UNEXPLAINED_SIGMA`` (all its deltas
+    when none does: the mode with the largest chi2), largest chi2 first, each as ``"<label> <fn> Hz
+    (<delta> <delta> sigma, ...)"`` or ``"<label> <fn> Hz (no model pole within <tol>)"``."""
+    rows = []
+    for m, j, d in zip(meas, assign(poles, meas), deltas(poles, meas), strict=True):
+        terms = list(zip(_term_names(m), d, strict=True))
+        big = [(n, x) for n, x in terms if abs(x) > UNEXPLAINED_SIGMA]
+        what = (
+            f"no model pole within {m.tol:.0%}"
+            if j is None
+            else ", ".join(f"{n} {x:+.1f} sigma" for n, x in big or terms)
+        )
+        rows.append((bool(big) or j is None, float(d @ d), f"{m.label} {m.fn_hz:.3g} Hz ({what})"))
+    rows.sort(key=lambda r: -r[1])
+    return [text for hit, _, text in rows if hit] or [text for _, _, text in rows[:1]]
+
+
+def noise_floor(n: int) -> float:
+    """chi2 the modal deltas reach by noise alone: the ``NOISE_LEVEL`` quantile of chi2 with ``n``
+    degrees of freedom."""
+    return float(scipy.stats.chi2.ppf(NOISE_LEVEL, max(n, 1)))
 
 
 @dataclass(frozen=True)
@@ -279,22 +507,28 @@ class Fit(JsonFields):
         return [(e.effect, list(e.values)) for e in self.effects]
 
 
-class _Problem:
-    """The measured modes against the nominal car: chi2 of any set of effects (cached per parameter)."""
+MODEL_ERRORS = (np.linalg.LinAlgError, ConfigError, ValueError)
+"""A trial car whose model cannot be built or solved (a parameter at a bound that breaks it)."""
 
-    def __init__(self, base: CarConfig, meas: Sequence[MeasuredMode]):
-        self.base, self.meas = base, list(meas)
+
+class _Problem:
+    """The pooled modes against the nominal car: chi2 of any set of effects (cached per parameter)."""
+
+    def __init__(self, base: CarConfig, meas: Sequence[PooledMode], view: ModalView):
+        self.base, self.meas, self.view = base, list(meas), view
         self._cache: dict[tuple, np.ndarray] = {}
+
+    def poles(self, added: Sequence[tuple[str, Sequence[float]]]) -> list[Pole]:
+        car = realise(self.base, added).car if added else self.base
+        try:
+            return model_poles(car, self.view)
+        except MODEL_ERRORS:
+            return []
 
     def residuals(self, added: Sequence[tuple[str, Sequence[float]]]) -> np.ndarray:
         key = tuple((n, tuple(float(x) for x in v)) for n, v in added)
         if key not in self._cache:
-            car = realise(self.base, added).car if added else self.base
-            try:
-                trial = model_poles(car)
-            except (np.linalg.LinAlgError, ConfigError, ValueError):
-                trial = []
-            self._cache[key] = residuals(trial, self.meas)
+            self._cache[key] = residuals(self.poles(added), self.meas)
         return self._cache[key]
 
     def chi2(self, added: Sequence[tuple[str, Sequence[float]]]) -> float:
@@ -323,6 +557,120 @@ def linear_effects() -> list[str]:
     return [n for n, e in EFFECTS.items() if e.kind == "linear"]
 
 
+def testable_effects(
+    base: CarConfig, view: ModalView, names: Sequence[str]
+) -> tuple[list[str], dict[str, str]]:
+    """The effects of ``names`` that change the view's model poles, probed at 80 % of each parameter's
+    range; the others (effect -> why): those the car cannot hold (an anti-roll bar without track
+    widths), those this model kind does not see (roll effects on a half car, the other axle of a quarter
+    car) and those giving the same poles as an earlier one (front and rear of a quarter-car file)."""
+    nominal = model_poles(base, view)
+    seen: dict[tuple, str] = {}
+    keep, skipped = [], {}
+    for name in names:
+        try:
+            specs = EFFECTS[name].params(base)
+            probe = [p.lo + 0.8 * (p.hi - p.lo) for p in specs]
+            poles = model_poles(realise(base, [(name, probe)]).car, view)
+        except (*MODEL_ERRORS, TypeError):  # a parameter the car does not have (None)
+            skipped[name] = f"the car cannot hold it (no {view.kind} model with it)"
+            continue
+        key = tuple(np.round([(p.fn_hz, p.zeta) for p in poles], 9).ravel())
+        same = len(poles) == len(nominal) and all(
+            abs(p.fn_hz - q.fn_hz) <= 1e-9 * q.fn_hz and abs(p.zeta - q.zeta) <= 1e-9
+            for p, q in zip(poles, nominal, strict=True)
+        )
+        if same:
+            skipped[name] = f"does not change the {view.kind} model's poles"
+        elif key in seen:
+            skipped[name] = f"the same {view.kind} poles as {seen[key]}"
+        else:
+            seen[key] = name
+            keep.append(name)
+    return keep, skipped
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What :func:`measure` found: the view (model kind and roles), the search plan, the pooled modes
+    labelled by the nominal model and notes on what was identified and looked for."""
+
+    view: ModalView
+    plan: SearchPlan
+    modes: tuple[PooledMode, ...]
+    notes: tuple[str, ...]
+
+
+def measure(
+    sessions: Sequence[Session], base: CarConfig, *, options: OutputOnlyOptions | None = None
+) -> Measurement:
+    """Identify every session's stable poles (rig.analysis.output_only) where the nominal model's poles
+    say, keep those carrying at least ``MIN_WEIGHT`` of their identification's heaviest pole, pool the
+    repeats and label the pooled modes by the nominal pole assigned to them."""
+    view = choose_view(base, sessions)
+    theory = modes(view.model(base))
+    plan = search_plan(theory, options=options)
+    meas: list[MeasuredMode] = []
+    notes = []
+    for s in sessions:
+        res = identify(s, plan, options)
+        found = {
+            ("hammer", "hop"): res.hop_poles,
+            ("drop", "hop"): res.drop_hop_poles,
+            ("drop", "body"): res.drop_body_poles,
+            ("bump", "body"): res.body_poles,
+        }
+        for (source, band), poles in found.items():
+            top = max((p.weight for p in poles), default=0.0)
+            meas += [
+                measured_mode(s.path, source, band, p, view.roles)
+                for p in poles
+                if p.weight >= MIN_WEIGHT * top
+            ]
+        notes.append(
+            f"{s.path}: {len(res.blows)} hammer blow(s), {len(res.drop_events_s)} drop(s), "
+            f"{len(res.road_events_s)} road event(s); "
+            + ", ".join(f"{len(v)} {src} {band}" for (src, band), v in found.items())
+            + " poles stable across ERA orders"
+        )
+    if not meas:
+        raise ConfigError(
+            f"{', '.join(s.path for s in sessions)}: no hammer blow, drop or road event with a stable ERA "
+            "pole: nothing to compare with the model"
+        )
+    pooled_modes = pool(meas)
+    poles = model_poles(base, view)
+    labels = label_poles(base, poles, view)
+    labelled = [
+        dataclasses.replace(m, label=labels[j] if j is not None else f"unmatched_{m.fn_hz:.2f}hz")
+        for m, j in zip(pooled_modes, assign(poles, pooled_modes), strict=True)
+    ]
+    return Measurement(
+        view=view, plan=plan, modes=tuple(labelled), notes=(*notes, *looked_for(theory, plan, labelled))
+    )
+
+
+def looked_for(theory: Sequence[Any], plan: SearchPlan, found: Sequence[PooledMode]) -> list[str]:
+    """One note per nominal mode: in which band it was looked for, and whether (and how often) it was
+    identified."""
+    notes = []
+    by_label = {m.label: m for m in found}
+    for t in theory:
+        band = plan.body_band_hz if t.name in BODY_MODES else plan.hop_band_hz
+        where = f"{band[0]:.3g}-{band[1]:.3g} Hz" if band else "no band (no wheel sensors)"
+        m = by_label.get(t.name)
+        if m is None:
+            notes.append(
+                f"{t.name} (model {t.wn_hz:.3g} Hz, zeta {t.zeta:.2f}): looked for in {where}, not identified"
+            )
+        else:
+            notes.append(
+                f"{t.name} (model {t.wn_hz:.3g} Hz): identified at {m.fn_hz:.3g} Hz in {where}, "
+                f"{len(m.repeats)} repeat(s) ({', '.join(m.sources)}), spread {m.spread_fn_hz:.2g} Hz"
+            )
+    return notes
+
+
 @dataclass(frozen=True)
 class ModalStep:
     """One pass of :func:`diagnose_modal`: chi2 before, the candidates ranked, the winner's name (None when
@@ -340,7 +688,7 @@ class ModalStep:
 
 @dataclass(frozen=True)
 class PoleMatch:
-    """The model pole assigned to a measured mode (:func:`assign`), its name and its fn and zeta; all None
+    """The model pole assigned to a pooled mode (:func:`assign`), its name and its fn and zeta; all None
     when no pole is within the mode's tolerance."""
 
     mode: str | None
@@ -350,34 +698,34 @@ class PoleMatch:
 
 @dataclass(frozen=True)
 class ModeRow:
-    """Before/after of one measured mode (:func:`modal_table`): measured fn, zeta and their sigmas, the
-    pole assigned to it in the nominal and in the corrected model, and its response ratios
-    (``ratio -> {"measured", "nominal", "corrected"}``, plain ratios, None without a pole).
+    """Before/after of one pooled mode (:func:`modal_table`): its sessions and sources, repeats and
+    spread, measured fn, zeta and their sigmas, the pole assigned to it in the nominal and in the
+    corrected model, and its response ratios (``ratio -> {"measured", "nominal", "corrected"}``, plain
+    ratios, None without a pole).
 
-    JSON: ``session``, ``source``, ``mode``, ``fn_measured_hz``, ``sigma_fn_hz``, ``zeta_measured``,
-    ``sigma_zeta``, ``mode_nominal``, ``fn_nominal_hz``, ``zeta_nominal``, the same for ``corrected``,
-    ``ratios``."""
+    JSON: ``sessions``, ``sources``, ``mode``, ``n_repeats``, ``fn_measured_hz``, ``sigma_fn_hz``,
+    ``spread_fn_hz``, ``zeta_measured``, ``sigma_zeta``, ``spread_zeta``, ``mode_nominal``,
+    ``fn_nominal_hz``, ``zeta_nominal``, the same for ``corrected``, ``ratios``."""
 
-    session: str
-    source: str
+    sessions: tuple[str, ...]
+    sources: tuple[str, ...]
     mode: str
+    n_repeats: int
     fn_measured_hz: float
     sigma_fn_hz: float
+    spread_fn_hz: float
     zeta_measured: float
     sigma_zeta: float
+    spread_zeta: float
     nominal: PoleMatch
     corrected: PoleMatch
     ratios: Mapping[str, Mapping[str, float | None]]
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
-            "session": self.session,
-            "source": self.source,
-            "mode": self.mode,
-            "fn_measured_hz": self.fn_measured_hz,
-            "sigma_fn_hz": self.sigma_fn_hz,
-            "zeta_measured": self.zeta_measured,
-            "sigma_zeta": self.sigma_zeta,
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in ("nominal", "corrected", "ratios")
         }
         for key, p in (("nominal", self.nominal), ("corrected", self.corrected)):
             out |= {f"mode_{key}": p.mode, f"fn_{key}_hz": p.fn_hz, f"zeta_{key}": p.zeta}
@@ -387,20 +735,26 @@ class ModeRow:
 @dataclass(frozen=True)
 class ModalDiagnosis:
     """Result of :func:`diagnose_modal`: the nominal car ``base``, the corrected ``car`` and the effects
-    ``added`` (name, values), the measured modes, the steps, the before/after table, chi2 of the modal
-    deltas before/after over ``n`` residuals, the final joint fit (None when nothing was added) and notes
-    on what was identified. JSON (diagnosis.json): :meth:`to_json`."""
+    ``added`` (name, values), the view and plan, the pooled modes, the steps, the before/after table,
+    chi2 of the modal deltas before/after over ``n`` residuals, the final joint fit (None when nothing
+    was added), ``unexplained``: the modes whose deltas the corrected model leaves above the noise
+    (empty when chi2 is within it, :func:`unexplained`), the effects not tested (effect -> why) and
+    notes on what was identified. JSON (diagnosis.json): :meth:`to_json`."""
 
     base: CarConfig
     car: CarConfig
     added: tuple[tuple[str, list[float]], ...]
-    meas: tuple[MeasuredMode, ...]
+    view: ModalView
+    plan: SearchPlan
+    meas: tuple[PooledMode, ...]
     steps: tuple[ModalStep, ...]
     table: tuple[ModeRow, ...]
     chi2_before: float
     chi2_after: float
     n: int
     final: Fit | None = None
+    unexplained: tuple[str, ...] = ()
+    not_tested: Mapping[str, str] = dataclasses.field(default_factory=dict)
     notes: tuple[str, ...] = ()
 
     @property
@@ -409,27 +763,42 @@ class ModalDiagnosis:
 
     @property
     def verdict(self) -> str:
-        return verdict(self.named)
+        """The named effects (rig.diagnose.fit.verdict) and, with residuals above the noise, the modes
+        they leave unexplained: never "no significant missing effect" over such residuals."""
+        if not self.unexplained:
+            return verdict(self.named)
+        where = "unexplained residual in " + "; ".join(self.unexplained)
+        if self.named:
+            return f"{verdict(self.named)} (an approximation: {where})"
+        return f"no effect in the library explains the modal deltas: {where}"
 
     @property
     def final_effects(self) -> tuple[FittedEffect, ...]:
         return self.final.effects if self.final else ()
 
     def to_json(self) -> dict[str, Any]:
-        """``mode``, ``verdict``, ``named``, ``final_effects``, ``chi2_before``, ``chi2_after``,
-        ``n_residuals``, ``steps``, ``modes`` (the table), ``measured``, ``notes``."""
+        """``mode``, ``model_kind``, ``verdict``, ``named``, ``final_effects``, ``unexplained``,
+        ``chi2_before``, ``chi2_after``, ``n_residuals``, ``noise_floor_chi2``, ``steps``, ``modes`` (the
+        table), ``measured`` (the pooled modes with their repeats), ``plan``, ``view``, ``not_tested``,
+        ``notes``."""
         return jsonable(
             {
                 "mode": "modal-only (no road input: car log)",
+                "model_kind": self.view.kind,
                 "verdict": self.verdict,
                 "named": self.named,
                 "final_effects": self.final_effects,
+                "unexplained": self.unexplained,
                 "chi2_before": self.chi2_before,
                 "chi2_after": self.chi2_after,
                 "n_residuals": self.n,
+                "noise_floor_chi2": noise_floor(self.n),
                 "steps": self.steps,
                 "modes": self.table,
                 "measured": self.meas,
+                "plan": self.plan,
+                "view": self.view,
+                "not_tested": self.not_tested,
                 "notes": self.notes,
             }
         )
@@ -444,14 +813,16 @@ class ModalDiagnosisResult(DiagnosisResult):
     diagnosis: ModalDiagnosis
 
 
-def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -> list[ModeRow]:
-    """Before/after per measured mode: measured fn, zeta (+- sigma) and ratios against the pole assigned to
-    it in the nominal and in the corrected model (and the corrected model's name for it)."""
+def modal_table(
+    base: CarConfig, car: CarConfig, meas: Sequence[PooledMode], view: ModalView
+) -> list[ModeRow]:
+    """Before/after per pooled mode: measured fn, zeta (+- sigma, spread) and ratios against the pole
+    assigned to it in the nominal and in the corrected model (and the corrected model's name for it)."""
     rows = []
     sides = {}
     for key, c in (("nominal", base), ("corrected", car)):
-        poles = model_poles(c)
-        sides[key] = (poles, assign(poles, meas), label_poles(c, poles))
+        poles = model_poles(c, view)
+        sides[key] = (poles, assign(poles, meas), label_poles(c, poles, view))
 
     def match(key: str, i: int) -> PoleMatch:
         poles, which, labels = sides[key]
@@ -461,11 +832,14 @@ def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -
         return PoleMatch(labels[j], poles[j].fn_hz, poles[j].zeta)
 
     for i, m in enumerate(meas):
+        roles = set.intersection(*(set(r.amplitude) for r in m.repeats))
         ratio_rows = {
             k: {
                 "measured": math.exp(v),
                 **{
-                    key: math.exp(ratios(poles[which[i]].response)[k]) if which[i] is not None else None
+                    key: math.exp(ratios(poles[which[i]].response, [k], roles)[k])
+                    if which[i] is not None
+                    else None
                     for key, (poles, which, _) in sides.items()
                 },
             }
@@ -473,13 +847,16 @@ def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -
         }
         rows.append(
             ModeRow(
-                session=m.session,
-                source=m.source,
+                sessions=m.sessions,
+                sources=m.sources,
                 mode=m.label,
+                n_repeats=len(m.repeats),
                 fn_measured_hz=m.fn_hz,
                 sigma_fn_hz=m.sigma_fn_hz,
+                spread_fn_hz=m.spread_fn_hz,
                 zeta_measured=m.zeta,
                 sigma_zeta=m.sigma_zeta,
+                spread_zeta=m.spread_zeta,
                 nominal=match("nominal", i),
                 corrected=match("corrected", i),
                 ratios=ratio_rows,
@@ -488,46 +865,20 @@ def modal_table(base: CarConfig, car: CarConfig, meas: Sequence[MeasuredMode]) -
     return rows
 
 
-def measure(
-    sessions: Sequence[Session], base: CarConfig, *, options: OutputOnlyOptions | None = None
-) -> tuple[list[MeasuredMode], list[str]]:
-    """Identify every session's stable poles (rig.analysis.output_only), keep those carrying at least
-    ``MIN_WEIGHT`` of their source's heaviest pole, and label them by the nominal pole assigned to them."""
-    meas: list[MeasuredMode] = []
-    notes = []
-    for s in sessions:
-        res = identify(s, options)
-        for source, poles in (("hammer", res.hop_poles), ("bump", res.body_poles)):
-            top = max((p.weight for p in poles), default=0.0)
-            meas += [measured_mode(s.path, source, p) for p in poles if p.weight >= MIN_WEIGHT * top]
-        notes.append(
-            f"{s.path}: {len(res.blows)} hammer blow(s), {len(res.road_events_s)} road event(s); "
-            f"{len(res.hop_poles)} wheel-hop and {len(res.body_poles)} body poles stable across ERA orders"
-        )
-    if not meas:
-        raise ConfigError(
-            f"{', '.join(s.path for s in sessions)}: no hammer blow or road event with a stable ERA pole: "
-            "nothing to compare with the model"
-        )
-    poles = model_poles(base)
-    labels = label_poles(base, poles)
-    labelled = [
-        dataclasses.replace(m, label=labels[j] if j is not None else f"unmatched_{m.fn_hz:.2f}hz")
-        for m, j in zip(meas, assign(poles, meas), strict=True)
-    ]
-    return labelled, notes
-
-
 def diagnose_modal(
     base: CarConfig,
-    meas: Sequence[MeasuredMode],
+    measured: Measurement,
     *,
     max_effects: int = 2,
     effects: Sequence[str] | None = None,
 ) -> ModalDiagnosis:
-    """Hypothesise, fit and rank the library's linear effects on the modal deltas (module docstring)."""
-    prob = _Problem(base, meas)
-    names = list(effects) if effects is not None else linear_effects()
+    """Hypothesise, fit and rank the library's linear effects (``effects``: those of them to try) that
+    this model kind sees on the modal deltas (module docstring)."""
+    view, meas = measured.view, measured.modes
+    prob = _Problem(base, meas, view)
+    names, not_tested = testable_effects(
+        base, view, list(effects) if effects is not None else linear_effects()
+    )
     added: list[tuple[str, list[float]]] = []
     final: Fit | None = None
     steps = []
@@ -553,17 +904,24 @@ def diagnose_modal(
         if prob.chi2(added) <= n:  # at the noise floor
             break
     car = realise(base, added).car if added else base
+    chi_after = prob.chi2(added)
+    left = unexplained(prob.poles(added), meas) if chi_after > noise_floor(n) else []
     return ModalDiagnosis(
         base=base,
         car=car,
         added=tuple(added),
+        view=view,
+        plan=measured.plan,
         meas=tuple(meas),
         steps=tuple(steps),
-        table=tuple(modal_table(base, car, meas)),
+        table=tuple(modal_table(base, car, meas, view)),
         chi2_before=chi0,
-        chi2_after=prob.chi2(added),
+        chi2_after=chi_after,
         n=n,
         final=final,
+        unexplained=tuple(left),
+        not_tested=not_tested,
+        notes=measured.notes,
     )
 
 
@@ -575,7 +933,8 @@ def markdown(d: ModalDiagnosis) -> str:
     lines = [
         f"# Modal-only diagnosis: {d.verdict}",
         "",
-        f"chi2 of the modal deltas {d.chi2_before:.1f} -> {d.chi2_after:.1f} over {d.n} residuals.",
+        f"Model kind {d.view.kind}; chi2 of the modal deltas {d.chi2_before:.1f} -> {d.chi2_after:.1f} over "
+        f"{d.n} residuals (noise floor {noise_floor(d.n):.1f}).",
         "",
     ]
     for nm, v in d.added:
@@ -584,19 +943,20 @@ def markdown(d: ModalDiagnosis) -> str:
         lines += [f"- {EFFECTS[nm].title} ({nm}): {vals}"]
     lines += [
         "",
-        "| session | mode | measured fn Hz | zeta | nominal fn | zeta | corrected fn | zeta | corrected mode"
-        " |",
+        "| mode | repeats | measured fn Hz | zeta | nominal fn | zeta | corrected fn | zeta | corrected"
+        " mode |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in d.table:
         lines.append(
-            f"| {Path(r.session).name} | {r.mode} | {_fmt(r.fn_measured_hz)} +- "
+            f"| {r.mode} | {r.n_repeats} ({', '.join(r.sources)}) | {_fmt(r.fn_measured_hz)} +- "
             f"{_fmt(r.sigma_fn_hz)} | {_fmt(r.zeta_measured)} | {_fmt(r.nominal.fn_hz)} | "
             f"{_fmt(r.nominal.zeta)} | {_fmt(r.corrected.fn_hz)} | {_fmt(r.corrected.zeta)} | "
             f"{r.corrected.mode or '-'} |"
         )
-    lines += ["", *(f"- {n}" for n in d.notes), ""]
-    return "\n".join(lines)
+    lines += ["", *(f"- {n}" for n in d.notes)]
+    lines += [f"- not tested: {k}: {v}" for k, v in d.not_tested.items()]
+    return "\n".join([*lines, ""])
 
 
 def run(
@@ -606,15 +966,16 @@ def run(
     *,
     max_effects: int = 2,
 ) -> ModalDiagnosisResult:
-    """Read (if paths), identify, diagnose and write ``car_corrected.yaml``, ``report.md`` and
-    ``diagnosis.json`` (the diagnosis' JSON, ``files`` and ``timing_s``) into ``outdir``; ``timing_s``:
-    identify (reading included), diagnose, total."""
+    """Read (if paths), identify, diagnose and write ``car_corrected.yaml`` (every section of the nominal
+    car file kept, rig.model.save_car), ``report.md`` and ``diagnosis.json`` (the diagnosis' JSON,
+    ``files`` and ``timing_s``) into ``outdir``; ``timing_s``: identify (reading included), diagnose,
+    total."""
     t0 = time.perf_counter()
     base = car if isinstance(car, CarConfig) else load_car(car)
     read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
-    meas, notes = measure(read, base)
+    measured = measure(read, base)
     t1 = time.perf_counter()
-    d = dataclasses.replace(diagnose_modal(base, meas, max_effects=max_effects), notes=tuple(notes))
+    d = diagnose_modal(base, measured, max_effects=max_effects)
     t2 = time.perf_counter()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
