@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -40,14 +41,105 @@ def test_champcar_values_come_from_seed_002_table_1():
     assert (car.pitch_inertia_kg_m2, car.roll_inertia_kg_m2, car.a_m, car.b_m) == (520, 25, 1.7, 1.4)
 
 
+def _files_resolved(obj, base: Path):
+    """``obj`` with every ``file:`` value resolved against ``base`` (where a car file's references point)."""
+    if isinstance(obj, dict):
+        return {
+            k: str((base / v).resolve()) if k == "file" else _files_resolved(v, base) for k, v in obj.items()
+        }
+    if isinstance(obj, list):
+        return [_files_resolved(v, base) for v in obj]
+    return obj
+
+
 def test_round_trip_through_save_car(tmp_path):
+    """Every shipped car saved elsewhere loads back equal; its ``file:`` references still point at the same
+    files (they are relative to the car file, so they move with it)."""
     for path in ALL_CARS:
         car = load_car(path)
         out = tmp_path / path.name
         save_car(car, out, header="written by a test")
         again = load_car(out)
-        assert car_to_dict(again) == car_to_dict(car)
+        assert _files_resolved(car_to_dict(again), tmp_path) == _files_resolved(car_to_dict(car), CARS)
         assert out.read_text().startswith("# written by a test\n")
+
+
+@pytest.mark.parametrize("path", ALL_CARS, ids=lambda p: p.stem)
+def test_save_car_keeps_every_section_in_its_order(tmp_path, path):
+    """load -> correct -> save keeps every top-level section of the input in the input's order (the track
+    sections ``vehicle``, ``driveline``, ``tires``, ignored by the ride model, with their values; a
+    zero ``arb``); the writer adds at most the default actuators and sensors and a correction's
+    ``elements``."""
+    raw = _raw(path.stem)
+    car = load_car(path)
+    changed = dataclasses.replace(
+        car.with_corner("rear", damper_n_s_per_m=1.5 * car.rear.damper_n_s_per_m),
+        elements=({"type": "tyre_damping", "name": "extra_c", "corner": "front", "c_n_s_per_m": 50.0},),
+    )
+    out = tmp_path / "out" / "car_corrected.yaml"
+    out.parent.mkdir()
+    save_car(changed, out)
+    written = yaml.safe_load(out.read_text())
+    assert [k for k in written if k in raw] == list(raw)
+    assert set(written) - set(raw) <= {"actuators", "sensors", "elements"}
+    for key in ("vehicle", "driveline"):
+        assert written.get(key) == raw.get(key)
+    for axle, spec in raw.get("tires", {}).items():
+        assert (out.parent / written["tires"][axle]["file"]).resolve() == (CARS / spec["file"]).resolve()
+    assert written["elements"][-1]["name"] == "extra_c"
+    rear = written["corners" if "corners" in written else "corner"]
+    rear = rear.get("rear", rear)
+    raw_rear = raw["corners"]["rear"] if "corners" in raw else raw["corner"]
+    assert rear["damper_n_s_per_m"] == 1.5 * raw_rear["damper_n_s_per_m"]
+
+
+def test_saved_fsae_sections_order_and_tyre_file(tmp_path):
+    """The FSAE car's sections come out in the file's order with the added ``sensors`` and ``elements``
+    after ``actuators``; saved next to a copy of configs/, its tyre file is written relative to the new
+    file (``../configs/tires/...``), and absolute when the two share only the root directory."""
+    tree = tmp_path / "configs"
+    (tree / "cars").mkdir(parents=True)
+    (tree / "tires").mkdir()
+    (tree / "cars" / "fsae.yaml").write_text((CARS / "fsae.yaml").read_text())
+    (tree / "tires" / "fsae_10in.yaml").write_text((CARS.parent / "tires" / "fsae_10in.yaml").read_text())
+    car = load_car(tree / "cars" / "fsae.yaml")
+    car = dataclasses.replace(
+        car, elements=({"type": "friction", "name": "f", "corner": "rear", "force_n": 9.0},)
+    )
+    out = tmp_path / "out" / "car_corrected.yaml"
+    out.parent.mkdir()
+    save_car(car, out)
+    written = yaml.safe_load(out.read_text())
+    assert list(written) == [
+        "name", "description", "kind", "mass", "geometry", "corners", "arb", "actuators", "sensors",
+        "elements", "vehicle", "driveline", "tires",
+    ]  # fmt: skip
+    assert written["tires"] == {"front": {"file": "../configs/tires/fsae_10in.yaml"}} | {
+        "rear": {"file": "../configs/tires/fsae_10in.yaml"}
+    }
+    save_car(load_car(out), tree / "cars" / "again.yaml")
+    again = yaml.safe_load((tree / "cars" / "again.yaml").read_text())
+    assert again["tires"]["front"] == {"file": "../tires/fsae_10in.yaml"}
+    elsewhere = load_car(CARS / "fsae.yaml")
+    save_car(elsewhere, out)
+    tyre = yaml.safe_load(out.read_text())["tires"]["front"]["file"]
+    assert Path(tyre).is_absolute() == (tmp_path.parts[1] != CARS.parts[1])
+    assert (out.parent / tyre).resolve() == (CARS.parent / "tires" / "fsae_10in.yaml").resolve()
+
+
+def test_corrected_fsae_car_still_loads_for_rig_track(tmp_path):
+    """The track model reads a saved FSAE car (all three track sections, the tyre file found)."""
+    from rig.track.vehicle import load_vehicle
+
+    car = load_car(CARS / "fsae.yaml")
+    out = tmp_path / "deep" / "car_corrected.yaml"
+    out.parent.mkdir()
+    save_car(car.with_corner("front", spring_n_per_m=1.1 * car.front.spring_n_per_m), out)
+    vehicle = load_vehicle(out)
+    reference = load_vehicle(CARS / "fsae.yaml")
+    assert vehicle.car.front.spring_n_per_m == pytest.approx(1.1 * reference.car.front.spring_n_per_m)
+    assert vehicle.tire_front == reference.tire_front and vehicle.differential == reference.differential
+    assert vehicle.yaw_inertia_kg_m2 == reference.yaw_inertia_kg_m2 == 110.0
 
 
 def _write(tmp_path: Path, data) -> Path:

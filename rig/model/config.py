@@ -2,10 +2,17 @@
 
 A full car file has the sections ``mass``, ``geometry``, ``corners`` (``front`` and ``rear``, values per
 corner), optional ``arb``, ``actuators``, ``sensors``, ``elements`` (extra named elements of the types
-in :data:`rig.model.elements.ELEMENTS`, see :mod:`rig.model.library`) and ``truth`` (raw data kept for the
-car daemon: extra elements and sensor imperfections of the "real" car). A quarter-car-only file
-(``kind: quarter``) has ``mass.sprung_kg`` and one ``corner`` section instead. Every problem raises
-:class:`rig.errors.ConfigError` with one line ``FILE: key.path: message``.
+in :data:`rig.model.elements.ELEMENTS`, see :mod:`rig.model.library`), ``truth`` (raw data kept for the
+car daemon: extra elements and sensor imperfections of the "real" car) and the track model's
+``vehicle``, ``driveline`` and ``tires`` (parsed by rig.track.vehicle, kept raw here:
+:attr:`CarConfig.sections`). A quarter-car-only file (``kind: quarter``) has ``mass.sprung_kg`` and one
+``corner`` section instead. Every problem raises :class:`rig.errors.ConfigError` with one line
+``FILE: key.path: message``.
+
+Writing back (:func:`car_to_dict`, :func:`save_car`) keeps every section of the input in its order (a
+corrected car still runs ``rig track``); sections the input did not have follow the one they follow in
+the canonical order. A relative ``file:`` in the kept sections is relative to the car file, so
+:func:`save_car` rewrites it relative to the file it writes.
 
 Units are SI throughout; the key names carry them (``spring_n_per_m``: spring rate at the spring, N/m;
 ``motion_ratio``: damper (spring) travel per unit wheel travel, so wheel rate = rate x MR^2).
@@ -13,9 +20,11 @@ Units are SI throughout; the key names carry them (``spring_n_per_m``: spring ra
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -112,6 +121,10 @@ class CarConfig:
     truth: Mapping[str, Any] | None = None
     description: str = ""
     path: str = "<memory>"
+    sections: Mapping[str, Any] = field(default_factory=dict)
+    """The input's sections for other models (``vehicle``, ``driveline``, ``tires``), raw."""
+    order: tuple[str, ...] = ()
+    """The input's top-level keys in their order (empty for a car not read from a mapping)."""
 
     @property
     def quarter_only(self) -> bool:
@@ -354,7 +367,11 @@ def car_from_dict(data: Any, path: str = "<memory>") -> CarConfig:
         if "sensors" in truth:
             chk.mapping(truth["sensors"], "truth.sensors")
         car = dataclasses.replace(car, truth=truth)
-    return car
+    return dataclasses.replace(
+        car,
+        sections={k: copy.deepcopy(data[k]) for k in _TRACK_SECTIONS if k in data},
+        order=tuple(str(k) for k in data),
+    )
 
 
 def _actuators(chk: _Checker, raw: Any, car: CarConfig) -> dict[str, Point]:
@@ -441,7 +458,7 @@ def car_to_dict(car: CarConfig) -> dict[str, Any]:
             if v is not None
         }
         out["corners"] = {"front": _corner_dict(car.front), "rear": _corner_dict(car.rear)}
-        if car.arb_front_n_m_per_rad or car.arb_rear_n_m_per_rad:
+        if car.arb_front_n_m_per_rad or car.arb_rear_n_m_per_rad or "arb" in car.order:
             out["arb"] = {
                 "front_n_m_per_rad": car.arb_front_n_m_per_rad,
                 "rear_n_m_per_rad": car.arb_rear_n_m_per_rad,
@@ -452,12 +469,51 @@ def car_to_dict(car: CarConfig) -> dict[str, Any]:
         out["elements"] = [dict(e) for e in car.elements]
     if car.truth is not None:
         out["truth"] = dict(car.truth)
+    out |= copy.deepcopy(dict(car.sections))
+    return {k: out[k] for k in _in_order(list(out), car.order)}
+
+
+def _in_order(keys: list[str], order: tuple[str, ...]) -> list[str]:
+    """``keys`` (in canonical order) in the input's ``order``; a key the input lacked goes right after the
+    nearest key before it in the canonical order (first when there is none)."""
+    out = [k for k in order if k in keys]
+    for i, k in enumerate(keys):
+        if k not in out:
+            before = [j for j in keys[:i] if j in out]
+            out.insert(out.index(before[-1]) + 1 if before else 0, k)
     return out
 
 
+def _rebased(obj: Any, src: Path, dst: Path) -> Any:
+    """``obj`` with every relative ``file:`` (relative to directory ``src``) made relative to ``dst``, or
+    absolute when the two share no directory but the root."""
+    if isinstance(obj, Mapping):
+        return {
+            k: _rebased_file(v, src, dst) if k == "file" else _rebased(v, src, dst) for k, v in obj.items()
+        }
+    if isinstance(obj, list):
+        return [_rebased(v, src, dst) for v in obj]
+    return obj
+
+
+def _rebased_file(value: Any, src: Path, dst: Path) -> Any:
+    if Path(str(value)).is_absolute():
+        return value
+    target = Path(os.path.normpath(src / str(value)))
+    if Path(os.path.commonpath([target, dst])) == Path(target.anchor):
+        return str(target)
+    return os.path.relpath(target, dst)
+
+
 def save_car(car: CarConfig, path: str | Path, *, header: str = "") -> None:
-    """Write ``car`` as YAML (with an optional comment ``header``), readable by :func:`load_car`."""
-    text = yaml.safe_dump(_plain(car_to_dict(car)), sort_keys=False)
+    """Write ``car`` as YAML (with an optional comment ``header``), readable by :func:`load_car`: every
+    section in the input's order, relative ``file:`` references of :attr:`CarConfig.sections` rebased
+    from the car's own file to ``path`` (module docstring)."""
+    data = car_to_dict(car)
+    if car.path != "<memory>":
+        src, dst = Path(car.path).resolve().parent, Path(path).resolve().parent
+        data |= {k: _rebased(v, src, dst) for k, v in data.items() if k in car.sections}
+    text = yaml.safe_dump(_plain(data), sort_keys=False)
     lines = "".join(f"# {line}\n" for line in header.splitlines())
     Path(path).write_text(lines + text)
 
