@@ -202,7 +202,7 @@ def _wheel_rate(axle: str) -> Effect:
 
 def _damper_rate(axle: str) -> Effect:
     def bounds(car: CarConfig) -> tuple[ParamSpec, ...]:
-        return (ParamSpec("damper_scale", 0.3, 2.5, 1.0, "1"),)
+        return (ParamSpec("damper_scale", 0.3, 5.0, 1.0, "1"),)  # measured damping is often 2-4x
 
     def truth(car: CarConfig, v: Sequence[float]) -> dict[str, Any]:
         delta = (float(v[0]) - 1.0) * car.corner(axle).damper_n_s_per_m

@@ -41,12 +41,12 @@ No input channel means no FRF, so the comparison is between modal parameters and
    the noise.
 
 Sigmas: the ERA spread (over model orders and the leave-one-event-out jackknife) combined with floors
-for what the spread does not see: ``FN_FLOOR_REL`` of fn and ``ZETA_FLOOR_REL`` of zeta plus
-``ZETA_FLOOR_ABS`` (output_only's module docstring: the identification's bias on the shipped sample logs,
-which the nominal model generated, reaches 1.7 % in fn and 25 % in a light zeta), ``RATIO_SIGMA`` in
-log ratio. Pooling divides the statistical part by sqrt(repeats), never the floors (a bias does not
-average out). Checked by tests/test_diagnose_modal_only.py: the nominal model on its own logs is not
-flagged.
+for what the spread does not see: ``FN_FLOOR_REL`` of fn and ``ZETA_FLOOR_REL`` (per source) of zeta
+plus ``ZETA_FLOOR_ABS`` (the identification's bias on the shipped sample logs, which the nominal model
+generated: up to 1.7 % in fn, 1 % in the hammer log's zetas and 25 % in the bump log's light roll zeta,
+forced by the road roughness), ``RATIO_SIGMA`` in log ratio. Pooling divides the statistical part by
+sqrt(repeats), never the floors (a bias does not average out). Checked by
+tests/test_diagnose_modal_only.py: the nominal model on its own logs is not flagged.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import scipy.optimize
-import scipy.stats
+import scipy.special
 
 from rig.analysis.output_only import (
     BODY_MODES,
@@ -88,7 +88,9 @@ from rig.model.modal import modes
 
 MIN_WEIGHT = 0.3
 FN_FLOOR_REL = 0.015
-ZETA_FLOOR_REL = 0.15
+ZETA_FLOOR_REL = {"hammer": 0.05, "drop": 0.05, "bump": 0.15}
+"""Relative zeta floor per source: free decays after blows and drops (the shipped hammer log's ERA zetas
+within 1 % of the model's) and responses under road roughness (the bump log's light roll zeta 25 % off)."""
 ZETA_FLOOR_ABS = 0.005
 RATIO_SIGMA = 0.15
 POOL_SIGMA = 3.0
@@ -213,16 +215,18 @@ def _sigma_fn(fn_hz: float, std_hz: float) -> float:
     return float(np.hypot(std_hz, FN_FLOOR_REL * fn_hz))
 
 
-def _sigma_zeta(zeta: float, std: float) -> float:
-    return float(np.hypot(std, ZETA_FLOOR_REL * zeta + ZETA_FLOOR_ABS))
+def _sigma_zeta(zeta: float, std: float, floor_rel: float) -> float:
+    return float(np.hypot(std, floor_rel * zeta + ZETA_FLOOR_ABS))
 
 
 @dataclass(frozen=True)
 class MeasuredMode:
     """A stable pole of one identification: ``session``, ``source`` (hammer, drop or bump) and ``band``
     (hop or body), fn and zeta with their ERA spreads (``fn_std_hz``, ``zeta_std``) and sigmas (spreads
-    with the floors), ``amplitude``: its summed contribution per role the view predicts, and ``weight``.
-    JSON: the fields, with the ratios (:data:`BAND_RATIOS`) as plain ratios."""
+    with the floors), ``amplitude``: its summed contribution per role the view predicts, ``weight`` and
+    ``resolved``: no other pole of its identification within the window's frequency resolution (a pair
+    closer than that is found, but its shapes mix: no ratios then). JSON: the fields, with the ratios
+    (:data:`BAND_RATIOS`) as plain ratios."""
 
     session: str
     source: str
@@ -233,6 +237,7 @@ class MeasuredMode:
     zeta_std: float
     amplitude: dict[str, float]
     weight: float
+    resolved: bool = True
 
     @property
     def sigma_fn_hz(self) -> float:
@@ -240,14 +245,16 @@ class MeasuredMode:
 
     @property
     def sigma_zeta(self) -> float:
-        return _sigma_zeta(self.zeta, self.zeta_std)
+        return _sigma_zeta(self.zeta, self.zeta_std, ZETA_FLOOR_REL[self.source])
 
     @property
     def identification(self) -> tuple[str, str, str]:
         return (self.session, self.source, self.band)
 
     def ratios(self, roles: Iterable[str] | None = None) -> dict[str, float]:
-        """Log response ratios of its band over ``roles`` (default: all it has)."""
+        """Log response ratios of its band over ``roles`` (default: all it has); none unless resolved."""
+        if not self.resolved:
+            return {}
         return ratios(self.amplitude, BAND_RATIOS[self.band], self.amplitude if roles is None else roles)
 
     def to_json(self) -> dict[str, Any]:
@@ -257,7 +264,9 @@ class MeasuredMode:
         return jsonable(d)
 
 
-def measured_mode(session: str, source: str, band: str, p: StablePole, roles: Sequence[str]) -> MeasuredMode:
+def measured_mode(
+    session: str, source: str, band: str, p: StablePole, roles: Sequence[str], *, resolved: bool = True
+) -> MeasuredMode:
     """A stable ERA pole as a measured mode: its contributions summed over the events, at ``roles``."""
     amp: dict[str, float] = {}
     for window in p.contribution:
@@ -274,6 +283,7 @@ def measured_mode(session: str, source: str, band: str, p: StablePole, roles: Se
         zeta_std=p.zeta_std,
         amplitude=amp,
         weight=p.weight,
+        resolved=resolved,
     )
 
 
@@ -281,9 +291,9 @@ def measured_mode(session: str, source: str, band: str, p: StablePole, roles: Se
 class PooledMode:
     """One physical mode: the repeats of it (:class:`MeasuredMode`, one per identification at most),
     their inverse-variance means of fn and zeta, sigmas (statistical part over sqrt(repeats), floors
-    kept), the spread (sample standard deviation) between repeats, the log response ratios over the roles
-    all repeats share (mean over repeats) and ``label``: the nominal model pole it is assigned to
-    (:func:`assign`), or ``unmatched_<fn>hz``."""
+    kept), the spread (sample standard deviation) between repeats, the log response ratios over
+    ``ratio_roles`` (the roles all resolved repeats share; mean over them) and ``label``: the nominal
+    model pole it is assigned to (:func:`assign`), or ``unmatched_<fn>hz``."""
 
     label: str
     band: str
@@ -294,6 +304,7 @@ class PooledMode:
     spread_fn_hz: float
     spread_zeta: float
     ratios: dict[str, float]
+    ratio_roles: tuple[str, ...]
     repeats: tuple[MeasuredMode, ...]
 
     @property
@@ -331,9 +342,10 @@ def pooled(repeats: Sequence[MeasuredMode], label: str = "") -> PooledMode:
     spread_z = float(np.std(zetas, ddof=1)) if n > 1 else 0.0
     rms_fn = float(np.sqrt(np.mean([m.fn_std_hz**2 for m in repeats])))
     rms_z = float(np.sqrt(np.mean([m.zeta_std**2 for m in repeats])))
-    common = set.intersection(*(set(m.amplitude) for m in repeats))
-    each = [m.ratios(common) for m in repeats]
-    names = [k for k in each[0] if all(k in e for e in each)]
+    shaped = [m for m in repeats if m.resolved]
+    common = sorted(set.intersection(*(set(m.amplitude) for m in shaped))) if shaped else []
+    each = [m.ratios(common) for m in shaped]
+    names = [k for k in each[0] if all(k in e for e in each)] if each else []
     bands = {m.band for m in repeats}
     return PooledMode(
         label=label,
@@ -341,10 +353,13 @@ def pooled(repeats: Sequence[MeasuredMode], label: str = "") -> PooledMode:
         fn_hz=fn,
         zeta=zeta,
         sigma_fn_hz=_sigma_fn(fn, max(rms_fn, spread_fn) / math.sqrt(n)),
-        sigma_zeta=_sigma_zeta(zeta, max(rms_z, spread_z) / math.sqrt(n)),
+        sigma_zeta=_sigma_zeta(
+            zeta, max(rms_z, spread_z) / math.sqrt(n), max(ZETA_FLOOR_REL[m.source] for m in repeats)
+        ),
         spread_fn_hz=spread_fn,
         spread_zeta=spread_z,
         ratios={k: float(np.mean([e[k] for e in each])) for k in names},
+        ratio_roles=tuple(common),
         repeats=tuple(repeats),
     )
 
@@ -391,8 +406,7 @@ def _term_names(m: PooledMode) -> list[str]:
 
 
 def _terms(m: PooledMode, p: Pole) -> np.ndarray:
-    roles = set.intersection(*(set(r.amplitude) for r in m.repeats))
-    model_ratios = ratios(p.response, m.ratios, roles)
+    model_ratios = ratios(p.response, m.ratios, m.ratio_roles)
     return np.array(
         [
             (p.fn_hz - m.fn_hz) / m.sigma_fn_hz,
@@ -462,8 +476,8 @@ def unexplained(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[str]:
 
 def noise_floor(n: int) -> float:
     """chi2 the modal deltas reach by noise alone: the ``NOISE_LEVEL`` quantile of chi2 with ``n``
-    degrees of freedom."""
-    return float(scipy.stats.chi2.ppf(NOISE_LEVEL, max(n, 1)))
+    degrees of freedom, ``2 P^-1(n / 2, level)`` (P the regularised lower incomplete gamma function)."""
+    return float(2.0 * scipy.special.gammaincinv(max(n, 1) / 2.0, NOISE_LEVEL))
 
 
 @dataclass(frozen=True)
@@ -609,6 +623,7 @@ def measure(
     repeats and label the pooled modes by the nominal pole assigned to them."""
     view = choose_view(base, sessions)
     theory = modes(view.model(base))
+    nominal = [p.fn_hz for p in model_poles(base, view)]
     plan = search_plan(theory, options=options)
     meas: list[MeasuredMode] = []
     notes = []
@@ -622,8 +637,16 @@ def measure(
         }
         for (source, band), poles in found.items():
             top = max((p.weight for p in poles), default=0.0)
+            resolution = 1.0 / (plan.hop_window_s if band == "hop" else plan.body_window_s)
             meas += [
-                measured_mode(s.path, source, band, p, view.roles)
+                measured_mode(
+                    s.path,
+                    source,
+                    band,
+                    p,
+                    view.roles,
+                    resolved=resolved(p.fn_hz, [q.fn_hz for q in poles if q is not p], nominal, resolution),
+                )
                 for p in poles
                 if p.weight >= MIN_WEIGHT * top
             ]
@@ -648,6 +671,16 @@ def measure(
     return Measurement(
         view=view, plan=plan, modes=tuple(labelled), notes=(*notes, *looked_for(theory, plan, labelled))
     )
+
+
+def resolved(
+    fn_hz: float, others_hz: Sequence[float], nominal_hz: Sequence[float], resolution_hz: float
+) -> bool:
+    """Whether a pole's shape is resolved: no other pole of its identification and at most one nominal
+    model pole within the window's frequency resolution ``1 / T`` of it (two modes that close are found
+    as one pole or as two whose shapes mix)."""
+    near = sum(abs(f - fn_hz) < resolution_hz for f in nominal_hz)
+    return near <= 1 and all(abs(f - fn_hz) >= resolution_hz for f in others_hz)
 
 
 def looked_for(theory: Sequence[Any], plan: SearchPlan, found: Sequence[PooledMode]) -> list[str]:
@@ -832,12 +865,11 @@ def modal_table(
         return PoleMatch(labels[j], poles[j].fn_hz, poles[j].zeta)
 
     for i, m in enumerate(meas):
-        roles = set.intersection(*(set(r.amplitude) for r in m.repeats))
         ratio_rows = {
             k: {
                 "measured": math.exp(v),
                 **{
-                    key: math.exp(ratios(poles[which[i]].response, [k], roles)[k])
+                    key: math.exp(ratios(poles[which[i]].response, [k], m.ratio_roles)[k])
                     if which[i] is not None
                     else None
                     for key, (poles, which, _) in sides.items()
