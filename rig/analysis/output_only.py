@@ -14,7 +14,7 @@ Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hi
   front's by more than ``drop_max_lag_s`` (the rear wheels meet the bump wheelbase / speed later);
 * a *drop* (the car dropped or pushed down and released, at rest) when both axles peak together, and
   every event of a log with one wheel sensor (a quarter car: a blow and a drop look alike there) or
-  without wheel sensors.
+  without wheel sensors (a rig's rigid-wheel half car: the body's slow responses carry no axle lag).
 
 Fits, each on the free responses that follow the events:
 
@@ -302,8 +302,9 @@ def classify_events(
     options: OutputOnlyOptions | None = None,
 ) -> Events:
     """Split the events of ``responses`` (point -> acceleration; the wheels' when ``wheels``, else the
-    body's) into hammer blows (one of several wheels dominant: the struck-wheel rule), road events (the
-    rear axle's peak ``drop_max_lag_s`` or more after the front's) and drops (module docstring)."""
+    body's: then every event is a drop) into hammer blows (one of several wheels dominant: the
+    struck-wheel rule), road events (the rear axle's peak ``drop_max_lag_s`` or more after the front's)
+    and drops (module docstring)."""
     o = options or OutputOnlyOptions()
     names = list(responses)
     x = np.stack([responses[c] for c in names])
@@ -326,7 +327,7 @@ def classify_events(
                     peaks_m_s2={c: float(v) for c, v in zip(names, peaks, strict=True)},
                 )
             )
-        elif axle_lag_s(x, names, a, fs_hz, o.min_separation_s) > o.drop_max_lag_s:
+        elif wheels and axle_lag_s(x, names, a, fs_hz, o.min_separation_s) > o.drop_max_lag_s:
             road.append(int(p))
         else:
             drops.append(a + int(np.argmax(seg.max(axis=0))))

@@ -561,9 +561,21 @@ class _Problem:
         return Fit(effects, chi2)
 
     def scan(self, added: Sequence[tuple[str, Sequence[float]]], name: str) -> tuple[list[float], float]:
-        """Best point of a grid over the effect's bounds (``GRID`` per parameter, plus its start)."""
+        """Best point of a grid over the effect's bounds (``GRID`` per parameter, plus its start), then of
+        a ``GRID`` grid over one step either side of it: chi2 of the modal deltas jumps where the
+        assignment changes, so the fit must start in the right basin."""
         specs = EFFECTS[name].params(self.base)
-        return grid_scan(specs, lambda v: self.chi2([*added, (name, v)]), n_single=GRID, n_multi=3)
+
+        def chi2(v: list[float]) -> float:
+            return self.chi2([*added, (name, v)])
+
+        best, _ = grid_scan(specs, chi2, n_single=GRID, n_multi=3)
+        steps = [(p.hi - p.lo) / ((GRID if len(specs) == 1 else 3) - 1) for p in specs]
+        near = [
+            dataclasses.replace(p, lo=max(p.lo, x - h), hi=min(p.hi, x + h), start=x)
+            for p, x, h in zip(specs, best, steps, strict=True)
+        ]
+        return grid_scan(near, chi2, n_single=GRID, n_multi=3)
 
 
 def linear_effects() -> list[str]:
