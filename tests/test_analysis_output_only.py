@@ -16,13 +16,14 @@ import pytest
 import scipy.linalg
 
 from rig.analysis.modal_id import fit_decays
-from rig.analysis.output_only import identify
+from rig.analysis.output_only import BAND_MARGIN, choose_kind, classify_events, identify, search_plan
 from rig.analysis.pipeline import analyse_session
 from rig.analysis.reader import read_session
 from rig.analysis.results import ModalRow
 from rig.cli import main
 from rig.io import import_log
 from rig.model import build_model, load_car
+from rig.model.modal import modes
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -152,6 +153,8 @@ def test_bump_run_chassis_modes(sessions, poles) -> None:
     a = analyse_session(read_session(sessions["bump_candump"]))
     rows = {r.mode: r for r in a.summary.modal_table}
     assert not any(r.mode.startswith("wheel_") for r in a.summary.modal_table)
+    res = a.summary.output_only  # the four bumps (rear wheels 0.13 s after the fronts): road events
+    assert len(res.road_events_s) == 4 and res.drop_events_s == () and res.blows == ()
     roll_pole = poles[(_hz(poles) > 8) & (_hz(poles) < 14) & (-poles.real / abs(poles) < 0.1)]
     assert roll_pole.size == 1
     roll = rows["roll"]
@@ -215,3 +218,76 @@ def test_no_input_and_no_unsprung_accelerometer_is_a_one_line_error(tmp_path, ca
     assert main(["modal", str(session)]) == 2
     err = capsys.readouterr()[1].strip()
     assert err.startswith("rig: error:") and "no acc_unsprung_<c>" in err and "\n" not in err
+
+
+@pytest.mark.parametrize(
+    ("car", "roles", "expected"),
+    [
+        ("fsae", [f"acc_unsprung_{c}" for c in CORNERS], ("full7", "fl")),
+        (
+            "fsae",
+            ["acc_unsprung_fl", "acc_unsprung_rl", "acc_sprung_front", "acc_sprung_rear"],
+            ("bounce_pitch", "fl"),
+        ),
+        ("fsae", ["acc_unsprung_fr", "acc_unsprung_fl"], ("roll4", "fl")),
+        ("fsae", ["acc_unsprung_rr", "acc_sprung_rr"], ("quarter", "rr")),
+        ("passenger_quarter", [f"acc_unsprung_{c}" for c in CORNERS], ("quarter", "fl")),
+        ("bounce_pitch_2dof", ["acc_sprung_front", "acc_sprung_rear", "gyro_pitch"], ("bounce_pitch", "fl")),
+        ("bounce_pitch_2dof", [f"acc_sprung_{c}" for c in CORNERS], ("bounce_pitch", "fl")),
+    ],
+)
+def test_model_kind_follows_from_the_channels(car, roles, expected) -> None:
+    """Four wheels -> 7-DoF, two axles -> the half car, two sides -> the roll plane, one corner -> the
+    quarter car at that corner; a car that supports one kind only gets that kind."""
+    assert choose_kind(load_car(ROOT / "configs" / "cars" / f"{car}.yaml"), roles) == expected
+
+
+def test_search_plan_from_the_model_poles(model, poles) -> None:
+    """The bands and windows follow from the model's poles (independent eigenvalues of A): the FSAE
+    car's three lowest poles (heave, pitch, roll) are its body modes, the four above them wheel hop; the
+    bands meet at the geometric mean of roll and the lowest hop pole and reach BAND_MARGIN beyond; the
+    hop window is 5 periods of the lowest hop pole, the body window 4 of the lowest body pole, the Hankel
+    rows one period. Without wheels (seed 001's half car) there is no hop band."""
+    fn = np.sort(_hz(poles))
+    body, wheel = fn[:3], fn[3:]
+    plan = search_plan(modes(model))
+    split = np.sqrt(body[-1] * wheel[0])
+    assert plan.body_band_hz == pytest.approx((body[0] / BAND_MARGIN, split), rel=1e-6)
+    assert plan.hop_band_hz == pytest.approx((split, wheel[-1] * BAND_MARGIN), rel=1e-6)
+    assert (plan.hop_window_s, plan.hop_rows_s) == pytest.approx((5 / wheel[0], 1 / wheel[0]), rel=1e-6)
+    assert (plan.body_window_s, plan.body_rows_s) == pytest.approx((4 / body[0], 1 / body[0]), rel=1e-6)
+    rigid = build_model(load_car(ROOT / "configs/cars/bounce_pitch_2dof.yaml"), "bounce_pitch")
+    lam = scipy.linalg.eigvals(rigid.state_space().A)
+    rigid_fn = np.sort(_hz(lam[lam.imag > 0]))
+    plan = search_plan(modes(rigid))
+    assert plan.hop_band_hz is None
+    assert plan.body_band_hz == pytest.approx((rigid_fn[0] / 1.5, rigid_fn[-1] * 1.5), rel=1e-6)
+
+
+def _decay(n: int, start: int, fn_hz: float, zeta: float, fs_hz: float, amplitude: float) -> np.ndarray:
+    t = (np.arange(n) - start) / fs_hz
+    wd = 2 * np.pi * fn_hz * np.sqrt(1 - zeta**2)
+    x = amplitude * np.exp(-zeta * 2 * np.pi * fn_hz * t) * np.sin(wd * t)
+    return np.where(t >= 0, x, 0.0)
+
+
+def test_events_are_blows_drops_or_road_bumps() -> None:
+    """Synthetic wheel responses (damped 15 Hz decays, noise): a blow on RL alone is a hammer blow on rl;
+    all four wheels at once a drop; the fronts and the rears 0.12 s apart a road bump (12 m/s over a 1.5 m
+    wheelbase); with one wheel sensor, an event is a drop; without wheel sensors (``wheels=False``), a
+    lag of the body's responses does not make a road event."""
+    fs, n = 500.0, 5000
+    rng = np.random.default_rng(4)
+    sig = {c: 0.05 * rng.standard_normal(n) for c in CORNERS}
+    sig["rl"] += _decay(n, 500, 15.0, 0.2, fs, 30.0)
+    for c in CORNERS:
+        sig[c] += _decay(n, 2000, 15.0, 0.2, fs, 20.0 * (1.1 if c[1] == "l" else 1.0))
+        sig[c] += _decay(n, 3500 + (60 if c[0] == "r" else 0), 15.0, 0.2, fs, 20.0)
+    ev = classify_events(sig, fs, wheels=True)
+    assert [(b.struck, round(b.start / fs, 1)) for b in ev.blows] == [("rl", 1.0)]
+    assert [round(d / fs, 1) for d in ev.drops] == [4.0]
+    assert len(ev.road) == 1 and 7.0 <= ev.road[0] / fs <= 7.15  # the envelope peak: front or rear
+    one = classify_events({"rl": sig["rl"]}, fs, wheels=True)
+    assert not one.blows and not one.road and len(one.drops) == 3
+    body = classify_events(sig, fs, wheels=False)
+    assert not body.blows and not body.road and len(body.drops) == 3

@@ -34,7 +34,8 @@ No input channel means no FRF, so the comparison is between modal parameters and
    modified model's poles (which follows modes whose character changes, and lets a new DoF's mode, e.g.
    the chassis twist, explain a split mode). ``chi2 = sum r^2``; effects are ranked by ``delta_BIC =
    chi2_0 - chi2 - k ln N`` (Schwarz 1978), a winner needs ``BIC_MIN``; the winner is added, all added
-   effects are re-fitted jointly, and the loop repeats until nothing passes (``max_effects`` at most).
+   effects are re-fitted jointly, and the loop repeats until nothing passes, chi2 is within the noise
+   (:func:`noise_floor`) or ``max_effects`` are named.
 6. *verdict*: the named effects, and, while chi2 stays above the ``NOISE_LEVEL`` quantile of the chi2
    distribution with N degrees of freedom, the modes whose deltas remain beyond ``UNEXPLAINED_SIGMA``
    (:func:`unexplained`): the verdict never says "no significant missing effect" over residuals above
@@ -599,7 +600,7 @@ def testable_effects(
             probe = [p.lo + 0.8 * (p.hi - p.lo) for p in specs]
             poles = model_poles(realise(base, [(name, probe)]).car, view)
         except (*MODEL_ERRORS, TypeError):  # a parameter the car does not have (None)
-            skipped[name] = f"the car cannot hold it (no {view.kind} model with it)"
+            skipped[name] = "needs what this car does not have (track widths, unsprung masses)"
             continue
         key = tuple(np.round([(p.fn_hz, p.zeta) for p in poles], 9).ravel())
         same = len(poles) == len(nominal) and all(
@@ -930,6 +931,8 @@ def diagnose_modal(
     n = prob.residuals([]).size
     for _ in range(max_effects):
         chi_now = prob.chi2(added)
+        if chi_now <= noise_floor(n):  # what is left is noise: nothing to explain
+            break
         cands = []
         scans = {nm: prob.scan(added, nm) for nm in names if nm not in {a for a, _ in added}}
         for nm in sorted(scans, key=lambda k: scans[k][1])[:4]:
@@ -945,8 +948,6 @@ def diagnose_modal(
         final = prob.fit([], [*added, (first.effect, list(first.values))])
         added = final.added
         steps.append(ModalStep(chi_now, tuple(cands), first.effect, final))
-        if prob.chi2(added) <= n:  # at the noise floor
-            break
     car = realise(base, added).car if added else base
     chi_after = prob.chi2(added)
     left = unexplained(prob.poles(added), meas) if chi_after > noise_floor(n) else []
