@@ -94,6 +94,7 @@ ZETA_FLOOR_REL = {"hammer": 0.05, "drop": 0.05, "bump": 0.15}
 within 1 % of the model's) and responses under road roughness (the bump log's light roll zeta 25 % off)."""
 ZETA_FLOOR_ABS = 0.005
 RATIO_SIGMA = 0.15
+RATIO_MAX = 10.0
 POOL_SIGMA = 3.0
 BIC_MIN = 10.0
 GRID = 9
@@ -200,7 +201,8 @@ def model_poles(car: CarConfig, view: ModalView) -> list[Pole]:
 
 def ratios(amplitude: Mapping[str, float], names: Iterable[str], roles: Iterable[str]) -> dict[str, float]:
     """Natural-log response ratios (:data:`RATIOS` in ``names``) of per-role amplitudes, each over the
-    roles of its groups that are in ``roles`` (both groups non-empty)."""
+    roles of its groups that are in ``roles`` (both groups non-empty), clipped to ``+-ln RATIO_MAX``: a
+    ratio beyond that says only that one side barely moves (its measured share is its sensor's noise)."""
     have = set(roles)
     out = {}
     for name in names:
@@ -208,7 +210,7 @@ def ratios(amplitude: Mapping[str, float], names: Iterable[str], roles: Iterable
         if num and den:
             a, b = sum(amplitude[r] for r in num), sum(amplitude[r] for r in den)
             if a > 0 and b > 0:
-                out[name] = float(np.log(a / b))
+                out[name] = float(np.clip(np.log(a / b), -math.log(RATIO_MAX), math.log(RATIO_MAX)))
     return out
 
 
