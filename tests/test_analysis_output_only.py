@@ -16,7 +16,15 @@ import pytest
 import scipy.linalg
 
 from rig.analysis.modal_id import fit_decays
-from rig.analysis.output_only import BAND_MARGIN, choose_kind, classify_events, identify, search_plan
+from rig.analysis.output_only import (
+    BAND_MARGIN,
+    OutputOnlyOptions,
+    choose_kind,
+    classify_events,
+    identify,
+    search_plan,
+    stable_poles,
+)
 from rig.analysis.pipeline import analyse_session
 from rig.analysis.reader import read_session
 from rig.analysis.results import ModalRow
@@ -274,20 +282,41 @@ def _decay(n: int, start: int, fn_hz: float, zeta: float, fs_hz: float, amplitud
 def test_events_are_blows_drops_or_road_bumps() -> None:
     """Synthetic wheel responses (damped 15 Hz decays, noise): a blow on RL alone is a hammer blow on rl;
     all four wheels at once a drop; the fronts and the rears 0.12 s apart a road bump (12 m/s over a 1.5 m
-    wheelbase); with one wheel sensor, an event is a drop; without wheel sensors (``wheels=False``), a
-    lag of the body's responses does not make a road event."""
-    fs, n = 500.0, 5000
+    wheelbase: the rears replay the fronts); the fronts ringing and the rears moving slowly 0.1 s later
+    (the body released at the front axle) a drop; with one wheel sensor, an event is a drop; without
+    wheel sensors (``wheels=False``), a lag of the body's responses does not make a road event."""
+    fs, n = 500.0, 6000
     rng = np.random.default_rng(4)
     sig = {c: 0.05 * rng.standard_normal(n) for c in CORNERS}
     sig["rl"] += _decay(n, 500, 15.0, 0.2, fs, 30.0)
     for c in CORNERS:
         sig[c] += _decay(n, 2000, 15.0, 0.2, fs, 20.0 * (1.1 if c[1] == "l" else 1.0))
         sig[c] += _decay(n, 3500 + (60 if c[0] == "r" else 0), 15.0, 0.2, fs, 20.0)
+        # the body released at the front axle: the rear wheels move later, through the body only
+        sig[c] += _decay(n, 5000, 15.0, 0.2, fs, 8.0) if c[0] == "f" else _decay(n, 5050, 3.5, 0.3, fs, 5.0)
     ev = classify_events(sig, fs, wheels=True)
     assert [(b.struck, round(b.start / fs, 1)) for b in ev.blows] == [("rl", 1.0)]
-    assert [round(d / fs, 1) for d in ev.drops] == [4.0]
+    assert [round(d / fs, 1) for d in ev.drops] == [4.0, 10.0]
     assert len(ev.road) == 1 and 7.0 <= ev.road[0] / fs <= 7.15  # the envelope peak: front or rear
     one = classify_events({"rl": sig["rl"]}, fs, wheels=True)
-    assert not one.blows and not one.road and len(one.drops) == 3
+    assert not one.blows and not one.road and len(one.drops) == 4
     body = classify_events(sig, fs, wheels=False)
-    assert not body.blows and not body.road and len(body.drops) == 3
+    assert not body.blows and not body.road and len(body.drops) == 4
+
+
+def test_noise_poles_are_left_out() -> None:
+    """A 20 Hz, zeta 0.3 free decay on three channels in noise (200 Hz, three windows): the ERA keeps the
+    mode within 2 % and 10 %, and leaves out the noise pole it also finds (weight per window and channel
+    below ``min_share``; kept with ``min_share=0``)."""
+    rng = np.random.default_rng(1)
+    n, fs = 63, 200.0
+    mode = _decay(n, 0, 20.0, 0.3, fs, 1.0)
+    windows = [
+        np.vstack([a * mode for a in (1.0, 0.5, -0.8)]) + 0.02 * rng.standard_normal((3, n)) for _ in range(3)
+    ]
+    kw = {"band_hz": (8.0, 40.0), "rows": 13}
+    kept = stable_poles(windows, fs, ["a", "b", "c"], options=OutputOnlyOptions(), **kw)
+    assert len(kept) == 1
+    assert kept[0].fn_hz == pytest.approx(20.0, rel=0.02) and kept[0].zeta == pytest.approx(0.3, rel=0.10)
+    everything = stable_poles(windows, fs, ["a", "b", "c"], options=OutputOnlyOptions(min_share=0.0), **kw)
+    assert len(everything) > 1

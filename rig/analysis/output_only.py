@@ -4,14 +4,16 @@ bump runs).
 A session imported from a car's DAQ (``rig import``) holds responses only: no wheelpan or actuator
 channel to reference an FRF to. Everything here is identified from free responses.
 
-Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hilbert(a_u,c)|^2)``
-(of the sprung accelerometers on a car without wheel sensors), classified by :func:`classify_events`:
+Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hilbert(a_u,c)|^2)`` or
+of the sprung accelerometers' (a body released from a lift barely moves the wheels), classified by
+:func:`classify_events`:
 
 * a *hammer blow* on wheel ``c`` when that wheel's peak |a_u| within ``dominance_window_s`` of it is at
   least ``dominance_min`` times every other wheel's (the struck-wheel rule; the other wheels' responses
   are cross-talk through the anti-roll bar and the body and are not fitted);
-* a *road event* (a bump run) when several wheels respond alike but the rear axle's peak follows the
-  front's by more than ``drop_max_lag_s`` (the rear wheels meet the bump wheelbase / speed later);
+* a *road event* (a bump run) when several wheels respond alike and the rear axle's wheel response
+  replays the front's more than ``drop_max_lag_s`` later (the rear wheels meet the bump wheelbase /
+  speed later; :func:`replay`);
 * a *drop* (the car dropped or pushed down and released, at rest) when both axles peak together, and
   every event of a log with one wheel sensor (a quarter car: a blow and a drop look alike there) or
   without wheel sensors (a rig's rigid-wheel half car: the body's slow responses carry no axle lag).
@@ -30,7 +32,10 @@ Fits, each on the free responses that follow the events:
   kept when it recurs within ``stable_fn_rel`` in fn and ``stable_zeta_rel`` in zeta in at least
   ``stable_fraction`` of the orders (stabilisation); fn and zeta are the medians over the orders, the
   uncertainty the larger of their spread over the orders and the leave-one-event-out jackknife spread.
-  Each struck wheel's ERA row is the pole contributing most to its response in its own blow;
+  Each struck wheel's ERA row is the pole contributing most to its response in its own blow. Poles
+  above ``max_fs_fraction`` of the sample rate are not looked for: a logger's anti-alias filter
+  distorts the free response there (a 4-pole Butterworth at a quarter of 200 Hz moved a 32.9 Hz, zeta
+  0.5 wheel-hop pole of the FSAE car to 36-38 Hz and blended it with its 28.6 Hz neighbour);
 * body modes after road events and after drops: the same ERA on the body signals (sprung
   accelerometers, gyros; decimated to ``body_fs_hz``) over the body window from ``settle_s`` after
   each event (the wheel hop has died out by then). A body mode without such a pole is reported as not
@@ -182,6 +187,7 @@ class OutputOnlyOptions:
     dominance_window_s: tuple[float, float] = (-0.05, 0.25)
     dominance_min: float = 3.0
     drop_max_lag_s: float = 0.03
+    replay_min_corr: float = 0.9
     end_level: float = 0.03
     min_decay_s: float = 0.08
     max_decay_s: float = 0.3
@@ -193,6 +199,8 @@ class OutputOnlyOptions:
     stable_zeta_rel: float = 0.3
     body_fs_hz: float = 100.0
     stable_fraction: float = 0.6
+    min_share: float = 0.05
+    max_fs_fraction: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -280,17 +288,41 @@ class Events:
     road: tuple[int, ...]
 
 
-def axle_lag_s(x: np.ndarray, points: Sequence[str], peak: int, fs_hz: float, span_s: float) -> float:
-    """|t_front - t_rear| (s) of the two axles' largest |response| over ``span_s`` from ``peak``: about 0
-    for a drop, wheelbase / speed for a road bump; 0 with one axle instrumented."""
-    seg = np.abs(x[:, peak : peak + max(1, round(span_s * fs_hz))])
-    front = [i for i, p in enumerate(points) if p.startswith("f")]
-    rear = [i for i, p in enumerate(points) if p.startswith("r")]
-    if not front or not rear:
-        return 0.0
-    t_front = int(np.argmax(seg[front].max(axis=0)))
-    t_rear = int(np.argmax(seg[rear].max(axis=0)))
-    return abs(t_front - t_rear) / fs_hz
+def replay(
+    front: np.ndarray, rear: np.ndarray, fs_hz: float, *, band_hz: tuple[float, float], max_lag_s: float
+) -> tuple[float, float]:
+    """(lag in s, normalised correlation) at which the rear axle's wheel response best replays the
+    front's, both band-passed to the wheel-hop band (2-pole Butterworth, zero phase), over lags up to
+    ``max_lag_s`` either way: a road bump replays at wheelbase / speed with a correlation near 1; a drop
+    lands both axles at once (lag near 0), and a body released at one axle moves the other axle's wheels
+    through the body only (no replay). Measured: 0.97-0.98 at 0.128 s on the shipped bump logs."""
+    hi = min(band_hz[1], 0.45 * fs_hz)
+    sos = signal.butter(2, [min(band_hz[0], 0.5 * hi), hi], btype="bandpass", fs=fs_hz, output="sos")
+    f, r = (signal.sosfiltfilt(sos, x) for x in (front, rear))
+    norm = float(np.sqrt(np.sum(f * f) * np.sum(r * r)))
+    if norm <= 0:
+        return 0.0, 0.0
+    xc = signal.correlate(r, f, mode="full")
+    lags = signal.correlation_lags(r.size, f.size, mode="full")
+    sel = np.abs(lags) <= round(max_lag_s * fs_hz)
+    k = int(np.argmax(np.abs(xc[sel])))
+    return float(lags[sel][k] / fs_hz), float(abs(xc[sel][k]) / norm)
+
+
+def merged_events(groups: Sequence[np.ndarray], fs_hz: float, options: OutputOnlyOptions) -> list[int]:
+    """Events of several channel groups (:func:`find_events` of each: the wheels', the body's), one per
+    ``min_separation_s`` (the earliest)."""
+    found = sorted(
+        int(p)
+        for x in groups
+        if x.size
+        for p in find_events(x, fs_hz, min_separation_s=options.min_separation_s, snr_min=options.snr_min)
+    )
+    out: list[int] = []
+    for p in found:
+        if not out or p - out[-1] >= options.min_separation_s * fs_hz:
+            out.append(p)
+    return out
 
 
 def classify_events(
@@ -298,25 +330,40 @@ def classify_events(
     fs_hz: float,
     *,
     wheels: bool,
+    body: np.ndarray | None = None,
+    band_hz: tuple[float, float] = GENERIC_PLAN.hop_band_hz,
     t0_s: float = 0.0,
     options: OutputOnlyOptions | None = None,
 ) -> Events:
     """Split the events of ``responses`` (point -> acceleration; the wheels' when ``wheels``, else the
-    body's: then every event is a drop) into hammer blows (one of several wheels dominant: the
-    struck-wheel rule), road events (the rear axle's peak ``drop_max_lag_s`` or more after the front's)
-    and drops (module docstring)."""
+    body's: then every event is a drop) and of ``body`` (the body's accelerations, channels x time: a
+    body released from a lift barely moves the wheels) into hammer blows (one of several wheels
+    dominant: the struck-wheel rule), road events (the rear axle replays the front's response
+    ``drop_max_lag_s`` or more later, within half ``min_separation_s`` of the event, with a correlation
+    of at least ``replay_min_corr`` in the hop band ``band_hz``: :func:`replay`) and drops (module
+    docstring)."""
     o = options or OutputOnlyOptions()
     names = list(responses)
     x = np.stack([responses[c] for c in names])
     x = x - np.median(x, axis=-1, keepdims=True)
+    extra = [] if body is None else [body - np.median(body, axis=-1, keepdims=True)]
+    front = [i for i, p in enumerate(names) if p.startswith("f")]
+    rear = [i for i, p in enumerate(names) if p.startswith("r")]
     blows, drops, road = [], [], []
     lo_n, hi_n = (round(s * fs_hz) for s in o.dominance_window_s)
-    for p in find_events(x, fs_hz, min_separation_s=o.min_separation_s, snr_min=o.snr_min):
+    half = round(o.min_separation_s * fs_hz / 2)
+    for p in merged_events([x, *extra], fs_hz, o):
         a = max(0, p + lo_n)
         seg = np.abs(x[:, a : p + hi_n])
         peaks = seg.max(axis=-1)
         k = int(np.argmax(peaks))
         others = np.delete(peaks, k)
+        lag, corr = 0.0, 0.0
+        if wheels and front and rear:
+            win = x[:, max(0, p - half) : p + half]
+            lag, corr = replay(
+                win[front].sum(axis=0), win[rear].sum(axis=0), fs_hz, band_hz=band_hz, max_lag_s=half / fs_hz
+            )
         if wheels and others.size and peaks[k] >= o.dominance_min * others.max():
             start = a + int(np.argmax(seg[k]))
             blows.append(
@@ -327,7 +374,7 @@ def classify_events(
                     peaks_m_s2={c: float(v) for c, v in zip(names, peaks, strict=True)},
                 )
             )
-        elif wheels and axle_lag_s(x, names, a, fs_hz, o.min_separation_s) > o.drop_max_lag_s:
+        elif abs(lag) > o.drop_max_lag_s and corr >= o.replay_min_corr:
             road.append(int(p))
         else:
             drops.append(a + int(np.argmax(seg.max(axis=0))))
@@ -402,7 +449,8 @@ def stable_poles(
     """ERA at every order of ``options.era_orders`` (channels scaled to unit RMS over all windows);
     poles in the band recurring across orders within ``stable_fn_rel`` in fn and
     ``stable_zeta_rel`` in zeta (module docstring), by decreasing weight (summed contribution
-    relative to each channel's peak)."""
+    relative to each channel's peak), those whose weight per window and channel is at least
+    ``min_share`` (a noise pole's is about 0.01, a mode's 0.07-0.7 on the sample logs and drop tests)."""
     rms = np.maximum(np.sqrt(np.mean(np.hstack(windows) ** 2, axis=-1, keepdims=True)), 1e-300)
     peak = np.maximum(np.max(np.abs(np.hstack(windows)), axis=-1), 1e-300)
     try:
@@ -442,6 +490,8 @@ def stable_poles(
         fns = np.array([m[1] for m in members])
         zetas = np.array([m[2] for m in members])
         contrib = np.median(np.stack([m[3] for m in members]), axis=0)
+        if np.sum(contrib / peak) < options.min_share * contrib.size:
+            continue
         out.append(
             StablePole(
                 fn_hz=float(np.median(fns)),
@@ -540,7 +590,13 @@ def identify(
     fs_hz = 1.0 / float(t[1] - t[0])
     sig = dict(zip(roles, values - np.median(values, axis=-1, keepdims=True), strict=True))
     events = classify_events(
-        {r.rsplit("_", 1)[1]: sig[r] for r in trigger}, fs_hz, wheels=bool(uns), t0_s=float(t[0]), options=o
+        {r.rsplit("_", 1)[1]: sig[r] for r in trigger},
+        fs_hz,
+        wheels=bool(uns),
+        body=np.stack([sig[r] for r in sprung]) if uns and sprung else None,
+        band_hz=plan.hop_band_hz or GENERIC_PLAN.hop_band_hz,
+        t0_s=float(t[0]),
+        options=o,
     )
     acc = [r for r in roles if r.startswith("acc_")]
     y_all = np.stack([sig[r] for r in acc])
@@ -563,7 +619,7 @@ def identify(
             [y_all[:, a : a + n] for a in full],
             fs_hz,
             acc,
-            band_hz=plan.hop_band_hz,
+            band_hz=(plan.hop_band_hz[0], min(plan.hop_band_hz[1], o.max_fs_fraction * fs_hz)),
             rows=round(plan.hop_rows_s * fs_hz),
             options=o,
         )

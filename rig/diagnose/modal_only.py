@@ -32,14 +32,17 @@ No input channel means no FRF, so the comparison is between modal parameters and
    and tyre damping move the measured damping ratios) is scanned over its bounds and fitted
    (scipy.optimize.least_squares, bounded, normalised) to the modal deltas, the assignment redone on the
    modified model's poles (which follows modes whose character changes, and lets a new DoF's mode, e.g.
-   the chassis twist, explain a split mode). ``chi2 = sum r^2``; effects are ranked by ``delta_BIC =
-   chi2_0 - chi2 - k ln N`` (Schwarz 1978), a winner needs ``BIC_MIN``; the winner is added, all added
-   effects are re-fitted jointly, and the loop repeats until nothing passes, chi2 is within the noise
-   (:func:`noise_floor`) or ``max_effects`` are named.
-6. *verdict*: the named effects, and, while chi2 stays above the ``NOISE_LEVEL`` quantile of the chi2
-   distribution with N degrees of freedom, the modes whose deltas remain beyond ``UNEXPLAINED_SIGMA``
-   (:func:`unexplained`): the verdict never says "no significant missing effect" over residuals above
-   the noise.
+   the chassis twist, explain a split mode). ``chi2 = sum r^2``, with the soft-L1 cost ``rho(r)``
+   instead for the modes seen in one identification only (:func:`robust`: one such mode far off, e.g.
+   an ERA blend of modes too damped to separate, cannot pick an effect alone; a mode repeated in other
+   sessions or tests counts in full); effects are ranked by ``delta_BIC = chi2_0 - chi2 - k ln N``
+   (Schwarz 1978), a winner needs ``BIC_MIN``; the winner is added, all added
+   effects are re-fitted jointly, and the loop repeats until nothing passes, the plain chi2 ``sum r^2``
+   is within the noise (:func:`noise_floor`, the ``NOISE_LEVEL`` quantile of the chi2 distribution with
+   N degrees of freedom) or ``max_effects`` are named.
+6. *verdict*: the named effects and the modes whose deltas remain beyond ``UNEXPLAINED_SIGMA`` (or,
+   with chi2 above the noise floor, the worst mode; :func:`unexplained`): the verdict never says "no
+   significant missing effect" over such residuals.
 
 Sigmas: the ERA spread (over model orders and the leave-one-event-out jackknife) combined with floors
 for what the spread does not see: ``FN_FLOOR_REL`` of fn and ``ZETA_FLOOR_REL`` (per source) of zeta
@@ -459,10 +462,18 @@ def residuals(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
-def unexplained(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[str]:
-    """The pooled modes whose deltas against ``poles`` stay beyond ``UNEXPLAINED_SIGMA`` (all its deltas
-    when none does: the mode with the largest chi2), largest chi2 first, each as ``"<label> <fn> Hz
-    (<delta> <delta> sigma, ...)"`` or ``"<label> <fn> Hz (no model pole within <tol>)"``."""
+def robust(r: np.ndarray) -> np.ndarray:
+    """Soft-L1 residuals ``sign(r) sqrt(2 (sqrt(1 + r^2) - 1))``: their squares sum to the soft-L1 cost
+    (``r^2`` for small deltas, ``2 |r|`` for large ones), so one mode far off (an ERA blend of modes
+    too damped to separate, a mode no effect explains) cannot pick the effect alone."""
+    return np.sign(r) * np.sqrt(2.0 * (np.sqrt(1.0 + r * r) - 1.0))
+
+
+def unexplained(poles: Sequence[Pole], meas: Sequence[PooledMode], *, above_noise: bool) -> list[str]:
+    """The pooled modes whose deltas against ``poles`` stay beyond ``UNEXPLAINED_SIGMA`` (and, when chi2
+    is ``above_noise`` but no single delta is, the mode with the largest chi2 with all its deltas),
+    largest chi2 first, each as ``"<label> <fn> Hz (<delta> <value> sigma, ...)"`` or ``"<label> <fn>
+    Hz (no model pole within <tol>)"``."""
     rows = []
     for m, j, d in zip(meas, assign(poles, meas), deltas(poles, meas), strict=True):
         terms = list(zip(_term_names(m), d, strict=True))
@@ -472,9 +483,10 @@ def unexplained(poles: Sequence[Pole], meas: Sequence[PooledMode]) -> list[str]:
             if j is None
             else ", ".join(f"{n} {x:+.1f} sigma" for n, x in big or terms)
         )
-        rows.append((bool(big) or j is None, float(d @ d), f"{m.label} {m.fn_hz:.3g} Hz ({what})"))
+        rows.append((bool(big), float(d @ d), f"{m.label} {m.fn_hz:.3g} Hz ({what})"))
     rows.sort(key=lambda r: -r[1])
-    return [text for hit, _, text in rows if hit] or [text for _, _, text in rows[:1]]
+    hits = [text for hit, _, text in rows if hit]
+    return hits or ([text for _, _, text in rows[:1]] if above_noise else [])
 
 
 def noise_floor(n: int) -> float:
@@ -529,11 +541,14 @@ MODEL_ERRORS = (np.linalg.LinAlgError, ConfigError, ValueError)
 
 
 class _Problem:
-    """The pooled modes against the nominal car: chi2 of any set of effects (cached per parameter)."""
+    """The pooled modes against the nominal car: the modal deltas of any set of effects (cached per
+    parameter), the residuals the fit minimises and the ranking compares (:meth:`residuals`) and their
+    plain chi2 (what the noise floor is for)."""
 
     def __init__(self, base: CarConfig, meas: Sequence[PooledMode], view: ModalView):
         self.base, self.meas, self.view = base, list(meas), view
         self._cache: dict[tuple, np.ndarray] = {}
+        self._once = np.array([len(m.repeats) == 1 for m in meas for _ in _term_names(m)], dtype=bool)
 
     def poles(self, added: Sequence[tuple[str, Sequence[float]]]) -> list[Pole]:
         car = realise(self.base, added).car if added else self.base
@@ -542,14 +557,24 @@ class _Problem:
         except MODEL_ERRORS:
             return []
 
-    def residuals(self, added: Sequence[tuple[str, Sequence[float]]]) -> np.ndarray:
+    def deltas(self, added: Sequence[tuple[str, Sequence[float]]]) -> np.ndarray:
         key = tuple((n, tuple(float(x) for x in v)) for n, v in added)
         if key not in self._cache:
             self._cache[key] = residuals(self.poles(added), self.meas)
         return self._cache[key]
 
+    def residuals(self, added: Sequence[tuple[str, Sequence[float]]]) -> np.ndarray:
+        """The deltas, soft-L1 (:func:`robust`) for the modes seen in one identification only."""
+        d = self.deltas(added)
+        return np.where(self._once, robust(d), d)
+
     def chi2(self, added: Sequence[tuple[str, Sequence[float]]]) -> float:
+        """The cost of :meth:`residuals`."""
         r = self.residuals(added)
+        return float(r @ r)
+
+    def plain_chi2(self, added: Sequence[tuple[str, Sequence[float]]]) -> float:
+        r = self.deltas(added)
         return float(r @ r)
 
     def fit(
@@ -721,8 +746,10 @@ def looked_for(theory: Sequence[Any], plan: SearchPlan, found: Sequence[PooledMo
 
 @dataclass(frozen=True)
 class ModalStep:
-    """One pass of :func:`diagnose_modal`: chi2 before, the candidates ranked, the winner's name (None when
-    none passed) and the joint re-fit after adding it. JSON: the fields, ``joint`` only with a winner."""
+    """One pass of :func:`diagnose_modal`: the fit's cost before (``chi2_before``, module docstring
+    step 5; the candidates' ``chi2`` is the same cost), the candidates ranked, the winner's name (None
+    when none passed) and the joint re-fit after adding it. JSON: the fields, ``joint`` only with a
+    winner."""
 
     chi2_before: float
     candidates: tuple[Fit, ...]
@@ -784,7 +811,7 @@ class ModeRow:
 class ModalDiagnosis:
     """Result of :func:`diagnose_modal`: the nominal car ``base``, the corrected ``car`` and the effects
     ``added`` (name, values), the view and plan, the pooled modes, the steps, the before/after table,
-    chi2 of the modal deltas before/after over ``n`` residuals, the final joint fit (None when nothing
+    chi2 (plain) of the modal deltas before/after over ``n`` residuals, the final joint fit (None when nothing
     was added), ``unexplained``: the modes whose deltas the corrected model leaves above the noise
     (empty when chi2 is within it, :func:`unexplained`), the effects not tested (effect -> why) and
     notes on what was identified. JSON (diagnosis.json): :meth:`to_json`."""
@@ -929,12 +956,11 @@ def diagnose_modal(
     added: list[tuple[str, list[float]]] = []
     final: Fit | None = None
     steps = []
-    chi0 = prob.chi2([])
-    n = prob.residuals([]).size
+    n = prob.deltas([]).size
     for _ in range(max_effects):
-        chi_now = prob.chi2(added)
-        if chi_now <= noise_floor(n):  # what is left is noise: nothing to explain
+        if prob.plain_chi2(added) <= noise_floor(n):  # what is left is noise: nothing to explain
             break
+        chi_now = prob.chi2(added)
         cands = []
         scans = {nm: prob.scan(added, nm) for nm in names if nm not in {a for a, _ in added}}
         for nm in sorted(scans, key=lambda k: scans[k][1])[:4]:
@@ -951,8 +977,8 @@ def diagnose_modal(
         added = final.added
         steps.append(ModalStep(chi_now, tuple(cands), first.effect, final))
     car = realise(base, added).car if added else base
-    chi_after = prob.chi2(added)
-    left = unexplained(prob.poles(added), meas) if chi_after > noise_floor(n) else []
+    chi_after = prob.plain_chi2(added)
+    left = unexplained(prob.poles(added), meas, above_noise=chi_after > noise_floor(n))
     return ModalDiagnosis(
         base=base,
         car=car,
@@ -962,7 +988,7 @@ def diagnose_modal(
         meas=tuple(meas),
         steps=tuple(steps),
         table=tuple(modal_table(base, car, meas, view)),
-        chi2_before=chi0,
+        chi2_before=prob.plain_chi2([]),
         chi2_after=chi_after,
         n=n,
         final=final,
