@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from rig.analysis.output_only import GENERIC_PLAN
 from rig.analysis.results import ModalRow
 from rig.core.results import JsonFields, jsonable
 from rig.diagnose.fit import (
@@ -35,8 +36,10 @@ from rig.diagnose.modal_only import (
     ModalDiagnosis,
     ModalDiagnosisResult,
     ModalStep,
+    ModalView,
     ModeRow,
     PoleMatch,
+    pooled,
 )
 from rig.diagnose.report import FrfDiagnosisResult
 from rig.io.replay import ReplayStats, Spread
@@ -232,32 +235,39 @@ def test_modal_only_result_json_holds_the_documented_keys(tmp_path):
     fe = FittedEffect("unsprung_mass_rear", "rear unsprung mass", "moves the rear wheel hop", ("dm_kg",),
                       ("kg",), (3.1,), (0.2,))  # fmt: skip
     fit = Fit((fe,), chi2=12.0, delta_bic=40.0)
-    mode = MeasuredMode(
-        "hammer.mcap", "hammer", "wheel_hop_heave", 15.0, 0.03, 0.2, 0.01, {"sprung/unsprung": -2.0}, 1.0
-    )
+    amplitude = {"acc_sprung_fl": 0.135, "acc_unsprung_fl": 1.0}
+    mode = MeasuredMode("hammer.mcap", "hammer", "hop", 15.0, 0.03, 0.2, 0.01, amplitude, 1.0)
+    pooled_mode = dataclasses.replace(pooled([mode]), label="wheel_hop_heave")
     row = ModeRow(
-        session="hammer.mcap",
-        source="hammer",
+        sessions=("hammer.mcap",),
+        sources=("hammer",),
         mode="wheel_hop_heave",
+        n_repeats=1,
         fn_measured_hz=15.0,
         sigma_fn_hz=0.2,
+        spread_fn_hz=0.0,
         zeta_measured=0.03,
         sigma_zeta=0.01,
+        spread_zeta=0.0,
         nominal=PoleMatch("wheel_hop_heave", 14.2, 0.025),
         corrected=PoleMatch(None, None, None),
         ratios={"sprung/unsprung": {"measured": 0.135, "nominal": 0.12, "corrected": None}},
     )
+    view = ModalView(kind="full7", corner="fl", roles=("acc_sprung_fl", "acc_unsprung_fl"))
     d = ModalDiagnosis(
         base=car,
         car=car,
         added=(("unsprung_mass_rear", [3.1]),),
-        meas=(mode,),
+        view=view,
+        plan=GENERIC_PLAN,
+        meas=(pooled_mode,),
         steps=(ModalStep(80.0, (fit,), "unsprung_mass_rear", fit), ModalStep(12.0, (), None)),
         table=(row,),
         chi2_before=80.0,
         chi2_after=12.0,
         n=10,
         final=fit,
+        not_tested={"arb_front": "does not change the quarter model's poles"},
         notes=("hammer.mcap: 4 hammer blow(s)",),
     )
     res = ModalDiagnosisResult(
@@ -266,10 +276,13 @@ def test_modal_only_result_json_holds_the_documented_keys(tmp_path):
     res = res.with_stage("read", 0.5)
     j = dumped(res)
     assert list(j) == [
-        "route", "mode", "verdict", "named", "final_effects", "chi2_before", "chi2_after", "n_residuals",
-        "steps", "modes", "measured", "notes", "files", "timing_s",
+        "route", "mode", "model_kind", "verdict", "named", "final_effects", "unexplained", "chi2_before",
+        "chi2_after", "n_residuals", "noise_floor_chi2", "steps", "modes", "measured", "plan", "view",
+        "not_tested", "notes", "files", "timing_s",
     ]  # fmt: skip
     assert j["route"] == "modal_only" and j["verdict"] == "missing effect(s): unsprung_mass_rear"
+    assert j["model_kind"] == "full7" and j["unexplained"] == []
+    assert j["noise_floor_chi2"] == pytest.approx(23.209, abs=1e-3)  # chi2 0.99 quantile, 10 dof (tables)
     assert j["timing_s"] == {"identify": 1.0, "total": 1.5, "read": 0.5}
     assert j["final_effects"] == [
         {
@@ -287,17 +300,29 @@ def test_modal_only_result_json_holds_the_documented_keys(tmp_path):
     assert list(j["steps"][1]) == ["chi2_before", "candidates", "winner"] and j["steps"][1]["winner"] is None
     assert list(j["steps"][0]["joint"]) == ["effects", "chi2", "delta_bic"]
     assert j["modes"][0] == {
-        "session": "hammer.mcap", "source": "hammer", "mode": "wheel_hop_heave", "fn_measured_hz": 15.0,
-        "sigma_fn_hz": 0.2, "zeta_measured": 0.03, "sigma_zeta": 0.01, "mode_nominal": "wheel_hop_heave",
-        "fn_nominal_hz": 14.2, "zeta_nominal": 0.025, "mode_corrected": None, "fn_corrected_hz": None,
-        "zeta_corrected": None,
+        "sessions": ["hammer.mcap"], "sources": ["hammer"], "mode": "wheel_hop_heave", "n_repeats": 1,
+        "fn_measured_hz": 15.0, "sigma_fn_hz": 0.2, "spread_fn_hz": 0.0, "zeta_measured": 0.03,
+        "sigma_zeta": 0.01, "spread_zeta": 0.0, "mode_nominal": "wheel_hop_heave", "fn_nominal_hz": 14.2,
+        "zeta_nominal": 0.025, "mode_corrected": None, "fn_corrected_hz": None, "zeta_corrected": None,
         "ratios": {"sprung/unsprung": {"measured": 0.135, "nominal": 0.12, "corrected": None}},
     }  # fmt: skip
-    # measured ratios are stored as logs and written as ratios
-    assert j["measured"][0]["ratios"] == {"sprung/unsprung": pytest.approx(math.exp(-2.0))}
-    assert list(j["measured"][0]) == [
-        "session", "source", "label", "fn_hz", "zeta", "sigma_fn_hz", "sigma_zeta", "ratios", "weight",
+    # measured ratios are stored as logs and written as ratios; a pooled mode lists its repeats
+    measured = j["measured"][0]
+    assert measured["ratios"] == {"sprung/unsprung": pytest.approx(0.135)}
+    assert list(measured) == [
+        "label", "band", "fn_hz", "zeta", "sigma_fn_hz", "sigma_zeta", "spread_fn_hz", "spread_zeta",
+        "ratios", "ratio_roles", "repeats", "n_repeats", "sessions", "sources",
     ]  # fmt: skip
+    assert list(measured["repeats"][0]) == [
+        "session", "source", "band", "fn_hz", "zeta", "fn_std_hz", "zeta_std", "amplitude", "weight",
+        "resolved", "sigma_fn_hz", "sigma_zeta", "ratios",
+    ]  # fmt: skip
+    assert measured["repeats"][0]["ratios"] == {"sprung/unsprung": pytest.approx(0.135)}
+    assert list(j["plan"]) == [
+        "hop_band_hz", "body_band_hz", "hop_window_s", "hop_rows_s", "body_window_s", "body_rows_s", "basis",
+    ]  # fmt: skip
+    assert j["view"] == {"kind": "full7", "corner": "fl", "roles": ["acc_sprung_fl", "acc_unsprung_fl"]}
+    assert j["not_tested"] == {"arb_front": "does not change the quarter model's poles"}
 
 
 # ----------------------------------------------------------------------------------------- studies
