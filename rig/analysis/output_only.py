@@ -577,7 +577,8 @@ def identify(
     session: Session, plan: SearchPlan = GENERIC_PLAN, options: OutputOnlyOptions | None = None
 ) -> OutputOnlyResult:
     """Events, struck-wheel decay fits, ERA wheel-hop poles of blows and drops and ERA body poles of drops
-    and road events (module docstring), searched where ``plan`` says (:func:`search_plan`)."""
+    and road events (module docstring), searched where ``plan`` says (:func:`search_plan`); the result's
+    plan is the one used, its hop band capped at ``max_fs_fraction`` of the sample rate."""
     o = options or OutputOnlyOptions()
     uns = [f"acc_unsprung_{c}" for c in CORNERS if f"acc_unsprung_{c}" in session.channels]
     sprung = [f"acc_sprung_{p}" for p in SPRUNG_POINTS if f"acc_sprung_{p}" in session.channels]
@@ -589,6 +590,9 @@ def identify(
     t, values = session.aligned(roles)
     fs_hz = 1.0 / float(t[1] - t[0])
     sig = dict(zip(roles, values - np.median(values, axis=-1, keepdims=True), strict=True))
+    if plan.hop_band_hz is not None:  # the logger's anti-alias filter (module docstring)
+        top = min(plan.hop_band_hz[1], o.max_fs_fraction * fs_hz)
+        plan = dataclasses.replace(plan, hop_band_hz=(min(plan.hop_band_hz[0], top), top))
     events = classify_events(
         {r.rsplit("_", 1)[1]: sig[r] for r in trigger},
         fs_hz,
@@ -619,7 +623,7 @@ def identify(
             [y_all[:, a : a + n] for a in full],
             fs_hz,
             acc,
-            band_hz=(plan.hop_band_hz[0], min(plan.hop_band_hz[1], o.max_fs_fraction * fs_hz)),
+            band_hz=plan.hop_band_hz,
             rows=round(plan.hop_rows_s * fs_hz),
             options=o,
         )
@@ -676,16 +680,29 @@ def _assign(poles: list[StablePole], theory: list[Mode], *, tol: float) -> dict[
 
 
 def _era_rows(
-    poles: Sequence[StablePole], theory: list[Mode], *, tol: float, method: str, source: str
+    poles: Sequence[StablePole],
+    theory: list[Mode],
+    *,
+    tol: float,
+    method: str,
+    source: str,
+    top_hz: float = math.inf,
 ) -> tuple[list[ModalRow], list[str]]:
     """One row per model mode of ``theory``: the heaviest stable pole assigned to it within ``tol``
-    (:func:`_assign`), or why there is none (a row reason and a note)."""
+    (:func:`_assign`), or why there is none (a row reason and a note): above the band's ``top_hz``, or
+    no recurring pole."""
     fit = _assign(list(poles), theory, tol=tol)
     rows, notes = [], []
     for m in theory:
         sel = [fit[m.name]] if m.name in fit else []
         if sel:
             note = "pole recurring across ERA model orders (+- spread over the orders)"
+        elif m.wn_hz > top_hz:
+            note = (
+                f"not looked for: the model's {m.wn_hz:.2f} Hz is above the hop band's {top_hz:.3g} Hz (a "
+                "logger's anti-alias filter distorts the free response there; a faster sample rate sees it)"
+            )
+            notes.append(f"{m.name}: {note}")
         else:
             note = (
                 f"not identifiable from this data: no ERA pole recurring across model orders within "
@@ -726,15 +743,16 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             source = f"{role}, {n_blows} blow(s) on {c}" + (", poles of all blows" if "ERA" in method else "")
             rows.append(_row(label, m, method, source, fits, note))
     if res.blows:
-        hop_rows, _ = _era_rows(
-            res.hop_poles, hops, tol=TOL_HOP, method="ERA free decay, all blows", source="all accelerometers"
+        hop_rows, why = _era_rows(
+            res.hop_poles,
+            hops,
+            tol=TOL_HOP,
+            method="ERA free decay, all blows",
+            source="all accelerometers",
+            top_hz=res.plan.hop_band_hz[1] if res.plan.hop_band_hz else math.inf,
         )
         rows += hop_rows
-        notes += [
-            f"{r.mode}: not identified (no stable ERA pole within {TOL_HOP:.0%} of {r.fn_theory_hz:.2f} Hz)"
-            for r in hop_rows
-            if not r.fn_measured_hz
-        ]
+        notes += why
         notes.append(
             f"hammer: {len(res.blows)} blow(s) at "
             + ", ".join(f"{b.t_s:.2f} s on {b.struck}" for b in res.blows)
@@ -756,7 +774,14 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             (res.drop_hop_poles, hops if res.plan.hop_band_hz else [], TOL_HOP, "all accelerometers"),
             (res.drop_body_poles, bodies, TOL_BODY, "sprung accelerometers + gyros"),
         ):
-            more, why = _era_rows(poles, modes_, tol=tol, method="ERA free decay, drops", source=what)
+            more, why = _era_rows(
+                poles,
+                modes_,
+                tol=tol,
+                method="ERA free decay, drops",
+                source=what,
+                top_hz=res.plan.hop_band_hz[1] if tol == TOL_HOP and res.plan.hop_band_hz else math.inf,
+            )
             rows += more
             notes += why
     if res.road_events_s:
