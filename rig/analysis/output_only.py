@@ -742,17 +742,23 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             label = f"wheel_{c}" + (f" (nearest {m.name})" if m else "")
             source = f"{role}, {n_blows} blow(s) on {c}" + (", poles of all blows" if "ERA" in method else "")
             rows.append(_row(label, m, method, source, fits, note))
-    if res.blows:
-        hop_rows, why = _era_rows(
-            res.hop_poles,
-            hops,
-            tol=TOL_HOP,
-            method="ERA free decay, all blows",
-            source="all accelerometers",
-            top_hz=res.plan.hop_band_hz[1] if res.plan.hop_band_hz else math.inf,
+    hop_top = res.plan.hop_band_hz[1] if res.plan.hop_band_hz else math.inf
+
+    def era_rows(poles: Sequence[StablePole], *, hop: bool, method: str, suffix: str = "") -> None:
+        """The ERA rows of a wheel-hop (``hop``) or body identification, with their notes."""
+        more, why = _era_rows(
+            poles,
+            hops if hop else bodies,
+            tol=TOL_HOP if hop else TOL_BODY,
+            method=method,
+            source="all accelerometers" if hop else "sprung accelerometers + gyros",
+            top_hz=hop_top if hop else math.inf,
         )
-        rows += hop_rows
-        notes += why
+        rows.extend(more)
+        notes.extend(w + suffix for w in why)
+
+    if res.blows:
+        era_rows(res.hop_poles, hop=True, method="ERA free decay, all blows")
         notes.append(
             f"hammer: {len(res.blows)} blow(s) at "
             + ", ".join(f"{b.t_s:.2f} s on {b.struck}" for b in res.blows)
@@ -770,35 +776,21 @@ def output_only_table(res: OutputOnlyResult, theory: list[Mode]) -> tuple[list[M
             + ", ".join(f"{t:.2f} s" for t in res.drop_events_s)
             + "; wheel hop by ERA from each drop's peak (all accelerometers), body modes after it"
         )
-        for poles, modes_, tol, what in (
-            (res.drop_hop_poles, hops if res.plan.hop_band_hz else [], TOL_HOP, "all accelerometers"),
-            (res.drop_body_poles, bodies, TOL_BODY, "sprung accelerometers + gyros"),
-        ):
-            more, why = _era_rows(
-                poles,
-                modes_,
-                tol=tol,
-                method="ERA free decay, drops",
-                source=what,
-                top_hz=res.plan.hop_band_hz[1] if tol == TOL_HOP and res.plan.hop_band_hz else math.inf,
-            )
-            rows += more
-            notes += why
+        if res.plan.hop_band_hz:
+            era_rows(res.drop_hop_poles, hop=True, method="ERA free decay, drops")
+        era_rows(res.drop_body_poles, hop=False, method="ERA free decay, drops")
     if res.road_events_s:
         notes.append(
             f"road events (several wheels alike): {len(res.road_events_s)} at "
             + ", ".join(f"{t:.2f} s" for t in res.road_events_s)
             + "; body modes by ERA on the free responses after them (sprung accelerometers, gyros)"
         )
-        more, why = _era_rows(
+        era_rows(
             res.body_poles,
-            bodies,
-            tol=TOL_BODY,
+            hop=False,
             method="ERA free decay, road events",
-            source="sprung accelerometers + gyros",
+            suffix=" under the road roughness",
         )
-        rows += more
-        notes += [f"{w} under the road roughness" for w in why]
         notes.append(
             "no body / unsprung transmissibility circle fits: on a road run the rear inputs are the fronts' "
             "delayed by wheelbase / speed, so the four unsprung motions span two road profiles and the "
