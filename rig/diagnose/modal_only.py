@@ -88,7 +88,7 @@ from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
 from rig.diagnose.result import DiagnosisResult
 from rig.errors import ConfigError
 from rig.model import CarConfig, Model, build_model, load_car, save_car
-from rig.model.modal import modes
+from rig.model.modal import Mode, modes
 
 MIN_WEIGHT = 0.3
 FN_FLOOR_REL = 0.015
@@ -122,8 +122,6 @@ measurement has."""
 BAND_RATIOS = {"hop": ("front/rear unsprung", "sprung/unsprung"), "body": ("front/rear sprung",)}
 """Ratios used per band: a wheel-hop pole barely moves the body, so its sprung front/rear ratio is noise;
 the body ERA sees the sprung channels only."""
-SOURCES = (("hammer", "hop"), ("drop", "hop"), ("drop", "body"), ("bump", "body"))
-"""(source, band) of the identifications: hammer blows, drops and road bumps (rig.analysis.output_only)."""
 
 
 def has_road_input(session: Session) -> bool:
@@ -663,7 +661,7 @@ def measure(
     repeats and label the pooled modes by the nominal pole assigned to them."""
     view = choose_view(base, sessions)
     theory = modes(view.model(base))
-    nominal = [p.fn_hz for p in model_poles(base, view)]
+    nominal = model_poles(base, view)
     plan = search_plan(theory, options=options)
     meas: list[MeasuredMode] = []
     notes = []
@@ -685,7 +683,12 @@ def measure(
                     band,
                     p,
                     view.roles,
-                    resolved=resolved(p.fn_hz, [q.fn_hz for q in poles if q is not p], nominal, resolution),
+                    resolved=resolved(
+                        p.fn_hz,
+                        [q.fn_hz for q in poles if q is not p],
+                        [q.fn_hz for q in nominal],
+                        resolution,
+                    ),
                 )
                 for p in poles
                 if p.weight >= MIN_WEIGHT * top
@@ -702,11 +705,10 @@ def measure(
             "pole: nothing to compare with the model"
         )
     pooled_modes = pool(meas)
-    poles = model_poles(base, view)
-    labels = label_poles(base, poles, view)
+    labels = label_poles(base, nominal, view)
     labelled = [
         dataclasses.replace(m, label=labels[j] if j is not None else f"unmatched_{m.fn_hz:.2f}hz")
-        for m, j in zip(pooled_modes, assign(poles, pooled_modes), strict=True)
+        for m, j in zip(pooled_modes, assign(nominal, pooled_modes), strict=True)
     ]
     return Measurement(
         view=view, plan=plan, modes=tuple(labelled), notes=(*notes, *looked_for(theory, plan, labelled))
@@ -723,7 +725,7 @@ def resolved(
     return near <= 1 and all(abs(f - fn_hz) >= resolution_hz for f in others_hz)
 
 
-def looked_for(theory: Sequence[Any], plan: SearchPlan, found: Sequence[PooledMode]) -> list[str]:
+def looked_for(theory: Sequence[Mode], plan: SearchPlan, found: Sequence[PooledMode]) -> list[str]:
     """One note per nominal mode: in which band it was looked for, and whether (and how often) it was
     identified."""
     notes = []
