@@ -255,7 +255,8 @@ def test_search_plan_from_the_model_poles(model, poles) -> None:
     car's three lowest poles (heave, pitch, roll) are its body modes, the four above them wheel hop; the
     bands meet at the geometric mean of roll and the lowest hop pole and reach BAND_MARGIN beyond; the
     hop window is 5 periods of the lowest hop pole, the body window 4 of the lowest body pole, the Hankel
-    rows one period. Without wheels (seed 001's half car) there is no hop band."""
+    rows one period; body windows start 5 decay times ``1 / -Re(lambda)`` of the slowest wheel pole after
+    an event. Without wheels (seed 001's half car) there is no hop band."""
     fn = np.sort(_hz(poles))
     body, wheel = fn[:3], fn[3:]
     plan = search_plan(modes(model))
@@ -264,6 +265,8 @@ def test_search_plan_from_the_model_poles(model, poles) -> None:
     assert plan.hop_band_hz == pytest.approx((split, wheel[-1] * BAND_MARGIN), rel=1e-6)
     assert (plan.hop_window_s, plan.hop_rows_s) == pytest.approx((5 / wheel[0], 1 / wheel[0]), rel=1e-6)
     assert (plan.body_window_s, plan.body_rows_s) == pytest.approx((4 / body[0], 1 / body[0]), rel=1e-6)
+    wheel_poles = poles[np.argsort(_hz(poles))[3:]]
+    assert plan.settle_s == pytest.approx(5 * np.max(-1 / wheel_poles.real), rel=1e-6)  # 5 decay times
     rigid = build_model(load_car(ROOT / "configs/cars/bounce_pitch_2dof.yaml"), "bounce_pitch")
     lam = scipy.linalg.eigvals(rigid.state_space().A)
     rigid_fn = np.sort(_hz(lam[lam.imag > 0]))
@@ -297,7 +300,7 @@ def test_events_are_blows_drops_or_road_bumps() -> None:
     ev = classify_events(sig, fs, wheels=True)
     assert [(b.struck, round(b.start / fs, 1)) for b in ev.blows] == [("rl", 1.0)]
     assert [round(d / fs, 1) for d in ev.drops] == [4.0, 10.0]
-    assert len(ev.road) == 1 and 7.0 <= ev.road[0] / fs <= 7.15  # the envelope peak: front or rear
+    assert len(ev.road) == 1 and 7.11 <= ev.road[0] / fs <= 7.15  # the rear axle's strike
     one = classify_events({"rl": sig["rl"]}, fs, wheels=True)
     assert not one.blows and not one.road and len(one.drops) == 4
     body = classify_events(sig, fs, wheels=False)

@@ -319,7 +319,8 @@ def test_modal_only_result_json_holds_the_documented_keys(tmp_path):
     ]  # fmt: skip
     assert measured["repeats"][0]["ratios"] == {"sprung/unsprung": pytest.approx(0.135)}
     assert list(j["plan"]) == [
-        "hop_band_hz", "body_band_hz", "hop_window_s", "hop_rows_s", "body_window_s", "body_rows_s", "basis",
+        "hop_band_hz", "body_band_hz", "hop_window_s", "hop_rows_s", "body_window_s", "body_rows_s",
+        "settle_s", "basis",
     ]  # fmt: skip
     assert j["view"] == {"kind": "full7", "corner": "fl", "roles": ["acc_sprung_fl", "acc_unsprung_fl"]}
     assert j["not_tested"] == {"arb_front": "does not change the quarter model's poles"}

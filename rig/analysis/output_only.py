@@ -37,8 +37,9 @@ Fits, each on the free responses that follow the events:
   distorts the free response there (a 4-pole Butterworth at a quarter of 200 Hz moved a 32.9 Hz, zeta
   0.5 wheel-hop pole of the FSAE car to 36-38 Hz and blended it with its 28.6 Hz neighbour);
 * body modes after road events and after drops: the same ERA on the body signals (sprung
-  accelerometers, gyros; decimated to ``body_fs_hz``) over the body window from ``settle_s`` after
-  each event (the wheel hop has died out by then). A body mode without such a pole is reported as not
+  accelerometers, gyros; decimated to ``body_fs_hz``) over the body window from the plan's
+  ``settle_s`` after each drop or after a road event's rear-axle strike (the wheel hop has died out by
+  then). A body mode without such a pole is reported as not
   identifiable (the FSAE car's heave, zeta 0.34, and pitch, zeta 0.5, decay within a cycle under the
   road roughness). Transmissibility ratios body / unsprung are not circle-fitted: on a road run the
   rear wheels see the fronts' input delayed by wheelbase / speed, so the four unsprung motions span
@@ -133,6 +134,7 @@ class SearchPlan(JsonFields):
     hop_rows_s: float
     body_window_s: float
     body_rows_s: float
+    settle_s: float
     basis: str
 
 
@@ -143,6 +145,7 @@ GENERIC_PLAN = SearchPlan(
     hop_rows_s=1 / 12.0,
     body_window_s=4 / 0.75,
     body_rows_s=1 / 0.75,
+    settle_s=0.2,
     basis="no model: generic bands (hop 8-60 Hz, body 0.5-15 Hz)",
 )
 """Used only without a nominal model (``rig modal`` of a log without a car): road cars to race cars."""
@@ -151,7 +154,8 @@ GENERIC_PLAN = SearchPlan(
 def search_plan(theory: Sequence[Mode], *, options: OutputOnlyOptions | None = None) -> SearchPlan:
     """The search plan of a model's modes (module docstring): the modes' pole frequencies ``|lambda| /
     2 pi`` (underdamped modes; all when none is), split into body (:data:`BODY_MODES`) and wheel modes;
-    ``GENERIC_PLAN`` without modes."""
+    the body windows start ``settle_taus`` of the slowest wheel mode's decay time ``1 / (zeta w)`` after
+    an event (its wheel hop has died out; 0 without wheels); ``GENERIC_PLAN`` without modes."""
     o = options or OutputOnlyOptions()
     under = [m for m in theory if m.zeta < 1.0] or list(theory)
     body = sorted(m.wn_hz for m in under if m.name in BODY_MODES)
@@ -174,6 +178,11 @@ def search_plan(theory: Sequence[Mode], *, options: OutputOnlyOptions | None = N
         hop_rows_s=1 / low_wheel,
         body_window_s=o.body_cycles / low_body,
         body_rows_s=1 / low_body,
+        settle_s=o.settle_taus
+        * max(
+            (1 / (m.zeta * 2 * np.pi * m.wn_hz) for m in under if m.name not in BODY_MODES and m.zeta > 0),
+            default=0.0,
+        ),
         basis=f"the model's modes (Hz): {names}",
     )
 
@@ -193,7 +202,7 @@ class OutputOnlyOptions:
     max_decay_s: float = 0.3
     hop_cycles: float = 5.0
     body_cycles: float = 4.0
-    settle_s: float = 0.2
+    settle_taus: float = 5.0
     era_orders: tuple[int, ...] = (10, 12, 14, 16, 18, 20)
     stable_fn_rel: float = 0.03
     stable_zeta_rel: float = 0.3
@@ -280,8 +289,8 @@ def find_events(
 
 @dataclass(frozen=True)
 class Events:
-    """The events of a log (:func:`classify_events`): hammer blows, and drop and road events as the
-    index of their combined-envelope peak."""
+    """The events of a log (:func:`classify_events`): hammer blows, drops as the index of their
+    combined-envelope peak and road events as that of the later axle's strike (peak plus replay lag)."""
 
     blows: tuple[Blow, ...]
     drops: tuple[int, ...]
@@ -358,9 +367,9 @@ def classify_events(
         peaks = seg.max(axis=-1)
         k = int(np.argmax(peaks))
         others = np.delete(peaks, k)
-        lag, corr = 0.0, 0.0
+        lag, corr, w0 = 0.0, 0.0, max(0, p - half)
         if wheels and front and rear:
-            win = x[:, max(0, p - half) : p + half]
+            win = x[:, w0 : p + half]
             lag, corr = replay(
                 win[front].sum(axis=0), win[rear].sum(axis=0), fs_hz, band_hz=band_hz, max_lag_s=half / fs_hz
             )
@@ -375,7 +384,8 @@ def classify_events(
                 )
             )
         elif abs(lag) > o.drop_max_lag_s and corr >= o.replay_min_corr:
-            road.append(int(p))
+            front_peak = w0 + int(np.argmax(np.abs(x[front, w0 : p + half]).max(axis=0)))
+            road.append(front_peak + max(0, round(lag * fs_hz)))
         else:
             drops.append(a + int(np.argmax(seg.max(axis=0))))
     return Events(blows=tuple(blows), drops=tuple(drops), road=tuple(road))
@@ -555,8 +565,8 @@ def _body_poles(
     plan: SearchPlan,
     o: OutputOnlyOptions,
 ) -> list[StablePole]:
-    """ERA body poles of the free responses ``settle_s`` after ``events`` (module docstring): the body
-    channels decimated to about ``max(body_fs_hz, 5 x the band's top)``."""
+    """ERA body poles of the free responses the plan's ``settle_s`` after ``events`` (module docstring):
+    the body channels decimated to about ``max(body_fs_hz, 5 x the band's top)``."""
     if not body or not events:
         return []
     q = max(1, int(fs_hz // max(o.body_fs_hz, 5 * plan.body_band_hz[1])))
@@ -564,7 +574,7 @@ def _body_poles(
     yb = signal.decimate(yb, q, axis=-1, zero_phase=True) if q > 1 else yb
     fb = fs_hz / q
     nb = round(plan.body_window_s * fb)
-    starts = [(p + round(o.settle_s * fs_hz)) // q for p in events]
+    starts = [(p + round(plan.settle_s * fs_hz)) // q for p in events]
     wins = [yb[:, a : a + nb] for a in starts if a + nb <= yb.shape[-1]]
     if not wins:
         return []
