@@ -5,6 +5,11 @@ The target is the virtual rig's response to a known drive (independent random dr
 and latency; wheelpan servo 40 Hz). Must show: <= 5 % in-band RMS error on every target channel within
 8 iterations, the known drive recovered within 10 % (band 1-20 Hz), and plain replay of the target's
 measured wheelpan motion not good enough (the servo acts twice).
+
+The drive error is about 2.2x the response error left (the inverse FRF amplifies what the response
+match leaves: 3.6 % response gave 7-8.5 % drive on the dev machine; CI, stopping at a 5 % tolerance,
+saw 10.6 %), so the iteration runs to 4 % to check the 10 % drive claim with a margin; the 5 % claim
+is checked on the same run.
 """
 
 from __future__ import annotations
@@ -64,7 +69,7 @@ def twr(tmp_path_factory):
         outdir=base / "out",
         channels=CHANNELS,
         runner="session",
-        options=IterateOptions(mode="time", max_iter=8, tol=0.05),
+        options=IterateOptions(mode="time", max_iter=8, tol=0.04),
     )
     return known, target_run, result
 
