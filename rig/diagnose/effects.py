@@ -235,7 +235,7 @@ def _damper_rate(axle: str) -> Effect:
             "the axle's damping scales, signed: body-mode peaks (heave, pitch, that axle's roll share) lower "
             "and wider with more damping, higher and narrower with less; frequencies barely move"
         ),
-        bounds=lambda car: (ParamSpec("damper_scale", 0.3, 2.5, 1.0, "1"),),
+        bounds=lambda car: (ParamSpec("damper_scale", 0.3, 5.0, 1.0, "1"),),  # measured: often 2-4x
         truth=truth,
         apply=apply,
         applies=applies_to(axle=axle),
