@@ -105,7 +105,7 @@ def test_pot_fed_bump_stop_matches_gaussian_closed_form():
     meas = frfs_from_signals("gauss", sig, fs, car)
     state = realise(car, [("bump_stop_front", [gap, k])])
     stop = next(e for e in meas.model(state.car).nonlinear if e.corner == "fl")
-    weight, mean = law_input(stop, meas, (1.0, 0.0))
+    weight, mean, _ = law_input(stop, meas, (1.0, 0.0))
     z = gap / s_x
     assert mean == pytest.approx(k * (s_x * stats.norm.pdf(z) - gap * stats.norm.sf(z)), rel=0.03)
     band = (meas.f_hz > 1.0) & (meas.f_hz < 15.0)

@@ -64,16 +64,24 @@ def test_road_no_hidden_effect_no_false_positive(seed):
 
 
 def test_single_input_estimate_misses_what_the_road_shows():
-    """The false negative this path fixes: the same road session's FRFs against the most driven wheelpan
-    alone (what the diagnosis did before) hide the rear bar that the multi-input estimate names."""
+    """What this path fixes: the same road session's FRFs against the most driven wheelpan alone (what the
+    diagnosis did before) blame the other wheelpans' share on noise and hide most of the evidence for the
+    rear bar that the multi-input estimate names (its delta BIC at most a tenth of the multi-input one's;
+    the engine's score test still finds the bar in what is left)."""
     car = random_car(32)
     value = hidden_value("arb_rear", car, np.random.default_rng(32))
     sig, fs = truth_signals(
         with_truth(car, [("arb_rear", [value])]), "road", inputs=road_inputs(car, 8632), seed=32
     )
     siso = frfs_from_signals("road", sig, fs, car, multi_input=False)
-    assert siso.inputs == ()
-    assert diagnose(car, [siso]).named != ["arb_rear"]
+    mimo = frfs_from_signals("road", sig, fs, car)
+    assert siso.inputs == () and mimo.inputs
+
+    def evidence(meas):
+        checks = {c.effect: c.delta_bic for c in diagnose(car, [meas]).checks}
+        return checks.get("arb_rear", 0.0)
+
+    assert evidence(siso) <= 0.1 * evidence(mimo), (evidence(siso), evidence(mimo))
 
 
 def test_library_entry_point_refuses_mixed_car_logs_and_rig_sessions(tmp_path):

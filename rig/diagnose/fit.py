@@ -248,10 +248,12 @@ def _on_pot(e: Any, model: Model, meas: SessionFrfs) -> bool:
 
 def law_input(
     e: ConnectionElement, meas: SessionFrfs, correction: tuple[float, float]
-) -> tuple[np.ndarray, float]:
-    """The H1 (rig.diagnose.measure.input_frf) and the mean of a pot-fed element's force ``law(x, v)`` on
-    the session's corrected pot record (:func:`pot_motion`), cached per element law parameters: a scan of
-    other effects reuses it."""
+) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """The H1 (rig.diagnose.measure.input_frf), the mean and the linear part of a pot-fed element's force
+    ``F = law(x, v)`` on the session's corrected pot record (:func:`pot_motion`), cached per element law
+    parameters: a scan of other effects reuses it. The linear part ``(k, c)`` is the least-squares fit
+    ``F ~ k (x - E[x]) + c v`` over the record (the statistical linearisation of the law on this motion,
+    Roberts & Spanos, "Random vibration and statistical linearization", ch. 5)."""
     params = tuple(
         (k, v) for k, v in vars(e).items() if isinstance(v, int | float) and not isinstance(v, bool)
     )
@@ -259,7 +261,19 @@ def law_input(
     if key not in meas.cache:
         x, v = pot_motion(meas, e.corner, correction)
         f = np.frompyfunc(e.law, 3, 1)(x, v, 0.0).astype(float)
-        meas.cache[key] = (input_frf(meas, f), float(np.mean(f)))
+        basis = np.column_stack([x - np.mean(x), v])
+        k, c = np.linalg.lstsq(basis, f - np.mean(f), rcond=None)[0]
+        meas.cache[key] = (input_frf(meas, f), float(np.mean(f)), (float(k), float(c)))
+    return meas.cache[key]
+
+
+def pot_frfs(
+    meas: SessionFrfs, corner: str, correction: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The H1 of the corrected pot's travel and velocity (:func:`pot_motion`) at ``corner``, cached."""
+    key = ("pot_frfs", corner, correction)
+    if key not in meas.cache:
+        meas.cache[key] = tuple(input_frf(meas, s) for s in pot_motion(meas, corner, correction))
     return meas.cache[key]
 
 
@@ -318,9 +332,12 @@ def session_model(
     """The linear model of ``car`` for one session (module docstring): the session's kind, its aero
     ride-height elements at the session's static downforce on their axle (their exact linear form under a
     static load, rig.model.library.AeroRideHeight), each non-linear element on a corner with a damper pot
-    as a feedback input (its law on the recorded travel and velocity, the pot's fitted corrections in
-    ``sensors`` undone), a lifted-off tyre replaced by the recorded contact load; any other non-linear
-    element in its linearisation. ``full``: ``car``'s model of the session's kind, when already built."""
+    as its linear part on the session's motion in the model and the rest as a feedback input (its law on
+    the recorded travel and velocity, the pot's fitted corrections in ``sensors`` undone, less the linear
+    part: :func:`law_input`; the model carries the linear part at every frequency, where the pot's
+    low-passed velocity would not), a lifted-off tyre replaced by the recorded contact load; any other
+    non-linear element in its linearisation. ``full``: ``car``'s model of the session's kind, when already
+    built."""
     full = full or meas.model(car)
     if full.is_linear:
         return SessionModel(full, meas.weights, (), full)
@@ -334,18 +351,22 @@ def session_model(
     air = {e.corner: (e, a) for e in lifts if (a := _in_air(e, meas, static[e.corner])) is not None}
     others = [e for e in full.nonlinear if e not in fed and e not in lifts]
     lin_static = _linear_part(full, others, ())
-    lin = _linear_part(full, others, [e for e, _ in air.values()]) if air else lin_static
-    cols, outs, weights, mean_forces = [], [], [], []
-    laws = {id(e): law_input(e, meas, correction) for e in fed}
+    cols, outs, weights, mean_forces, slopes = [], [], [], [], []
+    laws = {id(e): (*law_input(e, meas, correction), *pot_frfs(meas, e.corner, correction)) for e in fed}
     for e in fed:
         twin = next((o for o in fed if o is not e and _mirror(o, e, meas)), None)
-        w, mean = laws[id(e)]
+        w, mean, (k, c), hx, hv = laws[id(e)]
         if twin is not None:
-            w, mean = 0.5 * (w + laws[id(twin)][0]), 0.5 * (mean + laws[id(twin)][1])
+            tw, tmean, (tk, tc), thx, thv = laws[id(twin)]
+            w, mean, k, c = 0.5 * (w + tw), 0.5 * (mean + tmean), 0.5 * (k + tk), 0.5 * (c + tc)
+            hx, hv = 0.5 * (hx + thx), 0.5 * (hv + thv)
+        slopes.append((e, k, c))
+        w = w - k * hx - c * hv  # the law less its linear part, which the model holds exactly
         cols.append(-e.connection[0])
-        outs.append(np.zeros(lin.Ou.shape[0]))
+        outs.append(np.zeros(full.Ou.shape[0]))
         weights.append(w)
         mean_forces.append((-e.connection[0], float(mean)))
+    lin = _linear_part(full, others, [e for e, _ in air.values()], slopes) if air or slopes else lin_static
     for c, (e, a) in air.items():
         load = np.asarray(meas.signals[f"load_{c}"], float)
         col = np.zeros(lin.n_dof)
@@ -367,14 +388,25 @@ def session_model(
     )
 
 
-def _linear_part(model: Model, linearised: Sequence[Any], in_air: Sequence[TyreLiftoff]) -> Model:
-    """``model``'s linear elements, plus the linearisation of the non-linear elements ``linearised``, less
-    the linear tyre (rate and damping, and its share of ``f_cp``) of the corners ``in_air``: a linear model
-    (the elements stamp into an :class:`rig.model.model.Assembly` holding ``model``'s matrices)."""
+def _linear_part(
+    model: Model,
+    linearised: Sequence[Any],
+    in_air: Sequence[TyreLiftoff],
+    slopes: Sequence[tuple[ConnectionElement, float, float]] = (),
+) -> Model:
+    """``model``'s linear elements, plus the linearisation of the non-linear elements ``linearised`` and
+    the spring ``k`` and damper ``c`` of each ``slopes`` element along its connection (a pot-fed law's
+    linear part, :func:`law_input`), less the linear tyre (rate and damping, and its share of ``f_cp``) of
+    the corners ``in_air``: a linear model (the elements stamp into an :class:`rig.model.model.Assembly`
+    holding ``model``'s matrices)."""
     asm = Assembly(model.car, model.kind, model.corners[0], model.dof_names[len(_base_dofs(model)) :])
     asm.K, asm.C, asm.B = model.K.copy(), model.C.copy(), model.B.copy()
     for e in linearised:
         e.linearise(asm)
+    for e, k, c in slopes:
+        d, ez, ev = e.connection
+        asm.add_stiffness(d, ez, k)
+        asm.add_damping(d, ev, c)
     for e in in_air:
         d, ez, ev = e.connection
         asm.add_stiffness(d, ez, -e.k)
