@@ -795,8 +795,10 @@ def step(
     """Hypothesise, fit and rank every effect not yet added; add the winner and re-fit all added jointly.
 
     Hypothesis test of each candidate: the better of its scan with the added effects held
-    (:func:`scan`) and, with effects already added, the score test with them free (:func:`score_test`):
-    a second effect whose signature the first absorbed in part is seen. The best ``N_FIT`` are fitted
+    (:func:`scan`) and the score test from its start (:func:`score_test`): with effects already added, they
+    are free in it, so a second effect whose signature the first absorbed in part is seen; without, its
+    Gauss-Newton step is evaluated, so a chi2 valley narrower than the scan's spacing (a sensor gain) is
+    found. The best ``N_FIT`` are fitted
     jointly with the added effects (all free) and ranked by delta BIC."""
     r0 = residuals(state, meas)
     chi0, n = float(r0 @ r0), r0.size
@@ -809,20 +811,22 @@ def step(
             continue
         specs = EFFECTS[name].params(base)
         start, c_scan = scan(state, base, name, meas)
+        at = [p.start for p in specs]
+        r_at = residuals(realise(base, [*state.added, (name, at)]), meas)
+        trial = [*state.added, (name, at)]
+        gain, step_x = score_test(r_at, j_added, jacobian(base, trial, meas, r_at, first=len(state.added)))
+        moved = [
+            float(np.clip(v + x * (p.hi - p.lo), p.lo, p.hi))
+            for v, x, p in zip(at, step_x, specs, strict=True)
+        ]
         if state.added:
-            at = [p.start for p in specs]
-            r_at = residuals(realise(base, [*state.added, (name, at)]), meas)
-            trial = [*state.added, (name, at)]
-            gain, step_x = score_test(
-                r_at, j_added, jacobian(base, trial, meas, r_at, first=len(state.added))
-            )
             gain += chi0 - float(r_at @ r_at)
             if chi0 - gain < c_scan:
-                start = [
-                    float(np.clip(v + x * (p.hi - p.lo), p.lo, p.hi))
-                    for v, x, p in zip(at, step_x, specs, strict=True)
-                ]
-                c_scan = chi0 - gain
+                start, c_scan = moved, chi0 - gain
+        else:  # the Gauss-Newton step from the start: a valley narrower than the scan's spacing
+            r = residuals(realise(base, [(name, moved)]), meas)
+            if float(r @ r) < c_scan:
+                start, c_scan = moved, float(r @ r)
         if chi0 - c_scan - len(specs) * math.log(n) > 0:
             scans[name] = (start, c_scan)
     cands = []
@@ -943,7 +947,7 @@ def confirm(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> tuple
     repeatedly drop the effect whose removal (the others re-fitted on all data) costs least, while that
     cost is below its BIC price plus ``BIC_MIN``; then, for each fold, fit the set and the set without each
     effect on one half and compare on the other, dropping the effect with the smallest held-out gain while
-    it is below ``HELDOUT_MIN``."""
+    it is below ``HELDOUT_MIN``; last, drop the effects the rig cannot see (:func:`visible`)."""
     added = list(state.added)
     n = residuals(realise(base, []), meas).size
     checks: dict[str, Check] = {}
@@ -973,7 +977,38 @@ def confirm(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> tuple
         if gains[worst] >= HELDOUT_MIN:
             break
         added = _refit(base, [a for a in added if a[0] != worst], meas).added
+    while added:
+        hidden = [nm for nm, _ in added if not visible(base, added, nm, meas)]
+        if not hidden:
+            break
+        for nm in hidden:
+            checks[nm] = dataclasses.replace(checks[nm], named=False)
+        added = _refit(base, [a for a in added if a[0] not in hidden], meas).added
     return (_refit(base, added, meas) if added != state.added else state), tuple(checks.values())
+
+
+def visible(
+    base: CarConfig, added: Sequence[tuple[str, Sequence[float]]], name: str, meas: Sequence[SessionFrfs]
+) -> bool:
+    """Whether the added effect ``name`` (at its fitted values) changes what the rig measures by more than
+    the measurement resolves somewhere: in some session, FRF and band (``BANDS_HZ``, or all its lines) the
+    RMS change of the prediction when it is taken out (the others held) exceeds that band's noise floor
+    (:class:`rig.diagnose.measure.Gap`: ``gap_db > floor_db``), or a predicted mean damper travel moves by
+    more than its standard error. A significant but smaller effect (chi2 summed over thousands of lines
+    sees a fraction of the noise) is the model's form, not a finding: a numerical damping of the data's
+    integrator read as 1 N s/m of tyre damping."""
+    without = realise(base, [a for a in added if a[0] != name])
+    full = realise(base, added)
+    for m, p_with, p_without in zip(meas, predictions(full, meas), predictions(without, meas), strict=True):
+        ref = dataclasses.replace(m, h=p_with)
+        for i in range(len(m.specs)):
+            for band in (None, *BANDS_HZ):
+                g = gap(p_without, ref, [i], band)
+                if g.n >= 6 and g.gap_db > g.floor_db:
+                    return True
+        if m.dc and np.max(np.abs(dc_residual(full, m) - dc_residual(without, m))) > 1.0:
+            return True
+    return False
 
 
 @dataclass(frozen=True)

@@ -79,7 +79,8 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
     dropped = [c for c in d.checks if not c.named]
     if dropped:
         lines += [
-            "Added by the loop but not named (the joint re-fit or the held-out bands do not keep them):",
+            "Added by the loop but not named (the joint re-fit or the held-out bands do not keep them, or "
+            "their change of the FRFs stays below the noise floor):",
             "",
         ]
         lines += [
