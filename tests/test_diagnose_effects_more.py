@@ -9,14 +9,14 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import signal, stats
 from test_diagnose_workflow import random_car, sessions
 
 from rig.analysis.frf import estimate_frf
 from rig.analysis.synth import excitation
 from rig.diagnose.effects import EFFECTS, with_truth
 from rig.diagnose.fit import diagnose, law_input, realise
-from rig.diagnose.measure import DIAGNOSE_FRF, frfs_from_signals, input_frf, unloaded_fraction
+from rig.diagnose.measure import DIAGNOSE_FRF, frfs_from_signals, input_frf, load_floor
 from rig.diagnose.synthetic import aero_ramp, truth_signals
 from rig.model import build_model, car_from_dict, car_to_dict, load_car
 from rig.model.library import axle_actuators
@@ -118,8 +118,23 @@ def test_unloaded_fraction_sees_a_floor_not_a_tail():
     rng = np.random.default_rng(9)
     smooth = 700.0 + 250.0 * rng.standard_normal(40_000)  # a linear car: crosses zero smoothly
     clipped = np.maximum(700.0 + 450.0 * rng.standard_normal(40_000), 0.0) + 4.0 * rng.standard_normal(40_000)
-    assert abs(unloaded_fraction(smooth)) < 0.002
-    assert unloaded_fraction(clipped) == pytest.approx(stats.norm.cdf(-700 / 450), abs=0.01)
+    assert abs(load_floor(smooth)[0]) < 0.002
+    assert load_floor(clipped)[0] == pytest.approx(stats.norm.cdf(-700 / 450), abs=0.01)
+
+
+def test_load_floor_under_a_loggers_anti_alias_filter():
+    """A band-limited contact load (0-8 Hz) clipped at zero (in the air 6.4 % of the time), recorded through a
+    4-pole Butterworth anti-alias filter at 50 Hz (200 Hz logger): the filter rings down to about -40 N at
+    each lift-off and landing, so the floor is not the record's minimum; it is still found, near 0 N, with
+    most of the time in the air piled on it (the minimum-based band saw none)."""
+    rng = np.random.default_rng(10)
+    fs, n = 200.0, 60_000
+    g = signal.lfilter(*signal.butter(4, 8.0, fs=fs), rng.standard_normal(n))
+    load = np.maximum(700.0 + 450.0 * g / np.std(g), 0.0)
+    rec = signal.lfilter(*signal.butter(4, 50.0, fs=fs), load) + 4.0 * rng.standard_normal(n)
+    assert rec.min() < -30.0
+    fraction, level = load_floor(rec)
+    assert fraction >= 0.5 * np.mean(load <= 0.0) and abs(level) <= 0.03 * 700.0
 
 
 def test_aero_element_settles_on_its_linearisation():

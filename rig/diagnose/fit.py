@@ -101,9 +101,10 @@ LINE_CORRELATION = 2.0
 CORRELATED = 0.95
 """Two named effects whose fitted values correlate more than this only approximate the data together."""
 CLIPPED_FRACTION = 0.005
-"""A contact load piled up at its floor this often (rig.diagnose.measure.unloaded_fraction) is clipped."""
+"""A contact load piled up at its floor this often (rig.diagnose.measure.load_floor) is clipped."""
 UNLOADED_BAND = 0.03
-"""Load-cell samples within this fraction of the static load above the record's floor count as in the air."""
+"""Load-cell samples within this fraction of the static load above the record's floor (and the filter's
+ringing below it) count as in the air."""
 POT_BAND = 1.5
 """The damper pots are low-passed above this multiple of the analysis band's top (:func:`pot_motion`)."""
 RESIMULATION_DT_S = 0.0005
@@ -319,7 +320,7 @@ def _in_air(e: TyreLiftoff, meas: SessionFrfs, static_n: float) -> np.ndarray | 
     if meas.unloaded.get(c, 0.0) <= CLIPPED_FRACTION or f"load_{c}" not in meas.signals:
         return None
     load = np.asarray(meas.signals[f"load_{c}"], float)
-    return load <= float(np.min(load)) + UNLOADED_BAND * static_n
+    return load <= meas.load_floor_n.get(c, float(np.min(load))) + UNLOADED_BAND * static_n
 
 
 def session_model(

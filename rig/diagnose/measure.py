@@ -190,7 +190,9 @@ class SessionFrfs:
     """Per-session work of the fit (:func:`input_frf`, the model's predictions)."""
     unloaded: dict[str, float] = field(default_factory=dict)
     """Per corner with a load cell: fraction of samples piled up at the load's floor, the tyre in the air
-    (:func:`unloaded_fraction`)."""
+    (:func:`load_floor`)."""
+    load_floor_n: dict[str, float] = field(default_factory=dict)
+    """Per corner with a load cell: the level of that floor (N, :func:`load_floor`)."""
     inputs: tuple[str, ...] = ()
     """Multi-input estimate (module docstring): the selected wheelpan roles, the FRFs' columns; () for a
     single-input estimate against ``reference``."""
@@ -369,6 +371,7 @@ def frfs_from_signals(
     mask = excited_frf[:, None] & (coh >= coherence_fit_min) & np.isfinite(h) & (np.abs(h) > 0)
     vel = np.gradient(signals[reference], 1.0 / fs_hz)
     pots = [c for c in CORNERS if f"damper_{c}" in signals and f"damper_x_{c}" in model.output_names]
+    floors = {c: load_floor(signals[f"load_{c}"]) for c in CORNERS if f"load_{c}" in signals}
     return SessionFrfs(
         name=name,
         f_hz=f,
@@ -387,7 +390,8 @@ def frfs_from_signals(
         aero_n={
             r[len("cmd_aero_") :]: float(np.mean(v)) for r, v in signals.items() if r.startswith("cmd_aero_")
         },
-        unloaded={c: unloaded_fraction(signals[f"load_{c}"]) for c in CORNERS if f"load_{c}" in signals},
+        unloaded={c: floors[c][0] for c in floors},
+        load_floor_n={c: floors[c][1] for c in floors},
         inputs=tuple(selected),
         row_input=tuple(row_input),
         dependent=tuple(dependent),
@@ -514,17 +518,28 @@ UNLOADED_LEVEL = 0.03
 load cell's noise is a few N against hundreds of N static)."""
 
 
-def unloaded_fraction(load_n: np.ndarray) -> float:
-    """Fraction of a wheelpan load-cell record (total load, N) piled up at its minimum: within a band
-    ``L = UNLOADED_LEVEL`` x its mean above the minimum, less those in the next band ``(L, 2L]`` (a smooth
-    load distribution has its minimum in a thin tail, about as sparse there as next to it; a tyre in the
-    air sits on the floor, zero total load or whatever its contact preload leaves); 0 for a tared cell."""
+def load_floor(load_n: np.ndarray) -> tuple[float, float]:
+    """The fraction of a wheelpan load-cell record (total load, N) piled up at a floor, and the floor's level
+    (N): the most populated band ``[e, e + L]`` (``L = UNLOADED_LEVEL`` x the mean load), less the next band
+    ``(e + L, e + 2 L]``, over starts ``e`` in quarter-band steps from the record's minimum to half way to
+    its mean. A smooth load distribution is about as sparse in a band as next to it; a tyre in the air sits
+    on a floor (zero total load or whatever its contact preload leaves), which a logger's anti-alias filter
+    rings below at each lift-off and landing, so the floor need not be the minimum. (0, minimum) for a tared
+    cell or no pile."""
     x = np.asarray(load_n, float)
     band = UNLOADED_LEVEL * float(np.mean(x))
-    if band <= 0:
-        return 0.0
     lo = float(np.min(x))
-    return float(np.mean(x <= lo + band) - np.mean((x > lo + band) & (x <= lo + 2 * band)))
+    if band <= 0:
+        return 0.0, lo
+    xs = np.sort(x)
+    starts = np.arange(lo, lo + 0.5 * (float(np.mean(x)) - lo) + 0.25 * band, 0.25 * band)
+
+    def within(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # samples in [a, b]
+        return np.searchsorted(xs, b, side="right") - np.searchsorted(xs, a, side="left")
+
+    piled = (within(starts, starts + band) - within(starts + band, starts + 2 * band)) / x.size
+    k = int(np.argmax(piled))
+    return (float(piled[k]), float(starts[k])) if piled[k] > 0 else (0.0, lo)
 
 
 def input_frf(meas: SessionFrfs, values: np.ndarray, *, options: FrfOptions = DIAGNOSE_FRF) -> np.ndarray:
