@@ -19,6 +19,8 @@ from rig.can.bus import free_port, open_bus, socketcan_missing, start_bridge
 from rig.can.options import remote_channel
 from rig.core.procs import stop_process
 
+pytestmark = pytest.mark.realtime
+
 # A peer process: receives N frames, checks and decodes them, answers each with a wheelpan command
 # whose Position echoes the received LoadFL/1e5, then prints its receive statistics as JSON.
 PEER = r"""

@@ -101,7 +101,7 @@ def test_replay_paces_on_a_virtual_bus(tmp_path: Path) -> None:
 ATTEMPTS = 2
 
 
-@pytest.mark.slow
+@pytest.mark.realtime
 def test_round_trip_replay_onto_the_bridge_into_the_logger(tmp_path: Path) -> None:
     """session -> candump file -> rig replay onto the bridge -> rig logger: the same frames in the same
     order, spacing on the bus within 1 ms of the original.

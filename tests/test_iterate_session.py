@@ -27,6 +27,8 @@ from rig.iterate.report import band_limit
 from rig.iterate.runner import check_plan, fractional_shift
 from rig.iterate.twr import broadband_drive
 
+pytestmark = pytest.mark.realtime
+
 CAR = "configs/cars/fsae.yaml"
 RIG = "configs/tests/iterate_rig.yaml"
 CHANNELS = tuple(f"{kind}_{c}" for kind in ("damper", "acc_sprung") for c in ("fl", "fr", "rl", "rr"))

@@ -28,7 +28,7 @@ from rig.daq import format as fmt
 from rig.model import build_model, load_car
 from rig.model.simulate import simulate
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.realtime
 
 ROOT = Path(__file__).resolve().parents[1]
 CHAMPCAR = str(ROOT / "configs" / "cars" / "champcar_street.yaml")

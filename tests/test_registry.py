@@ -200,7 +200,6 @@ def test_a_fresh_rig_model_knows_every_element_type_without_rig_diagnose(tmp_pat
         assert any(name.startswith(f"test_{type_name}") for name in out["elements"]), type_name
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("type_name", sorted(WRITTEN))
 def test_a_car_holding_each_written_element_loads_in_rig_modes_and_rig_car(tmp_path, type_name):
     car = _car_with(tmp_path, [WRITTEN[type_name]], type_name)
@@ -217,7 +216,7 @@ def test_a_car_holding_each_written_element_loads_in_rig_modes_and_rig_car(tmp_p
     assert summary["steps"] > 0 and summary["faults"] == []
 
 
-@pytest.mark.slow
+@pytest.mark.realtime
 def test_a_car_holding_every_written_element_runs_a_sweep_and_a_session(tmp_path):
     car = _car_with(tmp_path, list(WRITTEN.values()), "all")
     proc = _rig("sweep", str(car), "--vary", "front_damping=1000,2000", "--vary", "rear_damping=1500,",

@@ -72,7 +72,7 @@ def test_limit_check_names_the_limit_and_offers_a_scale(track, tmp_path):
     assert check_drive_plan(drive.plan, car=car, rig=RigSpec()).ok
 
 
-@pytest.mark.slow
+@pytest.mark.realtime
 def test_track_replay_session_reproduces_drive_file_and_tyre_loads(track, tmp_path):
     result, drive = track
     res = run_session(SessionOptions(plan=str(drive.plan), car=str(FSAE), outdir=tmp_path, analysis=False))
