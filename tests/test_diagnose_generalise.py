@@ -21,7 +21,7 @@ from test_diagnose_workflow import random_car
 
 from rig.analysis.synth import excitation
 from rig.diagnose.effects import EFFECTS, with_truth
-from rig.diagnose.fit import diagnose, realise
+from rig.diagnose.fit import diagnose, realise, visible
 from rig.diagnose.measure import frfs_from_signals
 from rig.diagnose.report import corrected_car, write_outputs
 from rig.diagnose.synthetic import truth_signals
@@ -279,6 +279,7 @@ def test_two_effects_at_once_with_a_warp_test():
     assert roll == pytest.approx(0.2 * kw * t**2 / 2, rel=0.05)
     assert d.verdict.startswith("missing effect(s): ") and "cannot tell them apart" in d.verdict, d.verdict
     assert "arb_front" in d.verdict and "wheel_rate_front" in d.verdict
+    assert all(visible(d.base, d.final.added, e.effect, d.meas) for e in d.final_effects)
 
 
 def test_cause_outside_the_library_is_an_approximation():

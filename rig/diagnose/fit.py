@@ -1701,6 +1701,11 @@ def diagnose(
         state = revisit(base, state, [s for s in steps if s.winner is not None], meas)
     state, checks = confirm(base, state, meas)
     state, final_effects, corr = final_fit(base, state, meas)
+    while hidden := [e.effect for e in final_effects if not visible(base, state.added, e.effect, meas)]:
+        # the joint re-fit may move an effect to where the rig no longer sees it (11 g of unsprung mass)
+        checks = tuple(dataclasses.replace(c, named=False) if c.effect in hidden else c for c in checks)
+        state = _refit(base, [a for a in state.added if a[0] not in hidden], meas)
+        state, final_effects, corr = final_fit(base, state, meas)
     left = unexplained(state, meas)
     floor = sum(session_floors(state, meas))
     g0 = dataclasses.replace(pooled_gap(predictions(nominal, meas), meas), floor_chi2=floor)
