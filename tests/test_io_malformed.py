@@ -208,7 +208,7 @@ def test_csv_problems(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
             "channels: {acc_unsprung_fl: {channel: a, sign: 2}}",
             r"channels.acc_unsprung_fl.sign: expected \+1 or -1",
         ),
-        ("channels: {acc_unsprung_fl: {channel: a, gain: 2}}", r"unknown keys \['gain'\]"),
+        ("channels: {acc_unsprung_fl: {channel: a, scale: 2}}", r"unknown keys \['scale'\]"),
         ("channels: {acc_unsprung_fl: {channel: a, location: {x: 1}}}", r"location: expected \{x_m"),
         ("rate: 5\nchannels: {acc_unsprung_fl: a}", r"unknown keys \['rate'\]"),
         ("channels: []", "channels: expected a non-empty mapping"),

@@ -24,6 +24,7 @@ _WHERE = {
     "open_bus": "rig.can.bus",
     "start_bridge": "rig.can.bus",
     "add_bus_arguments": "rig.can.options",
+    "add_dbc_arguments": "rig.can.options",
     "bus_config": "rig.can.options",
     "bus_load": "rig.can.busload",
     "DEFAULT_DBC": "rig.can.codec",
@@ -33,6 +34,7 @@ _WHERE = {
     "FrameStats": "rig.can.codec",
     "MessageStats": "rig.can.codec",
     "Status": "rig.can.codec",
+    "WrongLengths": "rig.can.codec",
     "load_database": "rig.can.codec",
 }
 

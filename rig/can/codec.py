@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -60,7 +61,8 @@ class Status(StrEnum):
 class Decoded(NamedTuple):
     """One received frame: ``status``, the message ``name`` (None for an unknown id), the decoded SI
     ``values`` (header signals included; empty unless the frame is valid) and ``gap``, the number of
-    frames lost just before this one (status ``counter_gap``). A NamedTuple: cheap to build per frame."""
+    frames lost just before this one (status ``counter_gap``); for status ``bad_dlc`` ``length`` is the
+    frame's data length and ``expected`` the DBC's. A NamedTuple: cheap to build per frame."""
 
     status: Status
     frame_id: int
@@ -68,6 +70,8 @@ class Decoded(NamedTuple):
     values: dict[str, float]
     timestamp: float
     gap: int = 0
+    length: int = 0
+    expected: int = 0
 
     @property
     def valid(self) -> bool:
@@ -80,10 +84,20 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def load_database(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None) -> Database:
+_VENDOR_BS = re.compile(r"^BS_\s*:[^\n]*$", re.MULTILINE)
+"""The bit-timing line in the vendor form ``BS_: 1000000 : 0,0`` (obsolete, ignored by every tool): read
+as the empty ``BS_:`` cantools parses."""
+
+
+def load_database(
+    paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None, *, strict: bool = True
+) -> Database:
     """Load one or more DBC files (default ``dbc/rig.dbc``) into one cantools database.
 
-    Raises ConfigError (one line) for a missing or malformed file or a frame id defined twice.
+    ``strict=False`` is cantools' lenient mode (overlapping signals, signals that do not fit their
+    message). The vendor bit-timing line ``BS_: 1000000 : 0,0`` is accepted in both modes. Raises
+    ConfigError (one line, suggesting ``--no-strict`` where that would help) for a missing or malformed
+    file or a frame id defined twice.
     """
     if paths is None:
         paths = [DEFAULT_DBC]
@@ -93,17 +107,18 @@ def load_database(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str
         raise ConfigError("no DBC file given")
     parts: list[tuple[Database, str]] = []
     seen: dict[int, str] = {}
+    hint = "; try --no-strict" if strict else ""
     for path in paths:
         try:
             with open(path, encoding="cp1252") as stream:
-                text = stream.read()
-            part = cantools.database.load_string(text, database_format="dbc", strict=True)
+                text = _VENDOR_BS.sub("BS_:", stream.read())
+            part = cantools.database.load_string(text, database_format="dbc", strict=strict)
         except FileNotFoundError:
             raise ConfigError(f"{path}: DBC file not found") from None
         except (OSError, UnicodeDecodeError) as err:
             raise ConfigError(f"{path}: cannot read DBC file: {_first_line(err)}") from err
         except (cantools.database.Error, ValueError, KeyError, IndexError, TypeError) as err:
-            raise ConfigError(f"{path}: not a valid DBC file: {_first_line(err)}") from err
+            raise ConfigError(f"{path}: not a valid DBC file: {_first_line(err)}{hint}") from err
         if not part.messages:
             raise ConfigError(f"{path}: DBC file defines no messages")
         for message in part.messages:
@@ -116,7 +131,7 @@ def load_database(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str
         parts.append((part, text))
     if len(parts) == 1:
         return parts[0][0]
-    db = Database(strict=True)
+    db = Database(strict=strict)
     for _, text in parts:
         db.add_dbc_string(text)
     return db
@@ -328,7 +343,7 @@ class Codec:
         data = msg.data
         name = spec.message.name
         if len(data) != spec.length:
-            return Decoded(Status.BAD_DLC, frame_id, name, {}, msg.timestamp)
+            return Decoded(Status.BAD_DLC, frame_id, name, {}, msg.timestamp, 0, len(data), spec.length)
         if spec.checksum_byte is not None and data[spec.checksum_byte] != frame_checksum(
             frame_id, data, spec.checksum_byte
         ):
@@ -390,17 +405,57 @@ class FrameTotals:
 
 
 @dataclass
+class WrongLengths:
+    """Frames whose data length is not their DBC message's, counted per frame id and length, so the
+    cause can be told: ``0x001: 820 frames of 5 bytes; the DBC says 8`` (:meth:`lines`)."""
+
+    counts: dict[tuple[int, int], int] = field(default_factory=dict)
+    expected: dict[int, tuple[str, int]] = field(default_factory=dict)
+
+    def add(self, frame_id: int, name: str, length: int, expected: int) -> None:
+        """Count one frame of ``length`` data bytes whose message ``name`` has ``expected``."""
+        key = (frame_id, length)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        self.expected[frame_id] = (name, expected)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def lines(self) -> list[str]:
+        """One line per frame id and length, in id order."""
+        return [
+            f"0x{fid:03X} ({self.expected[fid][0]}): {n} frame{'s' if n != 1 else ''} of {length} "
+            f"byte{'s' if length != 1 else ''}; the DBC says {self.expected[fid][1]}"
+            for (fid, length), n in sorted(self.counts.items())
+        ]
+
+    def to_json(self) -> dict[str, dict[str, Any]]:
+        """``{"0x001": {"message", "expected", "frames": {"5": 820}}}``."""
+        out: dict[str, dict[str, Any]] = {}
+        for (fid, length), n in sorted(self.counts.items()):
+            name, expected = self.expected[fid]
+            entry = out.setdefault(f"0x{fid:03X}", {"message": name, "expected": expected, "frames": {}})
+            entry["frames"][str(length)] = n
+        return out
+
+
+@dataclass
 class FrameStats:
-    """Per-message frame statistics from :class:`Decoded` results (logger, daemon, controller)."""
+    """Per-message frame statistics from :class:`Decoded` results (logger, daemon, controller); frames
+    of the wrong length are also counted per id and length in ``wrong_length``."""
 
     messages: dict[str, MessageStats] = field(default_factory=dict)
     unknown: dict[int, int] = field(default_factory=dict)
+    wrong_length: WrongLengths = field(default_factory=WrongLengths)
 
     def add(self, result: Decoded) -> None:
         """Count one decode result."""
         if result.status is Status.UNKNOWN_ID:
             self.unknown[result.frame_id] = self.unknown.get(result.frame_id, 0) + 1
             return
+        if result.status is Status.BAD_DLC:
+            self.wrong_length.add(result.frame_id, str(result.name), result.length, result.expected)
         stats = self.messages.get(result.name)  # type: ignore[arg-type]
         if stats is None:
             stats = self.messages[result.name] = MessageStats()  # type: ignore[index]
@@ -439,9 +494,11 @@ class FrameStats:
         )
 
     def to_json(self) -> dict[str, Any]:
-        """``{"messages": {name: {frames, lost, corrupt}}, "unknown": {"0x123": n}, "totals": {...}}``."""
+        """``{"messages": {name: {frames, lost, corrupt}}, "unknown": {"0x123": n}, "wrong_length":
+        {...} (:meth:`WrongLengths.to_json`), "totals": {...}}``."""
         return {
             "messages": {name: s.to_json() for name, s in sorted(self.messages.items())},
             "unknown": {f"0x{fid:X}": n for fid, n in sorted(self.unknown.items())},
+            "wrong_length": self.wrong_length.to_json(),
             "totals": self.totals.to_json(),
         }

@@ -107,3 +107,17 @@ def bus_config(args_or_mapping: argparse.Namespace | Mapping[str, Any]) -> dict[
     if config.get("channel") is None and config["interface"] in DEFAULT_CHANNELS:
         config["channel"] = DEFAULT_CHANNELS[config["interface"]]
     return config
+
+
+def add_dbc_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help: str) -> None:
+    """``--dbc FILE [FILE ...]`` (repeatable: ``--dbc A B`` and ``--dbc A --dbc B`` are the same) and
+    ``--no-strict`` (cantools' lenient DBC loading, ``args.strict`` False)."""
+    parser.add_argument(
+        "--dbc", nargs="+", action="extend", default=None, required=required, metavar="FILE", help=help
+    )
+    parser.add_argument(
+        "--no-strict",
+        dest="strict",
+        action="store_false",
+        help="load the DBC leniently (cantools strict=False: overlapping signals, signals past the frame)",
+    )

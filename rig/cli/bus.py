@@ -8,7 +8,7 @@ import math
 import sys
 
 from rig.can.busload import DEFAULT_BITRATE, DEFAULT_DATA_BITRATE, DEFAULT_LIMIT_PERCENT
-from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, remote_channel
+from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, add_dbc_arguments, remote_channel
 from rig.errors import CodecError
 
 
@@ -26,12 +26,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("send", help="encode one message from SI values and send it")
     p.add_argument("message", help="DBC message name, e.g. RigControl")
     p.add_argument("values", nargs="*", metavar="SIGNAL=VALUE", help="SI values or enum labels")
-    p.add_argument("--dbc", nargs="+", default=None, help="DBC file(s) (default dbc/rig.dbc)")
+    add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
     add_bus_arguments(p)
     p.set_defaults(func=_send)
 
     p = sub.add_parser("dump", help="receive frames, decode them, print one JSON line each")
-    p.add_argument("--dbc", nargs="+", default=None, help="DBC file(s) (default dbc/rig.dbc)")
+    add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
     p.add_argument("--count", type=int, default=0, help="stop after this many frames (0: until Ctrl-C)")
     p.add_argument("--timeout", type=float, default=0.0, help="stop after this many idle seconds (0: never)")
     add_bus_arguments(p)
@@ -39,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("busload", help="worst-case CAN bus load of DBC cycle times")
     p.add_argument("dbc", nargs="+", help="DBC file(s)")
+    p.add_argument("--no-strict", dest="strict", action="store_false", help="load the DBC leniently")
     p.add_argument("-b", "--bitrate", type=int, default=DEFAULT_BITRATE,
                    help="nominal bitrate (default 1000000)")
     p.add_argument("--fd", action="store_true", help="a CAN FD bus (FD frames use the data bitrate)")
@@ -78,7 +79,7 @@ def _send(args: argparse.Namespace) -> int:
     from rig.can.bus import open_bus
     from rig.can.codec import Codec, load_database
 
-    codec = Codec(load_database(args.dbc))
+    codec = Codec(load_database(args.dbc, strict=args.strict))
     frame = codec.encode(args.message, _parse_values(args.message, args.values))
     if codec.last_saturated:
         print(f"rig bus: saturated to range: {', '.join(codec.last_saturated)}", file=sys.stderr)
@@ -92,7 +93,7 @@ def _dump(args: argparse.Namespace) -> int:
     from rig.can.bus import open_bus
     from rig.can.codec import Codec, FrameStats, load_database
 
-    codec = Codec(load_database(args.dbc))
+    codec = Codec(load_database(args.dbc, strict=args.strict))
     stats = FrameStats()
     timeout = args.timeout if args.timeout > 0 else None
     with open_bus(args) as bus:
@@ -120,7 +121,7 @@ def _busload(args: argparse.Namespace) -> int:
     from rig.can.busload import bus_load
     from rig.can.codec import load_database
 
-    db = load_database(args.dbc)
+    db = load_database(args.dbc, strict=args.strict)
     result = bus_load(db.messages, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
                       limit_percent=args.limit)
     if args.json:

@@ -34,7 +34,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from rig.io.frames import Warnings
     from rig.io.replay import load_frames, parse_ids, replay, write_log
 
-    db = load_database(args.dbc) if args.dbc else None
+    db = load_database(args.dbc, strict=args.strict) if args.dbc else None
     ids = parse_ids(args.filter, db) if args.filter else None
     warnings = Warnings()
     frames = load_frames(args.log, ids=ids, start_s=args.start, stop_s=args.stop, warnings=warnings)
@@ -95,19 +95,13 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from rig.can.options import add_bus_arguments
+    from rig.can.options import add_bus_arguments, add_dbc_arguments
 
     p = subparsers.add_parser("replay", help="play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus")
     p.add_argument(
         "log", help="log file: .log (candump) .asc .blf .csv .trc (python-can) or .mcap (rig session)"
     )
-    p.add_argument(
-        "--dbc",
-        action="append",
-        default=None,
-        metavar="FILE",
-        help="DBC file(s), for message names in --filter",
-    )
+    add_dbc_arguments(p, help="DBC file(s), for message names in --filter")
     p.add_argument(
         "--speed", type=float, default=1.0, help="playback speed factor (default 1: recorded pace)"
     )
@@ -142,7 +136,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("log", help="log file (.log .asc .blf .trc .csv)")
     p.add_argument("--map", required=True, metavar="MAP.yaml", help="channel -> role map (configs/maps/...)")
     p.add_argument("-o", "--output", required=True, metavar="SESSION.mcap", help="session file to write")
-    p.add_argument("--dbc", default=None, metavar="CAR.dbc", help="the car's DBC (CAN logs)")
+    add_dbc_arguments(p, help="the car's DBC file(s) (CAN logs)")
     p.add_argument(
         "--format",
         default=None,

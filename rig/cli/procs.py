@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rig.can.options import add_bus_arguments
+from rig.can.options import add_bus_arguments, add_dbc_arguments
 from rig.core.procs import StopFlag, one_thread_each
 from rig.errors import BusError
 
@@ -30,12 +30,8 @@ def _touch(path: str | None) -> None:
 
 
 def _dbc_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--dbc",
-        action="append",
-        default=None,
-        metavar="FILE",
-        help="DBC file(s) (default: dbc/rig.dbc); every process of a session must use the same",
+    add_dbc_arguments(
+        parser, help="DBC file(s) (default: dbc/rig.dbc); every process of a session must use the same"
     )
     parser.add_argument("--ready-file", default=None, help=argparse.SUPPRESS)
 
@@ -43,7 +39,7 @@ def _dbc_args(parser: argparse.ArgumentParser) -> None:
 def _codec(args: argparse.Namespace) -> Codec:
     from rig.can.codec import Codec, load_database
 
-    return Codec(load_database(args.dbc))
+    return Codec(load_database(args.dbc, strict=args.strict))
 
 
 def _open_bus(args: argparse.Namespace) -> Any:
@@ -478,7 +474,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dump", action="store_true", help="car writes its model inputs/outputs (car_steps.npz)")
     p.add_argument("--no-analysis", action="store_true", help="skip the FRF processing")
     p.add_argument("--json", action="store_true", help="print the whole session summary as one JSON object")
-    p.add_argument("--dbc", action="append", default=None, metavar="FILE", help="DBC file(s)")
+    add_dbc_arguments(p, help="DBC file(s)")
     g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
     g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")
     g.add_argument("-c", "--channel", default=None, help="channel, e.g. vcan0 or ws://127.0.0.1:54701/")

@@ -25,6 +25,7 @@ from rig.daq import format as fmt
 from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json
 
 _MAX_DRAIN = 2000
+HEARTBEAT = "LoggerHeartbeat"
 
 
 class SessionRecorder:
@@ -95,7 +96,8 @@ def run_logger(
     drain_quiet_s: float = 0.3,
     drain_max_s: float = 10.0,
 ) -> FrameStats:
-    """Receive until ``should_stop()`` (or ``duration_s``), recording every frame; send LoggerHeartbeat.
+    """Receive until ``should_stop()`` (or ``duration_s``), recording every frame; send LoggerHeartbeat
+    when the database defines it (with only a car's own DBC the logger records and stays silent).
 
     The logger's own heartbeats are recorded as sent (a bus does not echo a client's own frames).
     After the stop, frames still queued in the transport (a logger that fell behind) are drained
@@ -103,14 +105,15 @@ def run_logger(
     most ``drain_max_s``): nothing sent before the stop is lost.
     """
     codec = Codec(recorder.codec.db)
+    heartbeat = HEARTBEAT in codec.names
     start = time.monotonic()
     next_heartbeat = start
     while not should_stop():
         now = time.monotonic()
         if duration_s is not None and now - start >= duration_s:
             break
-        if now >= next_heartbeat:
-            beat = codec.encode("LoggerHeartbeat", {"State": int(State.RUNNING)})
+        if heartbeat and now >= next_heartbeat:
+            beat = codec.encode(HEARTBEAT, {"State": int(State.RUNNING)})
             bus.send(beat)
             recorder.record(beat, time.time_ns())
             next_heartbeat += heartbeat_period_s

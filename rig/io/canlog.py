@@ -1,21 +1,24 @@
 """Raw CAN logs decoded with the car's own DBC: candump ``.log`` and python-can's other formats.
 
-Every DBC signal becomes a channel ``Message.Signal`` (unit from the DBC), sampled at the times of the
-frames that carry it: a multiplexed signal only in frames with its multiplexer value (cantools decodes
-the mux), so each mux page is its own sample stream. Standard and extended ids are kept apart, byte
-order and scaling are the DBC's. Frames with an id the DBC does not define, or with the wrong length,
-are skipped and counted in one warning per id.
+Every DBC signal becomes a channel ``Message.Signal`` (unit from the DBC; ``0x123.Signal`` for a message
+whose name the DBC defines twice; every channel is also reachable as ``0x123.Signal``), sampled at the
+times of the frames that carry it: a multiplexed signal only in frames with its multiplexer value
+(cantools decodes the mux), so each mux page is its own sample stream. Standard and extended ids are
+kept apart, byte order and scaling are the DBC's. Frames with an id the DBC does not define are skipped and counted in
+one warning per id; frames of the wrong length are skipped and reported per id and length with the
+cause (``0x001 (Msg): 820 frames of 5 bytes; the DBC says 8``, :class:`rig.can.codec.WrongLengths`).
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterator
 
 import can
 import cantools
 import numpy as np
 
-from rig.can.codec import load_database
+from rig.can.codec import WrongLengths, load_database
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
 from rig.io.frames import LAST_LINE, Warnings, iter_frames
 
@@ -29,13 +32,17 @@ class CanLogFormat(ImportFormat):
         return iter_frames(self.path, warnings)
 
     def _read(self) -> SourceLog:
-        db = load_database(self.dbc)
+        db = load_database(self.dbc, strict=self.strict)
         by_id = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
+        names = Counter(m.name for m in db.messages)
+        prefix = {
+            key: m.name if names[m.name] == 1 else f"0x{m.frame_id:03X}" for key, m in by_id.items()
+        }
         warnings = Warnings()
         times: dict[str, list[float]] = {}
         values: dict[str, list[float]] = {}
         unknown: dict[tuple[int, bool], list] = {}
-        bad_length: dict[str, list] = {}
+        wrong = WrongLengths()
         frames: list[can.Message] = []
         for where, msg in self.frames(warnings):
             if msg.is_error_frame or msg.is_remote_frame:
@@ -53,33 +60,39 @@ class CanLogFormat(ImportFormat):
                         f"ignored: {len(msg.data)} of {message.length} data bytes",
                     )
                     continue
-                entry = bad_length.setdefault(message.name, [where, 0, len(msg.data)])
-                entry[1] += 1
+                wrong.add(msg.arbitration_id, message.name, len(msg.data), message.length)
                 continue
             try:
                 decoded = message.decode(bytes(msg.data), decode_choices=False, scaling=True)
             except (cantools.database.DecodeError, ValueError, KeyError) as err:
                 warnings.add("decode", f"{where}: {message.name}: cannot decode ({err}); frame skipped")
                 continue
+            head = prefix[(msg.arbitration_id, msg.is_extended_id)]
             for sig, value in decoded.items():
-                key = f"{message.name}.{sig}"
+                key = f"{head}.{sig}"
                 times.setdefault(key, []).append(msg.timestamp)
                 values.setdefault(key, []).append(float(value))
         for (frame_id, extended), (where, n) in unknown.items():
             kind = "extended" if extended else "standard"
             warnings.add(
                 "unknown id",
-                f"{where}: id 0x{frame_id:X} ({kind}) not in {self.dbc.name}; "
+                f"{where}: id 0x{frame_id:X} ({kind}) not in {', '.join(p.name for p in self.dbc)}; "
                 f"{n} frame(s) with this id ignored",
             )
-        for name, (where, n, dlc) in bad_length.items():
-            warnings.add(
-                "length",
-                f"{where}: {name}: {dlc} data bytes, DBC says {db.get_message_by_name(name).length}; "
-                f"{n} frame(s) ignored",
-            )
+        for line in wrong.lines():
+            warnings.add("length", f"{self.path}: {line}; skipped")
         t_zero = frames[0].timestamp if frames else 0.0
-        units = {f"{m.name}.{s.name}": s.unit or "" for m in db.messages for s in m.signals}
+        units = {f"{prefix[k]}.{s.name}": s.unit or "" for k, m in by_id.items() for s in m.signals}
+        aliases = {
+            f"0x{m.frame_id:03X}.{s.name}": f"{prefix[k]}.{s.name}"
+            for k, m in by_id.items()
+            for s in m.signals
+        }
+        ambiguous: dict[str, list[str]] = {}
+        for m in db.messages:
+            if names[m.name] > 1:
+                for s in m.signals:
+                    ambiguous.setdefault(f"{m.name}.{s.name}", []).append(f"0x{m.frame_id:03X}.{s.name}")
         channels = {
             key: SourceChannel(
                 key,
@@ -96,7 +109,9 @@ class CanLogFormat(ImportFormat):
             t_zero_ns=round(t_zero * 1e9),
             warnings=warnings,
             frames=frames,
-            dbc_path=str(self.dbc),
+            dbc_paths=tuple(str(p) for p in self.dbc),
+            aliases=aliases,
+            ambiguous={k: tuple(v) for k, v in ambiguous.items()},
         )
 
 

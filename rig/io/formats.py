@@ -12,6 +12,7 @@ registration order.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -39,7 +40,8 @@ class SourceLog:
     """What a format read: channels by name, the absolute time of t = 0, header fields, warnings.
 
     ``t_zero_ns``: Unix-epoch ns of t = 0 when the log says (candump, MoTeC Log Date/Time), else None.
-    ``frames``: the raw CAN frames of a CAN log (for the session's ``/can/raw``), else empty.
+    ``frames``: the raw CAN frames of a CAN log (for the session's ``/can/raw``), else empty;
+    ``dbc_paths``: the DBC files that decoded them.
     """
 
     path: str
@@ -49,13 +51,25 @@ class SourceLog:
     header: dict[str, str] = field(default_factory=dict)
     warnings: Warnings = field(default_factory=Warnings)
     frames: list[can.Message] = field(default_factory=list)
-    dbc_path: str | None = None
+    dbc_paths: tuple[str, ...] = ()
+    aliases: dict[str, str] = field(default_factory=dict)
+    ambiguous: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def channel(self, name: str, *, where: str) -> SourceChannel:
-        """The channel called ``name`` (CAN logs also take a unique bare signal name); ConfigError
-        naming ``where`` (the MAP key) and the available channels otherwise."""
+        """The channel called ``name``; CAN logs also take frame-id addressing ``0x123.Signal``
+        (``aliases``) and a unique bare signal name. A ``Message.Signal`` of a message name the DBC
+        defines twice (``ambiguous``) is refused naming the frame-id forms. ConfigError naming ``where``
+        (the MAP key) and the available channels otherwise."""
         if name in self.channels:
             return self.channels[name]
+        key = self.aliases.get(frame_id_key(name) or name)
+        if key is not None:
+            return self.channels[key]
+        if name in self.ambiguous:
+            raise ConfigError(
+                f"{where}: channel {name!r} is ambiguous in {self.path}: the DBC defines message "
+                f"{name.split('.', 1)[0]!r} more than once; write one of {list(self.ambiguous[name])}"
+            )
         matches = [c for key, c in self.channels.items() if key.rsplit(".", 1)[-1] == name]
         if len(matches) == 1:
             return matches[0]
@@ -71,6 +85,19 @@ class SourceLog:
         )
 
 
+def frame_id_key(name: str) -> str | None:
+    """``0x0123.Sig`` / ``0x123.Sig`` -> the canonical ``0x123.Sig`` (three hex digits at least, upper
+    case); None when ``name`` is not frame-id addressed."""
+    head, dot, signal = name.partition(".")
+    if not dot or not signal or head[:2].lower() != "0x":
+        return None
+    try:
+        frame_id = int(head[2:], 16)
+    except ValueError:
+        return None
+    return f"0x{frame_id:03X}.{signal}"
+
+
 class ImportFormat(ABC):
     """Base of the import formats. Subclasses set ``name``, ``suffixes``, ``description`` (and
     ``needs_dbc``), implement :meth:`_read` and are named in :data:`FORMATS`; :meth:`sniff` refines a
@@ -82,10 +109,17 @@ class ImportFormat(ABC):
     needs_dbc: ClassVar[bool] = False
 
     def __init__(
-        self, path: str | Path, *, dbc: str | Path | None = None, time_column: str | None = None
+        self,
+        path: str | Path,
+        *,
+        dbc: str | Path | Sequence[str | Path] | None = None,
+        strict: bool = True,
+        time_column: str | None = None,
     ) -> None:
         self.path = Path(path)
-        self.dbc = None if dbc is None else Path(dbc)
+        paths = [] if dbc is None else [dbc] if isinstance(dbc, str | Path) else list(dbc)
+        self.dbc = tuple(Path(p) for p in paths)
+        self.strict = strict
         self.time_column = time_column
 
     @classmethod
@@ -97,7 +131,7 @@ class ImportFormat(ABC):
         """Read the whole log (SessionReadError for a missing or unreadable file)."""
         if not self.path.is_file():
             raise SessionReadError(f"{self.path}: log file not found")
-        if self.needs_dbc and self.dbc is None:
+        if self.needs_dbc and not self.dbc:
             raise ConfigError(f"{self.path}: a {self.name} log needs --dbc CAR.dbc to decode its frames")
         return self._read()
 

@@ -7,24 +7,36 @@ A MAP file (YAML, example ``configs/maps/fsae_daq.yaml``)::
     time_column: Time               # optional (CSV formats): the time column, seconds
     channels:
       acc_unsprung_fl:              # a role of rig/can/roles.py (TEAM.md "Signal roles")
-        channel: UnsprungAccel.AccFL   # CSV column, or DBC "Message.Signal" (or a unique "Signal")
-        unit: g                     # optional when the log states it; must agree with it
+        channel: UnsprungAccel.AccFL   # CSV column, or DBC "Message.Signal", "0x123.Signal" (frame id)
+                                       # or a unique "Signal"
+        unit: g                     # optional when the log states it; must agree with it (unless calibrated)
         sign: -1                    # +1 / -1: multiplies the value into the role's convention
         offset: -1.0                # optional, in ``unit``, subtracted first (e.g. gravity, 1 g)
         location: {x_m: 0.811, y_m: 0.61}   # sensor position on the car (CG origin, x forward, y left)
+      damper_travel_fr:
+        channel: 0x3A1.ShockPotFR   # frame-id addressing (a DBC with two messages of one name)
+        unit: mm                    # required with a calibration: the unit the calibration gives
+        polynomial: [-12.5, 25.0]   # or gain: 25.0, or table: [[0.5, -50], [4.5, 50]] (raw, value)
 
-SI value = ``sign * (raw - offset) * factor(unit)`` (:mod:`rig.io.units`). Locations of ``acc_sprung_<p>``
-sensors replace the nominal car's ``sensors.<p>`` points (the analysis takes body geometry from them).
+Calibration (at most one of ``gain``, ``polynomial``, ``table``) turns the logged raw value (counts,
+volts) into ``unit``: ``gain * raw``; ``polynomial: [c0, c1, ...]`` gives ``c0 + c1 raw + c2 raw^2 ...``
+(increasing powers, numpy.polynomial.polynomial.polyval); ``table`` is linear interpolation between
+``[raw, value]`` points with increasing raw, held at the end values outside them (numpy.interp). Then
+SI value = ``sign * (cal(raw) - offset) * factor(unit)`` (:mod:`rig.io.units`). Locations of
+``acc_sprung_<p>`` sensors replace the nominal car's ``sensors.<p>`` points (the analysis takes body
+geometry from them).
 """
 
 from __future__ import annotations
 
 import difflib
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from rig.core.protocol import ROLES
@@ -33,7 +45,35 @@ from rig.io.units import role_quantity
 
 KNOWN_ROLES = tuple(dict.fromkeys(ROLES.values()))
 _TOP_KEYS = ("format", "rate_hz", "car", "time_column", "channels", "description")
-_CHANNEL_KEYS = ("channel", "unit", "sign", "offset", "location")
+_CALIBRATIONS = ("gain", "polynomial", "table")
+_CHANNEL_KEYS = ("channel", "unit", "sign", "offset", "location", *_CALIBRATIONS)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Raw log value -> value in the MAP unit (module docstring): ``kind`` gain, polynomial or table;
+    ``coefficients`` the gain (one), the polynomial's in increasing powers, or the table's values at
+    ``points`` (its raw values, increasing)."""
+
+    kind: str
+    coefficients: tuple[float, ...]
+    points: tuple[float, ...] = ()
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """The calibrated values of ``raw``."""
+        if self.kind == "gain":
+            return self.coefficients[0] * raw
+        if self.kind == "polynomial":
+            return np.polynomial.polynomial.polyval(raw, self.coefficients)
+        return np.interp(raw, self.points, self.coefficients)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"gain": g}``, ``{"polynomial": [c0, ...]}`` or ``{"table": [[raw, value], ...]}``."""
+        if self.kind == "gain":
+            return {"gain": self.coefficients[0]}
+        if self.kind == "polynomial":
+            return {"polynomial": list(self.coefficients)}
+        return {"table": [[x, y] for x, y in zip(self.points, self.coefficients, strict=True)]}
 
 
 @dataclass(frozen=True)
@@ -46,6 +86,7 @@ class ChannelMap:
     sign: float
     offset: float
     location: tuple[float, float] | None
+    calibration: Calibration | None = None
 
 
 @dataclass(frozen=True)
@@ -73,6 +114,7 @@ class MapFile:
                     "sign": c.sign,
                     "offset": c.offset,
                     "location": list(c.location) if c.location else None,
+                    "calibration": c.calibration.to_json() if c.calibration else None,
                 }
                 for r, c in self.channels.items()
             },
@@ -89,6 +131,36 @@ def _unknown_keys(given: Mapping[str, Any], allowed: tuple[str, ...], where: str
     extra = [k for k in given if k not in allowed]
     if extra:
         raise ConfigError(f"{where}: unknown keys {extra}; allowed: {list(allowed)}")
+
+
+def _calibration(spec: Mapping[str, Any], where: str) -> Calibration | None:
+    given = [k for k in _CALIBRATIONS if k in spec]
+    if not given:
+        return None
+    if len(given) > 1:
+        raise ConfigError(f"{where}: give one calibration of {list(_CALIBRATIONS)}, got {given}")
+    kind = given[0]
+    if spec.get("unit") is None:
+        raise ConfigError(f"{where}: a {kind} calibration needs 'unit' (the unit it gives)")
+    value = spec[kind]
+    if kind == "gain":
+        return Calibration("gain", (_number(value, f"{where}.gain"),))
+    if kind == "polynomial":
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{where}.polynomial: expected a list [c0, c1, ...], got {value!r}")
+        return Calibration(
+            "polynomial", tuple(_number(c, f"{where}.polynomial[{i}]") for i, c in enumerate(value))
+        )
+    if not isinstance(value, list) or len(value) < 2 or not all(
+        isinstance(p, list) and len(p) == 2 for p in value
+    ):
+        raise ConfigError(f"{where}.table: expected at least two [raw, value] points, got {value!r}")
+    raw = [_number(p[0], f"{where}.table[{i}][0]") for i, p in enumerate(value)]
+    if any(b <= a for a, b in itertools.pairwise(raw)):
+        raise ConfigError(f"{where}.table: raw values must increase, got {raw}")
+    return Calibration(
+        "table", tuple(_number(p[1], f"{where}.table[{i}][1]") for i, p in enumerate(value)), tuple(raw)
+    )
 
 
 def _role(role: Any, where: str) -> str:
@@ -116,7 +188,8 @@ def parse_map(data: Any, *, path: str = "<memory>", text: str = "") -> MapFile:
             spec = {"channel": spec}
         if not isinstance(spec, Mapping) or "channel" not in spec:
             raise ConfigError(
-                f"{where}: expected a mapping with 'channel' (and unit, sign, offset, location)"
+                f"{where}: expected a mapping with 'channel' (and unit, sign, offset, location, "
+                f"gain / polynomial / table)"
             )
         _unknown_keys(spec, _CHANNEL_KEYS, where)
         sign = _number(spec.get("sign", 1), f"{where}.sign")
@@ -139,6 +212,7 @@ def parse_map(data: Any, *, path: str = "<memory>", text: str = "") -> MapFile:
             sign=sign,
             offset=_number(spec.get("offset", 0.0), f"{where}.offset"),
             location=location,
+            calibration=_calibration(spec, where),
         )
     rate = data.get("rate_hz")
     if rate is not None and _number(rate, f"{path}: rate_hz") <= 0:

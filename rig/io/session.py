@@ -236,14 +236,16 @@ def _si_series(
                 f"(needs a {role_quantity(role).replace('_', ' ')}, e.g. {SI_UNIT[role_quantity(role)]})"
             )
         factor = si_factor(unit, role, where=f"{where} ({ch.name})")
-        if spec.unit is not None and ch.unit and not same_unit(spec.unit, ch.unit):
+        cal = spec.calibration
+        if cal is None and spec.unit is not None and ch.unit and not same_unit(spec.unit, ch.unit):
             raise ConfigError(
                 f"{where}: MAP unit {spec.unit!r} disagrees with {log.path}'s unit {ch.unit!r} "
                 f"for {ch.name!r}"
             )
         if ch.t_s.size < 2:
             raise SessionReadError(f"{where}: channel {ch.name!r} has {ch.t_s.size} sample(s) in {log.path}")
-        series[role] = (ch.t_s, spec.sign * (ch.values - spec.offset) * factor)
+        value = ch.values if cal is None else cal.apply(ch.values)
+        series[role] = (ch.t_s, spec.sign * (value - spec.offset) * factor)
         info[role] = {
             "channel": ch.name,
             "unit": unit,
@@ -251,6 +253,8 @@ def _si_series(
             "sign": spec.sign,
             "offset": spec.offset,
             "location": list(spec.location) if spec.location else None,
+            "calibration": cal.to_json() if cal else None,
+            "source_unit": ch.unit,
         }
     return series, info
 
@@ -280,7 +284,8 @@ def import_log(
     *,
     map_path: str | Path,
     output: str | Path,
-    dbc: str | Path | None = None,
+    dbc: str | Path | Sequence[str | Path] | None = None,
+    strict: bool = True,
     format_name: str | None = None,
     car: str | Path | None = None,
     rate_hz: float | None = None,
@@ -289,7 +294,7 @@ def import_log(
     mapping = load_map(map_path)
     cls = format_for(log_path, format_name or mapping.format)
     car_yaml, car_name = _car_attachment(mapping, car)
-    log = cls(log_path, dbc=dbc, time_column=mapping.time_column).read()
+    log = cls(log_path, dbc=dbc, strict=strict, time_column=mapping.time_column).read()
     series, info = _si_series(log, mapping)
     uni = to_uniform(
         series,
@@ -314,13 +319,13 @@ def import_log(
     attachments = {"map.yaml": mapping.text.encode()}
     if car_yaml is not None:
         attachments[fmt.ATTACH_CAR] = car_yaml
-    if log.dbc_path is not None:
-        attachments[Path(log.dbc_path).name] = Path(log.dbc_path).read_bytes()
+    for dbc_path in log.dbc_paths:
+        attachments[Path(dbc_path).name] = Path(dbc_path).read_bytes()
     metadata = {
         **session_metadata(
             car_name=car_name,
             plan_name=f"import:{Path(log_path).stem}",
-            dbc_name=Path(log.dbc_path).name if log.dbc_path else "",
+            dbc_name=",".join(Path(p).name for p in log.dbc_paths),
             source=f"rig import ({log.format})",
             start_ns=t_zero_ns,
         ),
