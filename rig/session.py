@@ -61,6 +61,7 @@ class SessionOptions:
     bus_args: list[str] | None = None
     rate_hz: float = 1000.0
     dbc: list[str] | None = None
+    strict: bool = True
     dump: bool = False
     analysis: bool = True
     settle_s: float | None = None
@@ -184,7 +185,7 @@ def run_session(
     log: Callable[[str], None] = lambda line: None,
 ) -> SessionResult:
     """Run one session (module docstring). Plan and limits are checked before any process starts."""
-    codec = Codec(load_database(options.dbc))
+    codec = Codec(load_database(options.dbc, strict=options.strict))
     car = load_car(options.car)
     rig = load_rig_file(options.rig).rig
     plan, traj, _ = prepare_plan(
@@ -198,6 +199,8 @@ def run_session(
     outdir.mkdir(parents=True, exist_ok=True)
     mcap_path = outdir / SESSION_FILE
     dbc_args = [a for path in (options.dbc or []) for a in ("--dbc", path)]
+    if not options.strict:
+        dbc_args.append("--no-strict")
     rig_args = ["--rig", options.rig] if options.rig else []
     children: dict[str, _Child] = {}
     problems: list[str] = []

@@ -284,6 +284,7 @@ def test_cli_import_prints_a_summary(tmp_path: Path) -> None:
             str(MOTEC_MAP),
             "-o",
             str(out),
+            "--json",
         ],
         capture_output=True,
         text=True,

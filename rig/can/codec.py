@@ -23,6 +23,7 @@ import math
 import os
 import re
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -137,10 +138,18 @@ def load_database(
     return db
 
 
+def record_names(messages: Sequence[DbcMessage]) -> list[str]:
+    """The name each message is recorded under, in order: its DBC name, or ``0x123`` (its frame id)
+    when the DBC defines that name more than once (cantools then keeps only the last by name)."""
+    count = Counter(m.name for m in messages)
+    return [m.name if count[m.name] == 1 else f"0x{m.frame_id:03X}" for m in messages]
+
+
 @dataclass(slots=True)
 class _Spec:
     """Everything about one message the hot paths need, looked up once."""
 
+    name: str
     message: DbcMessage
     frame_id: int
     extended: bool
@@ -175,7 +184,7 @@ def fd_bitrate_switch(message: DbcMessage) -> bool:
     return True if brs is None else str(brs.value) == "1"
 
 
-def _spec(message: DbcMessage) -> _Spec:
+def _spec(message: DbcMessage, name: str) -> _Spec:
     names = {s.name for s in message.signals}
     checksum_byte = None
     if CHECKSUM in names:
@@ -189,6 +198,7 @@ def _spec(message: DbcMessage) -> _Spec:
     counter_mod = 1 << message.get_signal_by_name(COUNTER).length if COUNTER in names else None
     sample_mod = 1 << message.get_signal_by_name(SAMPLE_IDX).length if SAMPLE_IDX in names else None
     return _Spec(
+        name=name,
         message=message,
         frame_id=message.frame_id,
         extended=message.is_extended_frame,
@@ -217,7 +227,8 @@ class Codec:
 
     def __init__(self, db: Database | None = None) -> None:
         self.db = load_database() if db is None else db
-        self._by_name = {m.name: _spec(m) for m in self.db.messages}
+        messages = self.db.messages
+        self._by_name = {n: _spec(m, n) for m, n in zip(messages, record_names(messages), strict=True)}
         self._by_id = {(s.frame_id, s.extended): s for s in self._by_name.values()}
         self._tx_counter = dict.fromkeys(self._by_name, 0)
         self._tx_sample = dict.fromkeys(self._by_name, 0)
@@ -227,7 +238,8 @@ class Codec:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Message names, in database order."""
+        """Message names, in database order (:func:`record_names`: a name defined twice is the frame
+        id)."""
         return tuple(self._by_name)
 
     def message(self, name: str) -> DbcMessage:
@@ -338,10 +350,10 @@ class Codec:
         frame_id = msg.arbitration_id
         spec = self._by_id.get((frame_id, msg.is_extended_id))
         if spec is None or msg.is_error_frame or msg.is_remote_frame:
-            return Decoded(Status.UNKNOWN_ID, frame_id, None if spec is None else spec.message.name, {},
+            return Decoded(Status.UNKNOWN_ID, frame_id, None if spec is None else spec.name, {},
                            msg.timestamp)
         data = msg.data
-        name = spec.message.name
+        name = spec.name
         if len(data) != spec.length:
             return Decoded(Status.BAD_DLC, frame_id, name, {}, msg.timestamp, 0, len(data), spec.length)
         if spec.checksum_byte is not None and data[spec.checksum_byte] != frame_checksum(

@@ -1,6 +1,8 @@
 """``rig replay LOG`` (a CAN log onto a bus), ``rig import LOG --map MAP -o SESSION.mcap``: rig.io wrappers.
 
-Both print one JSON summary on stdout; progress, warnings and a one-line summary go to stderr.
+``rig replay`` prints one JSON summary on stdout; ``rig import`` a summary for a reader (roles, rates,
+duration, frames skipped by cause), or one JSON object with ``--json``. Progress, warnings and a one-line
+summary go to stderr.
 """
 
 from __future__ import annotations
@@ -79,12 +81,13 @@ def cmd_import(args: argparse.Namespace) -> int:
         map_path=args.map,
         output=args.output,
         dbc=args.dbc,
+        strict=args.strict,
         format_name=args.format,
         car=args.car,
         rate_hz=args.rate_hz,
     )
     _warn(result.warnings)
-    print(json.dumps(result.to_json()), flush=True)
+    print(json.dumps(result.to_json()) if args.json else result.summary(), flush=True)
     print(
         f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
         f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "
@@ -144,4 +147,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
     p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=cmd_import)

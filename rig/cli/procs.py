@@ -229,7 +229,11 @@ def _cmd_logger(args: argparse.Namespace) -> int:
             stats = run_logger(bus, recorder, should_stop=stop, duration_s=args.duration)
     finally:
         bus.shutdown()
-    _print_json({"output": str(args.output), **stats.totals.to_json()})
+    for line in stats.wrong_length.lines():
+        print(f"rig logger: warning: {line}", file=sys.stderr)
+    _print_json(
+        {"output": str(args.output), **stats.totals.to_json(), "wrong_length": stats.wrong_length.to_json()}
+    )
     return 0
 
 
@@ -258,6 +262,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
         bus_args=bus_args,
         rate_hz=args.rate_hz,
         dbc=args.dbc,
+        strict=args.strict,
         dump=args.dump,
         analysis=not args.no_analysis,
     )

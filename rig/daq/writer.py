@@ -74,15 +74,19 @@ class _DbcMessage(Protocol):
 
 
 def dbc_channels(messages: Iterable[_DbcMessage]) -> list[DecodedChannel]:
-    """The decoded channels of DBC messages (cantools ``Message``: units, frame id, cycle time)."""
+    """The decoded channels of DBC messages (cantools ``Message``: units, frame id, cycle time), named
+    as the codec records them (:func:`rig.can.codec.record_names`)."""
+    from rig.can.codec import record_names
+
+    messages = list(messages)
     return [
         DecodedChannel(
-            m.name,
+            name,
             {s.name: s.unit or "" for s in m.signals},
             frame_id=m.frame_id,
             cycle_time_ms=float(m.cycle_time or 0),
         )
-        for m in messages
+        for m, name in zip(messages, record_names(messages), strict=True)
     ]
 
 

@@ -3,10 +3,10 @@
 Every DBC signal becomes a channel ``Message.Signal`` (unit from the DBC; ``0x123.Signal`` for a message
 whose name the DBC defines twice; every channel is also reachable as ``0x123.Signal``), sampled at the
 times of the frames that carry it: a multiplexed signal only in frames with its multiplexer value
-(cantools decodes the mux), so each mux page is its own sample stream. Standard and extended ids are
-kept apart, byte order and scaling are the DBC's. Frames with an id the DBC does not define are skipped and counted in
-one warning per id; frames of the wrong length are skipped and reported per id and length with the
-cause (``0x001 (Msg): 820 frames of 5 bytes; the DBC says 8``, :class:`rig.can.codec.WrongLengths`).
+(cantools decodes the mux), so each mux page is its own sample stream. Standard and extended ids are kept
+apart, byte order and scaling are the DBC's. Frames with an id the DBC does not define are skipped and
+counted in one warning per id; frames of the wrong length are skipped and reported per id and length with
+the cause (``0x001 (Msg): 820 frames of 5 bytes; the DBC says 8``, :class:`rig.can.codec.WrongLengths`).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import can
 import cantools
 import numpy as np
 
-from rig.can.codec import WrongLengths, load_database
+from rig.can.codec import WrongLengths, load_database, record_names
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
 from rig.io.frames import LAST_LINE, Warnings, iter_frames
 
@@ -36,7 +36,8 @@ class CanLogFormat(ImportFormat):
         by_id = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
         names = Counter(m.name for m in db.messages)
         prefix = {
-            key: m.name if names[m.name] == 1 else f"0x{m.frame_id:03X}" for key, m in by_id.items()
+            (m.frame_id, m.is_extended_frame): name
+            for m, name in zip(db.messages, record_names(db.messages), strict=True)
         }
         warnings = Warnings()
         times: dict[str, list[float]] = {}
@@ -44,8 +45,10 @@ class CanLogFormat(ImportFormat):
         unknown: dict[tuple[int, bool], list] = {}
         wrong = WrongLengths()
         frames: list[can.Message] = []
+        skipped = Counter[str]()
         for where, msg in self.frames(warnings):
             if msg.is_error_frame or msg.is_remote_frame:
+                skipped["error or remote frame"] += 1
                 continue
             frames.append(msg)
             message = by_id.get((msg.arbitration_id, msg.is_extended_id))
@@ -66,6 +69,7 @@ class CanLogFormat(ImportFormat):
                 decoded = message.decode(bytes(msg.data), decode_choices=False, scaling=True)
             except (cantools.database.DecodeError, ValueError, KeyError) as err:
                 warnings.add("decode", f"{where}: {message.name}: cannot decode ({err}); frame skipped")
+                skipped["cannot decode"] += 1
                 continue
             head = prefix[(msg.arbitration_id, msg.is_extended_id)]
             for sig, value in decoded.items():
@@ -79,6 +83,10 @@ class CanLogFormat(ImportFormat):
                 f"{where}: id 0x{frame_id:X} ({kind}) not in {', '.join(p.name for p in self.dbc)}; "
                 f"{n} frame(s) with this id ignored",
             )
+        skipped["unknown id"] += sum(n for _where, n in unknown.values())
+        skipped["wrong length"] += wrong.total
+        for kind in ("bad line", "bad record", "truncated"):  # lines and records, counted as warned
+            skipped[kind] = warnings.counts.get(kind, 0)
         for line in wrong.lines():
             warnings.add("length", f"{self.path}: {line}; skipped")
         t_zero = frames[0].timestamp if frames else 0.0
@@ -111,6 +119,7 @@ class CanLogFormat(ImportFormat):
             frames=frames,
             dbc_paths=tuple(str(p) for p in self.dbc),
             aliases=aliases,
+            skipped={cause: n for cause, n in sorted(skipped.items()) if n},
             ambiguous={k: tuple(v) for k, v in ambiguous.items()},
         )
 

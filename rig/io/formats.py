@@ -41,7 +41,7 @@ class SourceLog:
 
     ``t_zero_ns``: Unix-epoch ns of t = 0 when the log says (candump, MoTeC Log Date/Time), else None.
     ``frames``: the raw CAN frames of a CAN log (for the session's ``/can/raw``), else empty;
-    ``dbc_paths``: the DBC files that decoded them.
+    ``dbc_paths``: the DBC files that decoded them; ``skipped``: frames or lines left out, by cause.
     """
 
     path: str
@@ -53,6 +53,7 @@ class SourceLog:
     frames: list[can.Message] = field(default_factory=list)
     dbc_paths: tuple[str, ...] = ()
     aliases: dict[str, str] = field(default_factory=dict)
+    skipped: dict[str, int] = field(default_factory=dict)
     ambiguous: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def channel(self, name: str, *, where: str) -> SourceChannel:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -84,10 +84,11 @@ class ImportResult:
     """What ``rig import`` wrote: the session file, the source format, the session rate (Hz), its samples
     from ``t0_s`` (s after the log's time zero), per role where it came from and how it was resampled
     (channel, unit, factor, sign, offset, location, method, ...: the session's ``import.resample``),
-    the warnings and the raw CAN frames copied.
+    the warnings, the raw CAN frames copied and the frames (or lines) skipped, by cause.
 
-    JSON (``rig import`` stdout): ``output``, ``format``, ``rate_hz``, ``samples``, ``t0_s``,
-    ``duration_s``, ``raw_frames``, ``roles``, ``warnings``."""
+    JSON (``rig import --json``): ``output``, ``format``, ``rate_hz``, ``samples``, ``t0_s``,
+    ``duration_s``, ``raw_frames``, ``skipped``, ``roles``, ``warnings``. :meth:`summary`: the same for a
+    reader."""
 
     output: Path
     format: str
@@ -97,6 +98,7 @@ class ImportResult:
     roles: Mapping[str, Mapping[str, Any]]
     warnings: tuple[str, ...] = ()
     raw_frames: int = 0
+    skipped: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -117,10 +119,36 @@ class ImportResult:
                 "t0_s": self.t0_s,
                 "duration_s": self.duration_s,
                 "raw_frames": self.raw_frames,
+                "skipped": self.skipped,
                 "roles": self.roles,
                 "warnings": self.warnings,
             }
         )
+
+
+    def summary(self) -> str:
+        """Lines for a reader: the session, one line per role (channel, source rate, method), the
+        frames skipped by cause."""
+        lines = [
+            f"{self.output}: {self.format}, {self.n_samples} samples at {self.rate_hz:g} Hz from "
+            f"t = {self.t0_s:g} s ({self.duration_s:g} s)",
+            f"roles ({len(self.roles)}):",
+        ]
+        width = max((len(r) for r in self.roles), default=0)
+        for role, info in self.roles.items():
+            rate = info.get("source_rate_hz")
+            cal = info.get("calibration")
+            lines.append(
+                f"  {role:<{width}}  <- {info['channel']} [{info['unit']}]"
+                + (f" {next(iter(cal))}" if cal else "")
+                + (f", {rate:g} Hz" if rate else "")
+                + f", {info.get('method', '?')}"
+            )
+        if self.raw_frames:
+            lines.append(f"CAN frames: {self.raw_frames} copied to /can/raw")
+        skipped = ", ".join(f"{n} {cause}" for cause, n in self.skipped.items())
+        lines.append(f"skipped: {skipped or 'nothing'}")
+        return "\n".join(lines)
 
 
 def _period_s(t: np.ndarray, where: str) -> float:
@@ -351,6 +379,7 @@ def import_log(
         roles=info,
         warnings=tuple(warnings),
         raw_frames=len(log.frames),
+        skipped=dict(log.skipped),
     )
 
 
