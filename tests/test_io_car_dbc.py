@@ -13,6 +13,7 @@ import can
 import cantools
 import numpy as np
 import pytest
+import yaml
 
 from rig.analysis.reader import read_session
 from rig.can.codec import Codec, FrameStats, load_database
@@ -20,6 +21,7 @@ from rig.can.options import add_dbc_arguments
 from rig.cli import main
 from rig.daq.logger import SessionRecorder, read_stats, run_logger
 from rig.errors import ConfigError
+from rig.io.mapping import parse_map
 from rig.io.session import import_log
 
 DBC_TEXT = """VERSION ""
@@ -227,3 +229,40 @@ def test_logger_records_a_cars_own_bus_without_the_rig_dbc(tmp_path: Path, car_d
     assert recorded is not None and recorded["totals"]["frames"] == 40
     assert recorded["wrong_length"]["0x001"]["frames"] == {"5": 7}
     assert db.get_message_by_frame_id(0x100).name == "Shock"
+
+
+def test_table_and_gain_calibrations() -> None:
+    text = (
+        "channels:\n"
+        "  load_fl: {channel: a, unit: N, table: [[0.5, -1000], [2.5, 0], [4.5, 3000]]}\n"
+        "  load_fr: {channel: b, unit: kN, gain: 0.25}\n"
+    )
+    mapping = parse_map(yaml.safe_load(text), path="m.yaml")
+    table = mapping.channels["load_fl"].calibration
+    assert table is not None
+    # piecewise linear through the points, held at the end values
+    np.testing.assert_allclose(table.apply(np.array([0.0, 1.5, 2.5, 3.5, 9.0])), [-1000, -500, 0, 1500, 3000])
+    gain = mapping.channels["load_fr"].calibration
+    assert gain is not None and gain.apply(np.array([8.0]))[0] == 2.0
+    assert mapping.to_json()["channels"]["load_fl"]["calibration"] == {
+        "table": [[0.5, -1000.0], [2.5, 0.0], [4.5, 3000.0]]
+    }
+
+
+@pytest.mark.parametrize(
+    ("spec", "match"),
+    [
+        ("{channel: a, gain: 2}", r"channels\.load_fl: a gain calibration needs 'unit'"),
+        (
+            "{channel: a, unit: N, gain: 2, polynomial: [1, 2]}",
+            r"give one calibration of .*got \['gain', 'polynomial'\]",
+        ),
+        ("{channel: a, unit: N, polynomial: []}", r"load_fl\.polynomial: expected a list"),
+        ("{channel: a, unit: N, table: [[1, 0], [1, 5]]}", r"load_fl\.table: raw values must increase"),
+        ("{channel: a, unit: N, table: [[1, 0]]}", r"load_fl\.table: expected at least two"),
+        ("{channel: a, unit: N, gain: x}", r"load_fl\.gain: expected a number"),
+    ],
+)
+def test_calibration_errors_name_the_key(spec: str, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        parse_map(yaml.safe_load(f"channels:\n  load_fl: {spec}\n"), path="m.yaml")
