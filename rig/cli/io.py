@@ -85,6 +85,7 @@ def cmd_import(args: argparse.Namespace) -> int:
         format_name=args.format,
         car=args.car,
         rate_hz=args.rate_hz,
+        progress=not args.quiet,
     )
     _warn(result.warnings)
     print(json.dumps(result.to_json()) if args.json else result.summary(), flush=True)
@@ -148,4 +149,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
     p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (shown for large logs)")
     p.set_defaults(func=cmd_import)

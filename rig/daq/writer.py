@@ -190,6 +190,28 @@ class SessionWriter:
         if self.flush_interval_s is not None:
             self.maybe_flush()
 
+    def write_records(self, records: Iterable[tuple[int, str | None, bytes]]) -> int:
+        """Many records at once (``rig import``): ``(log_time_ns, message, payload)`` with ``message``
+        None for a ``/can/raw`` record (:func:`raw_frame_json`), each its own sequence number, published
+        at its log time; one flush check at the end. Returns how many were written."""
+        ids: dict[str | None, int] = dict(self._channels)
+        if self._raw is not None:
+            ids[None] = self._raw
+        add = self._writer.add_message
+        sequence = self._sequence
+        try:
+            for log_time_ns, message, payload in records:
+                sequence += 1
+                add(ids[message], log_time_ns, payload, log_time_ns, sequence)
+        except KeyError as err:
+            raise ValueError(f"{self.path}: no channel for {err.args[0]!r}") from None
+        finally:
+            count = sequence - self._sequence
+            self._sequence = sequence
+        if self.flush_interval_s is not None:
+            self.maybe_flush()
+        return count
+
     def maybe_flush(self) -> None:
         """Close the chunk and flush the stream if ``flush_interval_s`` has passed since the last flush."""
         now = self._clock()

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 import can
 import cantools
 import numpy as np
+from tqdm import tqdm
 
 from rig.can.codec import WrongLengths, load_database, record_names
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
@@ -46,7 +47,11 @@ class CanLogFormat(ImportFormat):
         wrong = WrongLengths()
         frames: list[can.Message] = []
         skipped = Counter[str]()
-        for where, msg in self.frames(warnings):
+        source = tqdm(
+            self.frames(warnings), desc=f"reading {self.path.name}", unit="frame",
+            disable=not self.progress, leave=False,
+        )
+        for where, msg in source:
             if msg.is_error_frame or msg.is_remote_frame:
                 skipped["error or remote frame"] += 1
                 continue
@@ -83,6 +88,7 @@ class CanLogFormat(ImportFormat):
                 f"{where}: id 0x{frame_id:X} ({kind}) not in {', '.join(p.name for p in self.dbc)}; "
                 f"{n} frame(s) with this id ignored",
             )
+        source.close()
         skipped["unknown id"] += sum(n for _where, n in unknown.values())
         skipped["wrong length"] += wrong.total
         for kind in ("bad line", "bad record", "truncated"):  # lines and records, counted as warned

@@ -99,10 +99,14 @@ def frame_id_key(name: str) -> str | None:
     return f"0x{frame_id:03X}.{signal}"
 
 
+LARGE_LOG_BYTES = 20_000_000
+"""Logs of at least this size get a progress bar while read (``progress``)."""
+
+
 class ImportFormat(ABC):
     """Base of the import formats. Subclasses set ``name``, ``suffixes``, ``description`` (and
     ``needs_dbc``), implement :meth:`_read` and are named in :data:`FORMATS`; :meth:`sniff` refines a
-    shared suffix."""
+    shared suffix. ``progress`` is true for a large log whose reader asked for a bar."""
 
     name: ClassVar[str]
     suffixes: ClassVar[tuple[str, ...]]
@@ -116,12 +120,14 @@ class ImportFormat(ABC):
         dbc: str | Path | Sequence[str | Path] | None = None,
         strict: bool = True,
         time_column: str | None = None,
+        progress: bool = False,
     ) -> None:
         self.path = Path(path)
         paths = [] if dbc is None else [dbc] if isinstance(dbc, str | Path) else list(dbc)
         self.dbc = tuple(Path(p) for p in paths)
         self.strict = strict
         self.time_column = time_column
+        self.progress = progress and self.path.is_file() and self.path.stat().st_size >= LARGE_LOG_BYTES
 
     @classmethod
     def sniff(cls, head: str) -> bool:

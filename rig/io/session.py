@@ -30,14 +30,16 @@ The method per role is recorded in the session metadata (``import.resample``, JS
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import orjson
 import yaml
+from tqdm import tqdm
 
 from rig.core.protocol import ROLES
 from rig.core.results import jsonable
@@ -52,6 +54,8 @@ if TYPE_CHECKING:
     import can
 
 WRAP = 65536
+PROGRESS_SAMPLES = 100_000
+"""Sessions of at least this many samples get a bar while written (``progress``)."""
 SNAP_TOLERANCE = 0.25
 """Largest distance (in sample periods) of an ``on-grid`` sample from its grid point."""
 
@@ -317,12 +321,15 @@ def import_log(
     format_name: str | None = None,
     car: str | Path | None = None,
     rate_hz: float | None = None,
+    progress: bool = False,
 ) -> ImportResult:
-    """Import one log as a session (module docstring). Raises RigError subclasses; warnings are returned."""
+    """Import one log as a session (module docstring). Raises RigError subclasses; warnings are returned.
+    ``progress``: tqdm bars on stderr for a large log (reading, :data:`rig.io.formats.LARGE_LOG_BYTES`)
+    and for writing a long session."""
     mapping = load_map(map_path)
     cls = format_for(log_path, format_name or mapping.format)
     car_yaml, car_name = _car_attachment(mapping, car)
-    log = cls(log_path, dbc=dbc, strict=strict, time_column=mapping.time_column).read()
+    log = cls(log_path, dbc=dbc, strict=strict, time_column=mapping.time_column, progress=progress).read()
     series, info = _si_series(log, mapping)
     uni = to_uniform(
         series,
@@ -368,7 +375,13 @@ def import_log(
         "import.warnings": json.dumps(warnings),
     }
     write_uniform(
-        output, uni, t_zero_ns=t_zero_ns, metadata=metadata, attachments=attachments, frames=log.frames
+        output,
+        uni,
+        t_zero_ns=t_zero_ns,
+        metadata=metadata,
+        attachments=attachments,
+        frames=log.frames,
+        progress=progress and uni.n >= PROGRESS_SAMPLES,
     )
     return ImportResult(
         output=Path(output),
@@ -391,10 +404,12 @@ def write_uniform(
     metadata: Mapping[str, str],
     attachments: Mapping[str, bytes],
     frames: Sequence[can.Message] = (),
+    progress: bool = False,
 ) -> Path:
     """Write role signals on their grid as a session (module docstring layout): each role into the
     decoded channel of its rig message (:data:`ROLE_SIGNALS`), one record per grid sample at
-    ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them."""
+    ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them,
+    in one batch through :meth:`SessionWriter.write_records` (a tqdm bar with ``progress``)."""
     groups: dict[str, dict[str, str]] = {}
     for role in uni.values:
         msg, sig = ROLE_SIGNALS[role]
@@ -412,7 +427,6 @@ def write_uniform(
         msg: [(sig, uni.values[role].tolist()) for sig, role in sig_roles.items()]
         for msg, sig_roles in groups.items()
     }
-    raw_times = [round(m.timestamp * 1e9) for m in frames]
     stats = {
         "messages": {msg: {"frames": uni.n, "lost": 0, "corrupt": 0} for msg in groups},
         "unknown": {},
@@ -426,20 +440,35 @@ def write_uniform(
         raw=bool(frames),
         attach_time_ns=t_zero_ns,
     ) as writer:
-        j = 0
-        for k in range(uni.n):
-            t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
-            while j < len(frames) and raw_times[j] <= t_ns:
-                writer.write(raw_times[j], raw=_raw_json(frames[j]))
-                j += 1
-            for msg, cols in columns.items():
-                row = {sig: col[k] for sig, col in cols}
-                row["SampleIdx"] = (uni.k0 + k) % WRAP
-                writer.write(t_ns, message=msg, values=json.dumps(row).encode())
-        for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
-            writer.write(t_raw, raw=_raw_json(frame))
+        writer.write_records(_records(uni, columns, frames, t_zero_ns=t_zero_ns, progress=progress))
         writer.close(stats)
     return Path(path)
+
+
+def _records(
+    uni: Uniform,
+    columns: Mapping[str, list[tuple[str, list[float]]]],
+    frames: Sequence[can.Message],
+    *,
+    t_zero_ns: int,
+    progress: bool,
+) -> Iterator[tuple[int, str | None, bytes]]:
+    """The session's records in time order: per grid sample one row per message, the raw frames among
+    them (a frame at a sample's time before its rows)."""
+    raw_times = [round(m.timestamp * 1e9) for m in frames]
+    j = 0
+    for k in tqdm(range(uni.n), desc="writing", unit="sample", disable=not progress, leave=False):
+        t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
+        while j < len(frames) and raw_times[j] <= t_ns:
+            yield raw_times[j], None, _raw_json(frames[j])
+            j += 1
+        index = (uni.k0 + k) % WRAP
+        for msg, cols in columns.items():
+            row = {sig: col[k] for sig, col in cols}
+            row["SampleIdx"] = index
+            yield t_ns, msg, orjson.dumps(row)
+    for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
+        yield t_raw, None, _raw_json(frame)
 
 
 def _raw_json(msg: can.Message) -> bytes:
