@@ -40,6 +40,7 @@ class CanLogFormat(ImportFormat):
             (m.frame_id, m.is_extended_frame): name
             for m, name in zip(db.messages, record_names(db.messages), strict=True)
         }
+        signal_keys = {k: {s.name: f"{prefix[k]}.{s.name}" for s in m.signals} for k, m in by_id.items()}
         warnings = Warnings()
         times: dict[str, list[float]] = {}
         values: dict[str, list[float]] = {}
@@ -48,17 +49,21 @@ class CanLogFormat(ImportFormat):
         frames: list[can.Message] = []
         skipped = Counter[str]()
         source = tqdm(
-            self.frames(warnings), desc=f"reading {self.path.name}", unit="frame",
-            disable=not self.progress, leave=False,
+            self.frames(warnings),
+            desc=f"reading {self.path.name}",
+            unit="frame",
+            disable=not self.progress,
+            leave=False,
         )
         for where, msg in source:
             if msg.is_error_frame or msg.is_remote_frame:
                 skipped["error or remote frame"] += 1
                 continue
             frames.append(msg)
-            message = by_id.get((msg.arbitration_id, msg.is_extended_id))
+            ident = (msg.arbitration_id, msg.is_extended_id)
+            message = by_id.get(ident)
             if message is None:
-                unknown.setdefault((msg.arbitration_id, msg.is_extended_id), [where, 0])[1] += 1
+                unknown.setdefault(ident, [where, 0])[1] += 1
                 continue
             if len(msg.data) != message.length:
                 if where.endswith(LAST_LINE):
@@ -71,16 +76,19 @@ class CanLogFormat(ImportFormat):
                 wrong.add(msg.arbitration_id, message.name, len(msg.data), message.length)
                 continue
             try:
-                decoded = message.decode(bytes(msg.data), decode_choices=False, scaling=True)
+                decoded = message.decode_simple(msg.data, decode_choices=False, scaling=True)
             except (cantools.database.DecodeError, ValueError, KeyError) as err:
                 warnings.add("decode", f"{where}: {message.name}: cannot decode ({err}); frame skipped")
                 skipped["cannot decode"] += 1
                 continue
-            head = prefix[(msg.arbitration_id, msg.is_extended_id)]
+            keys = signal_keys[ident]
+            stamp = msg.timestamp
             for sig, value in decoded.items():
-                key = f"{head}.{sig}"
-                times.setdefault(key, []).append(msg.timestamp)
-                values.setdefault(key, []).append(float(value))
+                key = keys[sig]
+                if key not in times:
+                    times[key], values[key] = [], []
+                times[key].append(stamp)
+                values[key].append(value)
         for (frame_id, extended), (where, n) in unknown.items():
             kind = "extended" if extended else "standard"
             warnings.add(
