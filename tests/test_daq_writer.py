@@ -134,3 +134,27 @@ def test_flush_interval_bounds_what_a_crash_loses(tmp_path: Path) -> None:
         writer.close()
         assert _messages_of_a_cut_copy(path) == 298
         writer.close()  # a second close does nothing
+
+
+def test_write_records_is_the_batch_form_of_write(tmp_path: Path) -> None:
+    """One batch of records: the same channels, times, payloads and one sequence number each, in order."""
+    path = tmp_path / "batch.mcap"
+    raw = raw_frame_json(0x207, bytes(8))
+    rows = [json.dumps({"LoadFL": float(i), "SampleIdx": i}).encode() for i in range(3)]
+    records = [(T0_NS, None, raw), *((T0_NS + i * 5_000_000, "CarLoadF", r) for i, r in enumerate(rows))]
+    with SessionWriter(path, channels=[LOAD], metadata={"car_name": "x"}, attach_time_ns=T0_NS) as writer:
+        assert writer.write_records(records) == 4
+        with pytest.raises(ValueError, match=r"no channel for 'Nope'"):
+            writer.write_records([(T0_NS, "Nope", b"{}")])
+    with path.open("rb") as fh:
+        got = [
+            (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _s, c, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
+    assert got == [
+        (fmt.TOPIC_RAW, T0_NS, T0_NS, 1, raw),
+        *(
+            (fmt.decoded_topic("CarLoadF"), T0_NS + i * 5_000_000, T0_NS + i * 5_000_000, i + 2, r)
+            for i, r in enumerate(rows)
+        ),
+    ]
