@@ -1,6 +1,8 @@
 """``rig replay LOG`` (a CAN log onto a bus), ``rig import LOG --map MAP -o SESSION.mcap``: rig.io wrappers.
 
-Both print one JSON summary on stdout; progress, warnings and a one-line summary go to stderr.
+``rig replay`` prints one JSON summary on stdout; ``rig import`` a summary for a reader (roles, rates,
+duration, frames skipped by cause), or one JSON object with ``--json``. Progress, warnings and a one-line
+summary go to stderr.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from rig.io.frames import Warnings
     from rig.io.replay import load_frames, parse_ids, replay, write_log
 
-    db = load_database(args.dbc) if args.dbc else None
+    db = load_database(args.dbc, strict=args.strict) if args.dbc else None
     ids = parse_ids(args.filter, db) if args.filter else None
     warnings = Warnings()
     frames = load_frames(args.log, ids=ids, start_s=args.start, stop_s=args.stop, warnings=warnings)
@@ -79,12 +81,14 @@ def cmd_import(args: argparse.Namespace) -> int:
         map_path=args.map,
         output=args.output,
         dbc=args.dbc,
+        strict=args.strict,
         format_name=args.format,
         car=args.car,
         rate_hz=args.rate_hz,
+        progress=not args.quiet,
     )
     _warn(result.warnings)
-    print(json.dumps(result.to_json()), flush=True)
+    print(json.dumps(result.to_json()) if args.json else result.summary(), flush=True)
     print(
         f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
         f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "
@@ -95,19 +99,13 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from rig.can.options import add_bus_arguments
+    from rig.can.options import add_bus_arguments, add_dbc_arguments
 
     p = subparsers.add_parser("replay", help="play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus")
     p.add_argument(
         "log", help="log file: .log (candump) .asc .blf .csv .trc (python-can) or .mcap (rig session)"
     )
-    p.add_argument(
-        "--dbc",
-        action="append",
-        default=None,
-        metavar="FILE",
-        help="DBC file(s), for message names in --filter",
-    )
+    add_dbc_arguments(p, help="DBC file(s), for message names in --filter")
     p.add_argument(
         "--speed", type=float, default=1.0, help="playback speed factor (default 1: recorded pace)"
     )
@@ -142,7 +140,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("log", help="log file (.log .asc .blf .trc .csv)")
     p.add_argument("--map", required=True, metavar="MAP.yaml", help="channel -> role map (configs/maps/...)")
     p.add_argument("-o", "--output", required=True, metavar="SESSION.mcap", help="session file to write")
-    p.add_argument("--dbc", default=None, metavar="CAR.dbc", help="the car's DBC (CAN logs)")
+    add_dbc_arguments(p, help="the car's DBC file(s) (CAN logs)")
     p.add_argument(
         "--format",
         default=None,
@@ -150,4 +148,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
     p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (shown for large logs)")
     p.set_defaults(func=cmd_import)

@@ -30,14 +30,16 @@ The method per role is recorded in the session metadata (``import.resample``, JS
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import orjson
 import yaml
+from tqdm import tqdm
 
 from rig.core.protocol import ROLES
 from rig.core.results import jsonable
@@ -52,6 +54,8 @@ if TYPE_CHECKING:
     import can
 
 WRAP = 65536
+PROGRESS_SAMPLES = 100_000
+"""Sessions of at least this many samples get a bar while written (``progress``)."""
 SNAP_TOLERANCE = 0.25
 """Largest distance (in sample periods) of an ``on-grid`` sample from its grid point."""
 
@@ -84,10 +88,11 @@ class ImportResult:
     """What ``rig import`` wrote: the session file, the source format, the session rate (Hz), its samples
     from ``t0_s`` (s after the log's time zero), per role where it came from and how it was resampled
     (channel, unit, factor, sign, offset, location, method, ...: the session's ``import.resample``),
-    the warnings and the raw CAN frames copied.
+    the warnings, the raw CAN frames copied and the frames (or lines) skipped, by cause.
 
-    JSON (``rig import`` stdout): ``output``, ``format``, ``rate_hz``, ``samples``, ``t0_s``,
-    ``duration_s``, ``raw_frames``, ``roles``, ``warnings``."""
+    JSON (``rig import --json``): ``output``, ``format``, ``rate_hz``, ``samples``, ``t0_s``,
+    ``duration_s``, ``raw_frames``, ``skipped``, ``roles``, ``warnings``. :meth:`summary`: the same for a
+    reader."""
 
     output: Path
     format: str
@@ -97,6 +102,7 @@ class ImportResult:
     roles: Mapping[str, Mapping[str, Any]]
     warnings: tuple[str, ...] = ()
     raw_frames: int = 0
+    skipped: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -117,10 +123,36 @@ class ImportResult:
                 "t0_s": self.t0_s,
                 "duration_s": self.duration_s,
                 "raw_frames": self.raw_frames,
+                "skipped": self.skipped,
                 "roles": self.roles,
                 "warnings": self.warnings,
             }
         )
+
+
+    def summary(self) -> str:
+        """Lines for a reader: the session, one line per role (channel, source rate, method), the
+        frames skipped by cause."""
+        lines = [
+            f"{self.output}: {self.format}, {self.n_samples} samples at {self.rate_hz:g} Hz from "
+            f"t = {self.t0_s:g} s ({self.duration_s:g} s)",
+            f"roles ({len(self.roles)}):",
+        ]
+        width = max((len(r) for r in self.roles), default=0)
+        for role, info in self.roles.items():
+            rate = info.get("source_rate_hz")
+            cal = info.get("calibration")
+            lines.append(
+                f"  {role:<{width}}  <- {info['channel']} [{info['unit']}]"
+                + (f" {next(iter(cal))}" if cal else "")
+                + (f", {rate:g} Hz" if rate else "")
+                + f", {info.get('method', '?')}"
+            )
+        if self.raw_frames:
+            lines.append(f"CAN frames: {self.raw_frames} copied to /can/raw")
+        skipped = ", ".join(f"{n} {cause}" for cause, n in self.skipped.items())
+        lines.append(f"skipped: {skipped or 'nothing'}")
+        return "\n".join(lines)
 
 
 def _period_s(t: np.ndarray, where: str) -> float:
@@ -236,14 +268,16 @@ def _si_series(
                 f"(needs a {role_quantity(role).replace('_', ' ')}, e.g. {SI_UNIT[role_quantity(role)]})"
             )
         factor = si_factor(unit, role, where=f"{where} ({ch.name})")
-        if spec.unit is not None and ch.unit and not same_unit(spec.unit, ch.unit):
+        cal = spec.calibration
+        if cal is None and spec.unit is not None and ch.unit and not same_unit(spec.unit, ch.unit):
             raise ConfigError(
                 f"{where}: MAP unit {spec.unit!r} disagrees with {log.path}'s unit {ch.unit!r} "
                 f"for {ch.name!r}"
             )
         if ch.t_s.size < 2:
             raise SessionReadError(f"{where}: channel {ch.name!r} has {ch.t_s.size} sample(s) in {log.path}")
-        series[role] = (ch.t_s, spec.sign * (ch.values - spec.offset) * factor)
+        value = ch.values if cal is None else cal.apply(ch.values)
+        series[role] = (ch.t_s, spec.sign * (value - spec.offset) * factor)
         info[role] = {
             "channel": ch.name,
             "unit": unit,
@@ -251,6 +285,8 @@ def _si_series(
             "sign": spec.sign,
             "offset": spec.offset,
             "location": list(spec.location) if spec.location else None,
+            "calibration": cal.to_json() if cal else None,
+            "source_unit": ch.unit,
         }
     return series, info
 
@@ -280,16 +316,20 @@ def import_log(
     *,
     map_path: str | Path,
     output: str | Path,
-    dbc: str | Path | None = None,
+    dbc: str | Path | Sequence[str | Path] | None = None,
+    strict: bool = True,
     format_name: str | None = None,
     car: str | Path | None = None,
     rate_hz: float | None = None,
+    progress: bool = False,
 ) -> ImportResult:
-    """Import one log as a session (module docstring). Raises RigError subclasses; warnings are returned."""
+    """Import one log as a session (module docstring). Raises RigError subclasses; warnings are returned.
+    ``progress``: tqdm bars on stderr for a large log (reading, :data:`rig.io.formats.LARGE_LOG_BYTES`)
+    and for writing a long session."""
     mapping = load_map(map_path)
     cls = format_for(log_path, format_name or mapping.format)
     car_yaml, car_name = _car_attachment(mapping, car)
-    log = cls(log_path, dbc=dbc, time_column=mapping.time_column).read()
+    log = cls(log_path, dbc=dbc, strict=strict, time_column=mapping.time_column, progress=progress).read()
     series, info = _si_series(log, mapping)
     uni = to_uniform(
         series,
@@ -314,13 +354,13 @@ def import_log(
     attachments = {"map.yaml": mapping.text.encode()}
     if car_yaml is not None:
         attachments[fmt.ATTACH_CAR] = car_yaml
-    if log.dbc_path is not None:
-        attachments[Path(log.dbc_path).name] = Path(log.dbc_path).read_bytes()
+    for dbc_path in log.dbc_paths:
+        attachments[Path(dbc_path).name] = Path(dbc_path).read_bytes()
     metadata = {
         **session_metadata(
             car_name=car_name,
             plan_name=f"import:{Path(log_path).stem}",
-            dbc_name=Path(log.dbc_path).name if log.dbc_path else "",
+            dbc_name=",".join(Path(p).name for p in log.dbc_paths),
             source=f"rig import ({log.format})",
             start_ns=t_zero_ns,
         ),
@@ -335,7 +375,13 @@ def import_log(
         "import.warnings": json.dumps(warnings),
     }
     write_uniform(
-        output, uni, t_zero_ns=t_zero_ns, metadata=metadata, attachments=attachments, frames=log.frames
+        output,
+        uni,
+        t_zero_ns=t_zero_ns,
+        metadata=metadata,
+        attachments=attachments,
+        frames=log.frames,
+        progress=progress and uni.n >= PROGRESS_SAMPLES,
     )
     return ImportResult(
         output=Path(output),
@@ -346,6 +392,7 @@ def import_log(
         roles=info,
         warnings=tuple(warnings),
         raw_frames=len(log.frames),
+        skipped=dict(log.skipped),
     )
 
 
@@ -357,10 +404,12 @@ def write_uniform(
     metadata: Mapping[str, str],
     attachments: Mapping[str, bytes],
     frames: Sequence[can.Message] = (),
+    progress: bool = False,
 ) -> Path:
     """Write role signals on their grid as a session (module docstring layout): each role into the
     decoded channel of its rig message (:data:`ROLE_SIGNALS`), one record per grid sample at
-    ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them."""
+    ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them,
+    in one batch through :meth:`SessionWriter.write_records` (a tqdm bar with ``progress``)."""
     groups: dict[str, dict[str, str]] = {}
     for role in uni.values:
         msg, sig = ROLE_SIGNALS[role]
@@ -378,7 +427,6 @@ def write_uniform(
         msg: [(sig, uni.values[role].tolist()) for sig, role in sig_roles.items()]
         for msg, sig_roles in groups.items()
     }
-    raw_times = [round(m.timestamp * 1e9) for m in frames]
     stats = {
         "messages": {msg: {"frames": uni.n, "lost": 0, "corrupt": 0} for msg in groups},
         "unknown": {},
@@ -392,20 +440,35 @@ def write_uniform(
         raw=bool(frames),
         attach_time_ns=t_zero_ns,
     ) as writer:
-        j = 0
-        for k in range(uni.n):
-            t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
-            while j < len(frames) and raw_times[j] <= t_ns:
-                writer.write(raw_times[j], raw=_raw_json(frames[j]))
-                j += 1
-            for msg, cols in columns.items():
-                row = {sig: col[k] for sig, col in cols}
-                row["SampleIdx"] = (uni.k0 + k) % WRAP
-                writer.write(t_ns, message=msg, values=json.dumps(row).encode())
-        for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
-            writer.write(t_raw, raw=_raw_json(frame))
+        writer.write_records(_records(uni, columns, frames, t_zero_ns=t_zero_ns, progress=progress))
         writer.close(stats)
     return Path(path)
+
+
+def _records(
+    uni: Uniform,
+    columns: Mapping[str, list[tuple[str, list[float]]]],
+    frames: Sequence[can.Message],
+    *,
+    t_zero_ns: int,
+    progress: bool,
+) -> Iterator[tuple[int, str | None, bytes]]:
+    """The session's records in time order: per grid sample one row per message, the raw frames among
+    them (a frame at a sample's time before its rows)."""
+    raw_times = [round(m.timestamp * 1e9) for m in frames]
+    j = 0
+    for k in tqdm(range(uni.n), desc="writing", unit="sample", disable=not progress, leave=False):
+        t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
+        while j < len(frames) and raw_times[j] <= t_ns:
+            yield raw_times[j], None, _raw_json(frames[j])
+            j += 1
+        index = (uni.k0 + k) % WRAP
+        for msg, cols in columns.items():
+            row = {sig: col[k] for sig, col in cols}
+            row["SampleIdx"] = index
+            yield t_ns, msg, orjson.dumps(row)
+    for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
+        yield t_raw, None, _raw_json(frame)
 
 
 def _raw_json(msg: can.Message) -> bytes:
