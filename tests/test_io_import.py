@@ -250,7 +250,9 @@ def test_format_registry_and_sniffing(tmp_path: Path, monkeypatch: pytest.Monkey
     assert format_for(plain).name == "csv"
     assert format_for(tmp_path / "x.asc").name == "python-can"
     with pytest.raises(
-        ConfigError, match=r"^unknown import format 'aim'; valid formats: candump, motec, python-can, csv$"
+        ConfigError,
+        match=r"^unknown import format 'aim'; valid formats: candump, motec, python-can, csv, lvm, tdms, "
+        r"mdf$",
     ):
         format_for(tmp_path / "run.csv", "aim")
     with pytest.raises(ConfigError, match=r"no import format for suffix '\.xrk'"):

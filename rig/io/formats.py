@@ -113,6 +113,9 @@ FORMATS.add_lazy("candump", "rig.io.canlog", "CandumpFormat")
 FORMATS.add_lazy("motec", "rig.io.csvlog", "MotecCsvFormat")
 FORMATS.add_lazy("python-can", "rig.io.canlog", "PythonCanFormat")
 FORMATS.add_lazy("csv", "rig.io.csvlog", "PlainCsvFormat")
+FORMATS.add_lazy("lvm", "rig.io.lvm", "LvmFormat")
+FORMATS.add_lazy("tdms", "rig.io.tdms", "TdmsFormat")
+FORMATS.add_lazy("mdf", "rig.io.mdf", "MdfFormat")
 
 
 def format_for(path: str | Path, name: str | None = None) -> type[ImportFormat]:
