@@ -46,6 +46,12 @@ Fits, each on the free responses that follow the events:
   two road profiles and the ratios carry wheelbase-filter zeros (heave at ``f = v / 2L``, 3.9 Hz at
   12 m/s for a 1.53 m wheelbase) over the body modes.
 
+Displacement sensors (``disp_sprung_<c>``, ``disp_unsprung_<c>``: a lab drop test with LVDTs) give the
+accelerations where no accelerometer of that point is logged (:func:`derived_accelerations`): a zero-phase
+4-pole Butterworth low-pass at ``derive_cutoff_fraction`` of the sample rate, then the central difference
+twice. Both are linear and time-invariant, so a free response ``sum r_k exp(lambda_k t)`` stays one with
+the same poles (only the residues change), and the ERA below sees the displacements' modes.
+
 Where to look (:func:`search_plan`) follows from the nominal model's modes: the hop and body bands
 reach ``BAND_MARGIN`` beyond the model's wheel (wheel hop, chassis twist) and body (heave, pitch, roll)
 modes and meet at the geometric mean of the highest body and the lowest wheel mode; an ERA window is
@@ -210,6 +216,40 @@ class OutputOnlyOptions:
     stable_fraction: float = 0.6
     min_share: float = 0.05
     max_fs_fraction: float = 0.15
+    derive_cutoff_fraction: float = 0.2
+
+
+def derive_acceleration(x: np.ndarray, fs_hz: float, *, cutoff_hz: float) -> np.ndarray:
+    """Acceleration (m/s^2) of a displacement ``x`` (m, time last): ``sosfiltfilt`` of a 4-pole Butterworth
+    low-pass at ``cutoff_hz`` (|B|^2, zero phase), then ``np.gradient`` twice; in the interior the whole
+    response is ``H(w) = -|B(w)|^2 (sin(w dt) / dt)^2`` (-w^2 at low frequency: 0.86 w^2 at 0.15 fs)."""
+    sos = signal.butter(4, cutoff_hz, btype="lowpass", fs=fs_hz, output="sos")
+    dt = 1.0 / fs_hz
+    return np.gradient(np.gradient(signal.sosfiltfilt(sos, x, axis=-1), dt, axis=-1), dt, axis=-1)
+
+
+def derived_accelerations(
+    session: Session, options: OutputOnlyOptions | None = None
+) -> tuple[Session, list[str]]:
+    """The session with ``acc_sprung_<c>`` / ``acc_unsprung_<c>`` derived from ``disp_sprung_<c>`` /
+    ``disp_unsprung_<c>`` where the accelerometer role is missing (:func:`derive_acceleration`, cutoff
+    ``derive_cutoff_fraction`` of the displacement's rate), and the roles derived."""
+    o = options or OutputOnlyOptions()
+    channels = dict(session.channels)
+    made = []
+    for kind in ("sprung", "unsprung"):
+        for c in CORNERS:
+            disp, acc = f"disp_{kind}_{c}", f"acc_{kind}_{c}"
+            if disp not in channels or acc in channels:
+                continue
+            ch = channels[disp]
+            fs_hz = 1.0 / ch.dt_s
+            values = derive_acceleration(ch.values, fs_hz, cutoff_hz=o.derive_cutoff_fraction * fs_hz)
+            channels[acc] = dataclasses.replace(ch, role=acc, values=values)
+            made.append(acc)
+    if not made:
+        return session, []
+    return dataclasses.replace(session, channels=channels), made
 
 
 @dataclass(frozen=True)
@@ -826,11 +866,12 @@ def analyse_output_only(
     kind the channels observe (:func:`model_for`), else ``model``; the search plan is its modes'."""
     from rig.analysis.pipeline import Analysis
 
+    session, derived = derived_accelerations(session, options)
     wheels = any(r.startswith("acc_unsprung_") for r in session.channels)
     if not wheels and not (car is not None and not car.front.has_wheel):
         raise ConfigError(
             f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>) and no "
-            f"acc_unsprung_<c> for an output-only analysis; have {sorted(session.channels)}"
+            f"acc_unsprung_<c> or disp_unsprung_<c> for an output-only analysis; have {sorted(session.channels)}"
         )
     theory: list[Mode] = []
     try:
@@ -843,6 +884,13 @@ def analyse_output_only(
     notes.insert(
         0, "no input channels (car log): output-only analysis (rig/analysis/output_only.py), no FRFs"
     )
+    if derived:
+        o = options or OutputOnlyOptions()
+        notes.insert(
+            1,
+            f"accelerations derived from the displacements: {', '.join(derived)} (zero-phase 4-pole "
+            f"Butterworth low-pass at {o.derive_cutoff_fraction:g} fs, central difference twice)",
+        )
     res = identify(session, search_plan(theory, options=options), options)
     table, extra = output_only_table(res, theory)
     notes.extend(extra)

@@ -93,6 +93,21 @@ SENSOR_MESSAGES: dict[str, tuple[str, ...]] = {
 }
 """Sensor message -> its data signals (header signals excluded), for both shipped databases."""
 
+DISPLACEMENT_KINDS = ("sprung", "unsprung", "road")
+DISPLACEMENT_MESSAGES: dict[str, tuple[str, ...]] = {
+    f"LabDisp{kind.capitalize()}": tuple(f"Disp{kind.capitalize()}{c.upper()}" for c in CORNERS)
+    for kind in DISPLACEMENT_KINDS
+}
+"""Lab displacement sensors (LVDT, laser, string pot) per corner: the body above the wheel
+(``disp_sprung_<c>``), the wheel (``disp_unsprung_<c>``) and the road or wheelpan under it
+(``disp_road_<c>``); m, positive up. No rig DBC carries them: they reach a session through ``rig import``
+only, in these decoded channels."""
+DISPLACEMENT_ROLES: dict[tuple[str, str], str] = {
+    (msg, sig): f"disp_{kind}_{c}"
+    for kind, (msg, sigs) in zip(DISPLACEMENT_KINDS, DISPLACEMENT_MESSAGES.items(), strict=True)
+    for sig, c in zip(sigs, CORNERS, strict=True)
+}
+
 COMMAND_MESSAGES: dict[str, tuple[str, ...]] = {
     **dict.fromkeys(WHEELPAN_COMMANDS, ("Position", "Velocity")),
     AERO_COMMAND: AERO_SIGNALS,
@@ -115,8 +130,10 @@ ROLES: dict[tuple[str, str], str] = {
     **{(msg, sig): SIGNAL_ROLES[sig] for msg, sigs in SENSOR_MESSAGES.items() for sig in sigs},
     **{(msg, "Position"): f"cmd_wheelpan_{c}" for msg, c in zip(WHEELPAN_COMMANDS, CORNERS, strict=True)},
     **aero_roles(),
+    **DISPLACEMENT_ROLES,
 }
-"""(message, signal) -> role for every data signal of both shipped databases (default actuators)."""
+"""(message, signal) -> role for every data signal of both shipped databases (default actuators), and
+the lab displacement roles (:data:`DISPLACEMENT_ROLES`)."""
 
 VELOCITY_FEEDFORWARD: dict[tuple[str, str], str] = {
     (msg, "Velocity"): f"vr_{c}" for msg, c in zip(WHEELPAN_COMMANDS, CORNERS, strict=True)

@@ -42,6 +42,7 @@ ROLE_QUANTITIES = (
     ("gyro_", "angular_rate"),
     ("load_", "force"),
     ("damper_", "length"),
+    ("disp_", "length"),
     ("wheelpan_", "length"),
     ("cmd_wheelpan_", "length"),
     ("cmd_aero_", "force"),
