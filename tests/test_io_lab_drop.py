@@ -79,7 +79,7 @@ def test_displacement_roles_are_accepted_in_maps_with_length_units(tmp_path: Pat
     assert mapping.channels["disp_sprung_fl"].unit == "g"
     from rig.io.units import si_factor
 
-    with pytest.raises(ConfigError, match=r"unit 'g' measures acceleration; role disp_sprung_fl needs length"):
+    with pytest.raises(ConfigError, match=r"unit 'g' measures acceleration; role disp_sprung_fl needs len"):
         si_factor("g", "disp_sprung_fl", where="x")
 
 
@@ -100,5 +100,18 @@ def test_modal_of_a_displacement_only_drop_gives_heave_roll_and_hop_within_3_per
     for r in hops:
         fn = r["fn_measured_hz"][0]
         assert min(abs(fn / f - 1) for f in hop_truth) < 0.03, (r["mode"], fn, hop_truth)
-    notes = " ".join(out.get("notes", []))
-    assert "road" not in notes
+    assert out["output_only"]["drop_events_s"] == pytest.approx([0.5], abs=0.02)
+    poles = out["output_only"]["drop_hop_poles"] + out["output_only"]["drop_body_poles"]
+    assert any(abs(p["fn_hz"] / truth["heave"]["fn_hz"] - 1) < 0.03 for p in poles)
+    notes = " ".join(out["notes"])
+    assert "drops" in notes and "road" not in notes and "wheelbase" not in notes
+
+
+def test_event_time_given_by_the_user(session: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Events at the times the user gives (the largest response near each), not the detected one only."""
+    assert main(["modal", str(session), "--json", "--event-time", "0.51", "--event-time", "2.5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    events = out["output_only"]["drop_events_s"]
+    assert len(events) == 2 and events[0] == pytest.approx(0.5, abs=0.02) and 2.45 <= events[1] <= 2.75
+    assert main(["modal", str(session), "--event-time", "9.5"]) == 2
+    assert "--event-time 9.5 s is outside the data (0 .. 3.9998 s)" in capsys.readouterr().err

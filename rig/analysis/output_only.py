@@ -217,6 +217,7 @@ class OutputOnlyOptions:
     min_share: float = 0.05
     max_fs_fraction: float = 0.15
     derive_cutoff_fraction: float = 0.2
+    event_times_s: tuple[float, ...] = ()
 
 
 def derive_acceleration(x: np.ndarray, fs_hz: float, *, cutoff_hz: float) -> np.ndarray:
@@ -374,6 +375,22 @@ def merged_events(groups: Sequence[np.ndarray], fs_hz: float, options: OutputOnl
     return out
 
 
+def given_events(x: np.ndarray, fs_hz: float, *, t0_s: float, options: OutputOnlyOptions) -> list[int]:
+    """The events the user named (``event_times_s``, s on the session clock): each the index of the
+    largest response (any channel of ``x``, channels x time) within ``dominance_window_s`` of its time;
+    ConfigError for a time outside the data."""
+    out = []
+    for t in options.event_times_s:
+        k = round((t - t0_s) * fs_hz)
+        if not 0 <= k < x.shape[-1]:
+            span = f"{t0_s:g} .. {t0_s + (x.shape[-1] - 1) / fs_hz:g} s"
+            raise ConfigError(f"--event-time {t:g} s is outside the data ({span})")
+        a = max(0, k + round(options.dominance_window_s[0] * fs_hz))
+        b = max(a + 1, k + round(options.dominance_window_s[1] * fs_hz))
+        out.append(a + int(np.argmax(np.abs(x[:, a:b]).max(axis=0))))
+    return out
+
+
 def classify_events(
     responses: dict[str, np.ndarray],
     fs_hz: float,
@@ -386,7 +403,8 @@ def classify_events(
 ) -> Events:
     """Split the events of ``responses`` (point -> acceleration; the wheels' when ``wheels``, else the
     body's: then every event is a drop) and of ``body`` (the body's accelerations, channels x time: a
-    body released from a lift barely moves the wheels) into hammer blows (one of several wheels
+    body released from a lift barely moves the wheels), or at the ``event_times_s`` the user gave
+    (:func:`given_events`), into hammer blows (one of several wheels
     dominant: the struck-wheel rule), road events (the rear axle replays the front's response
     ``drop_max_lag_s`` or more later, within half ``min_separation_s`` of the event, with a correlation
     of at least ``replay_min_corr`` in the hop band ``band_hz``: :func:`replay`) and drops (module
@@ -401,7 +419,7 @@ def classify_events(
     blows, drops, road = [], [], []
     lo_n, hi_n = (round(s * fs_hz) for s in o.dominance_window_s)
     half = round(o.min_separation_s * fs_hz / 2)
-    for p in merged_events([x, *extra], fs_hz, o):
+    for p in given_events(x, fs_hz, t0_s=t0_s, options=o) or merged_events([x, *extra], fs_hz, o):
         a = max(0, p + lo_n)
         seg = np.abs(x[:, a : p + hi_n])
         peaks = seg.max(axis=-1)
@@ -871,7 +889,8 @@ def analyse_output_only(
     if not wheels and not (car is not None and not car.front.has_wheel):
         raise ConfigError(
             f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>) and no "
-            f"acc_unsprung_<c> or disp_unsprung_<c> for an output-only analysis; have {sorted(session.channels)}"
+            f"acc_unsprung_<c> or disp_unsprung_<c> for an output-only analysis; "
+            f"have {sorted(session.channels)}"
         )
     theory: list[Mode] = []
     try:

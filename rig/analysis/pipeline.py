@@ -66,7 +66,8 @@ MODAL_FRFS = ("heave", "pitch", "roll", *(f"unsprung_{c}" for c in CORNERS))
 @dataclass(frozen=True, kw_only=True)
 class ProcessOptions:
     """Options of the session analysis (keyword-only). ``reference``: input role or ``auto``;
-    ``car_path``: nominal car file overriding the session's ``car.yaml`` attachment."""
+    ``car_path``: nominal car file overriding the session's ``car.yaml`` attachment; ``event_times_s``:
+    the drops or blows of a log without inputs, when the user knows them (else they are detected)."""
 
     frf: FrfOptions = field(default_factory=FrfOptions)
     damping_form: str = "viscous"
@@ -75,6 +76,7 @@ class ProcessOptions:
     allow_truncated: bool = False
     plots: bool = True
     exports: bool = True
+    event_times_s: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -223,10 +225,15 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     geometry = body_geometry(car) if car is not None else None
     inputs = _inputs(session)
     if not inputs:
-        from rig.analysis.output_only import analyse_output_only
+        from rig.analysis.output_only import OutputOnlyOptions, analyse_output_only
 
         return analyse_output_only(
-            session, car=car, model=model, notes=notes, band_hz=(fo.f_min_hz, fo.f_max_hz)
+            session,
+            car=car,
+            model=model,
+            notes=notes,
+            band_hz=(fo.f_min_hz, fo.f_max_hz),
+            options=OutputOnlyOptions(event_times_s=opts.event_times_s),
         )
     moving = {
         r: m for r, m in inputs.items() if np.ptp(session.channels[r].values) > 0 or r == opts.reference

@@ -112,16 +112,22 @@ def _cell(values: Sequence[float], digits: int) -> str:
     return "/".join(f"{v:.{digits}f}" for v in values if _finite(v)) or "-"
 
 
+MODAL_JSON = (
+    "modal_table", "theory_modes", "circle_fits", "half_power", "decay_fits", "output_only", "notes"
+)
+"""The summary.json keys ``rig modal --json`` prints: the table, identified poles and fits, the notes."""
+
+
 def cmd_modal(args: argparse.Namespace) -> int:
     session = _read(args)
     from rig.analysis.pipeline import analyse_session
 
-    summary = analyse_session(session, _options(args, plots=False, exports=False)).summary
+    opts = _options(args, plots=False, exports=False, event_times_s=tuple(args.event_time))
+    summary = analyse_session(session, opts).summary
     _warn_truncated(summary)
     if args.json:
-        table = [r.to_json() for r in summary.modal_table]
-        theory = [m.to_json() for m in summary.theory_modes]
-        print(json.dumps({"modal_table": table, "theory_modes": theory}, indent=2))
+        full = summary.to_json()
+        print(json.dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
         return 0
     print(
         f"{'mode':40s} {'theory fn Hz':>12s} {'measured fn Hz':>15s} {'model zeta':>10s} {'zeta':>12s}"
@@ -154,5 +160,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_process)
     p = subparsers.add_parser("modal", help="modal table of a session (seed 000 form)")
     _add_common(p)
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--json", action="store_true", help="print JSON (table, identified poles and fits, notes)")
+    p.add_argument(
+        "--event-time",
+        type=float,
+        action="append",
+        default=[],
+        metavar="T_S",
+        help="a drop or blow at T_S s on the session clock (repeatable; default: detected)",
+    )
     p.set_defaults(func=cmd_modal)
