@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,8 +133,9 @@ def write_lvm(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], *, unit
 
 
 def write_map(path: Path, *, car: Path = CAR) -> None:
-    """The MAP of the drop test: the LVDT channels as displacement roles, mm, and the rig's car file."""
-    lines = [f"car: {car}", "channels:"]
+    """The MAP of the drop test: the LVDT channels as displacement roles, mm, and the rig's car file
+    (relative to the MAP)."""
+    lines = [f"car: {os.path.relpath(car, path.parent)}", "channels:"]
     lines += [f"  {role}: {{channel: {name}, unit: mm}}" for name, role in CHANNELS.items()]
     path.write_text("\n".join(lines) + "\n")
 
