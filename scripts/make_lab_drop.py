@@ -10,9 +10,9 @@ positive left side up), wheels ``z_l``, ``z_r`` (m, up), each side with wheel ra
 (C likewise with c, c_t), M = diag(m_s, I_roll, m_u, m_u). The free response from rest at ``q0`` is the
 closed form ``x(t) = V exp(Lambda t) V^-1 x0`` of ``x' = A x``, ``A = [[0, I], [-M^-1 K, -M^-1 C]]``; the
 modes are the eigenvalues ``lambda`` of ``A``: ``fn = |lambda| / 2 pi``, ``zeta = -Re lambda / |lambda|``,
-named by the eigenvector's largest (mass-weighted) part. The body is held at ``q0`` for ``hold_s``, then
-released. LVDTs (mm, 0.5 um RMS noise, seeded) on the body above each wheel (``z +- b phi``) and on each
-wheel. Writes ``drop.lvm`` (LabVIEW's Write To Measurement File layout: both header levels,
+named by the eigenvector's largest (mass-weighted) part. The car is dropped from a lift
+(:func:`drop_signals`). LVDTs (mm, 0.5 um RMS noise, seeded) on the body above each wheel (``z +- b phi``)
+and on each wheel. Writes ``drop.lvm`` (LabVIEW's Write To Measurement File layout: both header levels,
 Multi_Headings, one X column), ``drop_map.yaml`` (roles ``disp_sprung_fl/fr``, ``disp_unsprung_fl/fr``) and
 prints the generator's modes as JSON.
 
@@ -87,23 +87,42 @@ class HalfCar:
                         "zeta": float(-lam[j].real / abs(lam[j]))})
         return sorted(out, key=lambda m: m["fn_hz"])
 
-    def free_response(self, q0: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """q(t) (4 x n) from rest at ``q0``: ``V exp(Lambda t) V^-1 x0`` (module docstring)."""
+    def free_response(self, x0: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """q(t) (4 x n) from the state ``x0 = [q0, q0']``: ``V exp(Lambda t) V^-1 x0`` (module docstring)."""
         lam, vec = np.linalg.eig(self.system())
-        coef = np.linalg.solve(vec, np.concatenate([q0, np.zeros(4)]))
+        coef = np.linalg.solve(vec, x0)
         return np.real(vec[:4] @ (coef[:, None] * np.exp(lam[:, None] * t[None, :])))
 
 
 def drop_signals(
     *, car: HalfCar = HalfCar(), fs_hz: float = 5000.0, duration_s: float = 4.0, hold_s: float = 0.5,
-    q0: tuple[float, ...] = (0.02, 0.015, 0.004, -0.002), noise_m: float = 0.5e-6, seed: int = 16,
+    height_m: float = 0.01, roll_rad: float = 0.01, noise_m: float = 0.5e-6, seed: int = 16,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Time (s) and the four LVDT signals (mm) of one drop (module docstring)."""
+    """Time (s) and the four LVDT signals (mm) of one drop from ``height_m`` (module docstring).
+
+    The car hangs at rest on its top-out stops, tyres ``height_m`` above the floor and the body rolled by
+    ``roll_rad``, until ``hold_s``; it falls freely (``-g t^2 / 2``, the springs unloaded) and lands at
+    ``v = sqrt(2 g h)``. At touchdown (about static equilibrium, up positive) the tyres are unloaded,
+    ``z_l = z_r = d_t`` (the static tyre deflection ``(m_s / 2 + m_u) g / k_t``), the springs at zero load,
+    ``z = d_t + d_s`` (``d_s = m_s g / 2k``), and every coordinate moves down at ``v``; from there the
+    closed-form free response."""
+    g = 9.80665
+    d_t = (car.m_s / 2 + car.m_u) * g / car.k_t
+    d_s = car.m_s * g / (2 * car.k)
+    q_land = np.array([d_t + d_s, roll_rad, d_t, d_t])
+    lin_land = np.array([1.0, 0.0, 1.0, 1.0])  # the linear coordinates fall; roll stays
+    v = np.sqrt(2 * g * height_m)
+    t_fall = v / g
     t = np.arange(round(duration_s * fs_hz)) / fs_hz
     q = np.empty((4, t.size))
-    held = t < hold_s
-    q[:, held] = np.asarray(q0)[:, None]
-    q[:, ~held] = car.free_response(np.asarray(q0), t[~held] - hold_s)
+    before = t < hold_s
+    falling = (t >= hold_s) & (t < hold_s + t_fall)
+    after = t >= hold_s + t_fall
+    q[:, before] = (q_land + height_m * lin_land)[:, None]
+    tf = t[falling] - hold_s
+    q[:, falling] = q_land[:, None] + lin_land[:, None] * (height_m - 0.5 * g * tf**2)[None, :]
+    x0 = np.concatenate([q_land, -v * lin_land])
+    q[:, after] = car.free_response(x0, t[after] - hold_s - t_fall)
     z, phi, zl, zr = q
     rng = np.random.default_rng(seed)
     metres = {"LVDT_Body_L": z + car.b * phi, "LVDT_Body_R": z - car.b * phi, "LVDT_Wheel_L": zl,

@@ -250,13 +250,16 @@ def test_summary_json_has_the_documented_keys_and_no_nan(analysis) -> None:
 
 
 def test_rig_modal_json_prints_one_object(heave_session, analysis, capsys) -> None:
-    """``rig modal --json``: one JSON object, the modal table and the theory modes as in summary.json."""
+    """``rig modal --json``: one JSON object, the modal table, the theory modes, the identified poles and
+    fits and the notes as in summary.json."""
     from rig.cli import main
 
     assert main(["modal", str(heave_session), "--json", "--nperseg", "4096"]) == 0
     printed = json.loads(capsys.readouterr().out)
-    assert list(printed) == ["modal_table", "theory_modes"]
+    keys = ["modal_table", "theory_modes", "circle_fits", "half_power", "decay_fits", "notes"]
+    assert list(printed) == keys
     expected = analysis.summary.to_json()
-    assert printed["modal_table"] == expected["modal_table"]
-    assert printed["theory_modes"] == expected["theory_modes"]
+    for key in keys:
+        assert printed[key] == expected[key], key
+    assert printed["circle_fits"]
     assert [r["mode"] for r in printed["modal_table"]][:3] == ["heave", "pitch", "roll"]

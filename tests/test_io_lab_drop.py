@@ -19,6 +19,8 @@ from rig.errors import ConfigError
 from rig.io import import_log, load_map
 
 ROOT = Path(__file__).resolve().parents[1]
+LANDING_S = 0.5 + (2 * 0.01 / 9.80665) ** 0.5
+"""Touchdown of the default drop: released at 0.5 s from 10 mm."""
 
 
 def _generator():
@@ -45,15 +47,16 @@ def session(gen, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_generator_free_response_obeys_its_equations(gen) -> None:
-    """The closed form solves M q'' + C q' + K q = 0 (second differences) from rest at q0."""
+    """The closed form solves M q'' + C q' + K q = 0 (second differences) from the state [q0, v0]."""
     car = gen.HalfCar()
     mass, damping, stiffness = car.matrices()
     dt = 1e-5
     t = np.arange(2000) * dt
-    q0 = np.array([0.02, 0.015, 0.004, -0.002])
-    q = car.free_response(q0, t)
+    q0, v0 = np.array([0.02, 0.015, 0.004, -0.002]), np.array([-0.4, 0.1, -0.4, -0.3])
+    q = car.free_response(np.concatenate([q0, v0]), t)
     np.testing.assert_allclose(q[:, 0], q0, atol=1e-12)
-    qd = np.gradient(q, dt, axis=1)
+    qd = np.gradient(q, dt, axis=1, edge_order=2)
+    np.testing.assert_allclose(qd[:, 0], v0, rtol=1e-3)
     qdd = (q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]) / dt**2
     residual = mass @ qdd + damping @ qd[:, 1:-1] + stiffness @ q[:, 1:-1]
     assert np.max(np.abs(residual[:, 5:-5])) < 1e-4 * np.max(np.abs(stiffness @ q))
@@ -100,7 +103,8 @@ def test_modal_of_a_displacement_only_drop_gives_heave_roll_and_hop_within_3_per
     for r in hops:
         fn = r["fn_measured_hz"][0]
         assert min(abs(fn / f - 1) for f in hop_truth) < 0.03, (r["mode"], fn, hop_truth)
-    assert out["output_only"]["drop_events_s"] == pytest.approx([0.5], abs=0.02)
+    (event,) = out["output_only"]["drop_events_s"]
+    assert LANDING_S <= event <= LANDING_S + 0.03
     poles = out["output_only"]["drop_hop_poles"] + out["output_only"]["drop_body_poles"]
     assert any(abs(p["fn_hz"] / truth["heave"]["fn_hz"] - 1) < 0.03 for p in poles)
     notes = " ".join(out["notes"])
@@ -109,9 +113,9 @@ def test_modal_of_a_displacement_only_drop_gives_heave_roll_and_hop_within_3_per
 
 def test_event_time_given_by_the_user(session: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Events at the times the user gives (the largest response near each), not the detected one only."""
-    assert main(["modal", str(session), "--json", "--event-time", "0.51", "--event-time", "2.5"]) == 0
+    assert main(["modal", str(session), "--json", "--event-time", "0.55", "--event-time", "2.5"]) == 0
     out = json.loads(capsys.readouterr().out)
     events = out["output_only"]["drop_events_s"]
-    assert len(events) == 2 and events[0] == pytest.approx(0.5, abs=0.02) and 2.45 <= events[1] <= 2.75
+    assert len(events) == 2 and LANDING_S <= events[0] <= LANDING_S + 0.03 and 2.45 <= events[1] <= 2.75
     assert main(["modal", str(session), "--event-time", "9.5"]) == 2
     assert "--event-time 9.5 s is outside the data (0 .. 3.9998 s)" in capsys.readouterr().err

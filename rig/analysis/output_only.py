@@ -95,6 +95,8 @@ TOL_HOP = 0.15
 TOL_BODY = 0.25
 """A measured pole is a model mode's when within this fraction of its fn (wheel and body modes)."""
 SPRUNG_POINTS = (*CORNERS, "front", "rear")
+FLOOR_PERCENTILE = 10.0
+"""Percentile of the response envelope taken as its noise floor (:func:`find_events`)."""
 KIND_ORDER = ("full7", "bounce_pitch", "roll4", "quarter")
 
 
@@ -316,10 +318,12 @@ def find_events(
     unsprung: np.ndarray, fs_hz: float, *, min_separation_s: float = 1.0, snr_min: float = 10.0
 ) -> np.ndarray:
     """Indices of peaks of the combined envelope ``sqrt(sum |hilbert(a)|^2)`` (channels x time), at least
-    ``snr_min`` times its median and ``min_separation_s`` apart."""
+    ``snr_min`` times its floor and ``min_separation_s`` apart. The floor is the envelope's
+    ``FLOOR_PERCENTILE`` percentile (between events): its median counts most of a 4 s log holding one
+    drop, whose body modes ring for seconds, as noise."""
     x = unsprung - np.median(unsprung, axis=-1, keepdims=True)
     env = np.sqrt(np.sum(np.abs(signal.hilbert(x, axis=-1)) ** 2, axis=0))
-    floor = float(np.median(env))
+    floor = float(np.percentile(env, FLOOR_PERCENTILE))
     if not np.isfinite(floor) or env.max() <= 0:
         return np.zeros(0, dtype=int)
     peaks, _ = signal.find_peaks(
