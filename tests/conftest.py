@@ -1,7 +1,30 @@
 """Test-run settings: under pytest-xdist each worker (and every process it starts) keeps one BLAS thread,
-so two workers on two cores do not oversubscribe them (rig.core.procs.one_thread_each, field notes)."""
+so two workers on two cores do not oversubscribe them (rig.core.procs.one_thread_each, field notes).
+``load_script``: a module of scripts/ (the sample-data generators) loaded by file name."""
 
+import importlib.util
 import os
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def _load_script(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """``load_script("make_sample_logs")``: that script as a module."""
+    return _load_script
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):

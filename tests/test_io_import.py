@@ -4,7 +4,6 @@ imported session reads like a rig session (rig.analysis.reader); resampling agai
 from __future__ import annotations
 
 import copy
-import importlib.util
 import json
 import subprocess
 import sys
@@ -28,19 +27,9 @@ CAN_MAP = ROOT / "configs" / "maps" / "fsae_daq.yaml"
 MOTEC_MAP = ROOT / "configs" / "maps" / "fsae_motec.yaml"
 
 
-def _generator():
-    spec = importlib.util.spec_from_file_location(
-        "make_sample_logs", ROOT / "scripts" / "make_sample_logs.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def gen():
-    return _generator()
+def gen(load_script):
+    return load_script("make_sample_logs")
 
 
 @pytest.fixture(scope="module")

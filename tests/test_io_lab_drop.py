@@ -5,9 +5,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,22 +16,13 @@ from rig.cli import main
 from rig.errors import ConfigError
 from rig.io import import_log, load_map
 
-ROOT = Path(__file__).resolve().parents[1]
 LANDING_S = 0.5 + (2 * 0.01 / 9.80665) ** 0.5
 """Touchdown of the default drop: released at 0.5 s from 10 mm."""
 
 
-def _generator():
-    spec = importlib.util.spec_from_file_location("make_lab_drop", ROOT / "scripts" / "make_lab_drop.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def gen():
-    return _generator()
+def gen(load_script):
+    return load_script("make_lab_drop")
 
 
 @pytest.fixture(scope="module")

@@ -148,3 +148,14 @@ def test_mdf_from_asammdf_writer(tmp_path: Path) -> None:
         assert ch.unit == "mm"
         np.testing.assert_allclose(ch.t_s, t, atol=1e-12)
         np.testing.assert_allclose(ch.values, values)
+
+
+def test_unreadable_lab_files_give_one_line_errors(tmp_path: Path) -> None:
+    lvm = tmp_path / "empty.lvm"
+    lvm.write_text("LabVIEW Measurement\t\nWriter_Version\t2\n***End_of_Header***\t\n")
+    with pytest.raises(SessionReadError, match=r"empty\.lvm: (not a readable LabVIEW \.lvm|no data segment)"):
+        format_for(lvm)(lvm).read()
+    tdms = tmp_path / "junk.tdms"
+    tdms.write_bytes(b"not a tdms file at all")
+    with pytest.raises(SessionReadError, match=r"junk\.tdms: not a readable TDMS file"):
+        format_for(tdms)(tdms).read()

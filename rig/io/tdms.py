@@ -15,6 +15,9 @@ from rig.errors import ConfigError, SessionReadError
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
 from rig.io.frames import Warnings
 
+TDMS_TAG = b"TDSm"
+"""The tag every TDMS segment's lead-in starts with (NI, "TDMS File Format Internal Structure")."""
+
 
 def _epoch_ns(value: object) -> int | None:
     """A TDMS timestamp property (numpy datetime64, UTC) -> Unix ns."""
@@ -33,6 +36,9 @@ class TdmsFormat(ImportFormat):
     def _read(self) -> SourceLog:
         from nptdms import TdmsFile  # only when a .tdms is read
 
+        with self.path.open("rb") as fh:
+            if fh.read(4) != TDMS_TAG:
+                raise SessionReadError(f"{self.path}: not a readable TDMS file (no {TDMS_TAG!r} lead-in)")
         try:
             tdms = TdmsFile.read(str(self.path))
         except (ValueError, KeyError, OSError, EOFError) as err:
@@ -71,6 +77,8 @@ class TdmsFormat(ImportFormat):
             self.time_column in {c.name for c in g.channels()} for g in tdms.groups()
         ):
             raise ConfigError(f"{self.path}: time column {self.time_column!r} not in any TDMS group")
+        if not channels:
+            raise SessionReadError(f"{self.path}: no channel with sample times in the TDMS file")
         t_zero_ns = min(starts.values()) if starts else None
         for key, start in starts.items():
             channels[key].t_s = channels[key].t_s + (start - t_zero_ns) * 1e-9
