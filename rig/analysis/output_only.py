@@ -5,7 +5,8 @@ A session imported from a car's DAQ (``rig import``) holds responses only: no wh
 channel to reference an FRF to. Everything here is identified from free responses.
 
 Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hilbert(a_u,c)|^2)`` or
-of the sprung accelerometers' (a body released from a lift barely moves the wheels), classified by
+of the sprung accelerometers' (a body released from a lift barely moves the wheels), ``snr_min`` times
+above the envelope's ``FLOOR_PERCENTILE`` percentile (or the ``event_times_s`` the user gives), classified by
 :func:`classify_events`:
 
 * a *hammer blow* on wheel ``c`` when that wheel's peak |a_u| within ``dominance_window_s`` of it is at
