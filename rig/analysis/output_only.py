@@ -5,7 +5,8 @@ A session imported from a car's DAQ (``rig import``) holds responses only: no wh
 channel to reference an FRF to. Everything here is identified from free responses.
 
 Events are peaks of the combined unsprung-acceleration envelope ``sqrt(sum_c |hilbert(a_u,c)|^2)`` or
-of the sprung accelerometers' (a body released from a lift barely moves the wheels), classified by
+of the sprung accelerometers' (a body released from a lift barely moves the wheels), ``snr_min`` times
+above the envelope's ``FLOOR_PERCENTILE`` percentile (or the ``event_times_s`` the user gives), classified by
 :func:`classify_events`:
 
 * a *hammer blow* on wheel ``c`` when that wheel's peak |a_u| within ``dominance_window_s`` of it is at
@@ -45,6 +46,12 @@ Fits, each on the free responses that follow the events:
   rear wheels see the fronts' input delayed by wheelbase / speed, so the four unsprung motions span
   two road profiles and the ratios carry wheelbase-filter zeros (heave at ``f = v / 2L``, 3.9 Hz at
   12 m/s for a 1.53 m wheelbase) over the body modes.
+
+Displacement sensors (``disp_sprung_<c>``, ``disp_unsprung_<c>``: a lab drop test with LVDTs) give the
+accelerations where no accelerometer of that point is logged (:func:`derived_accelerations`): a zero-phase
+4-pole Butterworth low-pass at ``derive_cutoff_fraction`` of the sample rate, then the central difference
+twice. Both are linear and time-invariant, so a free response ``sum r_k exp(lambda_k t)`` stays one with
+the same poles (only the residues change), and the ERA below sees the displacements' modes.
 
 Where to look (:func:`search_plan`) follows from the nominal model's modes: the hop and body bands
 reach ``BAND_MARGIN`` beyond the model's wheel (wheel hop, chassis twist) and body (heave, pitch, roll)
@@ -89,6 +96,8 @@ TOL_HOP = 0.15
 TOL_BODY = 0.25
 """A measured pole is a model mode's when within this fraction of its fn (wheel and body modes)."""
 SPRUNG_POINTS = (*CORNERS, "front", "rear")
+FLOOR_PERCENTILE = 10.0
+"""Percentile of the response envelope taken as its noise floor (:func:`find_events`)."""
 KIND_ORDER = ("full7", "bounce_pitch", "roll4", "quarter")
 
 
@@ -210,6 +219,41 @@ class OutputOnlyOptions:
     stable_fraction: float = 0.6
     min_share: float = 0.05
     max_fs_fraction: float = 0.15
+    derive_cutoff_fraction: float = 0.2
+    event_times_s: tuple[float, ...] = ()
+
+
+def derive_acceleration(x: np.ndarray, fs_hz: float, *, cutoff_hz: float) -> np.ndarray:
+    """Acceleration (m/s^2) of a displacement ``x`` (m, time last): ``sosfiltfilt`` of a 4-pole Butterworth
+    low-pass at ``cutoff_hz`` (|B|^2, zero phase), then ``np.gradient`` twice; in the interior the whole
+    response is ``H(w) = -|B(w)|^2 (sin(w dt) / dt)^2`` (-w^2 at low frequency: 0.86 w^2 at 0.15 fs)."""
+    sos = signal.butter(4, cutoff_hz, btype="lowpass", fs=fs_hz, output="sos")
+    dt = 1.0 / fs_hz
+    return np.gradient(np.gradient(signal.sosfiltfilt(sos, x, axis=-1), dt, axis=-1), dt, axis=-1)
+
+
+def derived_accelerations(
+    session: Session, options: OutputOnlyOptions | None = None
+) -> tuple[Session, list[str]]:
+    """The session with ``acc_sprung_<c>`` / ``acc_unsprung_<c>`` derived from ``disp_sprung_<c>`` /
+    ``disp_unsprung_<c>`` where the accelerometer role is missing (:func:`derive_acceleration`, cutoff
+    ``derive_cutoff_fraction`` of the displacement's rate), and the roles derived."""
+    o = options or OutputOnlyOptions()
+    channels = dict(session.channels)
+    made = []
+    for kind in ("sprung", "unsprung"):
+        for c in CORNERS:
+            disp, acc = f"disp_{kind}_{c}", f"acc_{kind}_{c}"
+            if disp not in channels or acc in channels:
+                continue
+            ch = channels[disp]
+            fs_hz = 1.0 / ch.dt_s
+            values = derive_acceleration(ch.values, fs_hz, cutoff_hz=o.derive_cutoff_fraction * fs_hz)
+            channels[acc] = dataclasses.replace(ch, role=acc, values=values)
+            made.append(acc)
+    if not made:
+        return session, []
+    return dataclasses.replace(session, channels=channels), made
 
 
 @dataclass(frozen=True)
@@ -275,10 +319,12 @@ def find_events(
     unsprung: np.ndarray, fs_hz: float, *, min_separation_s: float = 1.0, snr_min: float = 10.0
 ) -> np.ndarray:
     """Indices of peaks of the combined envelope ``sqrt(sum |hilbert(a)|^2)`` (channels x time), at least
-    ``snr_min`` times its median and ``min_separation_s`` apart."""
+    ``snr_min`` times its floor and ``min_separation_s`` apart. The floor is the envelope's
+    ``FLOOR_PERCENTILE`` percentile (between events): its median counts most of a 4 s log holding one
+    drop, whose body modes ring for seconds, as noise."""
     x = unsprung - np.median(unsprung, axis=-1, keepdims=True)
     env = np.sqrt(np.sum(np.abs(signal.hilbert(x, axis=-1)) ** 2, axis=0))
-    floor = float(np.median(env))
+    floor = float(np.percentile(env, FLOOR_PERCENTILE))
     if not np.isfinite(floor) or env.max() <= 0:
         return np.zeros(0, dtype=int)
     peaks, _ = signal.find_peaks(
@@ -334,6 +380,22 @@ def merged_events(groups: Sequence[np.ndarray], fs_hz: float, options: OutputOnl
     return out
 
 
+def given_events(x: np.ndarray, fs_hz: float, *, t0_s: float, options: OutputOnlyOptions) -> list[int]:
+    """The events the user named (``event_times_s``, s on the session clock): each the index of the
+    largest response (any channel of ``x``, channels x time) within ``dominance_window_s`` of its time;
+    ConfigError for a time outside the data."""
+    out = []
+    for t in options.event_times_s:
+        k = round((t - t0_s) * fs_hz)
+        if not 0 <= k < x.shape[-1]:
+            span = f"{t0_s:g} .. {t0_s + (x.shape[-1] - 1) / fs_hz:g} s"
+            raise ConfigError(f"--event-time {t:g} s is outside the data ({span})")
+        a = max(0, k + round(options.dominance_window_s[0] * fs_hz))
+        b = max(a + 1, k + round(options.dominance_window_s[1] * fs_hz))
+        out.append(a + int(np.argmax(np.abs(x[:, a:b]).max(axis=0))))
+    return out
+
+
 def classify_events(
     responses: dict[str, np.ndarray],
     fs_hz: float,
@@ -346,7 +408,8 @@ def classify_events(
 ) -> Events:
     """Split the events of ``responses`` (point -> acceleration; the wheels' when ``wheels``, else the
     body's: then every event is a drop) and of ``body`` (the body's accelerations, channels x time: a
-    body released from a lift barely moves the wheels) into hammer blows (one of several wheels
+    body released from a lift barely moves the wheels), or at the ``event_times_s`` the user gave
+    (:func:`given_events`), into hammer blows (one of several wheels
     dominant: the struck-wheel rule), road events (the rear axle replays the front's response
     ``drop_max_lag_s`` or more later, within half ``min_separation_s`` of the event, with a correlation
     of at least ``replay_min_corr`` in the hop band ``band_hz``: :func:`replay`) and drops (module
@@ -361,7 +424,7 @@ def classify_events(
     blows, drops, road = [], [], []
     lo_n, hi_n = (round(s * fs_hz) for s in o.dominance_window_s)
     half = round(o.min_separation_s * fs_hz / 2)
-    for p in merged_events([x, *extra], fs_hz, o):
+    for p in given_events(x, fs_hz, t0_s=t0_s, options=o) or merged_events([x, *extra], fs_hz, o):
         a = max(0, p + lo_n)
         seg = np.abs(x[:, a : p + hi_n])
         peaks = seg.max(axis=-1)
@@ -826,11 +889,13 @@ def analyse_output_only(
     kind the channels observe (:func:`model_for`), else ``model``; the search plan is its modes'."""
     from rig.analysis.pipeline import Analysis
 
+    session, derived = derived_accelerations(session, options)
     wheels = any(r.startswith("acc_unsprung_") for r in session.channels)
     if not wheels and not (car is not None and not car.front.has_wheel):
         raise ConfigError(
             f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>) and no "
-            f"acc_unsprung_<c> for an output-only analysis; have {sorted(session.channels)}"
+            f"acc_unsprung_<c> or disp_unsprung_<c> for an output-only analysis; "
+            f"have {sorted(session.channels)}"
         )
     theory: list[Mode] = []
     try:
@@ -843,6 +908,13 @@ def analyse_output_only(
     notes.insert(
         0, "no input channels (car log): output-only analysis (rig/analysis/output_only.py), no FRFs"
     )
+    if derived:
+        o = options or OutputOnlyOptions()
+        notes.insert(
+            1,
+            f"accelerations derived from the displacements: {', '.join(derived)} (zero-phase 4-pole "
+            f"Butterworth low-pass at {o.derive_cutoff_fraction:g} fs, central difference twice)",
+        )
     res = identify(session, search_plan(theory, options=options), options)
     table, extra = output_only_table(res, theory)
     notes.extend(extra)
