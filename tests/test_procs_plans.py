@@ -115,12 +115,12 @@ def test_shipped_plans_load_and_fit_the_default_rig(name):
             {"wheelpan": [{"type": "swept", "mode": "heave"}]},
             r"p\.yaml: plan\.wheelpan\[0\]\.type: unknown wheelpan signal 'swept' "
             r"\(did you mean 'swept_sine'\?\); valid wheelpan signals: swept_sine, sine_dwell, step, bump, "
-            r"iso8608_road, wong_road, replay$",
+            r"iso8608_road, wong_road, road_profile, replay$",
         ),
         (
             {"wheelpan": [{"type": "static_downforce", "total_n": 100.0}]},
             r"plan\.wheelpan\[0\]\.type: unknown wheelpan signal 'static_downforce'; "
-            r"valid wheelpan signals: swept_sine, sine_dwell, step, bump, iso8608_road, wong_road, replay$",
+            r"valid wheelpan signals: swept_sine, sine_dwell, step, bump, iso8608_road, wong_road, road_profile, replay$",
         ),
         (
             {"wheelpan": [], "aero": [{"type": "bump"}]},

@@ -49,6 +49,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "rig.cli.track",
         "run a manoeuvre on the double-track + 7-DoF model; write histories, plots and a rig drive file",
     ),
+    "road": ("rig.cli.road", "IRI and ISO 8608 class of a measured road profile (CSV)"),
     "tire": ("rig.cli.tire", "Magic Formula tyre: fit coefficients to test data, plot"),
     "diff": ("rig.cli.tire", "differential tools"),
 }

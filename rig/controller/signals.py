@@ -22,12 +22,13 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
+from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_profile
 from rig.core.corners import CORNERS
 from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
-from rig.errors import PlanError
+from rig.errors import ConfigError, PlanError
 
 MODES: dict[str, tuple[float, float, float, float]] = {
     "heave": (1.0, 1.0, 1.0, 1.0),
@@ -447,6 +448,94 @@ class WongRoad(SpectralRoad):
 
     def psd_m3(self, n_per_m: np.ndarray) -> np.ndarray:
         return self.p["csp"] * n_per_m ** -self.p["waviness"]
+
+
+@SIGNALS.register
+class MeasuredRoad(Signal):
+    """A measured road profile (:func:`rig.controller.profile.read_profile`) driven over at ``speed_m_per_s``.
+
+    Front wheelpans follow the left and right tracks at x(tau) = x0 + V tau, the rear ones the same
+    tracks a wheelbase behind, i.e. ``wheelbase / V`` later: z_rear(tau) = z_front(tau - L / V).
+    Each track is a cubic spline on distance (not PCHIP, whose slope is zero at every sampled local
+    extremum and so misstates the velocity of a rough road): z and dz/dt = V dz/dx are smooth; beyond
+    the profile's ends a track holds its end value. The window runs from ``start_m`` (default: the
+    first sample) over ``length_m`` (default: to the last sample), duration length / V.
+    ``detrend`` removes each track's least-squares line (``linear``: grade and offset) or mean over
+    that window, so the wheelpans move about their mid-stroke; ``scale`` multiplies the elevations.
+    """
+
+    name = "road_profile"
+    target = "wheelpan"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "file": Param(str),
+        "speed_m_per_s": Param(positive=True),
+        "distance_column": Param(str, default="distance"),
+        "left_column": Param(str, default="left"),
+        "right_column": Param(str, default="right"),
+        "distance_units": Param(str, default="m", choices=tuple(DISTANCE_UNITS_M)),
+        "elevation_units": Param(str, default="m", choices=tuple(ELEVATION_UNITS_M)),
+        "start_m": Param(default=None, doc="profile distance where the front axle starts"),
+        "length_m": Param(default=None, positive=True),
+        "detrend": Param(str, default="linear", choices=("linear", "mean", "none")),
+        "scale": Param(default=1.0),
+        "wheelbase_m": Param(default=None, positive=True),
+    }
+
+    def _setup(self) -> None:
+        path = Path(self.p["file"])
+        if not path.is_absolute():
+            path = Path(self.source).parent / path
+        try:
+            profile = read_profile(
+                path,
+                distance=self.p["distance_column"],
+                left=self.p["left_column"],
+                right=self.p["right_column"],
+                distance_units=self.p["distance_units"],
+                elevation_units=self.p["elevation_units"],
+            )
+        except ConfigError as err:
+            raise self._fail("file", str(err)) from err
+        x = profile.distance_m
+        x0 = x[0] if self.p["start_m"] is None else float(self.p["start_m"])
+        x1 = x[-1] if self.p["length_m"] is None else x0 + float(self.p["length_m"])
+        if not x[0] <= x0 < x1 <= x[-1] + 1e-9:
+            raise self._fail(
+                "start_m", f"window {x0:g}..{x1:g} m is not inside the profile {x[0]:g}..{x[-1]:g} m"
+            )
+        inside = (x >= x0) & (x <= x1)
+        if inside.sum() < 2:
+            raise self._fail("length_m", f"window {x0:g}..{x1:g} m holds fewer than 2 profile samples")
+        tracks = []
+        for z in profile.tracks:
+            z = z * self.p["scale"]
+            if self.p["detrend"] == "linear":
+                z = z - np.polyval(np.polyfit(x[inside], z[inside], 1), x)
+            elif self.p["detrend"] == "mean":
+                z = z - z[inside].mean()
+            tracks.append(z)
+        self.x0_m = float(x0)
+        self._duration_s = float(x1 - x0) / self.p["speed_m_per_s"]
+        self.delay_s = self._wheelbase() / self.p["speed_m_per_s"]
+        self.x_range_m = (float(x[0]), float(x[-1]))
+        self.spline = CubicSpline(x, np.stack(tracks), axis=1)
+
+    @property
+    def duration_s(self) -> float:
+        return self._duration_s
+
+    def _tracks(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) z and dz/dt at the front-axle times ``tau``: dz/dt = V dz/dx, 0 off the profile."""
+        speed = self.p["speed_m_per_s"]
+        x = self.x0_m + speed * tau
+        xc = np.clip(x, *self.x_range_m)
+        on = (x >= self.x_range_m[0]) & (x <= self.x_range_m[1])
+        return self.spline(xc), np.where(on, speed * self.spline(xc, 1), 0.0)
+
+    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        zf, vf = self._tracks(tau)
+        zr, vr = self._tracks(tau - self.delay_s)
+        return np.concatenate([zf, zr]), np.concatenate([vf, vr])
 
 
 class _DriveFile:
