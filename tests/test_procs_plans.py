@@ -120,7 +120,8 @@ def test_shipped_plans_load_and_fit_the_default_rig(name):
         (
             {"wheelpan": [{"type": "static_downforce", "total_n": 100.0}]},
             r"plan\.wheelpan\[0\]\.type: unknown wheelpan signal 'static_downforce'; "
-            r"valid wheelpan signals: swept_sine, sine_dwell, step, bump, iso8608_road, wong_road, road_profile, replay$",
+            r"valid wheelpan signals: swept_sine, sine_dwell, step, bump, iso8608_road, wong_road, "
+            r"road_profile, replay$",
         ),
         (
             {"wheelpan": [], "aero": [{"type": "bump"}]},
