@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from rig.analysis.road import iri_m_per_km, iso8608_class, iso8608_fit, road_report
+from rig.analysis.road import golden_car_matrices, iri_m_per_km, iso8608_class, iso8608_fit, road_report
 from rig.cli import main
 from rig.controller.plans import plan_from_mapping
 from rig.controller.profile import read_profile
@@ -57,6 +57,53 @@ def iso_road(
     g[1:] = gd_n0_m3 * (freq[1:] / 0.1) ** -2
     spectrum = np.sqrt(2 * g * freq[1]) * np.exp(1j * rng.uniform(0, 2 * np.pi, freq.size)) * n / 2
     return np.arange(n) * dx_m, np.fft.irfft(spectrum, n)
+
+
+# Sayers' published state-transition coefficients of the golden car (World Bank Technical Paper 46, Sayers,
+# Gillespie and Paterson 1986, IRI coefficient table; the same numbers as Sayers 1995, TRR 1501), for
+# sample intervals of 250 mm and 50 mm, as many public IRI programs carry them.
+PUBLISHED_ST_PR = {
+    0.25: (
+        [
+            [0.9966071, 1.091514e-2, -2.083274e-3, 3.190145e-4],
+            [-0.5563044, 0.9438768, -0.8324718, 5.064701e-2],
+            [2.153176e-2, 2.126763e-3, 0.7508714, 8.221888e-3],
+            [3.335013, 0.3376467, -39.12762, 0.4347564],
+        ],
+        [5.476107e-3, 1.388776, 0.2275968, 35.79262],
+    ),
+    0.05: (
+        [
+            [0.9998452, 2.235208e-3, 1.062545e-4, 1.476399e-5],
+            [-0.1352583, 0.9870245, 7.098568e-2, 1.292695e-2],
+            [1.030173e-3, 9.842664e-5, 0.9882941, 2.143501e-3],
+            [0.8983268, 8.617964e-2, -10.2297, 0.9031446],
+        ],
+        [4.858894e-5, 6.427258e-2, 1.067582e-2, 9.331372],
+    ),
+}
+
+
+@pytest.mark.parametrize("dx_m", sorted(PUBLISHED_ST_PR))
+def test_golden_car_matrices_match_sayers_published_table(dx_m):
+    st, pr = golden_car_matrices(dx_m)
+    want_st, want_pr = PUBLISHED_ST_PR[dx_m]
+    np.testing.assert_allclose(st, want_st, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(pr, want_pr, rtol=1e-4, atol=1e-7)
+
+
+def test_iri_matches_sayers_algorithm_with_the_published_coefficients():
+    """Sayers' loop written out here with the published 250 mm table (k = 1: no averaging needed at
+    250 mm spacing) on a seeded rough road."""
+    x, z = iso_road(256e-6, seed=7, dx_m=0.25, n=4000)
+    st, pr = (np.asarray(a) for a in PUBLISHED_ST_PR[0.25])
+    s0 = (z[44] - z[0]) / 11.0
+    state = np.array([s0, 0.0, s0, 0.0])
+    total = 0.0
+    for i in range(z.size - 1):
+        state = st @ state + pr * (z[i + 1] - z[i]) / 0.25
+        total += abs(state[0] - state[2])
+    assert iri_m_per_km(x, z) == pytest.approx(1000 * total / (z.size - 1), rel=1e-4)
 
 
 @pytest.mark.parametrize("wavelength_m", [1.0, 2.5, 8.0, 20.0])

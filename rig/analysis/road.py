@@ -84,7 +84,9 @@ def uniform(distance_m: np.ndarray, elevation_m: np.ndarray) -> tuple[float, np.
 
 def golden_car_matrices(dx_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Discrete golden car over one step dt = dx / V (zero-order hold on the slope input):
-    x_{i+1} = ST x_i + PR s_i, ST = exp(A dt), PR = A^-1 (ST - I) B; x = (zs, zs', zu, zu')."""
+    x_{i+1} = ST x_i + PR s_i, ST = exp(A dt), PR = A^-1 (ST - I) B; x = (zs, zs', zu, zu').
+    At dx = 250 mm and 50 mm these agree with Sayers' published coefficient tables (World Bank Technical
+    Paper 46, 1986) to their 7 digits (tests/test_road_profile.py)."""
     k1, k2, c, mu = (GOLDEN_CAR[k] for k in ("k1", "k2", "c", "mu"))
     a = np.array(
         [
