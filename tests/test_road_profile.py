@@ -224,12 +224,25 @@ def test_road_profile_detrend_removes_the_grade(tmp_path):
     assert np.abs(traj.position_m).max() < 0.0025
 
 
+def test_road_profile_f_max_keeps_the_long_waves_and_removes_the_short(tmp_path):
+    x = np.arange(0.0, 120.0, 0.02)
+    long_wave = 0.004 * np.sin(2 * np.pi * x / 10.0)
+    write_profile(tmp_path / "road.csv", x, long_wave + 0.001 * np.sin(2 * np.pi * x / 0.2), long_wave)
+    plan = _plan(tmp_path, detrend="none", f_max_hz=10.0, start_m=20.0, length_m=80.0)
+    traj = plan.render(1000.0)
+    want = 0.004 * np.sin(2 * np.pi * (20.0 + 10.0 * traj.t_s) / 10.0)
+    # 1 Hz passes a 4th-order 10 Hz Butterworth twice with gain 1 - 1e-8; 50 Hz with (1/5)^8 = 2.6e-6
+    np.testing.assert_allclose(traj.position_m[0], want, atol=2e-5)
+    np.testing.assert_allclose(traj.position_m[1], want, atol=2e-5)
+
+
 @pytest.mark.parametrize(
     ("signal", "match"),
     [
         ({"file": "missing.csv"}, r"plan\.wheelpan\[0\]\.file: .*cannot read road profile"),
         ({"start_m": 30.0, "length_m": 20.0}, r"plan\.wheelpan\[0\]\.start_m: window 30\.\.50 m"),
         ({"left_column": "L"}, r"plan\.wheelpan\[0\]\.file: .*missing L"),
+        ({"f_max_hz": 30.0}, r"plan\.wheelpan\[0\]\.f_max_hz: 30 Hz at 10 m/s is above .* 1 cycles/m"),
     ],
 )
 def test_bad_road_profile_plans_name_the_key(tmp_path, signal, match):

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from rig.controller.profile import RoadProfile
+from rig.controller.profile import RoadProfile, uniform_grid
 from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.core.results import JsonFields
 from rig.errors import ConfigError
@@ -75,18 +75,11 @@ class RoadReport(JsonFields):
     road_class: str
 
 
-def uniform(distance_m: np.ndarray, elevation_m: np.ndarray) -> tuple[float, np.ndarray]:
-    """The profile on a uniform grid of its median spacing dx (linear interpolation): (dx, z)."""
-    dx = float(np.median(np.diff(distance_m)))
-    grid = distance_m[0] + dx * np.arange(int(np.floor((distance_m[-1] - distance_m[0]) / dx + 1e-9)) + 1)
-    return dx, np.interp(grid, distance_m, elevation_m)
-
-
 def golden_car_matrices(dx_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Discrete golden car over one step dt = dx / V (zero-order hold on the slope input):
     x_{i+1} = ST x_i + PR s_i, ST = exp(A dt), PR = A^-1 (ST - I) B; x = (zs, zs', zu, zu').
     At dx = 250 mm and 50 mm these agree with Sayers' published coefficient tables (World Bank Technical
-    Paper 46, 1986) to their 7 digits (tests/test_road_profile.py)."""
+    Paper 46, 1986) within 1e-4 relative (tests/test_road_profile.py)."""
     k1, k2, c, mu = (GOLDEN_CAR[k] for k in ("k1", "k2", "c", "mu"))
     a = np.array(
         [
@@ -104,7 +97,7 @@ def golden_car_matrices(dx_m: float) -> tuple[np.ndarray, np.ndarray]:
 
 def iri_m_per_km(distance_m: np.ndarray, elevation_m: np.ndarray) -> float:
     """IRI of one track (module docstring), m/km; an irregular profile is first put on a uniform grid."""
-    dx, z = uniform(np.asarray(distance_m, float), np.asarray(elevation_m, float))
+    dx, z = uniform_grid(np.asarray(distance_m, float), np.asarray(elevation_m, float))
     k = max(1, round(IRI_BASELENGTH_M / dx))
     if (z.size - 1) * dx < IRI_INIT_LENGTH_M:
         length = (z.size - 1) * dx
@@ -126,7 +119,7 @@ def iso8608_fit(distance_m: np.ndarray, elevation_m: np.ndarray) -> Iso8608Fit:
     detrend, segments of a quarter of the profile), averaged in third-octave bands of n; the fits are
     least squares in log-log over the bands inside the ISO range that hold at least one line above
     3 df: Gd(n0) with w = 2 (the class), and the free line (Gd(n0), w)."""
-    dx, z = uniform(np.asarray(distance_m, float), np.asarray(elevation_m, float))
+    dx, z = uniform_grid(np.asarray(distance_m, float), np.asarray(elevation_m, float))
     nperseg = min(z.size, 2 ** int(np.floor(np.log2(max(z.size / 4, 16)))))
     n, g = scipy.signal.welch(z, fs=1.0 / dx, window="hann", nperseg=nperseg, detrend="linear")
     lo = max(ISO8608_BAND_PER_M[0], 3.0 / (nperseg * dx))

@@ -82,3 +82,11 @@ def read_profile(
     dist = data[:, 0] * DISTANCE_UNITS_M[distance_units]
     gain = ELEVATION_UNITS_M[elevation_units]
     return RoadProfile(source=str(path), distance_m=dist, left_m=data[:, 1] * gain, right_m=data[:, 2] * gain)
+
+
+def uniform_grid(distance_m: np.ndarray, elevation_m: np.ndarray) -> tuple[float, np.ndarray]:
+    """A track on a uniform grid of its median spacing dx from its first sample (linear interpolation):
+    (dx, z); the grid is ``distance_m[0] + dx k`` up to the last sample."""
+    dx = float(np.median(np.diff(distance_m)))
+    count = int(np.floor((distance_m[-1] - distance_m[0]) / dx + 1e-9)) + 1
+    return dx, np.interp(distance_m[0] + dx * np.arange(count), distance_m, elevation_m)

@@ -22,9 +22,10 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+import scipy.signal
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
-from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_profile
+from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_profile, uniform_grid
 from rig.core.corners import CORNERS
 from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
@@ -462,6 +463,9 @@ class MeasuredRoad(Signal):
     first sample) over ``length_m`` (default: to the last sample), duration length / V.
     ``detrend`` removes each track's least-squares line (``linear``: grade and offset) or mean over
     that window, so the wheelpans move about their mid-stroke; ``scale`` multiplies the elevations.
+    ``f_max_hz`` (optional) keeps the rig's band: each track is put on a uniform grid of its median
+    spacing and low-passed at the wavenumber f_max / V (4th-order Butterworth run forward and back,
+    zero phase, -6 dB at the cut-off), so wavelengths shorter than V / f_max do not reach the wheelpans.
     """
 
     name = "road_profile"
@@ -478,6 +482,7 @@ class MeasuredRoad(Signal):
         "length_m": Param(default=None, positive=True),
         "detrend": Param(str, default="linear", choices=("linear", "mean", "none")),
         "scale": Param(default=1.0),
+        "f_max_hz": Param(default=None, positive=True, doc="low-pass cut-off at the driving speed"),
         "wheelbase_m": Param(default=None, positive=True),
     }
 
@@ -496,7 +501,9 @@ class MeasuredRoad(Signal):
             )
         except ConfigError as err:
             raise self._fail("file", str(err)) from err
-        x = profile.distance_m
+        x, tracks = profile.distance_m, profile.tracks
+        if self.p["f_max_hz"] is not None:
+            x, tracks = self._lowpass(x, tracks)
         x0 = x[0] if self.p["start_m"] is None else float(self.p["start_m"])
         x1 = x[-1] if self.p["length_m"] is None else x0 + float(self.p["length_m"])
         if not x[0] <= x0 < x1 <= x[-1] + 1e-9:
@@ -506,19 +513,35 @@ class MeasuredRoad(Signal):
         inside = (x >= x0) & (x <= x1)
         if inside.sum() < 2:
             raise self._fail("length_m", f"window {x0:g}..{x1:g} m holds fewer than 2 profile samples")
-        tracks = []
-        for z in profile.tracks:
+        detrended = []
+        for z in tracks:
             z = z * self.p["scale"]
             if self.p["detrend"] == "linear":
                 z = z - np.polyval(np.polyfit(x[inside], z[inside], 1), x)
             elif self.p["detrend"] == "mean":
                 z = z - z[inside].mean()
-            tracks.append(z)
+            detrended.append(z)
         self.x0_m = float(x0)
         self._duration_s = float(x1 - x0) / self.p["speed_m_per_s"]
         self.delay_s = self._wheelbase() / self.p["speed_m_per_s"]
         self.x_range_m = (float(x[0]), float(x[-1]))
-        self.spline = CubicSpline(x, np.stack(tracks), axis=1)
+        self.spline = CubicSpline(x, np.stack(detrended), axis=1)
+
+    def _lowpass(
+        self, x: np.ndarray, tracks: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Both tracks on the uniform grid, low-passed at n_c = f_max / V cycles/m (class docstring)."""
+        (dx, left), (_, right) = (uniform_grid(x, z) for z in tracks)
+        n_cut = self.p["f_max_hz"] / self.p["speed_m_per_s"]
+        if n_cut >= 0.5 / dx:
+            raise self._fail(
+                "f_max_hz",
+                f"{self.p['f_max_hz']:g} Hz at {self.p['speed_m_per_s']:g} m/s is above the profile's "
+                f"Nyquist wavenumber {0.5 / dx:g} cycles/m (spacing {dx:g} m)",
+            )
+        sos = scipy.signal.butter(4, n_cut, fs=1.0 / dx, output="sos")
+        grid = x[0] + dx * np.arange(left.size)
+        return grid, (scipy.signal.sosfiltfilt(sos, left), scipy.signal.sosfiltfilt(sos, right))
 
     @property
     def duration_s(self) -> float:
