@@ -236,12 +236,24 @@ def test_road_profile_f_max_keeps_the_long_waves_and_removes_the_short(tmp_path)
     np.testing.assert_allclose(traj.position_m[1], want, atol=2e-5)
 
 
+def test_road_profile_f_min_removes_a_hill(tmp_path):
+    x = np.arange(0.0, 400.0, 0.05)
+    ride = 0.003 * np.sin(2 * np.pi * x / 4.0)
+    hill = 0.5 * np.sin(2 * np.pi * x / 400.0)
+    write_profile(tmp_path / "road.csv", x, ride + hill, ride + hill)
+    traj = _plan(tmp_path, detrend="none", f_min_hz=0.5, start_m=100.0, length_m=200.0).render(500.0)
+    want = 0.003 * np.sin(2 * np.pi * (100.0 + 10.0 * traj.t_s) / 4.0)
+    # 0.025 Hz through a 0.5 Hz 4th-order high pass twice: gain (0.05)^8; 2.5 Hz: 1 - 2.6e-6
+    np.testing.assert_allclose(traj.position_m[0], want, atol=5e-5)
+
+
 @pytest.mark.parametrize(
     ("signal", "match"),
     [
         ({"file": "missing.csv"}, r"plan\.wheelpan\[0\]\.file: .*cannot read road profile"),
         ({"start_m": 30.0, "length_m": 20.0}, r"plan\.wheelpan\[0\]\.start_m: window 30\.\.50 m"),
         ({"left_column": "L"}, r"plan\.wheelpan\[0\]\.file: .*missing L"),
+        ({"f_min_hz": 2.0, "f_max_hz": 1.0}, r"plan\.wheelpan\[0\]\.f_max_hz: must exceed f_min_hz=2, got 1"),
         ({"f_max_hz": 30.0}, r"plan\.wheelpan\[0\]\.f_max_hz: 30 Hz at 10 m/s is above .* 1 cycles/m"),
     ],
 )

@@ -463,9 +463,10 @@ class MeasuredRoad(Signal):
     first sample) over ``length_m`` (default: to the last sample), duration length / V.
     ``detrend`` removes each track's least-squares line (``linear``: grade and offset) or mean over
     that window, so the wheelpans move about their mid-stroke; ``scale`` multiplies the elevations.
-    ``f_max_hz`` (optional) keeps the rig's band: each track is put on a uniform grid of its median
-    spacing and low-passed at the wavenumber f_max / V (4th-order Butterworth run forward and back,
-    zero phase, -6 dB at the cut-off), so wavelengths shorter than V / f_max do not reach the wheelpans.
+    ``f_min_hz`` and ``f_max_hz`` (optional) keep the rig's band: each track is put on a uniform grid of
+    its median spacing and high-passed at the wavenumber f_min / V, low-passed at f_max / V (4th-order
+    Butterworth run forward and back: zero phase, -6 dB at each cut-off), so wavelengths longer than
+    V / f_min (grades, hills) and shorter than V / f_max do not reach the wheelpans.
     """
 
     name = "road_profile"
@@ -482,6 +483,7 @@ class MeasuredRoad(Signal):
         "length_m": Param(default=None, positive=True),
         "detrend": Param(str, default="linear", choices=("linear", "mean", "none")),
         "scale": Param(default=1.0),
+        "f_min_hz": Param(default=None, positive=True, doc="high-pass cut-off at the driving speed"),
         "f_max_hz": Param(default=None, positive=True, doc="low-pass cut-off at the driving speed"),
         "wheelbase_m": Param(default=None, positive=True),
     }
@@ -502,8 +504,8 @@ class MeasuredRoad(Signal):
         except ConfigError as err:
             raise self._fail("file", str(err)) from err
         x, tracks = profile.distance_m, profile.tracks
-        if self.p["f_max_hz"] is not None:
-            x, tracks = self._lowpass(x, tracks)
+        if self.p["f_min_hz"] is not None or self.p["f_max_hz"] is not None:
+            x, tracks = self._band(x, tracks)
         x0 = x[0] if self.p["start_m"] is None else float(self.p["start_m"])
         x1 = x[-1] if self.p["length_m"] is None else x0 + float(self.p["length_m"])
         if not x[0] <= x0 < x1 <= x[-1] + 1e-9:
@@ -527,19 +529,30 @@ class MeasuredRoad(Signal):
         self.x_range_m = (float(x[0]), float(x[-1]))
         self.spline = CubicSpline(x, np.stack(detrended), axis=1)
 
-    def _lowpass(
+    def _band(
         self, x: np.ndarray, tracks: tuple[np.ndarray, np.ndarray]
     ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """Both tracks on the uniform grid, low-passed at n_c = f_max / V cycles/m (class docstring)."""
+        """Both tracks on the uniform grid, band-limited to f_min / V .. f_max / V cycles/m (class doc)."""
         (dx, left), (_, right) = (uniform_grid(x, z) for z in tracks)
-        n_cut = self.p["f_max_hz"] / self.p["speed_m_per_s"]
-        if n_cut >= 0.5 / dx:
-            raise self._fail(
-                "f_max_hz",
-                f"{self.p['f_max_hz']:g} Hz at {self.p['speed_m_per_s']:g} m/s is above the profile's "
-                f"Nyquist wavenumber {0.5 / dx:g} cycles/m (spacing {dx:g} m)",
-            )
-        sos = scipy.signal.butter(4, n_cut, fs=1.0 / dx, output="sos")
+        speed, f_min, f_max = self.p["speed_m_per_s"], self.p["f_min_hz"], self.p["f_max_hz"]
+        nyquist = 0.5 / dx
+        for key, f in (("f_min_hz", f_min), ("f_max_hz", f_max)):
+            if f is not None and f / speed >= nyquist:
+                raise self._fail(
+                    key,
+                    f"{f:g} Hz at {speed:g} m/s is above the profile's Nyquist wavenumber {nyquist:g} "
+                    f"cycles/m (spacing {dx:g} m)",
+                )
+        if f_min is not None and f_max is not None and f_min >= f_max:
+            raise self._fail("f_max_hz", f"must exceed f_min_hz={f_min:g}, got {f_max:g}")
+        stages = [("highpass", f_min), ("lowpass", f_max)]
+        sos = np.concatenate(
+            [
+                scipy.signal.butter(4, f / speed, btype=kind, fs=1.0 / dx, output="sos")
+                for kind, f in stages
+                if f
+            ]
+        )
         grid = x[0] + dx * np.arange(left.size)
         return grid, (scipy.signal.sosfiltfilt(sos, left), scipy.signal.sosfiltfilt(sos, right))
 
