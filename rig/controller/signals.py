@@ -109,6 +109,11 @@ class Signal(ABC):
     def _fail(self, key: str, message: str) -> PlanError:
         return PlanError(f"{self.source}: {self.where}.{key}: {message}")
 
+    def _file(self) -> Path:
+        """The signal's ``file``, relative to the plan's directory unless absolute."""
+        path = Path(self.p["file"])
+        return path if path.is_absolute() else Path(self.source).parent / path
+
     def _wheelbase(self) -> float:
         wheelbase = self.p.get("wheelbase_m") or self.geometry.wheelbase_m
         if wheelbase is None:
@@ -489,9 +494,7 @@ class MeasuredRoad(Signal):
     }
 
     def _setup(self) -> None:
-        path = Path(self.p["file"])
-        if not path.is_absolute():
-            path = Path(self.source).parent / path
+        path = self._file()
         try:
             profile = read_profile(
                 path,
@@ -580,9 +583,7 @@ class _DriveFile:
     interpolation (value and rate between samples) from its first time stamp."""
 
     def _load_drive(self: Any, wanted: tuple[str, ...], *, gain: float, what: str) -> None:
-        path = Path(self.p["file"])
-        if not path.is_absolute():
-            path = Path(self.source).parent / path
+        path = self._file()
         try:
             with path.open(newline="") as f:
                 rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
