@@ -139,6 +139,12 @@ def test_iso8608_class_of_a_generated_road(gd_n0, road_class, seed):
     assert fit.n_min_per_m < 0.02 and fit.n_max_per_m > 2.0
 
 
+def test_iso8608_fit_refuses_a_profile_too_short_for_three_bands():
+    x = np.arange(0.0, 12.0, 0.25)
+    with pytest.raises(ConfigError, match=r"needs 3 third-octave bands .* resolves [0-2]$"):
+        iso8608_fit(x, 0.001 * np.sin(x))
+
+
 @pytest.mark.parametrize(
     ("gd", "name"),
     [(16e-6, "A"), (31e-6, "A"), (33e-6, "B"), (127e-6, "B"), (129e-6, "C"), (1e-9, "A"), (1.0, "H")],
