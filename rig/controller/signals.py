@@ -22,12 +22,14 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+import scipy.signal
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
+from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_profile, uniform_grid
 from rig.core.corners import CORNERS
 from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
-from rig.errors import PlanError
+from rig.errors import ConfigError, PlanError
 
 MODES: dict[str, tuple[float, float, float, float]] = {
     "heave": (1.0, 1.0, 1.0, 1.0),
@@ -106,6 +108,11 @@ class Signal(ABC):
 
     def _fail(self, key: str, message: str) -> PlanError:
         return PlanError(f"{self.source}: {self.where}.{key}: {message}")
+
+    def _file(self) -> Path:
+        """The signal's ``file``, relative to the plan's directory unless absolute."""
+        path = Path(self.p["file"])
+        return path if path.is_absolute() else Path(self.source).parent / path
 
     def _wheelbase(self) -> float:
         wheelbase = self.p.get("wheelbase_m") or self.geometry.wheelbase_m
@@ -449,15 +456,134 @@ class WongRoad(SpectralRoad):
         return self.p["csp"] * n_per_m ** -self.p["waviness"]
 
 
+@SIGNALS.register
+class MeasuredRoad(Signal):
+    """A measured road profile (:func:`rig.controller.profile.read_profile`) driven over at ``speed_m_per_s``.
+
+    Front wheelpans follow the left and right tracks at x(tau) = x0 + V tau, the rear ones the same
+    tracks a wheelbase behind, i.e. ``wheelbase / V`` later: z_rear(tau) = z_front(tau - L / V).
+    Each track is a cubic spline on distance (not PCHIP, whose slope is zero at every sampled local
+    extremum and so misstates the velocity of a rough road): z and dz/dt = V dz/dx are smooth; beyond
+    the profile's ends a track holds its end value. The window runs from ``start_m`` (default: the
+    first sample) over ``length_m`` (default: to the last sample), duration length / V.
+    ``detrend`` removes each track's least-squares line (``linear``: grade and offset) or mean over
+    that window, so the wheelpans move about their mid-stroke; ``scale`` multiplies the elevations.
+    ``f_min_hz`` and ``f_max_hz`` (optional) keep the rig's band: each track is put on a uniform grid of
+    its median spacing and high-passed at the wavenumber f_min / V, low-passed at f_max / V (4th-order
+    Butterworth run forward and back: zero phase, -6 dB at each cut-off), so wavelengths longer than
+    V / f_min (grades, hills) and shorter than V / f_max do not reach the wheelpans.
+    """
+
+    name = "road_profile"
+    target = "wheelpan"
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "file": Param(str),
+        "speed_m_per_s": Param(positive=True),
+        "distance_column": Param(str, default="distance"),
+        "left_column": Param(str, default="left"),
+        "right_column": Param(str, default="right"),
+        "distance_units": Param(str, default="m", choices=tuple(DISTANCE_UNITS_M)),
+        "elevation_units": Param(str, default="m", choices=tuple(ELEVATION_UNITS_M)),
+        "start_m": Param(default=None, doc="profile distance where the front axle starts"),
+        "length_m": Param(default=None, positive=True),
+        "detrend": Param(str, default="linear", choices=("linear", "mean", "none")),
+        "scale": Param(default=1.0),
+        "f_min_hz": Param(default=None, positive=True, doc="high-pass cut-off at the driving speed"),
+        "f_max_hz": Param(default=None, positive=True, doc="low-pass cut-off at the driving speed"),
+        "wheelbase_m": Param(default=None, positive=True),
+    }
+
+    def _setup(self) -> None:
+        path = self._file()
+        try:
+            profile = read_profile(
+                path,
+                distance=self.p["distance_column"],
+                left=self.p["left_column"],
+                right=self.p["right_column"],
+                distance_units=self.p["distance_units"],
+                elevation_units=self.p["elevation_units"],
+            )
+        except ConfigError as err:
+            raise self._fail("file", str(err)) from err
+        x, tracks = profile.distance_m, profile.tracks
+        if self.p["f_min_hz"] is not None or self.p["f_max_hz"] is not None:
+            x, tracks = self._band(x, tracks)
+        x0 = x[0] if self.p["start_m"] is None else float(self.p["start_m"])
+        x1 = x[-1] if self.p["length_m"] is None else x0 + float(self.p["length_m"])
+        if not x[0] <= x0 < x1 <= x[-1] + 1e-9:
+            raise self._fail(
+                "start_m", f"window {x0:g}..{x1:g} m is not inside the profile {x[0]:g}..{x[-1]:g} m"
+            )
+        inside = (x >= x0) & (x <= x1)
+        if inside.sum() < 2:
+            raise self._fail("length_m", f"window {x0:g}..{x1:g} m holds fewer than 2 profile samples")
+        detrended = []
+        for z in tracks:
+            z = z * self.p["scale"]
+            if self.p["detrend"] == "linear":
+                z = z - np.polyval(np.polyfit(x[inside], z[inside], 1), x)
+            elif self.p["detrend"] == "mean":
+                z = z - z[inside].mean()
+            detrended.append(z)
+        self.x0_m = float(x0)
+        self._duration_s = float(x1 - x0) / self.p["speed_m_per_s"]
+        self.delay_s = self._wheelbase() / self.p["speed_m_per_s"]
+        self.x_range_m = (float(x[0]), float(x[-1]))
+        self.spline = CubicSpline(x, np.stack(detrended), axis=1)
+
+    def _band(
+        self, x: np.ndarray, tracks: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Both tracks on the uniform grid, band-limited to f_min / V .. f_max / V cycles/m (class doc)."""
+        (dx, left), (_, right) = (uniform_grid(x, z) for z in tracks)
+        speed, f_min, f_max = self.p["speed_m_per_s"], self.p["f_min_hz"], self.p["f_max_hz"]
+        nyquist = 0.5 / dx
+        for key, f in (("f_min_hz", f_min), ("f_max_hz", f_max)):
+            if f is not None and f / speed >= nyquist:
+                raise self._fail(
+                    key,
+                    f"{f:g} Hz at {speed:g} m/s is above the profile's Nyquist wavenumber {nyquist:g} "
+                    f"cycles/m (spacing {dx:g} m)",
+                )
+        if f_min is not None and f_max is not None and f_min >= f_max:
+            raise self._fail("f_max_hz", f"must exceed f_min_hz={f_min:g}, got {f_max:g}")
+        stages = [("highpass", f_min), ("lowpass", f_max)]
+        sos = np.concatenate(
+            [
+                scipy.signal.butter(4, f / speed, btype=kind, fs=1.0 / dx, output="sos")
+                for kind, f in stages
+                if f
+            ]
+        )
+        grid = x[0] + dx * np.arange(left.size)
+        return grid, (scipy.signal.sosfiltfilt(sos, left), scipy.signal.sosfiltfilt(sos, right))
+
+    @property
+    def duration_s(self) -> float:
+        return self._duration_s
+
+    def _tracks(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) z and dz/dt at the front-axle times ``tau``: dz/dt = V dz/dx, 0 off the profile."""
+        speed = self.p["speed_m_per_s"]
+        x = self.x0_m + speed * tau
+        xc = np.clip(x, *self.x_range_m)
+        on = (x >= self.x_range_m[0]) & (x <= self.x_range_m[1])
+        return self.spline(xc), np.where(on, speed * self.spline(xc, 1), 0.0)
+
+    def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        zf, vf = self._tracks(tau)
+        zr, vr = self._tracks(tau - self.delay_s)
+        return np.concatenate([zf, zr]), np.concatenate([vf, vr])
+
+
 class _DriveFile:
     """Shared reader of the drive-file signals (:class:`Replay`, :class:`AeroReplay`): a CSV with a
     header naming ``t_s`` and the channels (``#`` lines and blank rows skipped), played by PCHIP
     interpolation (value and rate between samples) from its first time stamp."""
 
     def _load_drive(self: Any, wanted: tuple[str, ...], *, gain: float, what: str) -> None:
-        path = Path(self.p["file"])
-        if not path.is_absolute():
-            path = Path(self.source).parent / path
+        path = self._file()
         try:
             with path.open(newline="") as f:
                 rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
