@@ -593,6 +593,7 @@ def test_import_result_json(tmp_path):
         "t0_s",
         "duration_s",
         "raw_frames",
+        "skipped",
         "roles",
         "warnings",
     ]
