@@ -8,7 +8,7 @@ with ``cantools`` (``Database.decode_message``); rig imports it with ``configs/m
 
     .venv/bin/python scripts/bench_import.py --repeat 10
 
-prints one JSON object: per format the frame count, both rates (frames/s, best of ``--runs``) and
+prints one JSON object: per format the frame count (read by each), both rates (frames/s, best of ``--runs``) and
 ``ratio`` = rig / reference.
 """
 
@@ -86,6 +86,7 @@ def main() -> None:
             n = reference(path, db)
             ref = best_rate(lambda p=path: reference(p, db), n, args.runs)
             session = Path(tmp) / "session.mcap"
+            imported = import_log(path, map_path=MAP, output=session, dbc=DBC)
             rig = best_rate(
                 lambda p=path, o=session: import_log(p, map_path=MAP, output=o, dbc=DBC),
                 n,
@@ -93,6 +94,7 @@ def main() -> None:
             )
             out[suffix.lstrip(".")] = {
                 "frames": n,
+                "rig_frames": imported.raw_frames,
                 "reference_frames_per_s": round(ref),
                 "rig_frames_per_s": round(rig),
                 "ratio": round(rig / ref, 3),

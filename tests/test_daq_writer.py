@@ -141,11 +141,13 @@ def test_write_records_is_the_batch_form_of_write(tmp_path: Path) -> None:
     path = tmp_path / "batch.mcap"
     raw = raw_frame_json(0x207, bytes(8))
     rows = [json.dumps({"LoadFL": float(i), "SampleIdx": i}).encode() for i in range(3)]
-    records = [(T0_NS, None, raw), *((T0_NS + i * 5_000_000, "CarLoadF", r) for i, r in enumerate(rows))]
+    times = [T0_NS, *(T0_NS + i * 5_000_000 for i in range(3))]
     with SessionWriter(path, channels=[LOAD], metadata={"car_name": "x"}, attach_time_ns=T0_NS) as writer:
-        assert writer.write_records(records) == 4
+        assert writer.write_records(times, [None, "CarLoadF", "CarLoadF", "CarLoadF"], [raw, *rows]) == 4
         with pytest.raises(ValueError, match=r"no channel for 'Nope'"):
-            writer.write_records([(T0_NS, "Nope", b"{}")])
+            writer.write_records([T0_NS], ["Nope"], [b"{}"])
+        with pytest.raises(ValueError, match=r"1 times, 2 messages, 2 payloads"):
+            writer.write_records([T0_NS], ["CarLoadF"] * 2, [b"{}"] * 2)
     with path.open("rb") as fh:
         got = [
             (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
@@ -158,3 +160,49 @@ def test_write_records_is_the_batch_form_of_write(tmp_path: Path) -> None:
             for i, r in enumerate(rows)
         ),
     ]
+
+
+@pytest.mark.parametrize("chunk_size", [64, 1000, 256 * 1024])
+def test_batch_messages_are_byte_for_byte_what_add_message_writes(chunk_size: int) -> None:
+    """``_BatchWriter.add_messages`` against mcap's own ``add_message`` one at a time: three channels
+    interleaved, times out of order, payloads of varied length, chunk boundaries inside and across
+    batches; the two files are identical and the batch one validates with mcap's reader."""
+    import io
+
+    import numpy as np
+    from mcap.writer import CompressionType
+
+    from rig.daq.writer import _BatchWriter
+
+    rng = np.random.default_rng(7)
+    n = 3000
+    channels = rng.integers(1, 4, n).astype(np.uint16)
+    times = (T0_NS + np.cumsum(rng.integers(0, 3_000_000, n)) - rng.integers(0, 2, n) * 1_000_000).astype(
+        np.uint64
+    )
+    payloads = [bytes(rng.integers(0, 256, int(k), dtype=np.uint8)) for k in rng.integers(0, 90, n)]
+    sequences = np.arange(1, n + 1, dtype=np.uint32)
+
+    def writer(stream: io.BytesIO) -> _BatchWriter:
+        w = _BatchWriter(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        w.start(profile="", library="test")
+        schema = w.register_schema("s", "jsonschema", b"{}")
+        for topic in ("a", "b", "c"):
+            w.register_channel(topic, "json", schema)
+        return w
+
+    one, many = io.BytesIO(), io.BytesIO()
+    w1 = writer(one)
+    for c, t, p, s in zip(channels.tolist(), times.tolist(), payloads, sequences.tolist(), strict=True):
+        w1.add_message(c, t, p, t, s)
+    w1.finish()
+    w2 = writer(many)
+    for lo, hi in ((0, 1), (1, 1), (1, 1700), (1700, n)):
+        w2.add_messages(channels[lo:hi], times[lo:hi], payloads[lo:hi], sequences[lo:hi])
+    w2.finish()
+    assert many.getvalue() == one.getvalue()
+    many.seek(0)
+    reader = make_reader(many)
+    got = [(c.id, m.log_time, m.sequence, m.data) for _s, c, m in reader.iter_messages(log_time_order=False)]
+    assert got == list(zip(channels.tolist(), times.tolist(), sequences.tolist(), payloads, strict=True))
+    assert reader.get_summary().statistics.message_count == n

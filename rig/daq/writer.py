@@ -17,13 +17,17 @@ import base64
 import dataclasses
 import json
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
+import numpy as np
 import yaml
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from rig import __version__
@@ -104,6 +108,104 @@ def raw_frame_json(frame_id: int, data: bytes, *, extended: bool = False, fd: bo
     )
 
 
+_MESSAGE_HEADER = np.dtype(
+    [
+        ("opcode", "u1"),
+        ("length", "<u8"),
+        ("channel", "<u2"),
+        ("sequence", "<u4"),
+        ("log", "<u8"),
+        ("publish", "<u8"),
+    ]
+)
+_MESSAGE_OPCODE = 0x05
+
+
+class _PackedIndex(MessageIndex):
+    """One channel's message index in a chunk, its entries packed by numpy in one call (mcap's own
+    ``MessageIndex.write`` packs 8 bytes a call); the same bytes."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(np.asarray(self.records, dtype="<u8").reshape(-1).tobytes())
+        stream.finish_record()
+
+
+class _BatchWriter(Writer):
+    """mcap's ``Writer`` with :meth:`add_messages`, the batch form of ``add_message``.
+
+    mcap's Python writer has no batch API and spends about 12 us a message in ``add_message``; a log import
+    writes hundreds of thousands. :meth:`add_messages` fills the writer's chunk builder, its message
+    indices and its statistics as ``add_message`` does, one chunk at a time with the record headers packed
+    by numpy (MCAP spec, "Message" record: opcode 0x05, length, channel id u16, sequence u32, log and
+    publish time u64), and closes each chunk where ``add_message`` would: the file is byte for byte the
+    one ``add_message`` writes (``tests/test_daq_writer.py``). It reads mcap's private writer state, so
+    ``pyproject.toml`` pins mcap below 2.
+    """
+
+    def add_messages(
+        self, channel_ids: np.ndarray, log_times_ns: np.ndarray, payloads: list[bytes], sequences: np.ndarray
+    ) -> None:
+        """``add_message(channel_ids[i], log_times_ns[i], payloads[i], log_times_ns[i], sequences[i])``
+        for every i, in order (publish time = log time)."""
+        n = len(payloads)
+        if n == 0:
+            return
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=n) + _MESSAGE_HEADER.itemsize
+        head = np.empty(n, dtype=_MESSAGE_HEADER)
+        head["opcode"] = _MESSAGE_OPCODE
+        head["length"] = sizes - 9
+        head["channel"] = channel_ids
+        head["sequence"] = sequences
+        head["log"] = log_times_ns
+        head["publish"] = log_times_ns
+        stats = self._Writer__statistics  # type: ignore[attr-defined]
+        builder = self._Writer__chunk_builder  # type: ignore[attr-defined]
+        limit = self._Writer__chunk_size  # type: ignore[attr-defined]
+        start = 0
+        while start < n:
+            ends = builder.count + np.cumsum(sizes[start:])
+            over = np.flatnonzero(ends > limit)
+            stop = start + int(over[0]) + 1 if over.size else n
+            self._fill(
+                builder,
+                stats,
+                head[start:stop],
+                payloads[start:stop],
+                ends[: stop - start] - sizes[start:stop],
+            )
+            if builder.count > limit:
+                self._Writer__finalize_chunk()  # type: ignore[attr-defined]
+            start = stop
+
+    @staticmethod
+    def _fill(builder: Any, stats: Any, head: np.ndarray, payloads: list[bytes], offsets: np.ndarray) -> None:
+        """One chunk's share of a batch: its records, message index entries, times and counts."""
+        packed = head.tobytes()
+        width = _MESSAGE_HEADER.itemsize
+        parts: list[bytes] = [b""] * (2 * len(payloads))
+        parts[0::2] = [packed[i : i + width] for i in range(0, len(packed), width)]
+        parts[1::2] = payloads
+        builder.record_writer.write(b"".join(parts))
+        times = head["log"]
+        channels = head["channel"]
+        first_seen, first = np.unique(channels, return_index=True)
+        for channel in first_seen[np.argsort(first)].tolist():
+            sel = channels == channel
+            index = builder.message_indices.setdefault(channel, _PackedIndex(channel_id=channel, records=[]))
+            index.records.extend(zip(times[sel].tolist(), offsets[sel].tolist(), strict=True))
+            stats.channel_message_counts[channel] += int(np.count_nonzero(sel))
+        lo, hi = int(times.min()), int(times.max())
+        builder.message_start_time = lo if builder.num_messages == 0 else min(builder.message_start_time, lo)
+        builder.message_end_time = max(builder.message_end_time, hi)
+        builder.num_messages += len(payloads)
+        stats.message_start_time = lo if stats.message_count == 0 else min(stats.message_start_time, lo)
+        stats.message_end_time = max(stats.message_end_time, hi)
+        stats.message_count += len(payloads)
+
+
 class SessionWriter:
     """Write one session file; use as a context manager (module docstring).
 
@@ -135,7 +237,7 @@ class SessionWriter:
             self._stream = self.path.open("wb")
         except OSError as err:
             raise SessionReadError(f"{self.path}: cannot create session file: {err.strerror}") from err
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = _BatchWriter(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"rig {__version__}")
         self._raw: int | None = None
         if raw:
@@ -190,27 +292,36 @@ class SessionWriter:
         if self.flush_interval_s is not None:
             self.maybe_flush()
 
-    def write_records(self, records: Iterable[tuple[int, str | None, bytes]]) -> int:
-        """Many records at once (``rig import``): ``(log_time_ns, message, payload)`` with ``message``
-        None for a ``/can/raw`` record (:func:`raw_frame_json`), each its own sequence number, published
-        at its log time; one flush check at the end. Returns how many were written."""
+    def write_records(
+        self,
+        log_times_ns: Sequence[int] | np.ndarray,
+        messages: Sequence[str | None],
+        payloads: Sequence[bytes],
+    ) -> int:
+        """Many records at once (``rig import``), record i at ``log_times_ns[i]`` on ``messages[i]``'s
+        channel (None: ``/can/raw``, :func:`raw_frame_json`) holding ``payloads[i]``, each its own sequence
+        number, published at its log time (:meth:`_BatchWriter.add_messages`); one flush check at the end.
+        Returns how many were written."""
         ids: dict[str | None, int] = dict(self._channels)
         if self._raw is not None:
             ids[None] = self._raw
-        add = self._writer.add_message
-        sequence = self._sequence
+        n = len(payloads)
+        if not len(log_times_ns) == len(messages) == n:
+            raise ValueError(
+                f"{self.path}: {len(log_times_ns)} times, {len(messages)} messages, {n} payloads"
+            )
         try:
-            for log_time_ns, message, payload in records:
-                sequence += 1
-                add(ids[message], log_time_ns, payload, log_time_ns, sequence)
+            channels = np.fromiter((ids[m] for m in messages), dtype=np.uint16, count=n)
         except KeyError as err:
             raise ValueError(f"{self.path}: no channel for {err.args[0]!r}") from None
-        finally:
-            count = sequence - self._sequence
-            self._sequence = sequence
+        sequences = np.arange(self._sequence + 1, self._sequence + 1 + n, dtype=np.uint32)
+        self._writer.add_messages(
+            channels, np.asarray(log_times_ns, dtype=np.uint64), list(payloads), sequences
+        )
+        self._sequence += n
         if self.flush_interval_s is not None:
             self.maybe_flush()
-        return count
+        return n
 
     def maybe_flush(self) -> None:
         """Close the chunk and flush the stream if ``flush_interval_s`` has passed since the last flush."""

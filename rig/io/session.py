@@ -30,7 +30,7 @@ The method per role is recorded in the session metadata (``import.resample``, JS
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -128,7 +128,6 @@ class ImportResult:
                 "warnings": self.warnings,
             }
         )
-
 
     def summary(self) -> str:
         """Lines for a reader: the session, one line per role (channel, source rate, method), the
@@ -440,35 +439,57 @@ def write_uniform(
         raw=bool(frames),
         attach_time_ns=t_zero_ns,
     ) as writer:
-        writer.write_records(_records(uni, columns, frames, t_zero_ns=t_zero_ns, progress=progress))
+        records = _Records(uni, columns, frames, t_zero_ns)
+        bar = tqdm(total=uni.n, desc="writing", unit="sample", disable=not progress, leave=False)
+        for lo in range(0, max(uni.n, 1), _WRITE_BLOCK):
+            hi = min(lo + _WRITE_BLOCK, uni.n)
+            writer.write_records(*records.block(lo, hi))
+            bar.update(hi - lo)
+        bar.close()
         writer.close(stats)
     return Path(path)
 
 
-def _records(
-    uni: Uniform,
-    columns: Mapping[str, list[tuple[str, list[float]]]],
-    frames: Sequence[can.Message],
-    *,
-    t_zero_ns: int,
-    progress: bool,
-) -> Iterator[tuple[int, str | None, bytes]]:
-    """The session's records in time order: per grid sample one row per message, the raw frames among
-    them (a frame at a sample's time before its rows)."""
-    raw_times = [round(m.timestamp * 1e9) for m in frames]
-    j = 0
-    for k in tqdm(range(uni.n), desc="writing", unit="sample", disable=not progress, leave=False):
-        t_ns = t_zero_ns + round((uni.k0 + k) * uni.dt_s * 1e9)
-        while j < len(frames) and raw_times[j] <= t_ns:
-            yield raw_times[j], None, _raw_json(frames[j])
-            j += 1
-        index = (uni.k0 + k) % WRAP
-        for msg, cols in columns.items():
-            row = {sig: col[k] for sig, col in cols}
-            row["SampleIdx"] = index
-            yield t_ns, msg, orjson.dumps(row)
-    for frame, t_raw in zip(frames[j:], raw_times[j:], strict=True):
-        yield t_raw, None, _raw_json(frame)
+_WRITE_BLOCK = 4096
+
+
+class _Records:
+    """The records of :func:`write_uniform` in file order, a block of grid samples at a time: per sample
+    the log's frames at or before it (after the previous sample, in log order), then one row per
+    message; frames after the last sample at the end."""
+
+    def __init__(
+        self,
+        uni: Uniform,
+        columns: Mapping[str, list[tuple[str, list[float]]]],
+        frames: Sequence[can.Message],
+        t_zero_ns: int,
+    ) -> None:
+        self.uni, self.columns, self.frames = uni, columns, frames
+        self.names: list[str | None] = list(columns)
+        self.raw_ns = np.array([round(m.timestamp * 1e9) for m in frames], dtype=np.int64)
+        self.grid_ns = t_zero_ns + np.rint((uni.k0 + np.arange(uni.n)) * uni.dt_s * 1e9).astype(np.int64)
+        self.frame_at = np.searchsorted(self.grid_ns, np.maximum.accumulate(self.raw_ns), side="left")
+
+    def block(self, lo: int, hi: int) -> tuple[np.ndarray, list[str | None], list[bytes]]:
+        """Times, messages and payloads of samples ``lo:hi`` and their frames (all the rest at the end)."""
+        j_lo, j_hi = np.searchsorted(self.frame_at, [lo, hi if hi < self.uni.n else self.uni.n + 1])
+        payloads: list[bytes] = []
+        for k in range(lo, hi):
+            index = (self.uni.k0 + k) % WRAP
+            for cols in self.columns.values():
+                row = {sig: col[k] for sig, col in cols}
+                row["SampleIdx"] = index
+                payloads.append(orjson.dumps(row))
+        payloads += [_raw_json(self.frames[j]) for j in range(j_lo, j_hi)]
+        per = len(self.names)
+        times = np.concatenate([np.repeat(self.grid_ns[lo:hi], per), self.raw_ns[j_lo:j_hi]])
+        # twice the sample a record goes with, plus one for a message row: a sample's frames come first
+        slot = np.concatenate([2 * np.repeat(np.arange(lo, hi), per) + 1, 2 * self.frame_at[j_lo:j_hi]])
+        messages = self.names * (hi - lo) + [None] * int(j_hi - j_lo)
+        order = np.argsort(slot, kind="stable")
+        pick = order.tolist()
+        return times[order], [messages[i] for i in pick], [payloads[i] for i in pick]
 
 
 def _raw_json(msg: can.Message) -> bytes:
