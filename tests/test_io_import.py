@@ -291,3 +291,16 @@ def test_cli_import_prints_a_summary(tmp_path: Path) -> None:
     d = session.channels["damper_fl"]
     k_peak = int(np.argmax(d.values))
     assert 1.2 < d.t0_s + k_peak * d.dt_s < 1.5
+
+
+def test_import_help_names_every_format_and_suffix(capsys: pytest.CaptureFixture[str]) -> None:
+    """``rig import --help`` spells out the registry's formats and suffixes (it loads none of them)."""
+    from rig.cli import main
+    from rig.cli.io import IMPORT_FORMATS, IMPORT_SUFFIXES
+
+    assert IMPORT_FORMATS.split(", ") == list(FORMATS.names())
+    assert set(IMPORT_SUFFIXES.split()) == {s for cls in FORMATS.values() for s in cls.suffixes}
+    with pytest.raises(SystemExit):
+        main(["import", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert IMPORT_SUFFIXES in text and IMPORT_FORMATS in text

@@ -108,3 +108,31 @@ def test_event_time_given_by_the_user(session: Path, capsys: pytest.CaptureFixtu
     assert len(events) == 2 and LANDING_S <= events[0] <= LANDING_S + 0.03 and 2.45 <= events[1] <= 2.75
     assert main(["modal", str(session), "--event-time", "9.5"]) == 2
     assert "--event-time 9.5 s is outside the data (0 .. 3.9998 s)" in capsys.readouterr().err
+
+
+def test_wheel_lvdts_mapped_as_damper_travel_are_named_at_import_and_in_modal(
+    gen, session: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The mistake the issue met: wheel LVDTs mapped as damper_<c>. Import warns and names the disp
+    roles; ``rig modal`` refuses with the same hint instead of a bare 'no input channels'."""
+    lvm = session.parent / "drop.lvm"
+    wheels = {name: role for name, role in gen.CHANNELS.items() if role.startswith("disp_unsprung_")}
+    wrong = tmp_path / "wrong_map.yaml"
+    lines = ["channels:"] + [
+        f"  {role.replace('disp_unsprung_', 'damper_')}: {{channel: {name}, unit: mm}}"
+        for name, role in wheels.items()
+    ]
+    wrong.write_text("\n".join(lines) + "\n")
+    result = import_log(lvm, map_path=wrong, output=tmp_path / "wrong.mcap")
+    (warning,) = [w for w in result.warnings if "only damper travel is mapped" in w]
+    assert "disp_unsprung_<c>" in warning and "LVDT" in warning
+    assert main(["modal", str(tmp_path / "wrong.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "map a wheel or body LVDT as disp_unsprung_<c>" in err and len(err.strip().splitlines()) == 1
+    assert not [
+        w
+        for w in import_log(
+            lvm, map_path=session.parent / "drop_map.yaml", output=tmp_path / "ok.mcap"
+        ).warnings
+        if "damper" in w
+    ]

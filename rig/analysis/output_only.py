@@ -896,6 +896,12 @@ def analyse_output_only(
             f"{session.path}: no input channels (wheelpan_<c>, cmd_wheelpan_<c>, cmd_aero_<a>) and no "
             f"acc_unsprung_<c> or disp_unsprung_<c> for an output-only analysis; "
             f"have {sorted(session.channels)}"
+            + (
+                "; damper_<c> is wheel-to-body travel: map a wheel or body LVDT as disp_unsprung_<c> or "
+                "disp_sprung_<c>"
+                if any(r.startswith("damper_") for r in session.channels)
+                else ""
+            )
         )
     theory: list[Mode] = []
     try:

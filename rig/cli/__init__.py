@@ -33,7 +33,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "busload": ("rig.cli.bus", "worst-case CAN bus load of DBC cycle times"),
     "process": ("rig.cli.analysis", "FRFs, model comparison, modal fits and a report of a session"),
     "modal": ("rig.cli.analysis", "modal table of a session (seed 000 form)"),
-    "import": ("rig.cli.io", "turn a car log (CAN + DBC, CSV, MoTeC CSV) into a session file"),
+    "import": (
+        "rig.cli.io",
+        "turn a car or lab log (CAN + DBC, CSV, MoTeC, LabVIEW, MDF) into a session file",
+    ),
     "replay": ("rig.cli.io", "play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus"),
     "sweep": ("rig.cli.study", "setup sweep: contour maps, Pareto front, best setups (seed 002)"),
     "optimise": ("rig.cli.study", "optimise a weighted objective or a two-metric front"),

@@ -13,6 +13,12 @@ import json
 import sys
 from typing import TYPE_CHECKING
 
+IMPORT_FORMATS = "candump, motec, python-can, csv, lvm, tdms, mdf"
+"""The built-in import formats (rig.io.formats.FORMATS), spelt out so ``rig import --help`` loads none of
+them; ``tests/test_io_import.py`` holds the two equal."""
+IMPORT_SUFFIXES = ".log .asc .blf .trc .csv .txt .db .mf4 .mdf .dat .lvm .tdms"
+"""The suffixes those formats read, as above."""
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
@@ -136,15 +142,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_bus_arguments(p)
     p.set_defaults(func=cmd_replay)
 
-    p = subparsers.add_parser("import", help="turn a car log (CAN + DBC, CSV, MoTeC CSV) into a session file")
-    p.add_argument("log", help="log file (.log .asc .blf .trc .csv)")
+    p = subparsers.add_parser(
+        "import", help="turn a car or lab log (CAN + DBC, CSV, MoTeC, LabVIEW, MDF) into a session file"
+    )
+    p.add_argument("log", help=f"log file ({IMPORT_SUFFIXES})")
     p.add_argument("--map", required=True, metavar="MAP.yaml", help="channel -> role map (configs/maps/...)")
     p.add_argument("-o", "--output", required=True, metavar="SESSION.mcap", help="session file to write")
     add_dbc_arguments(p, help="the car's DBC file(s) (CAN logs)")
     p.add_argument(
         "--format",
         default=None,
-        help="import format (default: by suffix and content): candump, python-can, csv, motec",
+        help=f"import format (default: by suffix and content): {IMPORT_FORMATS}",
     )
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
     p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")

@@ -30,7 +30,7 @@ The method per role is recorded in the session metadata (``import.resample``, JS
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -350,6 +350,7 @@ def import_log(
                 f"{info[role]['channel']} ({role}): {m['filled']} missing sample(s) filled by "
                 f"linear interpolation"
             )
+    warnings += _role_warnings(series)
     attachments = {"map.yaml": mapping.text.encode()}
     if car_yaml is not None:
         attachments[fmt.ATTACH_CAR] = car_yaml
@@ -393,6 +394,24 @@ def import_log(
         raw_frames=len(log.frames),
         skipped=dict(log.skipped),
     )
+
+
+_MOTION_PREFIXES = ("acc_", "gyro_", "disp_", "wheelpan_", "cmd_", "load_")
+
+
+def _role_warnings(roles: Iterable[str]) -> list[str]:
+    """A map whose only motion channels are damper travel: the session gives no modes (an output-only
+    analysis needs accelerations or displacements against the ground); name the roles a body, wheel or
+    road displacement sensor maps to instead."""
+    roles = sorted(roles)
+    dampers = [r for r in roles if r.startswith("damper_")]
+    if not dampers or any(r.startswith(_MOTION_PREFIXES) for r in roles):
+        return []
+    return [
+        f"only damper travel is mapped ({', '.join(dampers)}): damper_<c> is wheel-to-body travel (a shock "
+        f"pot); a body, wheel or road displacement sensor (LVDT, laser, string pot) maps to "
+        f"disp_sprung_<c>, disp_unsprung_<c> or disp_road_<c>; modes need one of those or acc_unsprung_<c>"
+    ]
 
 
 def write_uniform(
