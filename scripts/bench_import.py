@@ -9,8 +9,7 @@ with ``cantools`` (``Database.decode_message``); rig imports it with ``configs/m
     .venv/bin/python scripts/bench_import.py --repeat 10
 
 prints one JSON object: per format the frame count (read by each), both rates (frames/s, best of
-``--runs``) and
-``ratio`` = rig / reference.
+``--runs``) and ``ratio`` = rig / reference.
 """
 
 from __future__ import annotations
