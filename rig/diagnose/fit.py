@@ -948,7 +948,8 @@ def confirm(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> tuple
     repeatedly drop the effect whose removal (the others re-fitted on all data) costs least, while that
     cost is below its BIC price plus ``BIC_MIN``; then, for each fold, fit the set and the set without each
     effect on one half and compare on the other, dropping the effect with the smallest held-out gain while
-    it is below ``HELDOUT_MIN``; last, drop the effects the rig cannot see (:func:`visible`)."""
+    it is below ``HELDOUT_MIN``; last, drop the effects the rig cannot see (:func:`visible`) at their
+    jointly re-fitted values, the values the final fit reports."""
     added = list(state.added)
     n = residuals(realise(base, []), meas).size
     checks: dict[str, Check] = {}
@@ -978,6 +979,7 @@ def confirm(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> tuple
         if gains[worst] >= HELDOUT_MIN:
             break
         added = _refit(base, [a for a in added if a[0] != worst], meas).added
+    added = _refit(base, added, meas).added  # visibility at the values the final joint re-fit reports
     while added:
         hidden = [nm for nm, _ in added if not visible(base, added, nm, meas)]
         if not hidden:
@@ -985,7 +987,7 @@ def confirm(base: CarConfig, state: State, meas: Sequence[SessionFrfs]) -> tuple
         for nm in hidden:
             checks[nm] = dataclasses.replace(checks[nm], named=False)
         added = _refit(base, [a for a in added if a[0] not in hidden], meas).added
-    return (_refit(base, added, meas) if added != state.added else state), tuple(checks.values())
+    return _refit(base, added, meas), tuple(checks.values())
 
 
 def visible(
@@ -1701,11 +1703,6 @@ def diagnose(
         state = revisit(base, state, [s for s in steps if s.winner is not None], meas)
     state, checks = confirm(base, state, meas)
     state, final_effects, corr = final_fit(base, state, meas)
-    while hidden := [e.effect for e in final_effects if not visible(base, state.added, e.effect, meas)]:
-        # the joint re-fit may move an effect to where the rig no longer sees it (11 g of unsprung mass)
-        checks = tuple(dataclasses.replace(c, named=False) if c.effect in hidden else c for c in checks)
-        state = _refit(base, [a for a in state.added if a[0] not in hidden], meas)
-        state, final_effects, corr = final_fit(base, state, meas)
     left = unexplained(state, meas)
     floor = sum(session_floors(state, meas))
     g0 = dataclasses.replace(pooled_gap(predictions(nominal, meas), meas), floor_chi2=floor)
