@@ -4,7 +4,9 @@
   baseline), each a fresh interpreter, interleaved, median of ``--repeat`` runs; the ratios are what the
   brief bounds (within 1.5x);
 * estop: from starting ``rig estop`` (a fresh process, ``-i remote`` on a private bridge) to its first
-  ``RigControl`` frame arriving at a listener on the same bridge: median and worst of ``--repeat`` runs.
+  ``RigControl`` frame arriving at a listener on the same bridge: median and worst of ``--repeat`` runs;
+* whether asammdf is installed (the extra ``rig[mdf]``: python-can then imports it and pandas in every
+  ``import can``) and the 1-minute load average, which both move the estop figure.
 
 Usage: ``python scripts/bench_cli.py [--repeat 7]``.
 """
@@ -12,7 +14,9 @@ Usage: ``python scripts/bench_cli.py [--repeat 7]``.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -98,6 +102,8 @@ def main() -> None:
                     "rig_estop_help": times["rig_estop_help"] / base,
                 },
                 "estop_first_frame_s": {"median": statistics.median(latency), "max": max(latency)},
+                "asammdf_installed": importlib.util.find_spec("asammdf") is not None,
+                "load_average_1min": os.getloadavg()[0],
             },
             indent=1,
         )

@@ -3,6 +3,7 @@ asammdf's writer read back with the names, units, rate and start time their head
 
 from __future__ import annotations
 
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -148,6 +149,18 @@ def test_mdf_from_asammdf_writer(tmp_path: Path) -> None:
         assert ch.unit == "mm"
         np.testing.assert_allclose(ch.t_s, t, atol=1e-12)
         np.testing.assert_allclose(ch.values, values)
+
+
+def test_mdf_without_asammdf_names_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """asammdf is the optional extra rig[mdf]; without it an MDF import is one line naming it."""
+    from rig.errors import ConfigError
+
+    path = tmp_path / "x.mf4"
+    path.write_bytes(b"MDF     4.10    ")
+    monkeypatch.setitem(sys.modules, "asammdf", None)
+    needs = r"x\.mf4: reading ASAM MDF needs asammdf: pip install 'rig\[mdf\]'"
+    with pytest.raises(ConfigError, match=needs):
+        format_for(path, "mdf")(path).read()
 
 
 def test_unreadable_lab_files_give_one_line_errors(tmp_path: Path) -> None:

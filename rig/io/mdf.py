@@ -4,6 +4,9 @@ Every channel except the masters (time) becomes one channel under its MDF name; 
 several channel groups is written ``Name.g<group index>`` for the later occurrences and a warning says so.
 Units from the channel's unit, sample times from its group's master (s), the absolute start from the
 file's ``start_time`` (MDF 4 stores UTC).
+
+asammdf is the optional extra ``rig[mdf]``: python-can imports it (and with it pandas) in every
+``import can`` once it is installed, about 0.5-1 s more start-up for each rig process and ``rig estop``.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from rig.errors import SessionReadError
+from rig.errors import ConfigError, SessionReadError
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
 from rig.io.frames import Warnings
 
@@ -25,7 +28,12 @@ class MdfFormat(ImportFormat):
     description = "ASAM MDF 3/4 (asammdf): channels, units, time base and start from the file"
 
     def _read(self) -> SourceLog:
-        from asammdf import MDF  # only when an MDF is read
+        try:
+            from asammdf import MDF  # only when an MDF is read
+        except ImportError:
+            raise ConfigError(
+                f"{self.path}: reading ASAM MDF needs asammdf: pip install 'rig[mdf]'"
+            ) from None
 
         warnings = Warnings()
         channels: dict[str, SourceChannel] = {}
