@@ -1,7 +1,8 @@
 """One exception tree for rig.
 
 Library code raises these with a message that names the object at fault (file, key, frame, limit)
-and the expected and actual values; the CLI turns any :class:`RigError` into one line and exit 2.
+and the expected and actual values; the CLI turns any :class:`RigError` into one line and exit 2 (or
+the class's ``exit_code``).
 """
 
 
@@ -19,6 +20,13 @@ class CodecError(RigError, ValueError):
 
 class BusError(RigError, OSError):
     """A CAN bus cannot be opened or used (bridge not running, port in use, interface missing)."""
+
+
+class BusLostError(BusError):
+    """The bus went away while in use (its bridge stopped or was killed): a failure of the run, not of the
+    user's input, so the CLI exits 1 (``exit_code``) with the one line."""
+
+    exit_code = 1
 
 
 class PlanError(RigError, ValueError):

@@ -2,12 +2,19 @@
 
 Order (field notes, "Buses between processes"): the loopback bridge on a free 127.0.0.1 port
 (unless a bus is given), then the car daemon, the logger and the controller, started together (the
-controller streams only once it has heard the car's and the logger's heartbeats). Each child runs
-in its own process group (a Ctrl-C at the terminal reaches only the session, which then stops the
-children in order), writes a ready file when its loop runs, and logs to ``OUTDIR/<name>.log``.
-After the controller exits, the session waits ``settle_s`` so the logger records the car returning
-to neutral, then stops the car, the logger (which first drains what is still queued for it), and
-only then the bridge. Where the OS permits, the car and the controller run under SCHED_FIFO
+controller streams only once it has heard the car's and the logger's heartbeats). The private bridge
+takes only clients holding the session's token (:mod:`rig.can.remote`: a file of mode 0600 in a
+private directory of the session, mode 0700, removed at the end; the children get its path). Each
+child runs in its own process group (a Ctrl-C at the terminal reaches only the session, which then
+stops the children in order), dies with the session (:func:`rig.core.procs.die_with_parent`: SIGTERM
+when the session is SIGKILLed), writes a ready file when its loop runs, and logs to
+``OUTDIR/<name>.log``. After the controller exits, the session waits ``settle_s`` so the logger
+records the car returning to neutral, then stops the car, the logger (which first drains what is
+still queued for it), and only then the bridge. Stopped early (Ctrl-C, SIGTERM, a failure) it stops
+the controller (which sends STOP) and still waits ``settle_s`` before stopping the car, so the car
+finishes its ramp to neutral. When the bridge dies, the session names it as the problem (its clients
+each exit with one line naming it too). Each wait for a child to be ready is ``ready_timeout_s``
+(default :func:`default_ready_timeout`). Where the OS permits, the car and the controller run under SCHED_FIFO
 (their ``--sched auto``), the bridge, which every frame crosses, just below them, and the logger
 below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
 ``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json`` (:class:`SessionSummary`).
@@ -15,11 +22,14 @@ below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MC
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -32,10 +42,11 @@ from rig.can import Codec, load_database
 from rig.can.bus import free_port, port_accepts
 from rig.can.codec import FrameTotals
 from rig.can.options import DEFAULT_HOST, remote_channel
+from rig.can.remote import write_token
 from rig.controller.plans import prepare_plan
 from rig.controller.streamer import StreamResult
-from rig.core.procs import stop_process
-from rig.core.rigspec import load_rig_file
+from rig.core.procs import die_with_parent, stop_process
+from rig.core.rigspec import RigSpec, load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
 
@@ -48,11 +59,25 @@ PROCESSES_FILE = "processes.json"
 CAR_SUMMARY = "car_summary.json"
 CAR_DUMP = "car_steps.npz"
 ANALYSIS_DIR = "analysis"
+TOKEN_FILE = "bridge.token"
+READY_TIMEOUT_S = 60.0
+
+
+def default_ready_timeout() -> float:
+    """:data:`READY_TIMEOUT_S`, times the machine's load per core (1-minute load average) when that is
+    above one: each child imports numpy, scipy and python-can before it is ready, slower on a busy
+    machine."""
+    try:
+        load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    except OSError:
+        load = 1.0
+    return READY_TIMEOUT_S * max(1.0, load)
 
 
 @dataclass(frozen=True)
 class SessionOptions:
-    """What ``rig session`` runs. ``bus_args`` None = a private bridge on a free 127.0.0.1 port."""
+    """What ``rig session`` runs. ``bus_args`` None = a private bridge on a free 127.0.0.1 port;
+    ``ready_timeout_s`` None = :func:`default_ready_timeout`."""
 
     plan: str
     car: str
@@ -65,7 +90,7 @@ class SessionOptions:
     dump: bool = False
     analysis: bool = True
     settle_s: float | None = None
-    ready_timeout_s: float = 30.0
+    ready_timeout_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +166,7 @@ class _Child:
             stderr=self._log,
             text=True,
             start_new_session=True,
+            preexec_fn=die_with_parent(),
         )
 
     @property
@@ -202,20 +228,41 @@ def run_session(
     if not options.strict:
         dbc_args.append("--no-strict")
     rig_args = ["--rig", options.rig] if options.rig else []
+    ready_timeout_s = options.ready_timeout_s or default_ready_timeout()
     children: dict[str, _Child] = {}
     problems: list[str] = []
     controller_out: list[dict[str, Any]] = []
+    settled = False
+    private = Path(tempfile.mkdtemp(prefix="rig-session-"))
     t_start = time.time()
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+
+    def bridge_gone(grace_s: float = 0.5) -> str | None:
+        """Why the private bridge is gone (within ``grace_s``: its clients notice first), None if it runs."""
+        bridge = children.get("bridge")
+        if bridge is None:
+            return None
+        deadline = time.monotonic() + grace_s
+        while bridge.proc.poll() is None:
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.02)
+        return f"bus bridge at {DEFAULT_HOST}:{port} went away (exit code {bridge.proc.returncode})"
+
     try:
         if options.bus_args is None:
             port = free_port()
+            token_file = private / TOKEN_FILE
+            write_token(token_file)
             children["bridge"] = _Child(
-                "bridge", _rig_argv("bus", "serve", "--host", DEFAULT_HOST, "--port", str(port)), outdir
+                "bridge",
+                _rig_argv("bus", "serve", "--host", DEFAULT_HOST, "--port", str(port),
+                          "--token-file", str(token_file)),
+                outdir,
             )
             _raise_priority(children["bridge"].pid)  # before any client: its threads inherit it
-            children["bridge"].wait_ready(options.ready_timeout_s, lambda: port_accepts(port))
-            bus_args = ["-i", "remote", "-c", remote_channel(port)]
+            children["bridge"].wait_ready(ready_timeout_s, lambda: port_accepts(port))
+            bus_args = ["-i", "remote", "-c", remote_channel(port), "--bus-token-file", str(token_file)]
             log(f"bridge on {remote_channel(port)}")
         else:
             bus_args = list(options.bus_args)
@@ -266,7 +313,7 @@ def run_session(
                 "--wait-for",
                 "car,logger",
                 "--wait-timeout",
-                str(options.ready_timeout_s),
+                str(ready_timeout_s),
                 *rig_args,
                 *dbc_args,
                 *bus_args,
@@ -276,7 +323,7 @@ def run_session(
         )
         (outdir / PROCESSES_FILE).write_text(json.dumps({n: c.pid for n, c in children.items()}))
         for name in ("car", "logger"):
-            children[name].wait_ready(options.ready_timeout_s)
+            children[name].wait_ready(ready_timeout_s)
         _raise_priority(children["logger"].pid, priority=5)  # below the bridge; it must keep up
         reader = threading.Thread(
             target=_read_controller, args=(children["controller"], controller_out, progress), daemon=True
@@ -285,27 +332,35 @@ def run_session(
         code = _wait_controller(children)
         reader.join(timeout=2.0)
         if code != 0:
-            problems.append(f"controller exited with code {code}")
-        settle = options.settle_s
-        if settle is None:
-            settle = rig.command_buffer_s + rig.neutral_ramp_s + 0.3
-            settle += 0.0 if code == 0 else rig.watchdog_s + rig.heartbeat_timeout_s
-        time.sleep(settle)
+            problems.append(bridge_gone() or f"controller exited with code {code}")
+        time.sleep(_settle_s(options, rig, clean=code == 0))
+        settled = True
     except KeyboardInterrupt:
         problems.append("interrupted")
     except RigError as err:
-        problems.append(str(err))
+        problems.append(bridge_gone() or str(err))
     finally:
         codes = {}
+        lost = bridge_gone(0.0)
+        if lost:  # its clients stop by themselves, each with the line naming it: not signalled mid-exit
+            _wait_exit([c.proc for c in children.values()], timeout_s=5.0)
+            if lost not in problems:
+                problems.append(lost)
         # senders first (the logger then drains what is still queued for it), the bridge last
-        for name in ("controller", "car", "logger", "bridge"):
+        if "controller" in children:
+            codes["controller"] = children["controller"].stop()
+        if not settled and not lost and "car" in children and children["car"].proc.poll() is None:
+            with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C skips the ramp, not the stop
+                time.sleep(_settle_s(options, rig, clean=True))
+        for name in ("car", "logger", "bridge"):
             if name in children:
                 codes[name] = children[name].stop(timeout_s=15.0 if name == "logger" else 5.0)
+        shutil.rmtree(private, ignore_errors=True)
         signal.signal(signal.SIGTERM, previous_term)
     car_summary = _read_car_summary(outdir / CAR_SUMMARY)
     for fault in car_summary.faults if car_summary else ():
         problems.append(f"car fault: {fault.fault} at t = {fault.t_s:.3f} s {fault.detail}".strip())
-    if car_summary is None:
+    if car_summary is None and not lost:
         problems.append(f"car wrote no summary (log: {outdir / 'car.log'})")
     final = next((o for o in reversed(controller_out) if "completed" in o), None)
     wall_s = time.time() - t_start
@@ -350,11 +405,29 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def _settle_s(options: SessionOptions, rig: RigSpec, *, clean: bool) -> float:
+    """How long the car needs to reach neutral after the controller stopped: its command buffer and
+    neutral ramp (``clean``: the controller sent STOP), plus its watchdog when the controller died."""
+    if options.settle_s is not None:
+        return options.settle_s
+    settle = rig.command_buffer_s + rig.neutral_ramp_s + 0.3
+    return settle if clean else settle + rig.watchdog_s + rig.heartbeat_timeout_s
+
+
+def _wait_exit(procs: list[subprocess.Popen], *, timeout_s: float) -> None:
+    """Wait until every one of ``procs`` has exited, at most ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
 def _wait_controller(children: dict[str, _Child]) -> int:
-    """Wait for the controller; if the car or the logger dies first, stop it and report."""
+    """Wait for the controller; if the bridge, the car or the logger dies first, report it."""
     controller = children["controller"].proc
     while controller.poll() is None:
-        for name in ("car", "logger"):
+        for name in ("bridge", "car", "logger"):
+            if name not in children:
+                continue
             code = children[name].proc.poll()
             if code is not None:
                 raise RigError(

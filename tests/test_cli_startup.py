@@ -107,7 +107,7 @@ def _flags(add) -> dict[str, tuple]:
     return {
         a.dest: (tuple(a.option_strings), a.nargs, a.type, a.default)
         for a in parser._actions
-        if a.dest not in ("help", "bus_config", "bus_context")
+        if a.dest not in ("help", "bus_config", "bus_context", "token_file")
     }
 
 

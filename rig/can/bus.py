@@ -8,6 +8,10 @@ Transports (``-i/--interface``):
 * ``virtual``: python-can's in-process bus, default channel ``rig``.
 * any other python-can interface, with its own channel.
 
+A bridge started with a token (``rig bus serve --token-file FILE``, and every session's private bridge)
+takes only clients presenting it: ``--bus-token-file FILE`` (key ``token_file``), read by
+:class:`rig.can.remote.RigRemoteBus`, the client of every ``remote`` bus opened here.
+
 ``--bus-config FILE`` reads a python-can configuration file (``can.util.load_config``; section
 ``[default]`` or ``--bus-context NAME``); flags given on the command line override it. Without
 ``--bus-config`` python-can's environment variables and default files are not consulted, so an
@@ -32,7 +36,7 @@ import can
 from can_remote.websocket import WebsocketClosed
 
 from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, bus_config
-from rig.core.procs import stop_process
+from rig.core.procs import die_with_parent, stop_process
 from rig.errors import BusError
 
 BUS_LOST: tuple[type[BaseException], ...] = (can.CanError, OSError, WebsocketClosed)
@@ -54,8 +58,18 @@ def open_bus(args_or_mapping: argparse.Namespace | Mapping[str, Any] | None = No
         missing = socketcan_missing(channel)
         if missing:
             raise BusError(f"socketcan channel {channel}: {missing}")
+    if interface != "remote" and "token_file" in config:
+        raise BusError(f"a bus token file ({config['token_file']}) is for -i remote only, not -i {interface}")
     try:
-        bus = can.Bus(**config)
+        if interface == "remote":
+            from rig.can.remote import RigRemoteBus
+
+            kwargs = {k: v for k, v in config.items() if k != "interface"}
+            bus = RigRemoteBus(**kwargs)
+        else:
+            bus = can.Bus(**config)
+    except BusError:
+        raise
     except OSError as err:
         if interface == "remote":
             raise BusError(_bridge_hint(channel, err)) from err
@@ -132,20 +146,27 @@ def free_port(host: str = DEFAULT_HOST) -> int:
 
 
 def start_bridge(
-    port: int = DEFAULT_PORT, *, host: str = DEFAULT_HOST, timeout_s: float = 15.0
+    port: int = DEFAULT_PORT,
+    *,
+    host: str = DEFAULT_HOST,
+    timeout_s: float = 15.0,
+    token_file: str | None = None,
 ) -> subprocess.Popen:
-    """Start ``python -m rig bus serve --host HOST --port PORT`` and wait until it accepts connections.
+    """Start ``python -m rig bus serve --host HOST --port PORT [--token-file FILE]`` and wait until it
+    accepts connections.
 
     Returns the process (stop it with :func:`stop_process`, after its clients). Raises BusError if
     it exits early (its stderr line is quoted, e.g. port in use) or is not up within ``timeout_s``.
     """
     # stderr goes to a file, not a pipe: nobody drains a pipe during a long session
     with tempfile.TemporaryFile(mode="w+") as log:
+        token = ["--token-file", token_file] if token_file else []
         proc = subprocess.Popen(
-            [sys.executable, "-m", "rig", "bus", "serve", "--host", host, "--port", str(port)],
+            [sys.executable, "-m", "rig", "bus", "serve", "--host", host, "--port", str(port), *token],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=log,
+            preexec_fn=die_with_parent(),
         )
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:

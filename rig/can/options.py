@@ -4,7 +4,8 @@ must not wait for python-can to load.
 :func:`add_bus_arguments` adds python-can's conventional flags under python-can's own names and
 destinations (``-i -c -b --fd --data-bitrate --timing --bus-kwargs``, as ``can.cli.add_bus_arguments``;
 ``tests/test_cli_startup.py`` holds the two to the same flags), plus ``--bus-config FILE`` and
-``--bus-context NAME`` for a python-can configuration file. ``--timing`` and ``--bus-kwargs`` are parsed by
+``--bus-context NAME`` for a python-can configuration file and ``--bus-token-file FILE`` for a bridge
+that requires a token (key ``token_file``). ``--timing`` and ``--bus-kwargs`` are parsed by
 python-can's own actions, imported when the flag is given. :func:`bus_config` turns the parsed flags into
 the keyword arguments of ``can.Bus``.
 """
@@ -26,7 +27,7 @@ DEFAULT_CHANNELS = {
     "socketcan": "vcan0",
     "virtual": "rig",
 }
-_KEYS = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing")
+_KEYS = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing", "token_file")
 
 
 def remote_channel(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST) -> str:
@@ -80,6 +81,8 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
                        help="python-can configuration file (can.ini / .canrc format); flags override it")
     group.add_argument("--bus-context", metavar="NAME", default=None,
                        help="section of --bus-config to use (default: [default])")
+    group.add_argument("--bus-token-file", dest="token_file", metavar="FILE", default=None,
+                       help="present the token in FILE to the remote bridge (`rig bus serve --token-file`)")
 
 
 def bus_config(args_or_mapping: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any]:

@@ -5,7 +5,7 @@ module of the command being run is imported (``rig --help`` imports none), so a 
 libraries it uses and no others: ``rig estop`` must send its frame at once. Each command module defines
 ``register(subparsers)``, which adds its commands and sets ``func(args) -> int`` on them. The library
 never prints; commands do. Any :class:`rig.errors.RigError` becomes one ``rig: error: ...`` line on
-stderr and exit code 2.
+stderr and exit code 2 (1 for a :class:`rig.errors.BusLostError`: the bridge went away mid-run).
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except RigError as err:
         print(f"rig: error: {err}", file=sys.stderr)
-        return 2
+        return getattr(err, "exit_code", 2)
     except KeyboardInterrupt:
         print("rig: interrupted", file=sys.stderr)
         return 130

@@ -21,6 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default=DEFAULT_HOST,
                    help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT})")
+    p.add_argument("--token-file", default=None, metavar="FILE",
+                   help="accept only clients presenting the token in FILE (their --bus-token-file); "
+                        "FILE is created with a new token (mode 0600) if it does not exist")
     p.set_defaults(func=_serve)
 
     p = sub.add_parser("send", help="encode one message from SI values and send it")
@@ -52,11 +55,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from rig.can.bridge import make_server, serve
+    from pathlib import Path
 
-    server = make_server(args.host, args.port)
-    print(f"rig bus: CAN bridge on {remote_channel(args.port, args.host)} (virtual bus; Ctrl-C to stop)",
-          file=sys.stderr, flush=True)
+    from rig.can.bridge import is_loopback, make_server, serve
+    from rig.can.remote import read_token, write_token
+
+    token = None
+    if args.token_file is not None:
+        path = Path(args.token_file)
+        token = read_token(path, private=True) if path.exists() else write_token(path)
+    if not is_loopback(args.host):
+        print(f"rig bus: warning: --host {args.host} lets other machines reach the bus "
+              f"(unencrypted{'' if token else ', and no --token-file'})", file=sys.stderr, flush=True)
+    server = make_server(args.host, args.port, token=token)
+    access = f"token in {args.token_file}" if token else "any local client"
+    print(f"rig bus: CAN bridge on {remote_channel(args.port, args.host)} (virtual bus, {access}; "
+          "Ctrl-C to stop)", file=sys.stderr, flush=True)
     serve(server)
     print("rig bus: bridge stopped", file=sys.stderr, flush=True)
     return 0

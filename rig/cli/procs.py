@@ -240,6 +240,17 @@ def _cmd_logger(args: argparse.Namespace) -> int:
 # ---- rig session -----------------------------------------------------------------------------
 
 
+def _positive_seconds(text: str) -> float:
+    """argparse type: a finite number of seconds above zero."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected seconds above 0, got {text!r}")
+    return value
+
+
 def _cmd_session(args: argparse.Namespace) -> int:
     from rig.session import SessionOptions, run_session
 
@@ -251,6 +262,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
             ("-c", args.channel),
             ("--bus-config", args.bus_config),
             ("--bus-context", args.bus_context),
+            ("--bus-token-file", args.token_file),
         ):
             if value is not None:
                 bus_args += [flag, str(value)]
@@ -265,6 +277,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
         strict=args.strict,
         dump=args.dump,
         analysis=not args.no_analysis,
+        ready_timeout_s=args.ready_timeout,
     )
     bar = ProgressBar(sys.stderr)
     result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
@@ -479,12 +492,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dump", action="store_true", help="car writes its model inputs/outputs (car_steps.npz)")
     p.add_argument("--no-analysis", action="store_true", help="skip the FRF processing")
     p.add_argument("--json", action="store_true", help="print the whole session summary as one JSON object")
+    p.add_argument("--ready-timeout", type=_positive_seconds, default=None, metavar="S",
+                   help="seconds each process may take to start (default 60, times the load per core "
+                        "when the machine is busy)")
     add_dbc_arguments(p, help="DBC file(s)")
     g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
     g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")
     g.add_argument("-c", "--channel", default=None, help="channel, e.g. vcan0 or ws://127.0.0.1:54701/")
     g.add_argument("--bus-config", default=None, help="python-can configuration file")
     g.add_argument("--bus-context", default=None, help="section of --bus-config")
+    g.add_argument("--bus-token-file", dest="token_file", default=None, metavar="FILE",
+                   help="token file of the bridge at -c (`rig bus serve --token-file`)")
     p.set_defaults(func=_cmd_session)
 
     p = subparsers.add_parser("monitor", help="live view of the bus: frames/s, latest values, faults")

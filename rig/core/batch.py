@@ -10,6 +10,10 @@ other bus gets plain ``bus.send`` per frame.
 
 With ``threaded=True`` the writes happen on a sender thread (``sendall`` releases the GIL), so a
 slow bridge (TCP back-pressure) delays frames instead of stalling the caller's paced loop.
+
+A write that fails (the bridge went away) raises in the caller, at that ``flush`` or, threaded, at the
+next one: the bus's own error for it when the bus has a ``lost(err)`` method
+(:class:`rig.can.remote.RigRemoteBus`), else the ``OSError``.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ class FrameBatcher:
         self._ws = ws if usable else None
         self._buffer = bytearray()
         self.frames = 0
+        self._error: BaseException | None = None
         self._queue: queue.SimpleQueue[bytes | None] | None = None
         self._thread: threading.Thread | None = None
         if threaded and self._ws is not None:
@@ -59,13 +64,21 @@ class FrameBatcher:
     def _sender(self) -> None:
         assert self._queue is not None
         while (data := self._queue.get()) is not None:
-            self._write(data)
+            if self._error is None:
+                try:
+                    self._write(data)
+                except OSError as err:
+                    self._error = err
 
     def _write(self, data: bytes | bytearray) -> None:
         ws = self._ws
         with ws._send_lock:
             if not ws.closed:
                 ws.socket.sendall(data)
+
+    def _raise(self, err: BaseException) -> None:
+        lost = getattr(self.bus, "lost", None)
+        raise (lost(err) if callable(lost) else err) from err
 
     def close(self) -> None:
         """Flush and stop the sender thread (if any)."""
@@ -106,10 +119,16 @@ class FrameBatcher:
         self._buffer += header + mask + (int.from_bytes(payload, "big") ^ key).to_bytes(n, "big")
 
     def flush(self) -> None:
+        if self._error is not None:
+            self._raise(self._error)
         if not self._buffer:
             return
         if self._queue is not None:
             self._queue.put(bytes(self._buffer))
         else:
-            self._write(self._buffer)
+            try:
+                self._write(self._buffer)
+            except OSError as err:
+                self._buffer.clear()
+                self._raise(err)
         self._buffer.clear()

@@ -1,14 +1,44 @@
-"""Processes: stopping a child (SIGINT, then SIGTERM, then SIGKILL), a process's own loop (a flag set by
-SIGINT or SIGTERM that the loop polls), and one thread per numerical library in processes that share the
-cores with others."""
+"""Processes: stopping a child (SIGINT, then SIGTERM, then SIGKILL), children that die with their parent,
+a process's own loop (a flag set by SIGINT or SIGTERM that the loop polls), and one thread per numerical
+library in processes that share the cores with others."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
+import sys
+from collections.abc import Callable
 from types import FrameType
 from typing import Any
+
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
+    """A ``preexec_fn`` for ``subprocess.Popen``: the child gets ``sig`` when its parent dies, even by
+    SIGKILL (Linux ``prctl(PR_SET_PDEATHSIG)``); a child whose parent died before the call kills itself.
+    None where there is no prctl (not Linux): such children outlive a killed parent.
+
+    The signal comes when the *thread* that started the child ends, so start children from a thread
+    that outlives them (the main thread). SIGTERM lets each of rig's processes stop as on Ctrl-C (the
+    logger closes its file); libc is looked up here, in the parent, not between fork and exec."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    return preexec
 
 
 def stop_process(proc: subprocess.Popen, *, timeout_s: float = 5.0, group: bool = False) -> int:
