@@ -14,9 +14,9 @@ still queued for it), and only then the bridge. Stopped early (Ctrl-C, SIGTERM, 
 the controller (which sends STOP) and still waits ``settle_s`` before stopping the car, so the car
 finishes its ramp to neutral. When the bridge dies, the session names it as the problem (its clients
 each exit with one line naming it too). Each wait for a child to be ready is ``ready_timeout_s``
-(default :func:`default_ready_timeout`). Where the OS permits, the car and the controller run under SCHED_FIFO
-(their ``--sched auto``), the bridge, which every frame crosses, just below them, and the logger
-below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
+(default :func:`default_ready_timeout`). Where the OS permits, the car and the controller run under
+SCHED_FIFO (their ``--sched auto``), the bridge, which every frame crosses, just below them, and the
+logger below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
 ``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json`` (:class:`SessionSummary`).
 """
 
@@ -233,7 +233,7 @@ def run_session(
     problems: list[str] = []
     controller_out: list[dict[str, Any]] = []
     settled = False
-    private = Path(tempfile.mkdtemp(prefix="rig-session-"))
+    private: Path | None = None
     t_start = time.time()
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
 
@@ -252,6 +252,7 @@ def run_session(
     try:
         if options.bus_args is None:
             port = free_port()
+            private = Path(tempfile.mkdtemp(prefix="rig-session-"))
             token_file = private / TOKEN_FILE
             write_token(token_file)
             children["bridge"] = _Child(
@@ -263,7 +264,7 @@ def run_session(
             _raise_priority(children["bridge"].pid)  # before any client: its threads inherit it
             children["bridge"].wait_ready(ready_timeout_s, lambda: port_accepts(port))
             bus_args = ["-i", "remote", "-c", remote_channel(port), "--bus-token-file", str(token_file)]
-            log(f"bridge on {remote_channel(port)}")
+            log(f"bridge on {remote_channel(port)} (its token: --bus-token-file {token_file})")
         else:
             bus_args = list(options.bus_args)
         car_args = [
@@ -331,9 +332,11 @@ def run_session(
         reader.start()
         code = _wait_controller(children)
         reader.join(timeout=2.0)
+        gone = bridge_gone() if code != 0 else None
         if code != 0:
-            problems.append(bridge_gone() or f"controller exited with code {code}")
-        time.sleep(_settle_s(options, rig, clean=code == 0))
+            problems.append(gone or f"controller exited with code {code}")
+        if gone is None:
+            time.sleep(_settle_s(options, rig, clean=code == 0))
         settled = True
     except KeyboardInterrupt:
         problems.append("interrupted")
@@ -355,7 +358,8 @@ def run_session(
         for name in ("car", "logger", "bridge"):
             if name in children:
                 codes[name] = children[name].stop(timeout_s=15.0 if name == "logger" else 5.0)
-        shutil.rmtree(private, ignore_errors=True)
+        if private is not None:
+            shutil.rmtree(private, ignore_errors=True)
         signal.signal(signal.SIGTERM, previous_term)
     car_summary = _read_car_summary(outdir / CAR_SUMMARY)
     for fault in car_summary.faults if car_summary else ():

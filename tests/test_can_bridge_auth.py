@@ -7,14 +7,17 @@ from __future__ import annotations
 import base64
 import http.client
 import os
+import select
 import stat
 import subprocess
 import sys
+import time
 
 import can
 import pytest
 from can_remote.client import RemoteBus
 
+from rig.can import Codec
 from rig.can.bus import free_port, open_bus, start_bridge
 from rig.can.options import remote_channel
 from rig.core.procs import stop_process
@@ -126,3 +129,29 @@ def test_serve_refuses_a_token_file_others_can_read_and_warns_off_loopback(tmp_p
     assert result.returncode == 2 and len(lines) == 2, lines
     assert lines[0].startswith("rig bus: warning: --host 192.0.2.1 lets other machines reach the bus")
     assert lines[1].startswith("rig: error: cannot bind the CAN bridge to 192.0.2.1")
+
+
+def test_a_standalone_client_names_the_bridge_that_went_away(tmp_path):
+    port, token_file = free_port(), tmp_path / "token"
+    bridge = start_bridge(port, token_file=str(token_file))
+    channel = remote_channel(port)
+    dump = subprocess.Popen(
+        [sys.executable, "-m", "rig", "bus", "dump", "-c", channel, "--bus-token-file", str(token_file)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        with open_bus({"channel": channel, "token_file": str(token_file)}) as bus:
+            deadline = time.monotonic() + 30
+            while not select.select([dump.stdout], [], [], 0.1)[0]:  # connected once it prints a frame
+                assert dump.poll() is None and time.monotonic() < deadline, dump.stderr.read()
+                bus.send(Codec().encode("LoggerHeartbeat", {"State": "idle"}))
+            assert "LoggerHeartbeat" in dump.stdout.readline()
+        assert stop_process(bridge) == 0
+        _, err = dump.communicate(timeout=30)
+    finally:
+        for proc in (dump, bridge):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert dump.returncode == 1
+    assert err.strip().splitlines() == [f"rig: error: bus bridge at 127.0.0.1:{port} went away"]
