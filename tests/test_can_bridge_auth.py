@@ -12,6 +12,7 @@ import stat
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import can
 import pytest
@@ -155,3 +156,14 @@ def test_a_standalone_client_names_the_bridge_that_went_away(tmp_path):
                 proc.wait()
     assert dump.returncode == 1
     assert err.strip().splitlines() == [f"rig: error: bus bridge at 127.0.0.1:{port} went away"]
+
+
+def test_a_session_on_a_token_bridge_without_its_token_file_is_refused(token_bridge, tmp_path):
+    port, _ = token_bridge
+    root = Path(__file__).resolve().parents[1]
+    result = _run("session", str(root / "configs" / "tests" / "smoke.yaml"), "--car",
+                  str(root / "configs" / "cars" / "champcar_street.yaml"), "-o", str(tmp_path / "out"),
+                  "--no-analysis", "-c", remote_channel(port))
+    assert result.returncode == 1
+    assert f"the bus bridge at 127.0.0.1:{port} refused the connection: 401 token required" in result.stderr
+    assert "Traceback" not in result.stderr

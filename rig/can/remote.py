@@ -140,7 +140,7 @@ class RigRemoteBus(RemoteBus):
             raise self._lost
         try:
             return super().recv(timeout)
-        except (WebsocketClosed, OSError, ValueError) as err:  # ValueError: select on a closed socket
+        except (WebsocketClosed, OSError) as err:
             raise self.lost(err) from err
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
