@@ -255,7 +255,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
     from rig.session import SessionOptions, run_session
 
     bus_args = None
-    if args.interface is not None or args.channel is not None or args.bus_config is not None:
+    if any(v is not None for v in (args.interface, args.channel, args.bus_config, args.token_file)):
         bus_args = []
         for flag, value in (
             ("-i", args.interface),
@@ -502,7 +502,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--bus-config", default=None, help="python-can configuration file")
     g.add_argument("--bus-context", default=None, help="section of --bus-config")
     g.add_argument("--bus-token-file", dest="token_file", default=None, metavar="FILE",
-                   help="token file of the bridge at -c (`rig bus serve --token-file`)")
+                   help="token file of the bridge at -c (default ws://127.0.0.1:54701/), from "
+                        "`rig bus serve --token-file`")
     p.set_defaults(func=_cmd_session)
 
     p = subparsers.add_parser("monitor", help="live view of the bus: frames/s, latest values, faults")
