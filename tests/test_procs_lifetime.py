@@ -94,6 +94,10 @@ def test_sigkill_of_the_session_takes_every_child_with_it(tmp_path):
             proc.wait()
     left = _wait_gone(pids)
     assert not left, f"outlived the SIGKILLed session: {left}; session said {''.join(lines)}"
+    # told to stop together, the logger finished with the bus before the bridge went: a complete file
+    assert json.loads((tmp_path / "logger.log").read_text().strip().splitlines()[-1])["frames"] > 0
+    with (tmp_path / "session.mcap").open("rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count > 0
 
 
 def test_sigint_lets_the_car_finish_its_ramp_to_neutral(tmp_path):

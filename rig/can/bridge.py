@@ -21,6 +21,7 @@ import ipaddress
 import signal
 import sys
 import threading
+import time
 from types import FrameType
 from urllib.parse import urlparse
 
@@ -99,8 +100,11 @@ def make_server(
         raise BusError(f"cannot bind the CAN bridge to {host}:{port}: {err.strerror or err}") from err
 
 
-def serve(server: RemoteServer, *, stop: threading.Event | None = None) -> None:
-    """Serve until SIGINT/SIGTERM (or ``stop`` is set), then close every client and the socket.
+def serve(server: RemoteServer, *, stop: threading.Event | None = None, linger_s: float = 2.0) -> None:
+    """Serve until SIGINT/SIGTERM (or ``stop`` is set), then take no new client, give the connected ones
+    up to ``linger_s`` to leave, and close those left and the socket. The linger matters when every
+    process of a session is told to stop at once (the session died: :func:`rig.core.procs.die_with_parent`):
+    the logger still drains the bus and closes its file before the bridge goes.
 
     Must run in the main thread when it installs the signal handlers (``stop`` is None).
     """
@@ -122,6 +126,9 @@ def serve(server: RemoteServer, *, stop: threading.Event | None = None) -> None:
     finally:
         server.shutdown()
         thread.join(5.0)
+        deadline = time.monotonic() + linger_s
+        while server.clients and time.monotonic() < deadline:
+            time.sleep(0.05)
         for client in list(server.clients):
             client.running = False
             with contextlib.suppress(OSError):
