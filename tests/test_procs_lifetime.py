@@ -165,3 +165,34 @@ def test_ready_timeout_is_the_users_and_checked(tmp_path):
     assert proc.returncode == 1 and set(summary["exit_codes"]) == {"bridge"}
     log = tmp_path / "b" / "bridge.log"
     assert summary["problems"][0] == f"bridge did not start within 0.001 s (log: {log})"
+
+
+PARENT = r"""
+import subprocess, sys, time
+from rig.core.procs import die_with_parent
+child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"], preexec_fn=die_with_parent())
+print(child.pid, flush=True)
+time.sleep(120)
+"""
+
+
+def test_a_child_started_with_die_with_parent_dies_with_its_sigkilled_parent():
+    parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        assert _alive(child)
+        parent.kill()
+        parent.wait(10)
+        assert not _wait_gone({"child": child})
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+
+
+def test_die_with_parent_falls_back_to_nothing_off_linux(monkeypatch):
+    from rig.core.procs import die_with_parent
+
+    assert callable(die_with_parent())
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert die_with_parent() is None
