@@ -35,6 +35,7 @@ from rig.can.options import DEFAULT_HOST, remote_channel
 from rig.controller.plans import prepare_plan
 from rig.controller.streamer import StreamResult
 from rig.core.procs import stop_process
+from rig.core.protocol import new_session_key
 from rig.core.rigspec import load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
@@ -202,6 +203,7 @@ def run_session(
     if not options.strict:
         dbc_args.append("--no-strict")
     rig_args = ["--rig", options.rig] if options.rig else []
+    key_args = ["--session-key", str(new_session_key())]  # the car obeys this session's controller only
     children: dict[str, _Child] = {}
     problems: list[str] = []
     controller_out: list[dict[str, Any]] = []
@@ -227,6 +229,7 @@ def run_session(
             "--summary",
             str(outdir / CAR_SUMMARY),
             *rig_args,
+            *key_args,
             *dbc_args,
             *bus_args,
         ]
@@ -268,6 +271,7 @@ def run_session(
                 "--wait-timeout",
                 str(options.ready_timeout_s),
                 *rig_args,
+                *key_args,
                 *dbc_args,
                 *bus_args,
             ),

@@ -134,16 +134,19 @@ def test_timing_and_bus_kwargs_parse_as_python_can_parses_them():
 def test_control_payload_is_the_dbc_frame_byte_for_byte():
     codec = Codec(load_database(DEFAULT_DBC))
     for command in Command:
-        for mode, test_id in ((0, 0), (7, 65535), (3, 4660)):
+        for mode, test_id, key, ack in ((0, 0, 0, 0), (7, 65535, 65535, 255), (3, 4660, 0x1234, 0xA5)):
+            codec.key = key
             for counter in range(16):
-                frame = codec.encode("RigControl", {"Command": int(command), "Mode": mode, "TestId": test_id})
-                ours = control_payload(command, mode=mode, test_id=test_id, counter=counter)
+                values = {"Command": int(command), "Mode": mode, "TestId": test_id, "Ack": ack}
+                frame = codec.encode("RigControl", values)
+                ours = control_payload(command, mode=mode, test_id=test_id, counter=counter, key=key, ack=ack)
                 assert ours == bytes(frame.data)
                 assert frame.arbitration_id == CONTROL_ID
 
 
 @pytest.mark.parametrize(("kwargs", "field"), [({"mode": 8}, "Mode"), ({"test_id": -1}, "TestId"),
-                                               ({"counter": 16}, "Counter")])
+                                               ({"counter": 16}, "Counter"), ({"key": 65536}, "Key"),
+                                               ({"ack": 256}, "Ack")])
 def test_control_payload_refuses_what_its_field_cannot_hold(kwargs, field):
     with pytest.raises(CodecError, match=rf"RigControl\.{field}: "):
         control_payload(Command.ESTOP, **kwargs)

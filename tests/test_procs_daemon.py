@@ -196,7 +196,7 @@ def test_estop_latches_until_reset(bus):
 def test_malformed_frames_are_counted_and_dropped(bus):
     rx = can.Bus(interface="virtual", channel="test_procs_daemon")
     daemon = CarDaemon(load_car(CHAMPCAR), rx, Codec(DB), rig=RigSpec(), dt_s=1e-3)
-    good = Codec(DB).encode("RigControl", {"Command": 1, "Mode": 1, "TestId": 1})
+    good = Codec(DB).encode("RigControl", {"Command": "estop", "Mode": 1, "TestId": 1})
     bad = can.Message(
         arbitration_id=good.arbitration_id,
         data=bytes([good.data[0] ^ 0xFF]) + good.data[1:],
@@ -210,7 +210,7 @@ def test_malformed_frames_are_counted_and_dropped(bus):
     assert daemon.malformed == 3 and daemon.supervisor.state == State.IDLE
     bus.send(good)
     daemon._receive(0.0)
-    assert daemon.supervisor.state == State.RUNNING
+    assert daemon.supervisor.state == State.ESTOP
     rx.shutdown()
 
 

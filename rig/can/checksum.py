@@ -8,6 +8,11 @@ id fails), followed by every data byte except the checksum byte.
 ``crccheck.crc.Crc8SaeJ1850`` (a cantools dependency) computes the same CRC; it costs about 11 us
 per 9-byte frame here, so the table below (built once, 1 us per frame) is used on the hot path and
 the tests check it against crccheck on random data.
+
+End-to-end protection (AUTOSAR E2E, "Data ID" variant): the frames of :data:`rig.core.protocol.KEYED_MESSAGES`
+mix the 16-bit session key into their checksum without transmitting it: the CRC runs over the key's two
+bytes (little-endian) first, then the id and the data as above. A receiver without the key (or with
+another session's) sees a bad checksum.
 """
 
 from __future__ import annotations
@@ -38,10 +43,16 @@ def crc8_j1850(data: bytes | bytearray | memoryview, crc: int = INIT) -> int:
     return crc ^ XOR_OUT
 
 
-def frame_checksum(frame_id: int, data: bytes | bytearray, checksum_byte: int = 0) -> int:
-    """Frame checksum: CRC over the id (2 bytes, little-endian), then the data minus the checksum byte."""
+def frame_checksum(
+    frame_id: int, data: bytes | bytearray, checksum_byte: int = 0, *, key: int | None = None
+) -> int:
+    """Frame checksum: CRC over the id (2 bytes, little-endian), then the data minus the checksum byte;
+    with a session ``key``, over its two bytes (little-endian) before the id (module docstring)."""
     table = _TABLE
-    crc = table[INIT ^ (frame_id & 0xFF)]
+    crc = INIT
+    if key is not None:
+        crc = table[table[crc ^ (key & 0xFF)] ^ ((key >> 8) & 0xFF)]
+    crc = table[crc ^ (frame_id & 0xFF)]
     crc = table[crc ^ ((frame_id >> 8) & 0xFF)]
     for index, byte in enumerate(data):
         if index != checksum_byte:

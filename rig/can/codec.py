@@ -6,6 +6,11 @@ Frame conventions of the rig databases (``dbc/rig.dbc``; documented in its comme
   (:mod:`rig.can.checksum`).
 * ``Counter`` (4 bits): +1 per frame of a message, wrapping; ``SampleIdx`` (16 bits, sensor frames):
   +1 per frame. Receivers measure frame loss with SampleIdx where a message has one, else Counter.
+* Session key (:data:`rig.core.protocol.KEYED_MESSAGES`): the checksum of the controller's frames mixes
+  in a 16-bit key that is not sent (E2E Data ID). A codec sends with :attr:`Codec.key` (also the default
+  of ``RigControl.Key``) and accepts a keyed frame valid under its own key or under a key it has read in
+  a valid ``RigControl`` frame (the last :data:`KNOWN_KEYS`); :attr:`Decoded.key` says which.
+  ``RigControl.Ack`` defaults to 0.
 
 Out-of-range rule (the only one): a value outside its signal's range (the DBC [min|max], narrowed
 to what the raw field can hold) is SATURATED to the nearest limit and FLAGGED: the names are in
@@ -36,7 +41,7 @@ from cantools.database.can import Database
 from cantools.database.can import Message as DbcMessage
 
 from rig.can.checksum import frame_checksum
-from rig.core.protocol import DEFAULT_COMMAND_CYCLE_MS, WHEELPAN_COMMANDS
+from rig.core.protocol import CONTROL, DEFAULT_COMMAND_CYCLE_MS, KEYED_MESSAGES, WHEELPAN_COMMANDS
 from rig.errors import CodecError, ConfigError
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
@@ -46,7 +51,11 @@ FD_DBC = DBC_DIR / "rig_fd.dbc"
 CHECKSUM = "Checksum"
 COUNTER = "Counter"
 SAMPLE_IDX = "SampleIdx"
+KEY = "Key"
+ACK = "Ack"
 _AUTO = (CHECKSUM, COUNTER)
+KNOWN_KEYS = 4
+"""How many announced session keys a codec remembers besides its own."""
 
 
 class Status(StrEnum):
@@ -63,7 +72,8 @@ class Decoded(NamedTuple):
     """One received frame: ``status``, the message ``name`` (None for an unknown id), the decoded SI
     ``values`` (header signals included; empty unless the frame is valid) and ``gap``, the number of
     frames lost just before this one (status ``counter_gap``); for status ``bad_dlc`` ``length`` is the
-    frame's data length and ``expected`` the DBC's. A NamedTuple: cheap to build per frame."""
+    frame's data length and ``expected`` the DBC's; ``key`` is the session key a keyed frame was valid
+    under (None for other frames). A NamedTuple: cheap to build per frame."""
 
     status: Status
     frame_id: int
@@ -73,6 +83,7 @@ class Decoded(NamedTuple):
     gap: int = 0
     length: int = 0
     expected: int = 0
+    key: int | None = None
 
     @property
     def valid(self) -> bool:
@@ -160,6 +171,8 @@ class _Spec:
     counter_mod: int | None
     sample_mod: int | None
     required: frozenset[str]
+    optional: frozenset[str]
+    keyed: bool
     limits: dict[str, tuple[float, float]]
     choices: dict[str, dict[str, int]]
 
@@ -208,7 +221,9 @@ def _spec(message: DbcMessage, name: str) -> _Spec:
         checksum_byte=checksum_byte,
         counter_mod=counter_mod,
         sample_mod=sample_mod,
-        required=frozenset(names - set(_AUTO) - {SAMPLE_IDX}),
+        required=frozenset(names - set(_AUTO) - {SAMPLE_IDX, KEY, ACK}),
+        optional=frozenset(names & {SAMPLE_IDX, KEY, ACK}),
+        keyed=message.name in KEYED_MESSAGES,
         limits={s.name: _signal_limits(s) for s in message.signals},
         choices={
             s.name: {str(label): int(value) for value, label in s.choices.items()}
@@ -221,11 +236,11 @@ def _spec(message: DbcMessage, name: str) -> _Spec:
 class Codec:
     """Encode SI dicts to ``can.Message`` and decode received frames, for one database.
 
-    One instance per process side: it owns the transmit counters (per message) and the receive
-    continuity state (per frame id).
+    One instance per process side: it owns the transmit counters (per message), the receive
+    continuity state (per frame id), its session ``key`` and the keys it has read (module docstring).
     """
 
-    def __init__(self, db: Database | None = None) -> None:
+    def __init__(self, db: Database | None = None, *, key: int = 0) -> None:
         self.db = load_database() if db is None else db
         messages = self.db.messages
         self._by_name = {n: _spec(m, n) for m, n in zip(messages, record_names(messages), strict=True)}
@@ -235,6 +250,8 @@ class Codec:
         self._rx_last: dict[int, int] = {}
         self.last_saturated: tuple[str, ...] = ()
         self.saturations: dict[str, int] = dict.fromkeys(self._by_name, 0)
+        self.key = key
+        self.known_keys: list[int] = []
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -299,6 +316,9 @@ class Codec:
         if spec.counter_mod is not None:
             data[COUNTER] = self._tx_counter[name]
             self._tx_counter[name] = (data[COUNTER] + 1) % spec.counter_mod
+        if KEY in spec.optional:
+            data.setdefault(KEY, self.key)
+            data.setdefault(ACK, 0)
         if spec.sample_mod is not None:
             if SAMPLE_IDX in values:
                 data[SAMPLE_IDX] = int(values[SAMPLE_IDX]) % spec.sample_mod
@@ -309,7 +329,8 @@ class Codec:
             data[CHECKSUM] = 0
         payload = bytearray(spec.message.encode(data, scaling=True, padding=False, strict=False))
         if spec.checksum_byte is not None:
-            payload[spec.checksum_byte] = frame_checksum(spec.frame_id, payload, spec.checksum_byte)
+            key = self.key if spec.keyed else None
+            payload[spec.checksum_byte] = frame_checksum(spec.frame_id, payload, spec.checksum_byte, key=key)
         self.last_saturated = tuple(saturated)
         if saturated:
             self.saturations[name] += 1
@@ -324,9 +345,8 @@ class Codec:
 
     def _check_keys(self, spec: _Spec, values: Mapping[str, Any]) -> None:
         given = set(values)
-        optional = {SAMPLE_IDX} if spec.sample_mod is not None else set()
         missing = sorted(spec.required - given)
-        extra = sorted(given - spec.required - optional)
+        extra = sorted(given - spec.required - spec.optional)
         if missing or extra:
             parts = []
             if missing:
@@ -356,18 +376,42 @@ class Codec:
         name = spec.name
         if len(data) != spec.length:
             return Decoded(Status.BAD_DLC, frame_id, name, {}, msg.timestamp, 0, len(data), spec.length)
-        if spec.checksum_byte is not None and data[spec.checksum_byte] != frame_checksum(
+        key = None
+        if spec.keyed and spec.checksum_byte is not None:
+            key = self._valid_key(frame_id, data, spec.checksum_byte)
+            if key is None:
+                return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
+        elif spec.checksum_byte is not None and data[spec.checksum_byte] != frame_checksum(
             frame_id, data, spec.checksum_byte
         ):
             return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
         values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
+        if name == CONTROL and KEY in values:
+            self._learn(int(values[KEY]))
         gap = 0
         if spec.sample_mod is not None:
             gap = self._continuity(frame_id, int(values[SAMPLE_IDX]), spec.sample_mod)
         elif spec.counter_mod is not None:
             gap = self._continuity(frame_id, int(values[COUNTER]), spec.counter_mod)
         status = Status.COUNTER_GAP if gap else Status.OK
-        return Decoded(status, frame_id, name, values, msg.timestamp, gap)
+        return Decoded(status, frame_id, name, values, msg.timestamp, gap, key=key)
+
+    def _valid_key(self, frame_id: int, data: bytes | bytearray, checksum_byte: int) -> int | None:
+        """The key (own first, then the announced ones) under which a keyed frame's checksum is right."""
+        got = data[checksum_byte]
+        for key in (self.key, *self.known_keys):
+            if got == frame_checksum(frame_id, data, checksum_byte, key=key):
+                return key
+        return None
+
+    def _learn(self, key: int) -> None:
+        """Remember an announced session key (most recent first, at most :data:`KNOWN_KEYS`)."""
+        if key == 0 or key == self.key or (self.known_keys and self.known_keys[0] == key):
+            return
+        if key in self.known_keys:
+            self.known_keys.remove(key)
+        self.known_keys.insert(0, key)
+        del self.known_keys[KNOWN_KEYS:]
 
     def _continuity(self, frame_id: int, count: int, modulo: int) -> int:
         last = self._rx_last.get(frame_id)

@@ -5,9 +5,12 @@ Wheelpans: a position loop closed through a second-order servo,
 so with velocity feed-forward (k_ff = 1) X/X_c = (wn^2 + 2 zeta wn s) / (s^2 + 2 zeta wn s + wn^2).
 Aero actuators: a force loop, first order (F' = wc (F_c - F)) or second order like the wheelpans.
 Each bank is discretised exactly for a zero-order-hold command (matrix exponential of the block
-[[A, B], [0, 0]] dt, as ``scipy.signal.cont2discrete`` does), then the achieved rate and value are
-clamped to the velocity (or force-rate) limit and the stroke (or force) range, so feedback shows
-what the hardware achieved, not what was commanded.
+[[A, B], [0, 0]] dt, as ``scipy.signal.cont2discrete`` does), then the achieved rate is clamped to
+the velocity (or force-rate) limit and the value to its range, so feedback shows what the hardware
+achieved, not what was commanded. The wheelpans' range ends in a cushion (an end stop with a
+hydraulic cushion, not a rigid one): within ``cushion`` of either end the rate towards it is held to
+sqrt(2 a d) (d the distance left, a = rate_limit^2 / (2 cushion)) and to d / dt, so a pan arriving at
+full speed stops at the end with a deceleration of at most about 2 a.
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ class ServoBank:
 
     State per channel: value and rate. Inputs per channel: command and rate command; the rate
     command (feed-forward) is used only when ``feed_forward`` is true. ``value`` is clamped to
-    [lo, hi] and ``rate`` to +-``rate_limit`` after each step; at a clamp the rate is zeroed.
+    [lo, hi] and ``rate`` to +-``rate_limit`` after each step; at a clamp the rate is zeroed. With a
+    ``cushion`` > 0 the rate towards either end is bounded as in the module docstring first.
     The update runs on Python floats: for a handful of channels that is several times faster
     than small numpy operations, and it allocates nothing per step.
     """
@@ -50,6 +54,7 @@ class ServoBank:
         hi: float,
         rate_limit: float,
         feed_forward: bool = False,
+        cushion: float = 0.0,
     ) -> None:
         wn = 2 * np.pi * bandwidth_hz
         if order == 1:
@@ -65,6 +70,8 @@ class ServoBank:
         self._coef = [float(c) for c in (*self.ad.ravel(), *self.bd.ravel())]
         self.dt_s = dt_s
         self.lo, self.hi, self.rate_limit = lo, hi, rate_limit
+        self.cushion = cushion
+        self.cushion_decel = rate_limit**2 / (2 * cushion) if cushion > 0 else 0.0
         self.count = count
         self.value = [0.0] * count
         self.rate = [0.0] * count
@@ -86,6 +93,8 @@ class ServoBank:
                 v_new = vmax if v_new > 0 else -vmax
                 if first:
                     x_new = x + v_new * dt
+            if self.cushion_decel and (x_new > hi - self.cushion or x_new < lo + self.cushion):
+                x_new, v_new = self._cushioned(x, v_new)
             if x_new > hi or x_new < lo:
                 x_new = hi if x_new > hi else lo
                 v_new = 0.0
@@ -93,18 +102,29 @@ class ServoBank:
             rate[i] = v_new
 
 
+    def _cushioned(self, x: float, v: float) -> tuple[float, float]:
+        """One step from ``x`` at the rate ``v``, bounded by the cushion towards the end it heads for."""
+        room = (self.hi - x) if v > 0 else (x - self.lo)
+        room = max(room, 0.0)
+        bound = min((2 * self.cushion_decel * room) ** 0.5, room / self.dt_s)
+        if abs(v) > bound:
+            v = bound if v > 0 else -bound
+        return x + v * self.dt_s, v
+
+
 def wheelpan_bank(spec: WheelpanSpec, *, dt_s: float) -> ServoBank:
-    """The four wheelpan position loops (fl fr rl rr)."""
+    """The four wheelpan position loops (fl fr rl rr): the stroke, then the cushion beyond it."""
     return ServoBank(
         count=4,
         dt_s=dt_s,
         order=2,
         bandwidth_hz=spec.bandwidth_hz,
         damping=spec.damping,
-        lo=-spec.stroke_m,
-        hi=spec.stroke_m,
+        lo=-spec.stroke_m - spec.cushion_m,
+        hi=spec.stroke_m + spec.cushion_m,
         rate_limit=spec.velocity_m_per_s,
         feed_forward=spec.feed_forward,
+        cushion=spec.cushion_m,
     )
 
 

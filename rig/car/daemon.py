@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import can
@@ -36,16 +36,31 @@ import numpy as np
 
 from rig.can import Codec, Status
 from rig.car.actuators import aero_bank, wheelpan_bank
+from rig.car.safety import CommandGuard, Interlocks, Rejections, command_violation, force_violation
 from rig.core.batch import FrameBatcher
 from rig.core.corners import CORNERS
 from rig.core.pacing import LatenessStats, Pacer
-from rig.core.protocol import AERO_SIGNALS, WHEELPAN_COMMANDS, Command, State
+from rig.core.protocol import (
+    AERO_COMMAND,
+    AERO_SIGNALS,
+    CAR_SAFETY,
+    CONTROL,
+    GUARD,
+    HEARTBEAT,
+    WHEELPAN_COMMANDS,
+    Command,
+    Fault,
+    State,
+)
 from rig.core.rigspec import RigSpec
 from rig.core.sensors import Imperfection, SensorChain, sensor_layout
 from rig.errors import ConfigError
 from rig.model import build_model
 from rig.model.config import CarConfig
 from rig.model.simulate import Stepper
+
+MAX_DRAIN = 1024
+"""Frames the daemon takes off the bus per step at most (a flood beyond it waits for the next step)."""
 
 
 class CarPhysics:
@@ -168,9 +183,12 @@ class Supervisor:
     """Rig state machine and watchdog: which set-points the actuators get at time ``t``.
 
     States: idle (neutral, waiting for start), running (following commands), stopped (ramped to
-    neutral by a stop), fault (watchdog: ramped to neutral, cleared by start or reset), estop
-    (ramped to neutral over ``estop_ramp_s``, latched until reset). The heartbeat watchdog runs
-    from the start command, the command watchdog from the first command frame after it.
+    neutral by a stop), fault (watchdog: ramped to neutral, cleared by start or reset; any other
+    fault, :meth:`trip`: to hold, i.e. each wheelpan decelerates at most at the rig's acceleration limit
+    to standstill and stays there, the aero forces ramp to zero; a stop or a reset then ramps to
+    neutral, a start is refused until then), estop (ramped to neutral over ``estop_ramp_s``, latched
+    until reset). The heartbeat watchdog runs from the start command, the command watchdog from the
+    first command frame after it. ``fault`` is the latest :class:`rig.core.protocol.Fault`.
     """
 
     def __init__(self, rig: RigSpec, *, n_aero: int, cmd_cycle_s: float) -> None:
@@ -179,6 +197,9 @@ class Supervisor:
         self.faults: list[FaultEvent] = []
         self.watchdog_latched = False
         self.estop_latched = False
+        self.fault = Fault.NONE
+        self.holding = False
+        self._hold_from = (np.zeros(4), np.zeros(4), 0.0)
         self.hold_s = 1.5 * cmd_cycle_s
         self.pos = np.zeros(4)
         self.vel = np.zeros(4)
@@ -206,8 +227,9 @@ class Supervisor:
         )
 
     def control(self, command: int, t_s: float) -> None:
-        if command == Command.START and not self.estop_latched:
+        if command == Command.START and not (self.estop_latched or self.holding):
             self.state = State.RUNNING
+            self.fault = Fault.NONE
             self.armed = False
             self.watchdog_latched = False
             self.last_cmd_s = self.last_heartbeat_s = t_s
@@ -220,6 +242,9 @@ class Supervisor:
             self._stop_at = None
             for buffer in (*self._wheelpan_buffers, self._aero_buffer):
                 buffer.reset()
+        elif command == Command.STOP and self.holding:
+            self.holding = False
+            self._to_neutral(State.FAULT, t_s, self.rig.neutral_ramp_s)
         elif command == Command.STOP and self.state == State.RUNNING:
             if self.buffered:  # the buffer still holds the last command_buffer_s of the plan
                 self._stop_at = t_s + self.rig.command_buffer_s
@@ -229,13 +254,35 @@ class Supervisor:
             if not self.estop_latched:
                 self.faults.append(FaultEvent("estop", t_s))
             self.estop_latched = True
+            self.fault = Fault.ESTOP
             if self.state != State.ESTOP:
+                self.holding = False
                 self._to_neutral(State.ESTOP, t_s, self.rig.estop_ramp_s)
         elif command == Command.RESET:
             self.estop_latched = False
             self.watchdog_latched = False
-            if self.state in (State.ESTOP, State.FAULT):
+            self.fault = Fault.NONE
+            if self.holding:
+                self.holding = False
+                self._to_neutral(State.STOPPED, t_s, self.rig.neutral_ramp_s)
+            elif self.state in (State.ESTOP, State.FAULT):
                 self.state = State.STOPPED
+
+    def trip(self, fault: Fault, t_s: float, detail: str = "") -> None:
+        """A fault while running (second master, a command beyond the limits, feedback beyond them, an
+        open guard): recorded, and the actuators go to hold (class docstring). Ignored when not running:
+        the first fault has already stopped the motion."""
+        if self.state != State.RUNNING:
+            return
+        self.faults.append(FaultEvent(fault.label, t_s, detail))
+        self.fault = fault
+        self.state = State.FAULT
+        self.holding = True
+        self._stop_at = None
+        self._hold_from = (self.pos_cmd.copy(), self.vel_cmd.copy(), t_s)
+        self._ramp_from = (self.pos_cmd.copy(), self.force_cmd.copy())
+        self._ramp_t0 = t_s
+        self._ramp_s = self.rig.neutral_ramp_s
 
     def _to_neutral(self, state: State, t_s: float, ramp_s: float) -> None:
         self.state = state
@@ -288,6 +335,7 @@ class Supervisor:
                     FaultEvent("watchdog", t_s, f"no {which} for {max(silent_cmd, silent_hb):.3f} s")
                 )
                 self.watchdog_latched = True
+                self.fault = Fault.WATCHDOG
                 self._to_neutral(State.FAULT, t_s, self.rig.neutral_ramp_s)
         if self.state == State.RUNNING and self.buffered:
             for c, buffer in enumerate(self._wheelpan_buffers):
@@ -304,6 +352,16 @@ class Supervisor:
             self.pos_cmd[:] = self.pos + age * (self.vel + 0.5 * self.acc * age)
             self.vel_cmd[:] = np.where(fresh, self.vel + self.acc * age, 0.0)
             self.force_cmd[:] = self.force
+        elif self.holding:
+            pos0, vel0, t0 = self._hold_from
+            decel = self.rig.wheelpan.acceleration_m_per_s2
+            tau = np.minimum(max(t_s - t0, 0.0), np.abs(vel0) / decel)
+            sign = np.sign(vel0)
+            self.pos_cmd[:] = pos0 + vel0 * tau - 0.5 * sign * decel * tau**2
+            self.vel_cmd[:] = vel0 - sign * decel * tau
+            force0 = self._ramp_from[1] if self._ramp_from is not None else self.force_cmd
+            u = min(max((t_s - t0) / self._ramp_s, 0.0), 1.0)
+            self.force_cmd[:] = force0 * 0.5 * (1 + np.cos(np.pi * u))
         elif self._ramp_from is not None:
             pos0, force0 = self._ramp_from
             u = min(max((t_s - self._ramp_t0) / self._ramp_s, 0.0), 1.0)
@@ -360,8 +418,10 @@ class SensorBank:
 class DaemonSummary:
     """What the daemon prints at exit (``rig car``; a session's ``car_summary.json``): physics steps
     run, their pacing, the least simulated-minus-wall time (s), frames sent, received and malformed,
-    the supervisor's final state and its faults, the roles the model cannot produce, and the
-    ``scheduling`` the process got (set by the command; None in-process)."""
+    the supervisor's final state and its faults, the roles the model cannot produce, the
+    ``scheduling`` the process got (set by the command; None in-process), the command-path frames it
+    rejected by cause (:class:`rig.car.safety.Rejections`), and the most frames of unknown ids in one
+    second (a flood; counted over 100 ms windows, times ten)."""
 
     steps: int
     pacing: LatenessStats
@@ -373,6 +433,8 @@ class DaemonSummary:
     faults: tuple[FaultEvent, ...]
     unmodelled_roles: tuple[str, ...]
     scheduling: str | None = None
+    rejections: Rejections = field(default_factory=Rejections)
+    unknown_per_s_max: int = 0
 
     def to_json(self) -> dict[str, Any]:
         """The fields by name; ``pacing`` as rig.core.pacing.LatenessStats JSON, each fault as
@@ -388,6 +450,8 @@ class DaemonSummary:
             "faults": [{"fault": f.fault, "t_s": f.t_s, "detail": f.detail} for f in self.faults],
             "unmodelled_roles": list(self.unmodelled_roles),
             "scheduling": self.scheduling,
+            "rejections": self.rejections.to_json(),
+            "unknown_per_s_max": self.unknown_per_s_max,
         }
 
     @classmethod
@@ -406,6 +470,8 @@ class DaemonSummary:
             ),
             unmodelled_roles=tuple(data["unmodelled_roles"]),
             scheduling=data.get("scheduling"),
+            rejections=Rejections.from_json(data.get("rejections", {})),
+            unknown_per_s_max=int(data.get("unknown_per_s_max", 0)),
         )
 
 
@@ -424,6 +490,7 @@ class CarDaemon:
         seed: int = 0,
         kind: str = "full7",
         record_inputs: bool = False,
+        session_key: int | None = None,
     ) -> None:
         self.bus = bus
         self.tx = FrameBatcher(bus, threaded=True)
@@ -448,9 +515,19 @@ class CarDaemon:
         self._cmd_ids = {
             codec.message(name).frame_id: i for i, name in enumerate(WHEELPAN_COMMANDS)
         }
-        self._aero_id = codec.message("RigAeroCmd").frame_id
-        self._control_id = codec.message("RigControl").frame_id
-        self._hb_id = codec.message("RigHeartbeat").frame_id
+        self._aero_id = codec.message(AERO_COMMAND).frame_id
+        self._control_id = codec.message(CONTROL).frame_id
+        self._hb_id = codec.message(HEARTBEAT).frame_id
+        self._guard_id = codec.message(GUARD).frame_id
+        self._command_path = {*self._cmd_ids, self._aero_id, self._control_id, self._hb_id, self._guard_id}
+        self.rig = rig
+        self.guard = CommandGuard(codec, key=session_key)
+        self.interlocks = Interlocks(rig)
+        self._last_velocity: list[float | None] = [None] * 4
+        self._master_heard_s = 0.0
+        self._safety_shown: tuple[int, int] = (-1, -1)
+        self._unknown_second: deque[int] = deque(maxlen=round(1.0 / (self.status_every * dt_s)))
+        self.unknown_per_s_max = 0
         self.frames_sent = 0
         self.frames_received = 0
         self.malformed = 0
@@ -462,27 +539,177 @@ class CarDaemon:
         self._y_log: list[np.ndarray] = []
 
     def _receive(self, t_s: float) -> None:
-        for _ in range(256):
+        """Drain what has arrived (at most :data:`MAX_DRAIN` frames), then handle the command path
+        (commands, RigControl, RigHeartbeat, RigGuard) before anything else, so a flood of other frames
+        cannot delay a command behind it."""
+        frames = []
+        for _ in range(MAX_DRAIN):
             msg = self.bus.recv(timeout=0)
             if msg is None:
+                break
+            frames.append(msg)
+        self.frames_received += len(frames)
+        path = self._command_path
+        rest = []
+        for msg in frames:
+            if msg.arbitration_id in path and not msg.is_extended_id:
+                self._command(msg, t_s)
+            else:
+                rest.append(msg)
+        for msg in rest:
+            status = self.codec.decode(msg).status
+            if status is Status.UNKNOWN_ID:
+                self.guard.unknown()
+            if status in (Status.BAD_DLC, Status.BAD_CHECKSUM, Status.UNKNOWN_ID):
+                self._malformed()
+
+    def _malformed(self) -> None:
+        self.malformed += 1
+        self._malformed_window += 1
+
+    def _command(self, msg: can.Message, t_s: float) -> None:
+        """One frame of the command path: checked by the guard, the interlocks and the limits, then
+        handed to the supervisor."""
+        result = self.codec.decode(msg)
+        fid, sup = result.frame_id, self.supervisor
+        if fid in self.guard.streams:
+            if result.status is Status.BAD_DLC:
+                self._malformed()
                 return
-            self.frames_received += 1
-            result = self.codec.decode(msg)
-            if result.status in (Status.BAD_DLC, Status.BAD_CHECKSUM, Status.UNKNOWN_ID):
-                self.malformed += 1
-                self._malformed_window += 1
-                continue
-            fid, values, sup = result.frame_id, result.values, self.supervisor
-            if fid in self._cmd_ids:
-                sup.wheelpan(
-                    self._cmd_ids[fid], values["Position"], values["Velocity"], t_s, int(values["Counter"])
+            if self.guard.keyed(result) is not None:
+                if result.status is Status.BAD_CHECKSUM:
+                    self._malformed()
+                elif result.key is not None and result.key != self.guard.master:
+                    sup.trip(Fault.SECOND_MASTER, t_s, self.guard.foreign_detail(result))
+                return
+        elif not result.valid:
+            self._malformed()
+            return
+        values = result.values
+        if fid in self._cmd_ids:
+            corner = self._cmd_ids[fid]
+            self._wheelpan(corner, values["Position"], values["Velocity"], t_s, int(values["Counter"]))
+        elif fid == self._aero_id:
+            forces = [values[s] for s in AERO_SIGNALS]
+            why = force_violation(self.rig, self.physics.actuator_names, forces)
+            if why and sup.state == State.RUNNING:
+                sup.trip(Fault.COMMAND_LIMIT, t_s, why)
+            elif not why:
+                sup.aero(forces, t_s, int(values["Counter"]))
+        elif fid == self._hb_id:
+            sup.heartbeat(t_s)
+            self._master_heard_s = t_s
+        elif fid == self._control_id:
+            self._control(values, t_s)
+        elif fid == self._guard_id:
+            self._guard(bool(values["Closed"]), t_s)
+
+    def _wheelpan(self, corner: int, position: float, velocity: float, t_s: float, counter: int) -> None:
+        sup = self.supervisor
+        if sup.state != State.RUNNING:
+            return
+        previous, cycle = self._last_velocity[corner], self.codec.command_cycle_s
+        why = command_violation(self.rig, CORNERS[corner], position, velocity, previous, cycle)
+        if why:
+            sup.trip(Fault.COMMAND_LIMIT, t_s, why)
+            return
+        self._last_velocity[corner] = velocity
+        sup.wheelpan(corner, position, velocity, t_s, counter)
+
+    def _control(self, values: Mapping[str, float], t_s: float) -> None:
+        sup = self.supervisor
+        running = sup.state == State.RUNNING
+        decision = self.guard.control(values, running=running)
+        if decision.second_master:
+            sup.trip(Fault.SECOND_MASTER, t_s, decision.second_master)
+        command = decision.command
+        if command is None:
+            return
+        self._master_heard_s = t_s
+        if command in (Command.HYDRAULICS_LOW, Command.HYDRAULICS_HIGH, Command.HYDRAULICS_OFF):
+            if running or sup.estop_latched or not self.interlocks.request(command, t_s):
+                self.guard.refuse()
+            return
+        if command == Command.START:
+            if running or not self.interlocks.ready:
+                self.guard.refuse()
+                return
+            self.guard.restart()
+            self._last_velocity = [None] * 4
+        elif command == Command.ESTOP:
+            self.interlocks.drop()
+        sup.control(command, t_s)
+
+    def _guard(self, closed: bool, t_s: float) -> None:
+        self.interlocks.guard_closed = closed
+        if not closed:
+            self.interlocks.drop()
+            self.supervisor.trip(Fault.GUARD, t_s, "guard opened while running")
+
+    def _supervise(self, t_s: float) -> None:
+        """Per step: pressure, the limits on feedback, and the release of an unpinned master that has
+        gone quiet while the car is not running."""
+        if self.interlocks.update(t_s):
+            self._safety()
+        sup = self.supervisor
+        if sup.state == State.RUNNING:
+            why = self._feedback_violation()
+            if why is not None:
+                sup.trip(why[0], t_s, why[1])
+        elif (
+            self.guard.master is not None
+            and not self.guard.pinned
+            and not (sup.estop_latched or sup.holding)
+            and t_s - self._master_heard_s > self.rig.heartbeat_timeout_s
+        ):
+            self.guard.release()
+            self.interlocks.drop()
+
+    def _feedback_violation(self) -> tuple[Fault, str] | None:
+        """The first limit on feedback the actuators are beyond (stroke, velocity, force, following
+        error; :class:`rig.core.rigspec.RigSpec`), or None."""
+        pans, aero, rig = self.physics.wheelpans, self.physics.aero, self.rig
+        stroke, vmax = rig.wheelpan.stroke_m, rig.wheelpan.velocity_m_per_s
+        cmd = self.supervisor.pos_cmd
+        for c, (x, v) in enumerate(zip(pans.value, pans.rate, strict=True)):
+            if abs(x) > stroke:
+                return Fault.DISPLACEMENT, f"{CORNERS[c]} at {x:.4f} m, beyond the stroke +-{stroke:g} m"
+            if abs(v) >= vmax:
+                return Fault.VELOCITY, f"{CORNERS[c]} at {v:.3f} m/s, the velocity limit {vmax:g} m/s"
+            if abs(cmd[c] - x) > rig.following_error_m:
+                return Fault.FOLLOWING_ERROR, (
+                    f"{CORNERS[c]} {abs(cmd[c] - x) * 1e3:.1f} mm from its command "
+                    f"(limit {rig.following_error_m * 1e3:g} mm)"
                 )
-            elif fid == self._aero_id:
-                sup.aero([values[s] for s in AERO_SIGNALS], t_s, int(values["Counter"]))
-            elif fid == self._control_id:
-                sup.control(int(values["Command"]), t_s)
-            elif fid == self._hb_id:
-                sup.heartbeat(t_s)
+        for name, f in zip(self.physics.actuator_names, aero.value, strict=True):
+            if f <= aero.lo or f >= aero.hi:
+                return Fault.FORCE, f"{name} at {f:.0f} N, its force limit"
+        return None
+
+    def _safety(self) -> None:
+        """``CarSafety``: interlocks, the latest fault, the rejections of the window."""
+        window = self.guard.take_window()
+        self._unknown_second.append(window.unknown_frames)
+        if len(self._unknown_second) == self._unknown_second.maxlen:
+            self.unknown_per_s_max = max(self.unknown_per_s_max, sum(self._unknown_second))
+        sup = self.supervisor
+        self._safety_shown = (int(self.interlocks.stage), int(sup.fault))
+        self._send(
+            self.codec.encode(
+                CAR_SAFETY,
+                {
+                    "Hydraulics": int(self.interlocks.stage),
+                    "GuardClosed": int(self.interlocks.guard_closed),
+                    "Mastered": int(self.guard.master is not None),
+                    "Fault": int(sup.fault),
+                    "RejectedCrc": min(window.bad_crc, 255),
+                    "RejectedForeign": min(window.foreign, 255),
+                    "RejectedRepeated": min(window.repeated, 255),
+                    "RejectedSequence": min(window.out_of_order + window.stale + window.refused_control, 255),
+                    "UnknownFrames": min(window.unknown_frames, 4080),
+                },
+            )
+        )
 
     def _send(self, msg: can.Message) -> None:
         self.tx.send(msg)
@@ -531,6 +758,7 @@ class CarDaemon:
         sup = self.supervisor
         sup.update(t_s - 0.5 * self.dt_s)
         y = self.physics.step(sup.pos_cmd, sup.vel_cmd, sup.force_cmd)
+        self._supervise(t_s)
         if self.record_inputs:
             self._u_log.append(self.physics.u.copy())
             self._y_log.append(y.copy())
@@ -546,6 +774,9 @@ class CarDaemon:
                 self._send(self.codec.encode("CarHeartbeat", {"State": int(sup.state)}))
             if k % self.status_every == 0 and k:
                 self._status()
+                self._safety()
+            elif self._safety_shown != (int(self.interlocks.stage), int(sup.fault)):
+                self._safety()
             self.tx.flush()
 
     def run(self, should_stop: Callable[[], bool], *, duration_s: float | None = None) -> DaemonSummary:
@@ -586,6 +817,8 @@ class CarDaemon:
             state=sup.state.name.lower(),
             faults=tuple(sup.faults),
             unmodelled_roles=tuple(self.sensors.unmodelled),
+            rejections=self.guard.counts,
+            unknown_per_s_max=self.unknown_per_s_max,
         )
 
     def recorded(self) -> tuple[np.ndarray, np.ndarray]:

@@ -52,6 +52,17 @@ def _print_json(obj: Any) -> None:
     print(json.dumps(obj, default=float), flush=True)
 
 
+def session_key(text: str) -> int:
+    """``--session-key`` / ``--key``: 1..65535, decimal or 0x hex."""
+    try:
+        key = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 1 <= key <= 0xFFFF:
+        raise argparse.ArgumentTypeError(f"{text}: a session key is 1..65535 (0x0001..0xFFFF)")
+    return key
+
+
 def set_scheduling(mode: str) -> str:
     """Real-time scheduling for the physics loop where the OS allows it; what was obtained."""
     import os
@@ -101,6 +112,7 @@ def _cmd_car(args: argparse.Namespace) -> int:
             seed=rig_file.seed,
             kind=args.kind,
             record_inputs=args.dump is not None,
+            session_key=args.session_key,
         )
         _touch(args.ready_file)
         summary = dataclasses.replace(daemon.run(stop, duration_s=args.duration), scheduling=scheduling)
@@ -122,12 +134,19 @@ def _cmd_car(args: argparse.Namespace) -> int:
         Path(args.summary).write_text(json.dumps(summary.to_json(), indent=1, default=float))
     _print_json(summary.to_json())
     p = summary.pacing
+    r = summary.rejections
     print(
         f"rig car: {summary.steps} steps, lateness p50 {p.p50_s * 1e6:.0f} us, "
         f"p99 {p.p99_s * 1e6:.0f} us, max {p.max_s * 1e3:.2f} ms, "
-        f"overruns {p.overruns}, faults {len(summary.faults)}",
+        f"overruns {p.overruns}, faults {len(summary.faults)}; rejected: bad crc {r.bad_crc}, "
+        f"foreign {r.foreign}, repeated {r.repeated}, out of order {r.out_of_order}, stale {r.stale}, "
+        f"refused controls {r.refused_control}; unknown frames {r.unknown_frames} "
+        f"(peak {summary.unknown_per_s_max}/s)",
         file=sys.stderr,
     )
+    for fault in summary.faults:
+        line = f"rig car: fault {fault.fault} at t = {fault.t_s:.3f} s {fault.detail}"
+        print(line.rstrip(), file=sys.stderr)
     return 0
 
 
@@ -137,11 +156,13 @@ def _cmd_car(args: argparse.Namespace) -> int:
 def _cmd_controller(args: argparse.Namespace) -> int:
     from rig.controller.plans import peaks, prepare_plan
     from rig.controller.streamer import Streamer, wait_for_nodes
+    from rig.core.protocol import new_session_key
     from rig.core.rigspec import load_rig_file
     from rig.model import load_car
 
     one_thread_each()
     codec = _codec(args)
+    codec.key = args.session_key or new_session_key()
     plan, traj, limits = prepare_plan(
         args.plan,
         car=load_car(args.car) if args.car else None,
@@ -167,6 +188,12 @@ def _cmd_controller(args: argparse.Namespace) -> int:
             _print_json({"progress": round(fraction, 4), "t_s": round(t_s, 3), "duration_s": plan.duration_s})
 
     set_scheduling(args.sched)
+    if args.session_key is None:
+        print(
+            f"rig controller: session key 0x{codec.key:04X} (reset an e-stop with "
+            f"rig estop --reset --ack --key 0x{codec.key:04X})",
+            file=sys.stderr,
+        )
     stop = StopFlag()
     bus = _open_bus(args)
     try:
@@ -386,20 +413,24 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 def _cmd_estop(args: argparse.Namespace) -> int:
     """Three ``RigControl`` frames, 20 ms apart. With the rig's own DBC (no ``--dbc``) the frames are
-    packed without cantools (:mod:`rig.can.control`), so the first leaves as soon as the bus is open."""
+    packed without cantools (:mod:`rig.can.control`), so the first leaves as soon as the bus is open.
+    Anyone may e-stop; a reset is obeyed only with the master's ``--key`` and ``--ack``."""
     import can
 
-    from rig.core.protocol import Command
+    from rig.core.protocol import ACK_CODE, Command
 
     command = Command.RESET if args.reset else Command.ESTOP
+    key = args.key or 0
+    ack = ACK_CODE if args.ack else 0
     if args.dbc is None:
         from rig.can.control import CONTROL_ID, control_payload
 
-        payloads = [control_payload(command, counter=k) for k in range(3)]
+        payloads = [control_payload(command, counter=k, key=key, ack=ack) for k in range(3)]
         frames = [can.Message(arbitration_id=CONTROL_ID, is_extended_id=False, data=p) for p in payloads]
     else:
         codec = _codec(args)
-        values = {"Command": int(command), "Mode": 0, "TestId": 0}
+        codec.key = key
+        values = {"Command": int(command), "Mode": 0, "TestId": 0, "Ack": ack}
         frames = [codec.encode("RigControl", values) for _ in range(3)]
     bus = _open_bus(args)
     try:
@@ -410,6 +441,8 @@ def _cmd_estop(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     print(f"rig estop: sent RigControl {command.name.lower()}", file=sys.stderr)
+    if args.reset and not (args.key and args.ack):
+        print("rig estop: the car refuses a reset without the master's --key and --ack", file=sys.stderr)
     return 0
 
 
@@ -428,6 +461,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--summary", default=None, help="also write the exit summary JSON here")
     p.add_argument("--dump", default=None, help="write every step's model inputs and outputs (.npz) at exit")
+    p.add_argument(
+        "--session-key",
+        type=session_key,
+        default=None,
+        help="obey only the controller with this key (default: the first to start)",
+    )
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_car)
@@ -452,6 +491,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="start only after heartbeats from these nodes, e.g. car,logger",
     )
     p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for --wait-for")
+    p.add_argument(
+        "--session-key", type=session_key, default=None, help="the key to command under (default: random)"
+    )
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_controller)
@@ -497,7 +539,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_monitor)
 
     p = subparsers.add_parser("estop", help="send a RigControl e-stop (or --reset) on the bus")
-    p.add_argument("--reset", action="store_true", help="send reset instead (clears a latched e-stop)")
+    p.add_argument(
+        "--reset", action="store_true", help="send reset instead (clears a latched e-stop; --key, --ack)"
+    )
+    p.add_argument("--key", type=session_key, default=None, help="the command master's key (for --reset)")
+    p.add_argument("--ack", action="store_true", help="acknowledge the reset deliberately")
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_estop)

@@ -1,10 +1,13 @@
 """The rig controller process: streams a rendered plan onto the bus at a fixed paced rate.
 
-Protocol (``dbc/rig.dbc`` comments): ``RigControl`` start (with Mode and TestId) before the first
-command, then ``Command = none`` every 100 ms, stop after the last command; ``RigHeartbeat`` every
-100 ms; per tick the four ``RigWheelpanCmd<C>`` (position and velocity feed-forward of the same
-instant) and ``RigAeroCmd``. The controller also listens: a ``RigControl`` e-stop from another
-node, or a car heartbeat in state fault/estop, aborts the plan.
+Protocol (``dbc/rig.dbc`` comments): first the interlock sequence (``RigControl`` hydraulics_low, then
+hydraulics_high, each once ``CarSafety.Hydraulics`` shows the stage before), then ``RigControl`` start
+(with Mode and TestId) before the first command, then ``Command = none`` every 100 ms, stop after the
+last command; ``RigHeartbeat`` every 100 ms; per tick the four ``RigWheelpanCmd<C>`` (position and
+velocity feed-forward of the same instant) and ``RigAeroCmd``. Every frame is sent under the codec's
+session key (:attr:`rig.can.codec.Codec.key`, the car's command master). The controller also listens: a
+``RigControl`` e-stop from another node, a ``CarSafety`` fault (named in the reason, e.g.
+``car fault: command_limit``) or a car heartbeat in state fault/estop aborts the plan.
 """
 
 from __future__ import annotations
@@ -20,16 +23,29 @@ from rig.can import Codec
 from rig.controller.plans import Plan, Trajectory
 from rig.core.batch import FrameBatcher
 from rig.core.pacing import LatenessStats, Pacer
-from rig.core.protocol import AERO_SIGNALS, WHEELPAN_COMMANDS, Command, State
+from rig.core.protocol import (
+    ACK_CODE,
+    AERO_SIGNALS,
+    CAR_SAFETY,
+    CONTROL,
+    WHEELPAN_COMMANDS,
+    Command,
+    Fault,
+    Hydraulics,
+    State,
+)
 
 START_GRACE_S = 0.3
 """After the start, car heartbeats older than the start may arrive for up to 3 heartbeat periods."""
+PRESSURE_TIMEOUT_S = 5.0
+"""How long the interlock sequence may take before the controller gives up."""
 
 
 @dataclass(frozen=True, kw_only=True)
 class StreamResult:
     """How the stream of ``plan`` ended: ``completed`` (every sample sent), or the ``reason`` it stopped
-    early (``interrupted``, ``estop``, ``car fault``, ``car estop``), the samples sent of the total and
+    early (``interrupted``, ``estop``, ``car fault: <fault>``, ``car estop``, ``interlock: ...``), the
+    samples sent of the total and
     the pacing of the stream. Its JSON (:meth:`to_json`) is what ``rig controller`` prints at exit."""
 
     plan: str
@@ -93,8 +109,11 @@ def wait_for_nodes(
 
 
 def send_control(bus: can.BusABC, codec: Codec, command: Command, *, mode: int = 0, test_id: int = 0) -> None:
-    """One ``RigControl`` frame."""
-    bus.send(codec.encode("RigControl", {"Command": int(command), "Mode": mode, "TestId": test_id}))
+    """One ``RigControl`` frame under the codec's session key; every request but none, stop and estop
+    carries the acknowledgement (:data:`rig.core.protocol.ACK_CODE`)."""
+    ack = 0 if command in (Command.NONE, Command.STOP, Command.ESTOP) else ACK_CODE
+    values = {"Command": int(command), "Mode": mode, "TestId": test_id, "Ack": ack}
+    bus.send(codec.encode(CONTROL, values))
 
 
 class Streamer:
@@ -127,6 +146,8 @@ class Streamer:
         self._pos = traj.position_m.T.tolist()
         self._vel = traj.velocity_m_per_s.T.tolist()
         self._force = traj.force_n.T.tolist()
+        self.hydraulics: Hydraulics | None = None
+        self.car_fault = Fault.NONE
 
     def _heartbeat(self) -> None:
         self.bus.send(self.codec.encode("RigHeartbeat", {"State": int(self.state)}))
@@ -141,12 +162,48 @@ class Streamer:
             result = self.codec.decode(msg)
             if not result.valid:
                 continue
-            if result.name == "RigControl" and int(result.values["Command"]) == Command.ESTOP:
+            if result.name == CONTROL and int(result.values["Command"]) == Command.ESTOP:
                 return "estop"
+            if result.name == CAR_SAFETY:
+                self.hydraulics = Hydraulics(int(result.values["Hydraulics"]))
+                fault = self.car_fault = Fault(int(result.values["Fault"]))
+                if fault is not Fault.NONE and self.abort_on_car_fault and check_car:
+                    return "car estop" if fault is Fault.ESTOP else f"car fault: {fault.label}"
             if result.name == "CarHeartbeat" and self.abort_on_car_fault and check_car:
                 car_state = int(result.values["State"])
                 if car_state in (State.FAULT, State.ESTOP):
                     return f"car {State(car_state).name.lower()}"
+                if car_state in (State.IDLE, State.STOPPED):
+                    return "car not running: it refused the start"
+        return None
+
+    def pressurise(
+        self, should_stop: Callable[[], bool], timeout_s: float = PRESSURE_TIMEOUT_S
+    ) -> str | None:
+        """The interlock sequence: hydraulics low, then high, each requested (every 100 ms) until
+        ``CarSafety`` shows it; None once the pressure is high, else why not (the car refuses a key
+        that is not its master's, an open guard, a latched e-stop)."""
+        deadline = time.monotonic() + timeout_s
+        next_request = 0.0
+        while self.hydraulics is not Hydraulics.HIGH:
+            now = time.monotonic()
+            if should_stop():
+                return "interrupted"
+            if now > deadline:
+                seen = "no CarSafety" if self.hydraulics is None else f"at {self.hydraulics.name.lower()}"
+                if self.car_fault is not Fault.NONE:
+                    seen += f"; car fault {self.car_fault.label} latched"
+                return f"interlock: no high pressure within {timeout_s:g} s ({seen})"
+            if now >= next_request:
+                low = self.hydraulics in (None, Hydraulics.OFF)
+                request = Command.HYDRAULICS_LOW if low else Command.HYDRAULICS_HIGH
+                send_control(self.bus, self.codec, request)
+                self._heartbeat()
+                next_request = now + 0.1
+            abort = self._listen(check_car=False)
+            if abort is not None:
+                return abort
+            time.sleep(0.005)
         return None
 
     def send_sample(self, k: int) -> None:
@@ -162,7 +219,12 @@ class Streamer:
         """Start, stream every sample on absolute deadlines, stop. Heartbeats throughout."""
         n = self.traj.t_s.size
         mode, test_id = self.plan.mode_code, self.plan.test_id
-        self._listen()
+        self._listen(check_car=False)
+        refused = self.pressurise(should_stop)
+        if refused is not None:
+            return StreamResult(
+                plan=self.plan.name, completed=False, reason=refused, samples_sent=0, total_samples=n
+            )
         pacer = Pacer(self.period_s, skip_after_s=10.0)
         pacer.start()  # GC freeze first: START must be followed by commands without a gap
         self.state = State.RUNNING

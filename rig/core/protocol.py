@@ -15,7 +15,29 @@ the frame header signals in :data:`HEADER_SIGNALS`, so :data:`SIGNAL_ROLES` alon
 The three aero command slots follow the car YAML's actuator order; with the default actuator names
 (:data:`DEFAULT_ACTUATORS`) their roles are ``cmd_aero_<actuator>``. :func:`aero_roles` gives the
 roles for other actuator names.
+
+Command integrity (issue 17; the DBC comments of ``RigControl``, the command messages and ``CarSafety``
+are the specification):
+
+* One command master. A session key (16 bits, :func:`new_session_key`; ``rig session`` makes one and
+  gives it to the car and the controller) is carried in ``RigControl.Key`` and mixed into the checksum
+  of every frame of :data:`KEYED_MESSAGES` without being sent (AUTOSAR E2E Data ID,
+  :mod:`rig.can.checksum`). A car started without a key takes the key of the first acknowledged START as
+  its master's and keeps it until that master's test has stopped (or its heartbeat has been silent for
+  the heartbeat timeout while the car is not running).
+* Per keyed frame the car checks the CRC with the master's key, the counter (exactly +1 per message,
+  modulo 16), and freshness (bus timestamp not older than :data:`FRESHNESS_S` against the last good
+  frame of that message); it rejects and counts bad CRC, foreign (valid under another announced key),
+  repeated, out-of-order and stale frames (:class:`Reject`).
+* A START or RESET must carry ``Ack`` = :data:`ACK_CODE` (a deliberate acknowledgement) and the
+  master's key; anyone may e-stop. A second master (its START or its valid commands while the car
+  runs) is a fault that brings the car to hold.
+* Interlocks: the hydraulics go off -> low -> high pressure only in that order (``RigControl.Command``
+  :attr:`Command.HYDRAULICS_LOW`, then :attr:`Command.HYDRAULICS_HIGH`, each acknowledged by
+  ``CarSafety.Hydraulics``); START is refused until the pressure is high, the guard (``RigGuard``) is
+  closed and no e-stop is latched. An e-stop or an open guard drops the hydraulics to off.
 """
+
 
 from __future__ import annotations
 
@@ -45,12 +67,66 @@ class Command(IntEnum):
     STOP = 2
     ESTOP = 3
     RESET = 4
+    HYDRAULICS_LOW = 5
+    HYDRAULICS_HIGH = 6
+    HYDRAULICS_OFF = 7
+
+
+class Hydraulics(IntEnum):
+    """``CarSafety.Hydraulics``: the hydraulic power unit's pressure stage."""
+
+    OFF = 0
+    LOW = 1
+    HIGH = 2
+
+
+class Fault(IntEnum):
+    """``CarSafety.Fault``: what tripped the car (the latest fault; none until one happens)."""
+
+    NONE = 0
+    WATCHDOG = 1
+    ESTOP = 2
+    SECOND_MASTER = 3
+    COMMAND_LIMIT = 4
+    DISPLACEMENT = 5
+    VELOCITY = 6
+    FORCE = 7
+    FOLLOWING_ERROR = 8
+    GUARD = 9
+
+    @property
+    def label(self) -> str:
+        """The fault's name as reports spell it (``second_master``)."""
+        return self.name.lower()
+
+
+class Reject(IntEnum):
+    """Why the car rejected a command-path frame (counted per cause; ``CarSafety`` carries them)."""
+
+    BAD_CRC = 0
+    FOREIGN = 1
+    REPEATED = 2
+    OUT_OF_ORDER = 3
+    STALE = 4
+    REFUSED_CONTROL = 5
+
+
+ACK_CODE = 0xA5
+"""``RigControl.Ack`` of a deliberate START or RESET."""
+FRESHNESS_S = 0.05
+"""A keyed frame whose bus timestamp is older than this against the last good frame of its message is
+stale."""
 
 
 WHEELPAN_COMMANDS: tuple[str, ...] = tuple(f"RigWheelpanCmd{c.upper()}" for c in CORNERS)
 """The wheelpan command message of each corner, in corner order."""
 AERO_COMMAND = "RigAeroCmd"
 CONTROL = "RigControl"
+HEARTBEAT = "RigHeartbeat"
+GUARD = "RigGuard"
+CAR_SAFETY = "CarSafety"
+KEYED_MESSAGES: tuple[str, ...] = (*WHEELPAN_COMMANDS, AERO_COMMAND, HEARTBEAT)
+"""The controller's frames whose checksum mixes in the session key (module docstring)."""
 DEFAULT_COMMAND_CYCLE_MS = 5
 DEFAULT_ACTUATORS = ("aero_front", "aero_rear_left", "aero_rear_right")
 AERO_SIGNALS = ("ForceFront", "ForceRearLeft", "ForceRearRight")
@@ -113,6 +189,13 @@ COMMAND_MESSAGES: dict[str, tuple[str, ...]] = {
     AERO_COMMAND: AERO_SIGNALS,
 }
 """Command message -> its data signals."""
+
+
+def new_session_key() -> int:
+    """A random session key, 1..65535 (0 is what a sender without a key uses)."""
+    import secrets
+
+    return 1 + secrets.randbelow(0xFFFF)
 
 
 def aero_roles(actuators: Sequence[str] = DEFAULT_ACTUATORS) -> dict[tuple[str, str], str]:

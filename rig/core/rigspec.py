@@ -4,13 +4,17 @@ file that describes it.
 A rig file (YAML, every key optional)::
 
     rig:
-      wheelpan: {stroke_m: 0.05, velocity_m_per_s: 1.0, acceleration_m_per_s2: 150, bandwidth_hz: 40}
+      wheelpan: {stroke_m: 0.05, velocity_m_per_s: 1.0, acceleration_m_per_s2: 150, bandwidth_hz: 40,
+                 cushion_m: 0.005}
       aero: {force_min_n: -10000, force_max_n: 10000, rate_n_per_s: 2e5, order: 2, bandwidth_hz: 20}
       watchdog_s: 0.25
       heartbeat_timeout_s: 0.5
       command_buffer_s: 0.0
       neutral_ramp_s: 0.5
       estop_ramp_s: 0.1
+      following_error_m: 0.01
+      hydraulics_low_s: 0.2
+      hydraulics_high_s: 0.3
     daq:
       seed: 0
       sensors: {load: {noise_sd: 4.0}, acc_sprung_front: {latency_s: 0.002}}
@@ -34,7 +38,9 @@ from rig.errors import ConfigError
 
 @dataclass(frozen=True)
 class WheelpanSpec:
-    """Wheelpan actuator: stroke +-``stroke_m`` about neutral, limits, servo bandwidth and damping."""
+    """Wheelpan actuator: stroke +-``stroke_m`` about neutral, limits, servo bandwidth and damping. Beyond
+    the stroke an end-stop cushion of ``cushion_m`` brings the pan to rest with a deceleration of at most
+    about ``velocity_m_per_s**2 / cushion_m`` (:mod:`rig.car.actuators`)."""
 
     stroke_m: float = 0.05
     velocity_m_per_s: float = 1.0
@@ -42,6 +48,7 @@ class WheelpanSpec:
     bandwidth_hz: float = 40.0
     damping: float = 0.7
     feed_forward: bool = True
+    cushion_m: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,11 @@ class RigSpec:
     ``neutral_ramp_s`` too, an e-stop over ``estop_ramp_s``. ``command_buffer_s`` > 0 plays the
     command frames back through a jitter buffer of that delay (exact waveform, fixed latency);
     0 follows each frame at once with a second-order hold (lowest latency).
+
+    Limits on feedback (:mod:`rig.car.safety`): a wheelpan beyond its stroke, at its velocity limit, an
+    aero actuator at its force limit, or a wheelpan farther than ``following_error_m`` from its command
+    trips the car to hold. Interlocks: the hydraulics reach low pressure ``hydraulics_low_s`` after the
+    request and high pressure ``hydraulics_high_s`` after the next one.
     """
 
     wheelpan: WheelpanSpec = field(default_factory=WheelpanSpec)
@@ -74,6 +86,9 @@ class RigSpec:
     command_buffer_s: float = 0.0
     neutral_ramp_s: float = 0.5
     estop_ramp_s: float = 0.1
+    following_error_m: float = 0.01
+    hydraulics_low_s: float = 0.2
+    hydraulics_high_s: float = 0.3
 
 
 _WHEELPAN_PARAMS = {
@@ -83,6 +98,7 @@ _WHEELPAN_PARAMS = {
     "bandwidth_hz": Param(default=WheelpanSpec.bandwidth_hz, positive=True),
     "damping": Param(default=WheelpanSpec.damping, positive=True),
     "feed_forward": Param(bool, default=WheelpanSpec.feed_forward),
+    "cushion_m": Param(default=WheelpanSpec.cushion_m, positive=True),
 }
 _AERO_PARAMS = {
     "force_min_n": Param(default=AeroSpec.force_min_n),
@@ -100,6 +116,9 @@ _RIG_PARAMS = {
     "command_buffer_s": Param(default=RigSpec.command_buffer_s, min=0.0),
     "neutral_ramp_s": Param(default=RigSpec.neutral_ramp_s, positive=True),
     "estop_ramp_s": Param(default=RigSpec.estop_ramp_s, positive=True),
+    "following_error_m": Param(default=RigSpec.following_error_m, positive=True),
+    "hydraulics_low_s": Param(default=RigSpec.hydraulics_low_s, min=0.0),
+    "hydraulics_high_s": Param(default=RigSpec.hydraulics_high_s, min=0.0),
 }
 
 
