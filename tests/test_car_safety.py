@@ -179,8 +179,10 @@ def test_one_lost_frame_costs_one_frame_not_the_stream(bench):
 
 
 def test_commands_under_a_foreign_key_are_rejected(bench):
-    """Without the key the intruder's frames fail the CRC; once its key is announced in RigControl, its
-    valid frames are a second master: fault, hold."""
+    """Without the key the intruder's frames fail the CRC; once its key is announced by an acknowledged
+    request (a second controller's interlock sequence), its valid frames are a second master: fault,
+    hold. A key in a RigControl none frame (what a random frame passing its CRC-8 looks like) is not an
+    announcement."""
     bench.start()
     bench.master.commands(0.001)
     bench.run(5)
@@ -190,10 +192,14 @@ def test_commands_under_a_foreign_key_are_rejected(bench):
     counts = bench.daemon.guard.counts
     assert counts.bad_crc == 60 and counts.foreign == 0
     assert bench.sup.state == State.RUNNING and bench.sup.pos[0] == pytest.approx(0.001, abs=5e-6)
-    bench.intruder.control(Command.NONE)  # announces its key
+    bench.intruder.control(Command.NONE)
     bench.intruder.commands(0.03)
     bench.run(2)
-    assert counts.foreign == 6
+    assert counts.bad_crc == 66 and counts.foreign == 0 and bench.sup.state == State.RUNNING
+    bench.intruder.control(Command.HYDRAULICS_LOW)  # refused while running, and announces its key
+    bench.intruder.commands(0.03)
+    bench.run(2)
+    assert counts.foreign == 6 and counts.refused_control == 1
     assert bench.sup.state == State.FAULT and bench.sup.fault is Fault.SECOND_MASTER and bench.sup.holding
     assert "valid under key 0x7E11" in bench.sup.faults[0].detail
     assert max(abs(x) for x in bench.daemon.physics.wheelpans.value) < 0.002

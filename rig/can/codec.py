@@ -9,7 +9,8 @@ Frame conventions of the rig databases (``dbc/rig.dbc``; documented in its comme
 * Session key (:data:`rig.core.protocol.KEYED_MESSAGES`): the checksum of the controller's frames mixes
   in a 16-bit key that is not sent (E2E Data ID). A codec sends with :attr:`Codec.key` (also the default
   of ``RigControl.Key``) and accepts a keyed frame valid under its own key or under a key it has read in
-  a valid ``RigControl`` frame (the last :data:`KNOWN_KEYS`); :attr:`Decoded.key` says which.
+  a valid ``RigControl`` frame (the last :data:`KNOWN_KEYS`; with :attr:`Codec.learn_keys` off only the
+  keys given to :meth:`Codec.learn_key`); :attr:`Decoded.key` says which.
   ``RigControl.Ack`` defaults to 0.
 
 Out-of-range rule (the only one): a value outside its signal's range (the DBC [min|max], narrowed
@@ -252,6 +253,7 @@ class Codec:
         self.saturations: dict[str, int] = dict.fromkeys(self._by_name, 0)
         self.key = key
         self.known_keys: list[int] = []
+        self.learn_keys = True
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -386,8 +388,8 @@ class Codec:
         ):
             return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
         values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
-        if name == CONTROL and KEY in values:
-            self._learn(int(values[KEY]))
+        if name == CONTROL and KEY in values and self.learn_keys:
+            self.learn_key(int(values[KEY]))
         gap = 0
         if spec.sample_mod is not None:
             gap = self._continuity(frame_id, int(values[SAMPLE_IDX]), spec.sample_mod)
@@ -404,7 +406,7 @@ class Codec:
                 return key
         return None
 
-    def _learn(self, key: int) -> None:
+    def learn_key(self, key: int) -> None:
         """Remember an announced session key (most recent first, at most :data:`KNOWN_KEYS`)."""
         if key == 0 or key == self.key or (self.known_keys and self.known_keys[0] == key):
             return

@@ -601,7 +601,7 @@ class CarDaemon:
             self._master_heard_s = t_s
         elif fid == self._control_id:
             self._control(values, t_s)
-        elif fid == self._guard_id:
+        elif fid == self._guard_id and self.guard.sequenced(result):
             self._guard(bool(values["Closed"]), t_s)
 
     def _wheelpan(self, corner: int, position: float, velocity: float, t_s: float, counter: int) -> None:

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 from rig.can.codec import Codec, Decoded, Status
-from rig.core.protocol import ACK_CODE, FRESHNESS_S, KEYED_MESSAGES, Command, Hydraulics, Reject
+from rig.core.protocol import ACK_CODE, FRESHNESS_S, GUARD, KEYED_MESSAGES, Command, Hydraulics, Reject
 from rig.core.rigspec import RigSpec
 
 COUNTER_MOD = 16
@@ -101,14 +101,19 @@ class CommandGuard:
     """The master's session key and the per-frame checks (module docstring).
 
     ``key`` pins the master (``rig session``); None lets the first acknowledged START or HYDRAULICS_LOW
-    choose it, until :meth:`release`. The codec sends and checks with the master's key."""
+    choose it, until :meth:`release`. The codec sends and checks with the master's key and knows another
+    key only once an acknowledged START or HYDRAULICS_LOW has announced it (so that the keys of random
+    RigControl frames that happen to pass their CRC do not make random commands "foreign").
+    ``RigGuard`` frames get the counter check too (:attr:`sequences`)."""
 
     def __init__(self, codec: Codec, *, key: int | None) -> None:
         self.codec = codec
         self.pinned = key is not None
         self.master = key
         codec.key = key or 0
+        codec.learn_keys = False
         self.streams = {codec.message(name).frame_id: StreamCheck() for name in KEYED_MESSAGES}
+        self.sequences = {codec.message(GUARD).frame_id: StreamCheck()}
         self.counts = Rejections()
         self.window = Rejections()
 
@@ -149,9 +154,11 @@ class CommandGuard:
             return ControlDecision(Command.ESTOP)
         if command == Command.NONE:
             return ControlDecision(None)
-        claims = command in (Command.START, Command.HYDRAULICS_LOW)
-        if self.master is None and claims and key and ack == ACK_CODE:
+        claims = command in (Command.START, Command.HYDRAULICS_LOW) and key != 0 and ack == ACK_CODE
+        if self.master is None and claims:
             self._claim(key)
+        elif claims and key != self.master:
+            self.codec.learn_key(key)
         deliberate = ack == ACK_CODE or command not in (Command.START, Command.RESET)
         if key == self.master and deliberate:
             return ControlDecision(Command(command))
@@ -159,6 +166,14 @@ class CommandGuard:
         if running and command == Command.START and key != self.master:
             return ControlDecision(None, f"START from key 0x{key:04X} while running")
         return ControlDecision(None)
+
+    def sequenced(self, result: Decoded) -> bool:
+        """Counter check of an unkeyed frame with a sequence (``RigGuard``); False (counted) when out of
+        order, repeated or stale."""
+        cause = self.sequences[result.frame_id].check(int(result.values["Counter"]), result.timestamp)
+        if cause is not None:
+            self._reject(cause)
+        return cause is None
 
     def foreign_detail(self, result: Decoded) -> str:
         """The second-master detail of a keyed frame valid under another announced key."""

@@ -21,6 +21,7 @@ from rig.errors import BusError
 
 if TYPE_CHECKING:
     from rig.can.codec import Codec
+    from rig.car.daemon import DaemonSummary
     from rig.session import SessionSummary
 
 
@@ -134,16 +135,13 @@ def _cmd_car(args: argparse.Namespace) -> int:
         Path(args.summary).write_text(json.dumps(summary.to_json(), indent=1, default=float))
     _print_json(summary.to_json())
     p = summary.pacing
-    r = summary.rejections
     print(
         f"rig car: {summary.steps} steps, lateness p50 {p.p50_s * 1e6:.0f} us, "
         f"p99 {p.p99_s * 1e6:.0f} us, max {p.max_s * 1e3:.2f} ms, "
-        f"overruns {p.overruns}, faults {len(summary.faults)}; rejected: bad crc {r.bad_crc}, "
-        f"foreign {r.foreign}, repeated {r.repeated}, out of order {r.out_of_order}, stale {r.stale}, "
-        f"refused controls {r.refused_control}; unknown frames {r.unknown_frames} "
-        f"(peak {summary.unknown_per_s_max}/s)",
+        f"overruns {p.overruns}, faults {len(summary.faults)}",
         file=sys.stderr,
     )
+    print(f"rig car: {command_path_report(summary)}", file=sys.stderr)
     for fault in summary.faults:
         line = f"rig car: fault {fault.fault} at t = {fault.t_s:.3f} s {fault.detail}"
         print(line.rstrip(), file=sys.stderr)
@@ -310,6 +308,16 @@ def _fmt(value: float | None, width: int, spec: str) -> str:
     return f"{value:>{width}{spec}}" if value is not None and math.isfinite(value) else f"{'-':>{width}}"
 
 
+def command_path_report(car: DaemonSummary) -> str:
+    """One line: the command-path frames the car rejected, by cause, and the flood of unknown ids."""
+    r = car.rejections
+    return (
+        f"car rejected {r.total} command-path frames (bad crc {r.bad_crc}, foreign {r.foreign}, "
+        f"repeated {r.repeated}, out of order {r.out_of_order}, stale {r.stale}, refused controls "
+        f"{r.refused_control}); unknown ids {r.unknown_frames} frames, peak {car.unknown_per_s_max}/s"
+    )
+
+
 def session_report(summary: SessionSummary, outdir: Path) -> str:
     """A few lines for the engineer at the rig: what ran, what was lost, the FRF peaks and modes."""
     from rig.can.codec import FrameTotals
@@ -324,6 +332,8 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
         f"car step lateness p50 {(pacing.p50_s if pacing else 0) * 1e3:.2f} ms, "
         f"p99 {(pacing.p99_s if pacing else 0) * 1e3:.2f} ms, overruns {pacing.overruns if pacing else 0}",
     ]
+    if summary.car_summary is not None:
+        lines.append(command_path_report(summary.car_summary))
     frfs = summary.frfs
     if frfs:
         lines.append(f"{'FRF':<16}{'peak':>10}  {'unit':<12}{'at Hz':>7}{'gap dB':>8}")
