@@ -67,13 +67,16 @@ def random_pass(frames: int, ratio: int, seed: int) -> dict[str, object]:
         setattr(sup, name, _counting(getattr(sup, name), name, acted))
     daemon._guard = _counting(daemon._guard, "guard", acted)
 
+    guard = Codec(db)
+
     def start() -> None:
-        tx.send(Codec(db).encode(GUARD, {"Closed": 1}))
+        for _ in range(2):  # twice: re-synchronises the guard's counter after a random guard frame
+            tx.send(guard.encode(GUARD, {"Closed": 1}))
         for command in (Command.RESET, Command.HYDRAULICS_LOW, Command.HYDRAULICS_HIGH, Command.START):
             send_control(tx, master, command)
             daemon._receive(0.0)
             daemon.step(0, publish=False)
-        assert sup.state == State.RUNNING, sup.state
+        assert sup.state == State.RUNNING, (sup.state, sup.faults[-1:])
 
     start()
     names = (*WHEELPAN_COMMANDS, AERO_COMMAND, HEARTBEAT, CONTROL, GUARD)

@@ -35,7 +35,7 @@ from rig.can.bus import free_port, open_bus, port_accepts
 from rig.can.options import remote_channel
 from rig.controller.streamer import send_control
 from rig.core.pacing import Pacer
-from rig.core.protocol import SENSOR_MESSAGES, Command
+from rig.core.protocol import SENSOR_MESSAGES, Command, new_session_key
 from rig.daq.logger import read_stats
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,10 +95,16 @@ def sweep_plan(path: Path, duration_s: float) -> None:
 
 def probe_latency(channel: str, probes: int) -> list[float]:
     """Step the FL command between 0 and 1 mm; time from send to the first feedback frame that moved."""
-    codec = Codec()
+    codec = Codec(key=new_session_key())
     bus = open_bus({"interface": "remote", "channel": channel})
     latencies: list[float] = []
     try:
+        # a new command master: once the plan's controller has been silent for the heartbeat timeout
+        # the car lets it go; then the interlock sequence (default rig pressurisation times) and start
+        time.sleep(0.7)
+        for command, wait_s in ((Command.HYDRAULICS_LOW, 0.35), (Command.HYDRAULICS_HIGH, 0.45)):
+            send_control(bus, codec, command)
+            time.sleep(wait_s)
         send_control(bus, codec, Command.START, mode=5, test_id=99)
         level, target, t_sent = 0.0, 0.0, None
         next_cmd = time.monotonic()

@@ -5,23 +5,33 @@ hand."""
 from __future__ import annotations
 
 import itertools
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import can
 import numpy as np
 import pytest
 
 from rig.can import Codec, load_database
+from rig.can.bus import free_port, start_bridge
 from rig.can.checksum import frame_checksum
+from rig.can.codec import Status
 from rig.can.control import CONTROL_ID, control_payload
+from rig.can.options import remote_channel
 from rig.car.actuators import ServoBank
 from rig.car.daemon import CarDaemon
 from rig.controller.plans import load_plan
 from rig.controller.streamer import Streamer, send_control
+from rig.core.procs import stop_process
 from rig.core.protocol import ACK_CODE, AERO_SIGNALS, WHEELPAN_COMMANDS, Command, Fault, Hydraulics, State
 from rig.core.rigspec import RigSpec
 from rig.model import load_car
 from tests.test_procs_daemon import CHAMPCAR, SMOKE
 
+ROOT = Path(__file__).resolve().parents[1]
 DB = load_database()
 KEY = 0x2B1D
 OTHER = 0x7E11
@@ -343,3 +353,70 @@ def test_flood_of_random_ids_leaves_the_command_path_alive(bench):
     summary = bench.daemon.summary()
     assert 18000 < summary.unknown_per_s_max < 21000
     assert summary.rejections.foreign == summary.rejections.repeated == 0
+
+
+def test_keyed_frames_decode_under_the_own_or_an_announced_key_only():
+    tx, rx = Codec(DB, key=KEY), Codec(DB)
+    frame = tx.encode("RigWheelpanCmdFL", {"Position": 0.01, "Velocity": 0.0})
+    assert rx.decode(frame).status is Status.BAD_CHECKSUM  # the key is not sent
+    rx.decode(tx.encode("RigControl", {"Command": "none", "Mode": 0, "TestId": 0}))  # announces KEY
+    got = rx.decode(tx.encode("RigWheelpanCmdFL", {"Position": 0.01, "Velocity": 0.0}))
+    assert got.status is Status.OK and got.key == KEY
+    data = bytearray(frame.data)
+    data[0] = frame_checksum(frame.arbitration_id, data, 0)  # the unkeyed CRC of the same frame
+    plain = can.Message(arbitration_id=frame.arbitration_id, is_extended_id=False, data=bytes(data))
+    assert rx.decode(plain).status is Status.BAD_CHECKSUM
+
+
+@pytest.fixture
+def bridge():
+    port = free_port()
+    proc = start_bridge(port)
+    yield remote_channel(port)
+    stop_process(proc)
+
+
+def _rig(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "rig", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+@pytest.mark.realtime
+def test_second_controller_process_is_a_fault_and_a_foreign_reset_is_refused(bridge, tmp_path):
+    """Real processes over the bridge: ``rig car`` keyed to the first controller; a second ``rig
+    controller`` (its own random key) started while the first streams: the car faults, both controllers
+    end with ``car fault: second_master``; ``rig estop`` from anyone latches, ``rig estop --reset`` with
+    another key is refused (the car's exit summary counts it)."""
+    bus = ["-i", "remote", "-c", bridge]
+    summary = tmp_path / "car.json"
+    plan = tmp_path / "dwell.yaml"  # long enough for the second controller to start while it runs
+    plan.write_text("name: dwell\nramp_in_s: 0.5\nramp_out_s: 0.5\nwheelpan:\n  - {type: sine_dwell, "
+                    "mode: heave, frequency_hz: 2.0, amplitude_m: 0.002, duration_s: 60.0}\n")
+    car = _rig("car", str(CHAMPCAR), "--session-key", str(KEY), "--summary", str(summary), *bus)
+    first = second = None
+    try:
+        first = _rig("controller", str(plan), "--car", str(CHAMPCAR), "--session-key", str(KEY),
+                     "--wait-for", "car", "--progress", *bus)
+        assert first.stdout is not None
+        assert first.stdout.readline().startswith('{"progress"')  # streaming
+        second = _rig("controller", str(plan), "--car", str(CHAMPCAR), "--wait-for", "car", *bus)
+        err2 = second.communicate(timeout=120)[1]
+        err1 = first.communicate(timeout=120)[1]
+        assert second.returncode == 3 and "stopped early: car fault: second_master" in err2, err2
+        assert first.returncode == 3 and "stopped early: car fault: second_master" in err1, err1
+        for args in ([], ["--reset", "--ack", "--key", str(OTHER)]):
+            estop = subprocess.run([sys.executable, "-m", "rig", "estop", *args, *bus], capture_output=True,
+                                   text=True, timeout=60, cwd=ROOT)
+            assert estop.returncode == 0, estop.stderr
+        time.sleep(0.5)
+    finally:
+        for proc in (second, first):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        stop_process(car)
+    data = json.loads(summary.read_text())
+    faults = [f["fault"] for f in data["faults"]]
+    assert faults[0] == "second_master" and "estop" in faults
+    assert data["state"] == "estop"  # the foreign reset did not clear it
+    assert data["rejections"]["refused_control"] >= 2  # the second START and the foreign reset
