@@ -287,6 +287,7 @@ def test_an_absurd_command_is_a_fault_and_hold_not_a_clamp(bench):
         bench.daemon.tx.flush()
         traj = load_plan(SMOKE).render(200.0)
         streamer = Streamer(controller_bus, Codec(DB, key=KEY), load_plan(SMOKE), traj)
+        streamer.t_start = 0.0  # a stream started long before these frames
         assert streamer._listen() == "car fault: command_limit"
     finally:
         controller_bus.shutdown()

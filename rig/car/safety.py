@@ -163,7 +163,7 @@ class CommandGuard:
         if key == self.master and deliberate:
             return ControlDecision(Command(command))
         self._reject(Reject.REFUSED_CONTROL)
-        if running and command == Command.START and key != self.master:
+        if running and claims and command == Command.START and key != self.master:
             return ControlDecision(None, f"START from key 0x{key:04X} while running")
         return ControlDecision(None)
 

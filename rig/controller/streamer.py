@@ -36,7 +36,8 @@ from rig.core.protocol import (
 )
 
 START_GRACE_S = 0.3
-"""After the start, car heartbeats older than the start may arrive for up to 3 heartbeat periods."""
+"""Car heartbeats and CarSafety frames count only when the bus stamped them this long after the start:
+older ones (sent before the car saw the start, or queued behind a flood) say nothing about the test."""
 PRESSURE_TIMEOUT_S = 5.0
 """How long the interlock sequence may take before the controller gives up."""
 
@@ -148,20 +149,22 @@ class Streamer:
         self._force = traj.force_n.T.tolist()
         self.hydraulics: Hydraulics | None = None
         self.car_fault = Fault.NONE
+        self.t_start: float | None = None  # wall time of the START (None before)
 
     def _heartbeat(self) -> None:
         self.bus.send(self.codec.encode("RigHeartbeat", {"State": int(self.state)}))
 
-    def _listen(self, *, check_car: bool = True) -> str | None:
-        """Drain received frames; the reason to abort, if any. ``check_car`` False ignores car
-        heartbeats (right after start, one sent before the car saw the start may still arrive)."""
-        for _ in range(256):
+    def _listen(self) -> str | None:
+        """Drain received frames (at most 1024); the reason to abort, if any. Car heartbeats and
+        ``CarSafety`` faults are checked only in frames stamped :data:`START_GRACE_S` after the start."""
+        for _ in range(1024):
             msg = self.bus.recv(timeout=0)
             if msg is None:
                 return None
             result = self.codec.decode(msg)
             if not result.valid:
                 continue
+            check_car = self.t_start is not None and result.timestamp - self.t_start > START_GRACE_S
             if result.name == CONTROL and int(result.values["Command"]) == Command.ESTOP:
                 return "estop"
             if result.name == CAR_SAFETY:
@@ -200,7 +203,7 @@ class Streamer:
                 send_control(self.bus, self.codec, request)
                 self._heartbeat()
                 next_request = now + 0.1
-            abort = self._listen(check_car=False)
+            abort = self._listen()
             if abort is not None:
                 return abort
             time.sleep(0.005)
@@ -219,7 +222,7 @@ class Streamer:
         """Start, stream every sample on absolute deadlines, stop. Heartbeats throughout."""
         n = self.traj.t_s.size
         mode, test_id = self.plan.mode_code, self.plan.test_id
-        self._listen(check_car=False)
+        self._listen()
         refused = self.pressurise(should_stop)
         if refused is not None:
             return StreamResult(
@@ -228,6 +231,7 @@ class Streamer:
         pacer = Pacer(self.period_s, skip_after_s=10.0)
         pacer.start()  # GC freeze first: START must be followed by commands without a gap
         self.state = State.RUNNING
+        self.t_start = time.time()  # the clock the bus stamps frames with
         send_control(self.bus, self.codec, Command.START, mode=mode, test_id=test_id)
         self._heartbeat()
         reason = "completed"
@@ -241,10 +245,10 @@ class Streamer:
             if k % self.control_every == 0:
                 self._heartbeat()
                 send_control(self.bus, self.codec, Command.NONE, mode=mode, test_id=test_id)
-                abort = self._listen(check_car=k * self.period_s > START_GRACE_S)
-                if abort is not None:
-                    reason = abort
-                    break
+            abort = self._listen()  # every tick: a flood must not pile up ahead of the car's frames
+            if abort is not None:
+                reason = abort
+                break
             if self.progress is not None and k % self.progress_every == 0:
                 self.progress(k / (n - 1), float(self.traj.t_s[k]))
             k += 1
