@@ -421,3 +421,22 @@ def test_second_controller_process_is_a_fault_and_a_foreign_reset_is_refused(bri
     assert faults[0] == "second_master" and "estop" in faults
     assert data["state"] == "estop"  # the foreign reset did not clear it
     assert data["rejections"]["refused_control"] >= 2  # the second START and the foreign reset
+
+
+def test_acceleration_and_force_beyond_the_limits_are_rejected(bench):
+    bench.start()
+    bench.master.commands(0.0, 0.0)
+    bench.run(5)
+    bench.master.commands(0.0, 0.99)  # 0 -> 0.99 m/s in one 5 ms cycle: 198 m/s^2 against 150 (+25 %)
+    bench.run(2)
+    assert bench.sup.fault is Fault.COMMAND_LIMIT and "acceleration 198.0 m/s^2" in bench.sup.faults[0].detail
+    other = Bench()
+    try:
+        other.start()
+        other.master.commands(0.0, 0.0, force_n=12000.0)  # the aero range is +-10 kN
+        other.run(2)
+        assert other.sup.fault is Fault.COMMAND_LIMIT
+        assert other.sup.faults[0].detail == "aero_front force 12000 N outside -10000..10000 N"
+        assert max(abs(f) for f in other.daemon.physics.aero.value) < 1.0  # never applied
+    finally:
+        other.close()

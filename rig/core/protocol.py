@@ -22,9 +22,10 @@ are the specification):
 * One command master. A session key (16 bits, :func:`new_session_key`; ``rig session`` makes one and
   gives it to the car and the controller) is carried in ``RigControl.Key`` and mixed into the checksum
   of every frame of :data:`KEYED_MESSAGES` without being sent (AUTOSAR E2E Data ID,
-  :mod:`rig.can.checksum`). A car started without a key takes the key of the first acknowledged START as
-  its master's and keeps it until that master's test has stopped (or its heartbeat has been silent for
-  the heartbeat timeout while the car is not running).
+  :mod:`rig.can.checksum`). A car started without a key takes the key of the first acknowledged
+  HYDRAULICS_LOW or START (the start of a controller's sequence) as its master's and keeps it until the
+  car is not running (no e-stop latched, no fault hold) and the master has been silent (no RigHeartbeat,
+  no request) for the heartbeat timeout; the hydraulics then go off.
 * Per keyed frame the car checks the CRC with the master's key, the counter (exactly +1 per message,
   modulo 16), and freshness (bus timestamp not older than :data:`FRESHNESS_S` against the last good
   frame of that message); it rejects and counts bad CRC, foreign (valid under another announced key),
