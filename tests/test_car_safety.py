@@ -440,3 +440,21 @@ def test_acceleration_and_force_beyond_the_limits_are_rejected(bench):
         assert max(abs(f) for f in other.daemon.physics.aero.value) < 1.0  # never applied
     finally:
         other.close()
+
+
+def test_overshoot_beyond_the_stroke_trips_to_hold_inside_the_cushion(bench):
+    """Commands within the stroke (0.3 m/s up to exactly 50 mm, then stop): the servo overshoots into
+    the end-stop cushion; displacement fault, hold, the pan stays short of the end stop."""
+    bench.start()
+    x, v, cycle = 0.0, 0.3, 0.005
+    while x < 0.05:
+        x = min(x + v * cycle, 0.05)
+        bench.master.commands(x, v if x < 0.05 else 0.0)
+        bench.run(5)
+    for _ in range(40):
+        bench.master.commands(0.05, 0.0)
+        bench.run(5)
+    sup, pans = bench.sup, bench.daemon.physics.wheelpans
+    assert sup.fault is Fault.DISPLACEMENT and sup.holding
+    assert "beyond the stroke +-0.05 m" in sup.faults[0].detail
+    assert 0.05 < max(pans.value) < 0.05 + bench.rig.wheelpan.cushion_m

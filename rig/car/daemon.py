@@ -744,10 +744,10 @@ class CarDaemon:
         return changed
 
     def _limit_hit(self) -> bool:
-        """An actuator sits at its stroke or force limit."""
+        """A wheelpan beyond its stroke (in the end-stop cushion) or an aero actuator at its force limit."""
         phys = self.physics
-        wheelpans, aero = phys.wheelpans, phys.aero
-        return any(abs(x) >= wheelpans.hi for x in wheelpans.value) or any(
+        stroke, aero = self.rig.wheelpan.stroke_m, phys.aero
+        return any(abs(x) > stroke for x in phys.wheelpans.value) or any(
             f <= aero.lo or f >= aero.hi for f in aero.value
         )
 
