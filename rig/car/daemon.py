@@ -649,8 +649,7 @@ class CarDaemon:
     def _supervise(self, t_s: float) -> None:
         """Per step: pressure, the limits on feedback, and the release of an unpinned master that has
         gone quiet while the car is not running."""
-        if self.interlocks.update(t_s):
-            self._safety()
+        self.interlocks.update(t_s)
         sup = self.supervisor
         if sup.state == State.RUNNING:
             why = self._feedback_violation()
@@ -686,12 +685,17 @@ class CarDaemon:
                 return Fault.FORCE, f"{name} at {f:.0f} N, its force limit"
         return None
 
-    def _safety(self) -> None:
-        """``CarSafety``: interlocks, the latest fault, the rejections of the window."""
-        window = self.guard.take_window()
-        self._unknown_second.append(window.unknown_frames)
-        if len(self._unknown_second) == self._unknown_second.maxlen:
-            self.unknown_per_s_max = max(self.unknown_per_s_max, sum(self._unknown_second))
+    def _safety(self, *, cyclic: bool) -> None:
+        """``CarSafety``: interlocks, the latest fault, the rejections of the window. The cyclic frame
+        closes the 100 ms window (and feeds the per-second flood peak); one sent at once on a change
+        shows the window so far."""
+        if cyclic:
+            window = self.guard.take_window()
+            self._unknown_second.append(window.unknown_frames)
+            if len(self._unknown_second) == self._unknown_second.maxlen:
+                self.unknown_per_s_max = max(self.unknown_per_s_max, sum(self._unknown_second))
+        else:
+            window = self.guard.window
         sup = self.supervisor
         self._safety_shown = (int(self.interlocks.stage), int(sup.fault))
         self._send(
@@ -774,9 +778,9 @@ class CarDaemon:
                 self._send(self.codec.encode("CarHeartbeat", {"State": int(sup.state)}))
             if k % self.status_every == 0 and k:
                 self._status()
-                self._safety()
+                self._safety(cyclic=True)
             elif self._safety_shown != (int(self.interlocks.stage), int(sup.fault)):
-                self._safety()
+                self._safety(cyclic=False)
             self.tx.flush()
 
     def run(self, should_stop: Callable[[], bool], *, duration_s: float | None = None) -> DaemonSummary:

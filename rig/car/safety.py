@@ -219,14 +219,12 @@ class Interlocks:
         self._since = t_s
         return True
 
-    def update(self, t_s: float) -> bool:
-        """Advance the pressure; True when the stage changed."""
+    def update(self, t_s: float) -> None:
+        """Advance the pressure: the requested stage is reached after its pressurisation time."""
         if self.target > self.stage:
             need = self.rig.hydraulics_low_s if self.target == Hydraulics.LOW else self.rig.hydraulics_high_s
             if t_s - self._since >= need:
                 self.stage = self.target
-                return True
-        return False
 
     def drop(self) -> None:
         """Hydraulics off (e-stop chain, open guard, release)."""
