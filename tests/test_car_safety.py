@@ -458,3 +458,13 @@ def test_overshoot_beyond_the_stroke_trips_to_hold_inside_the_cushion(bench):
     assert sup.fault is Fault.DISPLACEMENT and sup.holding
     assert "beyond the stroke +-0.05 m" in sup.faults[0].detail
     assert 0.05 < max(pans.value) < 0.05 + bench.rig.wheelpan.cushion_m
+
+
+def test_an_undefined_command_value_from_the_master_is_refused(bench):
+    bench.start()
+    frame = bytearray(control_payload(Command.NONE, key=KEY, ack=ACK_CODE))
+    frame[1] |= 0xF0  # Command 15: the 4-bit field holds values no Command defines
+    frame[0] = frame_checksum(CONTROL_ID, frame, 0)
+    bench.intruder.bus.send(can.Message(arbitration_id=CONTROL_ID, is_extended_id=False, data=bytes(frame)))
+    bench.run(2)
+    assert bench.sup.state == State.RUNNING and bench.daemon.guard.counts.refused_control == 1

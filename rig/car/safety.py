@@ -160,7 +160,7 @@ class CommandGuard:
         elif claims and key != self.master:
             self.codec.learn_key(key)
         deliberate = ack == ACK_CODE or command not in (Command.START, Command.RESET)
-        if key == self.master and deliberate:
+        if key == self.master and deliberate and command <= max(Command):  # 4 bits: 8..15 undefined
             return ControlDecision(Command(command))
         self._reject(Reject.REFUSED_CONTROL)
         if running and claims and command == Command.START and key != self.master:

@@ -168,8 +168,11 @@ class Streamer:
             if result.name == CONTROL and int(result.values["Command"]) == Command.ESTOP:
                 return "estop"
             if result.name == CAR_SAFETY:
-                self.hydraulics = Hydraulics(int(result.values["Hydraulics"]))
-                fault = self.car_fault = Fault(int(result.values["Fault"]))
+                try:
+                    self.hydraulics = Hydraulics(int(result.values["Hydraulics"]))
+                    fault = self.car_fault = Fault(int(result.values["Fault"]))
+                except ValueError:  # a value this protocol does not define: not a car of this version
+                    continue
                 if fault is not Fault.NONE and self.abort_on_car_fault and check_car:
                     return "car estop" if fault is Fault.ESTOP else f"car fault: {fault.label}"
             if result.name == "CarHeartbeat" and self.abort_on_car_fault and check_car:
