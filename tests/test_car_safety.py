@@ -22,7 +22,7 @@ from rig.can.codec import Status
 from rig.can.control import CONTROL_ID, control_payload
 from rig.can.options import remote_channel
 from rig.car.actuators import ServoBank
-from rig.car.daemon import CarDaemon
+from rig.car.daemon import CarDaemon, DaemonSummary
 from rig.cli.procs import command_path_report
 from rig.controller.plans import load_plan
 from rig.controller.streamer import Streamer, send_control
@@ -355,6 +355,8 @@ def test_flood_of_random_ids_leaves_the_command_path_alive(bench):
     summary = bench.daemon.summary()
     assert 18000 < summary.unknown_per_s_max < 21000
     assert summary.rejections.foreign == summary.rejections.repeated == 0
+    back = DaemonSummary.from_json(json.loads(json.dumps(summary.to_json())))  # car_summary.json
+    assert back.rejections == summary.rejections and back.unknown_per_s_max == summary.unknown_per_s_max
     line = command_path_report(summary)  # what rig car and rig session print
     assert f"unknown ids {counts.unknown_frames} frames, peak {summary.unknown_per_s_max}/s" in line
 
