@@ -45,9 +45,9 @@ PRESSURE_TIMEOUT_S = 5.0
 @dataclass(frozen=True, kw_only=True)
 class StreamResult:
     """How the stream of ``plan`` ended: ``completed`` (every sample sent), or the ``reason`` it stopped
-    early (``interrupted``, ``estop``, ``car fault: <fault>``, ``car estop``, ``interlock: ...``), the
-    samples sent of the total and
-    the pacing of the stream. Its JSON (:meth:`to_json`) is what ``rig controller`` prints at exit."""
+    early (``interrupted``, ``estop``, ``car fault: <fault>``, ``car estop``, ``car not running: ...``,
+    ``interlock: ...``), the samples sent of the total and the pacing of the stream. Its JSON
+    (:meth:`to_json`) is what ``rig controller`` prints at exit."""
 
     plan: str
     completed: bool
