@@ -2,10 +2,13 @@
 
 * ``random_pass``: random frames on the ids of the car's command path (the four wheelpan commands, the aero
   command, RigHeartbeat, RigControl, RigGuard), random length 0..8 and random data, fed to an in-process
-  car daemon whose master streams between them (one master frame of each message per ``--ratio`` random
-  frames). Counted: random frames that pass the old check (DBC length + frame CRC-8, the issue's 1 in
-  2,300), and those the car obeys now (keyed CRC, counter, freshness; RigControl requests that are not
-  refused, e-stops included: anyone may e-stop, so a random frame that is a valid e-stop stops the rig).
+  car daemon whose master streams between them (one frame of each of its messages per ``--ratio`` random
+  frames). ``old_check_passed``: random frames that pass the check before issue 17 (DBC length + frame
+  CRC-8; the issue's 1 in 2,300). ``effects``: what the car did with the rest, per message and action
+  (``wheelpan``/``aero``: a command obeyed, ``heartbeat``, ``control``: a RigControl request acted on,
+  e-stops included, since anyone may e-stop; ``guard``: a RigGuard state taken; ``trip``: a fault, e.g. a
+  random command that passed the keyed CRC and the counter but lies beyond the limits); ``acted_on``
+  counts every effect but trips. After a fault the car is reset and restarted through the bus.
 * ``flood`` (``--flood-s`` > 0): the real processes over the loopback bridge: ``rig car`` with a session
   key, ``rig controller`` streaming the smoke plan under that key, and a second python-can client
   sending random 11-bit ids at ``--rate`` frames/s; reports the controller's result, the car's faults,
