@@ -177,6 +177,8 @@ class Streamer:
                     return "car estop" if fault is Fault.ESTOP else f"car fault: {fault.label}"
             if result.name == "CarHeartbeat" and self.abort_on_car_fault and check_car:
                 car_state = int(result.values["State"])
+                if car_state == State.FAULT and self.car_fault not in (Fault.NONE, Fault.ESTOP):
+                    return f"car fault: {self.car_fault.label}"  # named by the latest CarSafety
                 if car_state in (State.FAULT, State.ESTOP):
                     return f"car {State(car_state).name.lower()}"
                 if car_state in (State.IDLE, State.STOPPED):
