@@ -235,12 +235,6 @@ class Interlocks:
         """START may run: high pressure and the guard closed."""
         return self.stage == Hydraulics.HIGH and self.guard_closed
 
-    def refusal(self) -> str:
-        """Why START is refused (when not :attr:`ready`)."""
-        if not self.guard_closed:
-            return "guard open"
-        return f"hydraulics {self.stage.name.lower()}, need high"
-
 
 def command_violation(
     rig: RigSpec, corner: str, position_m: float, velocity_m_per_s: float, previous_velocity: float | None,
