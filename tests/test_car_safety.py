@@ -473,3 +473,34 @@ def test_an_undefined_command_value_from_the_master_is_refused(bench):
     bench.intruder.bus.send(can.Message(arbitration_id=CONTROL_ID, is_extended_id=False, data=bytes(frame)))
     bench.run(2)
     assert bench.sup.state == State.RUNNING and bench.daemon.guard.counts.refused_control == 1
+
+
+@pytest.mark.realtime
+def test_a_flood_through_the_bridge_leaves_a_test_running(bridge, tmp_path):
+    """Real processes: ``rig car`` and ``rig controller`` (the smoke plan) under one key, and this process
+    flooding the bridge with frames of ids no database has, at 20k frames/s: the plan completes, the car
+    has no fault, and its summary counts the flood."""
+    bus = ["-i", "remote", "-c", bridge]
+    summary = tmp_path / "car.json"
+    car = _rig("car", str(CHAMPCAR), "--session-key", str(KEY), "--summary", str(summary), *bus)
+    flooder = can.Bus(interface="remote", channel=bridge)
+    try:
+        controller = _rig("controller", str(SMOKE), "--car", str(CHAMPCAR), "--session-key", str(KEY),
+                          "--wait-for", "car", *bus)
+        rng = np.random.default_rng(3)
+        sent, start = 0, time.monotonic()
+        while controller.poll() is None and time.monotonic() - start < 120:
+            due = int((time.monotonic() - start) * 20000)
+            for fid in rng.integers(0x300, 0x700, max(due - sent, 0)):
+                flooder.send(can.Message(arbitration_id=int(fid), is_extended_id=False, data=bytes(8)))
+            sent = max(due, sent)
+            time.sleep(0.001)
+        out, err = controller.communicate(timeout=30)
+    finally:
+        flooder.shutdown()
+        stop_process(car)
+    assert controller.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["completed"]
+    data = json.loads(summary.read_text())
+    assert data["faults"] == []
+    assert data["rejections"]["unknown_frames"] > 50000 and data["unknown_per_s_max"] > 10000
