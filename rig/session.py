@@ -46,6 +46,7 @@ from rig.can.remote import write_token
 from rig.controller.plans import prepare_plan
 from rig.controller.streamer import StreamResult
 from rig.core.procs import die_with_parent, stop_process
+from rig.core.protocol import new_session_key
 from rig.core.rigspec import RigSpec, load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
@@ -229,6 +230,7 @@ def run_session(
         dbc_args.append("--no-strict")
     rig_args = ["--rig", options.rig] if options.rig else []
     ready_timeout_s = options.ready_timeout_s or default_ready_timeout()
+    key_args = ["--session-key", str(new_session_key())]  # the car obeys this session's controller only
     children: dict[str, _Child] = {}
     problems: list[str] = []
     controller_out: list[dict[str, Any]] = []
@@ -275,6 +277,7 @@ def run_session(
             "--summary",
             str(outdir / CAR_SUMMARY),
             *rig_args,
+            *key_args,
             *dbc_args,
             *bus_args,
         ]
@@ -316,6 +319,7 @@ def run_session(
                 "--wait-timeout",
                 str(ready_timeout_s),
                 *rig_args,
+                *key_args,
                 *dbc_args,
                 *bus_args,
             ),
