@@ -212,7 +212,7 @@ SUMMARY_KEYS = [
 ]  # fmt: skip
 SESSION_KEYS = [
     "path", "file_bytes", "bytes_read", "truncated", "read_error", "roles", "messages", "frames", "lost",
-    "logger_lost", "duration_s", "metadata", "attachments",
+    "logger_lost", "duration_s", "metadata", "attachments", "damage",
 ]  # fmt: skip
 FRF_KEYS = [
     "label", "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",

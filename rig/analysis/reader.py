@@ -26,6 +26,8 @@ rig/can/roles.py.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import operator
 import struct
@@ -40,7 +42,7 @@ import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
 from zstandard import ZstdError
 
@@ -53,7 +55,6 @@ WRAP = 65536
 _HEAD = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQ")
 _IDX = struct.Struct("<HI")
-_LEN = struct.Struct("<Q")
 SAMPLE_IDX = "SampleIdx"
 COUNTER = "Counter"
 COUNTER_PERIOD = 16
@@ -87,6 +88,22 @@ class MessageReport:
 
 
 @dataclass(frozen=True)
+class Damage:
+    """A damaged part of a session file (its data dropped): ``where`` (``chunk 3`` or ``data section``),
+    the byte ``offset`` of its record, the ``reason`` (CRC mismatch, bad compression) and the
+    ``messages`` it held by its message indexes (None when unknown)."""
+
+    where: str
+    offset: int
+    reason: str
+    messages: int | None
+
+    def describe(self) -> str:
+        lost = "" if self.messages is None else f", {self.messages} messages lost"
+        return f"{self.where} at byte {self.offset} ({self.reason}{lost})"
+
+
+@dataclass(frozen=True)
 class Channel1D:
     """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples."""
 
@@ -117,6 +134,7 @@ class Session:
     truncated: bool
     read_error: str = ""
     unused_topics: list[str] = field(default_factory=list)
+    damage: list[Damage] = field(default_factory=list)
 
     def summary(self) -> ReadSummary:
         """What was read and what is missing (rig.analysis.results.ReadSummary)."""
@@ -135,6 +153,7 @@ class Session:
             - min((m.t0_s for m in self.messages.values()), default=0.0),
             metadata=dict(self.metadata),
             attachments=tuple(sorted(self.attachments)),
+            damage=tuple(d.describe() for d in self.damage),
         )
 
     def logger_lost(self) -> int | None:
@@ -201,8 +220,9 @@ def read_session(
     """Read a session file in one pass.
 
     Raises :class:`SessionReadError` (one line, with what could be read) for a missing, empty or
-    non-MCAP file, a file with no decoded sensor data, and a truncated file unless
-    ``allow_truncated`` (then ``Session.truncated`` is True and the data read so far is returned).
+    non-MCAP file, a file with no decoded sensor data, and a truncated or damaged file (a chunk or the
+    data section failing its CRC, :class:`Damage`) unless ``allow_truncated`` (then
+    ``Session.truncated`` / ``Session.damage`` say so and the data read is returned).
     The partial :class:`Session` is attached to the error as ``err.session`` when there is one.
     """
     path = Path(path)
@@ -222,6 +242,8 @@ def read_session(
             scan.error = f"{type(err).__name__}: {err}".rstrip(": ")
             if isinstance(err, InvalidMagic) and scan.records == 0:
                 raise SessionReadError(f"{path}: not an MCAP file ({err})") from err
+            with contextlib.suppress(*_READ_ERRORS):  # the error above is the one reported
+                scan.flush(by_index=False)  # the last complete chunk; its indexes may be cut
         bytes_read = min(scan.stream.count, size)
     raws, topics, metadata, stats = scan.raws, scan.topics, scan.metadata, scan.stats
     attachments, unused, complete, error = scan.attachments, scan.unused, scan.complete, scan.error
@@ -244,6 +266,7 @@ def read_session(
         truncated=not complete,
         read_error=error,
         unused_topics=sorted(unused),
+        damage=list(scan.damage),
     )
     if not complete and not topics and not metadata and not attachments:
         err = SessionReadError(
@@ -258,10 +281,18 @@ def read_session(
         )
         err.session = session  # type: ignore[attr-defined]
         raise err
+    if scan.damage and not allow_truncated:
+        err = SessionReadError(
+            f"{path}: damaged: {'; '.join(d.describe() for d in scan.damage)}; {session.describe()}; "
+            f"use --allow-truncated to analyse the rest"
+        )
+        err.session = session  # type: ignore[attr-defined]
+        raise err
     if not complete and not allow_truncated:
         err = SessionReadError(
-            f"{path}: truncated (no MCAP footer; {error or 'ended early'}); {session.describe()}; "
-            f"use --allow-truncated to analyse what was read"
+            f"{path}: truncated (cut short: no MCAP summary or footer; {error or 'ended early'}; data up "
+            f"to the last complete chunk); {session.describe()}; use --allow-truncated to analyse what "
+            f"was read, or `rig recover` to rewrite it whole"
         )
         err.session = session  # type: ignore[attr-defined]
         raise err
@@ -277,10 +308,16 @@ class _Scanner:
     not yet known is scanned record by record with ``struct.unpack_from``. mcap's own StreamReader
     builds a Python object per record and per index entry, about 9 us per record, which is most of
     the run time for a 10-minute session (4 million records at the default rates).
+
+    Integrity (MCAP spec: Chunk ``uncompressed_crc``, DataEnd ``data_section_crc``, both CRC-32): each
+    chunk's CRC is checked after decompression and a chunk that fails (or does not decompress) is
+    dropped and recorded as :class:`Damage` with the message count of its indexes; the data section's
+    CRC is checked at DataEnd. Index entries are checked against the records they point to (opcode,
+    channel, log time, length); a chunk whose index disagrees is scanned record by record instead.
     """
 
     def __init__(self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str]):
-        self.stream = ReadDataStream(fh)
+        self.stream = ReadDataStream(fh, calculate_crc=True)
         self.size = size
         self.role_map = role_map
         self.topics: dict[int, str] = {}
@@ -292,7 +329,9 @@ class _Scanner:
         self.complete = False
         self.error = ""
         self.records = 0
-        self.pending: tuple[bytes, dict[int, np.ndarray]] | None = None
+        self.chunks = 0
+        self.damage: list[Damage] = []
+        self.pending: tuple[bytes | Damage, dict[int, np.ndarray]] | None = None
 
     def channel(self, rec: Channel) -> None:
         if rec.id in self.topics:
@@ -310,11 +349,20 @@ class _Scanner:
         if rec.topic != TOPIC_RAW:
             self.unused.add(rec.topic)
 
-    def chunk(self, chunk: Chunk) -> None:
-        """Hold a decompressed chunk until its message indexes (which follow it) have been read."""
+    def chunk(self, chunk: Chunk, offset: int) -> None:
+        """Hold a decompressed chunk until its message indexes (which follow it) have been read; a
+        chunk that does not decompress or fails its CRC is held as its :class:`Damage`."""
         self.flush()
-        data_stream, length = get_chunk_data_stream(chunk)
-        self.pending = (data_stream.read(length), {})
+        self.chunks += 1
+        try:
+            data_stream, length = get_chunk_data_stream(chunk, validate_crc=True)
+            self.pending = (data_stream.read(length), {})
+        except CRCValidationError as err:
+            reason = f"CRC 0x{err.actual:08X}, expected 0x{err.expected:08X}"
+            self.pending = (Damage(f"chunk {self.chunks}", offset, reason, None), {})
+        except (McapError, ZstdError, EOFError) as err:
+            reason = f"{chunk.compression or 'uncompressed'} data: {type(err).__name__}: {err}".rstrip(": ")
+            self.pending = (Damage(f"chunk {self.chunks}", offset, reason, None), {})
 
     def message_index(self, stream: ReadDataStream, rec_len: int) -> None:
         """Message index of the pending chunk: (log_time, offset) pairs, parsed with numpy."""
@@ -327,24 +375,25 @@ class _Scanner:
         pairs = np.frombuffer(body, dtype="<u8", count=n_bytes // 8, offset=6).reshape(-1, 2)
         self.pending[1][cid] = pairs
 
-    def flush(self) -> None:
+    def flush(self, *, by_index: bool = True) -> None:
         """Extract the wanted messages of the pending chunk: by its indexes when they cover every
-        channel id seen in it and all are known, else by scanning its records."""
+        channel id seen in it and all are known (and ``by_index``), else by scanning its records."""
         if self.pending is None:
             return
         buf, indexes = self.pending
         self.pending = None
-        if indexes and all(cid in self.topics for cid in indexes):
-            unpack_len = _LEN.unpack_from
-            for cid, pairs in indexes.items():
-                raw = self.raws.get(cid)
-                if raw is None or pairs.size == 0:
-                    continue
-                raw.payloads.extend(
-                    [buf[o + 31 : o + 9 + unpack_len(buf, o + 1)[0]] for o in pairs[:, 1].tolist()]
-                )
-                raw.log_times.extend(pairs[:, 0].tolist())
+        if isinstance(buf, Damage):
+            counted = sum(len(p) for p in indexes.values()) if indexes else None
+            self.damage.append(dataclasses.replace(buf, messages=counted))
             return
+        if by_index and indexes and all(cid in self.topics for cid in indexes):
+            checked = {cid: _indexed(buf, cid, pairs) for cid, pairs in indexes.items() if cid in self.raws}
+            if all(c is not None for c in checked.values()):
+                for cid, (offsets, ends, log_times) in checked.items():  # type: ignore[misc]
+                    raw = self.raws[cid]
+                    raw.payloads.extend([buf[o + 31 : e] for o, e in zip(offsets, ends, strict=True)])
+                    raw.log_times.extend(log_times)
+                return
         self.scan(buf)
 
     def scan(self, buf: bytes) -> None:
@@ -370,16 +419,26 @@ class _Scanner:
         stream = self.stream
         read_magic(stream)
         while True:
+            crc = stream.checksum()
+            offset = stream.count
             op = stream.read1()
             rec_len = stream.read8()
             if rec_len > self.size:
                 raise RecordLengthLimitExceeded(op, rec_len, self.size)
             start = stream.count
+            if start + rec_len > self.size:
+                raise EndOfFile(f"file ends inside a record of {rec_len} bytes at byte {offset}")
             if op == Opcode.MESSAGE_INDEX:
                 self.message_index(stream, rec_len)
                 continue
             if op == Opcode.CHUNK:
-                self.chunk(Chunk.read(stream))
+                self.chunk(Chunk.read(stream), offset)
+            elif op == Opcode.DATA_END:
+                self.flush()
+                expected = DataEnd.read(stream).data_section_crc
+                if expected not in (0, crc) and not self.damage:  # else the damaged chunk explains it
+                    reason = f"CRC 0x{crc:08X}, expected 0x{expected:08X}: a record outside the chunks"
+                    self.damage.append(Damage("data section", offset, reason, None))
             elif op == Opcode.MESSAGE:
                 rec = Message.read(stream, rec_len)
                 raw = self.raws.get(rec.channel_id)
@@ -413,6 +472,34 @@ class _Scanner:
             left = rec_len - (stream.count - start)
             if left > 0:
                 stream.read(left)
+
+
+def _indexed(
+    buf: bytes, channel_id: int, pairs: np.ndarray
+) -> tuple[list[int], list[int], list[int]] | None:
+    """Offsets, payload ends and log times of the records one message index points to in ``buf`` (a
+    chunk's records), checked against the records themselves (Message record: opcode 0x05, length u64,
+    channel u16, sequence u32, log time u64, publish time u64, data); None if any entry disagrees."""
+    if pairs.size == 0:
+        return [], [], []
+    offsets = pairs[:, 1].astype(np.int64)
+    if offsets.min() < 0 or offsets.max() + 31 > len(buf):
+        return None
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    heads = arr[offsets[:, None] + np.arange(31)]
+    lengths = heads[:, 1:9].copy().view("<u8").ravel()
+    channels = heads[:, 9:11].copy().view("<u2").ravel()
+    log_times = heads[:, 15:23].copy().view("<u8").ravel()
+    ends = offsets + 9 + lengths.astype(np.int64)
+    if (
+        np.any(heads[:, 0] != Opcode.MESSAGE)
+        or np.any(channels != channel_id)
+        or np.any(log_times != pairs[:, 0])
+        or np.any(lengths < 22)
+        or np.any(ends > len(buf))
+    ):
+        return None
+    return offsets.tolist(), ends.tolist(), log_times.tolist()
 
 
 def _first_index(raw: _Raw) -> int | None:

@@ -44,7 +44,8 @@ class ReadSummary(JsonFields):
 
     ``messages``: per decoded message, its frames, losses and time span; ``frames``/``lost``: their
     sums; ``logger_lost``: frames the logger itself counted lost over the same messages (None without
-    its statistics record); ``duration_s``: from the earliest message start to the latest end."""
+    its statistics record); ``duration_s``: from the earliest message start to the latest end;
+    ``damage``: one line per damaged chunk or data section (CRC mismatch), its data left out."""
 
     path: str
     file_bytes: int
@@ -59,6 +60,7 @@ class ReadSummary(JsonFields):
     duration_s: float
     metadata: Mapping[str, str]
     attachments: tuple[str, ...]
+    damage: tuple[str, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         """The fields, each message as its report's fields."""

@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "rig.cli.io",
         "turn a car or lab log (CAN + DBC, CSV, MoTeC, LabVIEW, MDF) into a session file",
     ),
+    "recover": ("rig.cli.io", "rewrite a session file cut short or damaged into a complete MCAP"),
     "replay": ("rig.cli.io", "play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus"),
     "sweep": ("rig.cli.study", "setup sweep: contour maps, Pareto front, best setups (seed 002)"),
     "optimise": ("rig.cli.study", "optimise a weighted objective or a two-metric front"),

@@ -41,7 +41,11 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         default="viscous",
         help="circle-fit form: viscous (mobility) or hysteretic (receptance)",
     )
-    p.add_argument("--allow-truncated", action="store_true", help="analyse what a truncated file holds")
+    p.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="analyse what a truncated (cut short) or damaged (CRC mismatch) file holds",
+    )
 
 
 def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
@@ -66,13 +70,16 @@ def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
 
 
 def _warn_truncated(summary: AnalysisSummary) -> None:
+    """One warning line for a file cut short, one per damaged part (their data left out)."""
     ses = summary.session
     if ses.truncated:
         print(
-            f"rig: warning: {ses.path}: truncated ({ses.read_error or 'no footer'}); analysed "
+            f"rig: warning: {ses.path}: truncated, cut short ({ses.read_error or 'no footer'}); analysed "
             f"{ses.bytes_read} of {ses.file_bytes} bytes, {ses.duration_s:.1f} s",
             file=sys.stderr,
         )
+    for damage in ses.damage:
+        print(f"rig: warning: {ses.path}: damaged {damage}; its data left out", file=sys.stderr)
 
 
 def _read(args: argparse.Namespace) -> Any:

@@ -104,6 +104,16 @@ def cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
+    from rig.daq.recover import recover
+
+    result = recover(args.session, args.output)
+    _warn([f"{args.session}: damaged {line}; left out" for line in result.damaged])
+    print(dumps(result) if args.json else result.summary(), flush=True)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     from rig.can.options import add_bus_arguments, add_dbc_arguments
 
@@ -159,3 +169,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.add_argument("--quiet", action="store_true", help="no progress bars (shown for large logs)")
     p.set_defaults(func=cmd_import)
+
+    p = subparsers.add_parser(
+        "recover", help="rewrite a session file cut short or damaged into a complete MCAP"
+    )
+    p.add_argument("session", help="the session file (MCAP) to recover; it is not changed")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="complete session file to write")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_recover)

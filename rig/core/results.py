@@ -9,6 +9,7 @@ tuples as lists, mapping keys as strings, and a nested result as its own ``to_js
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from typing import Any, ClassVar
 
@@ -33,6 +34,13 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def dumps(obj: Any, *, indent: int | None = None) -> str:
+    """The JSON text of ``obj`` (a result, or values holding results): :func:`jsonable`, then
+    ``json.dumps`` with ``allow_nan=False``, so no NaN or Infinity reaches a file or ``--json`` output;
+    every JSON output of ``rig`` goes through here."""
+    return json.dumps(jsonable(obj), indent=indent, allow_nan=False)
 
 
 class JsonFields:

@@ -4,7 +4,8 @@ and the synthetic sessions.
 :class:`SessionWriter` owns the mcap ``Writer`` (zstd chunks of ``chunk_size`` bytes), the ``/can/raw``
 channel, one decoded ``/can/<Message>`` channel per message with its JSON schema and channel metadata
 (``frame_id``, ``cycle_time_ms``), the :data:`~rig.daq.format.META_SESSION` record and the attachments
-(written when the file is opened, so a file cut short still has them), the
+(written when the file is opened, so a file cut short still has them), the CRCs (each chunk's and the
+data section's, checked by :func:`rig.analysis.reader.read_session`), the
 :data:`~rig.daq.format.META_STATS` record (written at :meth:`SessionWriter.close`) and the crash safety:
 with ``flush_interval_s`` it closes the chunk and flushes the stream at least that often (field notes,
 "MCAP"), so a SIGKILL loses at most that interval and the file reads with
@@ -237,7 +238,9 @@ class SessionWriter:
             self._stream = self.path.open("wb")
         except OSError as err:
             raise SessionReadError(f"{self.path}: cannot create session file: {err.strerror}") from err
-        self._writer = _BatchWriter(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = _BatchWriter(
+            self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True
+        )
         self._writer.start(profile="", library=f"rig {__version__}")
         self._raw: int | None = None
         if raw:

@@ -1,0 +1,81 @@
+"""Damaged session files: a flipped bit in a chunk fails its CRC and is named with the messages it held;
+one outside the chunks fails the data section CRC; a flipped message index still reads the right data.
+Offsets come from mcap's own SeekingReader summary, not from the reader under test."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from rig.analysis.reader import read_session
+from rig.analysis.synth import SynthOptions, write_session
+from rig.core.protocol import ROLES
+from rig.errors import SessionReadError
+
+
+def role_signals(n: int = 1200, dt: float = 0.005) -> dict[str, np.ndarray]:
+    t = np.arange(n) * dt
+    roles = sorted(set(ROLES.values()))
+    return {role: 0.01 * np.sin(2 * np.pi * (1 + i % 7) * t) for i, role in enumerate(roles)}
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("damage") / "good.mcap"
+    write_session(path, role_signals(), options=SynthOptions(raw=True, chunk_size=16384))
+    return path
+
+
+def _chunks(path: Path) -> list:
+    with path.open("rb") as f:
+        return make_reader(f).get_summary().chunk_indexes
+
+
+def _flip(src: Path, dst: Path, offset: int, bit: int = 0) -> Path:
+    data = bytearray(src.read_bytes())
+    data[offset] ^= 1 << bit
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_a_flipped_bit_in_a_chunk_is_named_with_the_messages_lost(good: Path, tmp_path: Path) -> None:
+    chunk = _chunks(good)[3]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    bad = _flip(good, tmp_path / "bad.mcap", middle, 3)
+    with pytest.raises(SessionReadError, match=r"damaged: chunk 4 at byte \d+ \(.*\d+ messages lost\)"):
+        read_session(bad)
+    ok = read_session(good)
+    partial = read_session(bad, allow_truncated=True)
+    assert len(partial.damage) == 1 and partial.damage[0].where == "chunk 4"
+    # each index record: 15 bytes of header and channel, then 16 bytes per message
+    held = (chunk.message_index_length - 15 * len(chunk.message_index_offsets)) // 16
+    assert partial.damage[0].messages == held
+    assert sum(m.frames for m in partial.messages.values()) < sum(m.frames for m in ok.messages.values())
+    r = subprocess.run([sys.executable, "-m", "rig", "process", str(bad), "-o", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "damaged: chunk 4" in r.stderr
+
+
+def test_a_flipped_bit_outside_the_chunks_fails_the_data_section_crc(good: Path, tmp_path: Path) -> None:
+    where = good.read_bytes().index(b"rig.analysis.synth")  # the metadata record's "source" value
+    assert where < _chunks(good)[0].chunk_start_offset
+    bad = _flip(good, tmp_path / "meta.mcap", where)  # "rig..." -> "sig...": still valid UTF-8
+    with pytest.raises(SessionReadError, match=r"damaged: data section"):
+        read_session(bad)
+
+
+def test_a_flipped_message_index_still_reads_the_same_data(good: Path, tmp_path: Path) -> None:
+    chunk = _chunks(good)[2]
+    index_start = chunk.chunk_start_offset + chunk.chunk_length
+    bad = _flip(good, tmp_path / "index.mcap", index_start + 9 + 6 + 8 + 3)  # an offset entry
+    partial = read_session(bad, allow_truncated=True)
+    ok = read_session(good)
+    assert [d.where for d in partial.damage] == ["data section"]
+    assert partial.messages == ok.messages
+    for role, chan in ok.channels.items():
+        assert (partial.channels[role].values == chan.values).all()
