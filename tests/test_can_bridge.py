@@ -88,7 +88,9 @@ def _exchange(interface: str, channel: str, n: int = 40) -> None:
     finally:
         if peer.poll() is None:
             stop_process(peer)
-    assert stats["messages"]["CarLoadF"] == {"frames": n, "lost": 0, "corrupt": 0}
+    assert stats["messages"]["CarLoadF"] == {
+        "frames": n, "lost": 0, "corrupt": 0, "duplicates": 0, "reordered": 0
+    }
     assert [r.status for r in echoes] == [Status.OK] * n
     assert [round(r.values["Position"] * 1e5) for r in echoes] == [1000 + 10 * i for i in range(n)]
 

@@ -97,8 +97,9 @@ def test_bad_frames_are_reported_not_raised():
     assert statuses == [Status.UNKNOWN_ID, Status.UNKNOWN_ID, Status.BAD_DLC, Status.BAD_DLC,
                         Status.BAD_CHECKSUM, Status.BAD_CHECKSUM, Status.UNKNOWN_ID, Status.UNKNOWN_ID,
                         Status.OK]
-    assert stats.to_json()["messages"]["CarLoadF"] == {"frames": 1, "lost": 0, "corrupt": 3}
-    assert stats.to_json()["messages"]["CarAccSprungR"] == {"frames": 0, "lost": 0, "corrupt": 1}
+    none = {"duplicates": 0, "reordered": 0}
+    assert stats.to_json()["messages"]["CarLoadF"] == {"frames": 1, "lost": 0, "corrupt": 3, **none}
+    assert stats.to_json()["messages"]["CarAccSprungR"] == {"frames": 0, "lost": 0, "corrupt": 1, **none}
     assert stats.total_unknown == 4
 
 

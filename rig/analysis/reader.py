@@ -85,6 +85,7 @@ class MessageReport:
     t0_s: float
     duration_s: float
     timed_by: str
+    reordered: int = 0
 
 
 @dataclass(frozen=True)
@@ -554,12 +555,16 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
     """Frame numbers (first = 0) of frames in receive order from their 4-bit ``Counter``.
 
     A step of ``g = (c[i] - c[i-1]) mod 16`` means ``g - 1`` frames lost; ``g = 0`` is a repeat of
-    the previous frame (a duplicate). Runs of 16 or more lost frames in a row are not visible in the
-    counter (they alias to fewer); receive times are too jittery to resolve them (commands arrive in
-    bursts tens of ms late).
+    the previous frame (a duplicate); a step back by less than the codec's reorder window
+    (:func:`rig.can.codec.reorder_window`, 3 or fewer) is a late frame, numbered before the one it
+    follows. Runs of 16 or more lost frames in a row are not visible in the counter (they alias to
+    fewer); receive times are too jittery to resolve them (commands arrive in bursts tens of ms late).
     """
+    from rig.can.codec import reorder_window
+
     c = np.asarray(counter, dtype=np.int64)
     steps = np.diff(c) % COUNTER_PERIOD
+    steps[steps > COUNTER_PERIOD - reorder_window(COUNTER_PERIOD)] -= COUNTER_PERIOD
     return np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
 
 
@@ -607,10 +612,17 @@ def _build(
             idx = np.round(cycles).astype(np.int64)
             values = table
             timed_by = "receive time"
+    behind = idx[1:] < np.maximum.accumulate(idx)[:-1]  # arrived after a later frame
     order = np.argsort(idx, kind="stable")
     idx, values = idx[order], values[:, order]
     uniq, first_pos = np.unique(idx, return_index=True)
     duplicates = int(idx.size - uniq.size)
+    late = np.zeros(idx.size, dtype=bool)
+    late[1:] = behind
+    late = late[order]
+    fresh = np.zeros(idx.size, dtype=bool)
+    fresh[first_pos] = True
+    reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
     values = values[:, first_pos]
     grid = np.arange(uniq[0], uniq[-1] + 1)
     lost = int(grid.size - uniq.size)
@@ -623,6 +635,15 @@ def _build(
         sig_roles[s]: Channel1D(sig_roles[s], raw.name, t0, dt, values[i], filled) for i, s in enumerate(sigs)
     }
     report = MessageReport(
-        raw.name, dt, int(uniq.size), lost, duplicates, corrupt, t0, float((grid.size - 1) * dt), timed_by
+        raw.name,
+        dt,
+        int(uniq.size),
+        lost,
+        duplicates,
+        corrupt,
+        t0,
+        float((grid.size - 1) * dt),
+        timed_by,
+        reordered,
     )
     return chans, report

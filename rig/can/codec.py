@@ -6,6 +6,9 @@ Frame conventions of the rig databases (``dbc/rig.dbc``; documented in its comme
   (:mod:`rig.can.checksum`).
 * ``Counter`` (4 bits): +1 per frame of a message, wrapping; ``SampleIdx`` (16 bits, sensor frames):
   +1 per frame. Receivers measure frame loss with SampleIdx where a message has one, else Counter.
+  A step backwards by less than the reorder window (:func:`reorder_window`: 32 for SampleIdx, 4 for the
+  4-bit Counter) is a late (reordered) or repeated (duplicate) frame, never a wrap: one such frame must
+  not count 65,535 frames lost.
 
 Out-of-range rule (the only one): a value outside its signal's range (the DBC [min|max], narrowed
 to what the raw field can hold) is SATURATED to the nearest limit and FLAGGED: the names are in
@@ -57,13 +60,16 @@ class Status(StrEnum):
     BAD_DLC = "bad_dlc"
     BAD_CHECKSUM = "bad_checksum"
     COUNTER_GAP = "counter_gap"
+    DUPLICATE = "duplicate"
+    REORDERED = "reordered"
 
 
 class Decoded(NamedTuple):
     """One received frame: ``status``, the message ``name`` (None for an unknown id), the decoded SI
     ``values`` (header signals included; empty unless the frame is valid) and ``gap``, the number of
-    frames lost just before this one (status ``counter_gap``); for status ``bad_dlc`` ``length`` is the
-    frame's data length and ``expected`` the DBC's. A NamedTuple: cheap to build per frame."""
+    frames lost just before this one (status ``counter_gap``; -1 for a ``reordered`` frame that fills a
+    gap counted before); for status ``bad_dlc`` ``length`` is the frame's data length and ``expected``
+    the DBC's. A NamedTuple: cheap to build per frame."""
 
     status: Status
     frame_id: int
@@ -76,8 +82,21 @@ class Decoded(NamedTuple):
 
     @property
     def valid(self) -> bool:
-        """True when ``values`` can be used (status ok or counter_gap)."""
-        return self.status is Status.OK or self.status is Status.COUNTER_GAP
+        """True when ``values`` can be used (the frame is intact: status ok, counter_gap, duplicate or
+        reordered; whether a late or repeated frame is acted on is the receiver's choice)."""
+        return self.status in _INTACT
+
+
+_INTACT = frozenset({Status.OK, Status.COUNTER_GAP, Status.DUPLICATE, Status.REORDERED})
+REORDER_WINDOW = 32
+"""Frames a SampleIdx may step back and still be a late or repeated frame (not a wrap)."""
+
+
+def reorder_window(modulo: int) -> int:
+    """How far back (exclusive) a count of period ``modulo`` may step and be a late or repeated frame:
+    :data:`REORDER_WINDOW`, at most a quarter of the period (4 for the 4-bit Counter, so a run of 12 to
+    14 lost frames in a row reads as a late frame there)."""
+    return min(REORDER_WINDOW, modulo // 4)
 
 
 def _first_line(err: BaseException) -> str:
@@ -232,7 +251,7 @@ class Codec:
         self._by_id = {(s.frame_id, s.extended): s for s in self._by_name.values()}
         self._tx_counter = dict.fromkeys(self._by_name, 0)
         self._tx_sample = dict.fromkeys(self._by_name, 0)
-        self._rx_last: dict[int, int] = {}
+        self._rx_last: dict[int, list[int]] = {}
         self.last_saturated: tuple[str, ...] = ()
         self.saturations: dict[str, int] = dict.fromkeys(self._by_name, 0)
 
@@ -361,34 +380,62 @@ class Codec:
         ):
             return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
         values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
-        gap = 0
+        status, gap = Status.OK, 0
         if spec.sample_mod is not None:
-            gap = self._continuity(frame_id, int(values[SAMPLE_IDX]), spec.sample_mod)
+            status, gap = self._continuity(frame_id, int(values[SAMPLE_IDX]), spec.sample_mod)
         elif spec.counter_mod is not None:
-            gap = self._continuity(frame_id, int(values[COUNTER]), spec.counter_mod)
-        status = Status.COUNTER_GAP if gap else Status.OK
+            status, gap = self._continuity(frame_id, int(values[COUNTER]), spec.counter_mod)
         return Decoded(status, frame_id, name, values, msg.timestamp, gap)
 
-    def _continuity(self, frame_id: int, count: int, modulo: int) -> int:
-        last = self._rx_last.get(frame_id)
-        self._rx_last[frame_id] = count
-        if last is None:
-            return 0
-        return (count - last - 1) % modulo
+    def _continuity(self, frame_id: int, count: int, modulo: int) -> tuple[Status, int]:
+        """Classify one count against the highest seen: a step forward by ``g`` loses ``g - 1`` frames;
+        a step back by less than :func:`reorder_window` is a duplicate (that count was seen: a bit mask
+        of the window's counts) or a late frame (gap -1: it was counted lost), never a wrap."""
+        state = self._rx_last.get(frame_id)
+        if state is None:
+            self._rx_last[frame_id] = [count, 1, 1]  # highest count, seen mask, counts in the mask
+            return Status.OK, 0
+        highest, seen, span = state
+        step = (count - highest) % modulo
+        window = reorder_window(modulo)
+        if step == 0:
+            return Status.DUPLICATE, 0
+        back = modulo - step
+        if back < window:
+            if back >= span:  # before the first frame received: nothing was counted lost for it
+                return Status.REORDERED, 0
+            if seen >> back & 1:
+                return Status.DUPLICATE, 0
+            state[1] = seen | 1 << back
+            return Status.REORDERED, -1
+        state[0] = count
+        state[1] = ((seen << step) | 1) & ((1 << window) - 1)
+        state[2] = min(span + step, window)
+        return (Status.COUNTER_GAP, step - 1) if step > 1 else (Status.OK, 0)
 
 
 @dataclass(slots=True)
 class MessageStats:
-    """Receive counts of one message: valid ``frames``, ``lost`` (sum of counter gaps; a corrupt
-    frame also leaves a gap, so it is counted in both) and ``corrupt`` (bad DLC or checksum)."""
+    """Receive counts of one message: valid ``frames`` (each count once), ``lost`` (sum of counter gaps
+    less the frames that arrived late; a corrupt frame also leaves a gap, so it is counted in both),
+    ``corrupt`` (bad DLC or checksum), ``duplicates`` (a count received again) and ``reordered`` (a
+    frame that arrived after a later one)."""
 
     frames: int = 0
     lost: int = 0
     corrupt: int = 0
+    duplicates: int = 0
+    reordered: int = 0
 
     def to_json(self) -> dict[str, int]:
-        """``{"frames", "lost", "corrupt"}``."""
-        return {"frames": self.frames, "lost": self.lost, "corrupt": self.corrupt}
+        """``{"frames", "lost", "corrupt", "duplicates", "reordered"}``."""
+        return {
+            "frames": self.frames,
+            "lost": self.lost,
+            "corrupt": self.corrupt,
+            "duplicates": self.duplicates,
+            "reordered": self.reordered,
+        }
 
 
 @dataclass(frozen=True)
@@ -475,6 +522,12 @@ class FrameStats:
             stats.frames += 1
         elif result.status is Status.COUNTER_GAP:
             stats.frames += 1
+            stats.lost += result.gap
+        elif result.status is Status.DUPLICATE:
+            stats.duplicates += 1
+        elif result.status is Status.REORDERED:
+            stats.frames += 1
+            stats.reordered += 1
             stats.lost += result.gap
         else:
             stats.corrupt += 1
