@@ -8,7 +8,6 @@ receptance form, as fitted) with the fitted circles and their natural frequencie
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
 from rig.analysis.results import AnalysisSummary, OutputFiles
+from rig.core.results import dumps
 
 GROUPS = {
     "body": ("heave", "pitch", "roll"),
@@ -226,7 +226,7 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> A
         exported = {"csv": "frf.csv", "uff58": "frf.uff"}
     summary = dataclasses.replace(a.summary, files=OutputFiles(**exported, plots=tuple(images)))
     (out / "report.md").write_text(markdown(a, images))
-    (out / "summary.json").write_text(json.dumps(summary.to_json(), indent=2))
+    (out / "summary.json").write_text(dumps(summary.to_json(), indent=2))
     return summary
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -126,6 +125,7 @@ MODAL_JSON = (
 
 
 def cmd_modal(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     session = _read(args)
     from rig.analysis.pipeline import analyse_session
 
@@ -134,7 +134,7 @@ def cmd_modal(args: argparse.Namespace) -> int:
     _warn_truncated(summary)
     if args.json:
         full = summary.to_json()
-        print(json.dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
+        print(dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
         return 0
     print(
         f"{'mode':40s} {'theory fn Hz':>12s} {'measured fn Hz':>15s} {'model zeta':>10s} {'zeta':>12s}"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 
@@ -92,6 +91,7 @@ def _send(args: argparse.Namespace) -> int:
 def _dump(args: argparse.Namespace) -> int:
     from rig.can.bus import open_bus
     from rig.can.codec import Codec, FrameStats, load_database
+    from rig.core.results import dumps
 
     codec = Codec(load_database(args.dbc, strict=args.strict))
     stats = FrameStats()
@@ -110,16 +110,17 @@ def _dump(args: argparse.Namespace) -> int:
                 seen += 1
                 line = {"t": frame.timestamp, "id": f"0x{frame.arbitration_id:X}", "name": result.name,
                         "status": str(result.status), "gap": result.gap, "values": result.values}
-                print(json.dumps(line), flush=True)
+                print(dumps(line), flush=True)
         except KeyboardInterrupt:
             pass
-    print(json.dumps({"stats": stats.to_json()}), file=sys.stderr)
+    print(dumps({"stats": stats.to_json()}), file=sys.stderr)
     return 0
 
 
 def _busload(args: argparse.Namespace) -> int:
     from rig.can.busload import bus_load
     from rig.can.codec import load_database
+    from rig.core.results import dumps
 
     db = load_database(args.dbc, strict=args.strict)
     result = bus_load(db.messages, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
@@ -127,7 +128,7 @@ def _busload(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_json()
         out["dbc"] = list(args.dbc)
-        print(json.dumps(out, indent=2))
+        print(dumps(out, indent=2))
     else:
         print(f"{'message':<20} {'id':>5} {'bytes':>5} {'cycle ms':>8} {'us/frame':>8} {'load %':>7}")
         for m in result.messages:

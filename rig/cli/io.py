@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
 import sys
 from typing import TYPE_CHECKING
 
@@ -39,6 +38,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from rig.can.bus import close_bus, open_bus
     from rig.cli.procs import ProgressBar, set_scheduling
     from rig.core.procs import StopFlag
+    from rig.core.results import dumps
     from rig.io.frames import Warnings
     from rig.io.replay import load_frames, parse_ids, replay, write_log
 
@@ -49,7 +49,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     _warn(warnings.summary())
     if args.write:
         n = write_log(frames, args.write)
-        print(json.dumps({"output": args.write, "frames": n}), flush=True)
+        print(dumps({"output": args.write, "frames": n}), flush=True)
         print(f"rig replay: wrote {n} frames to {args.write}", file=sys.stderr)
         return 0
     bar = ProgressBar(sys.stderr)
@@ -69,7 +69,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     bar.close()
-    print(json.dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
+    print(dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
     print(
         f"rig replay: {stats.frames_sent} frames in {stats.duration_s:.3f} s "
         f"(recorded {stats.recorded_s:.3f} s, {stats.loops} loop(s), {stats.stopped}); "
@@ -80,6 +80,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_import(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     from rig.io.session import import_log
 
     result = import_log(
@@ -94,7 +95,7 @@ def cmd_import(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     _warn(result.warnings)
-    print(json.dumps(result.to_json()) if args.json else result.summary(), flush=True)
+    print(dumps(result.to_json()) if args.json else result.summary(), flush=True)
     print(
         f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
         f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "

@@ -6,7 +6,6 @@ Exit codes: 0 converged, 1 stopped without converging (reason printed and in the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from rig.errors import RigError
@@ -21,6 +20,7 @@ def _pair(text: str, flag: str) -> tuple[float, float]:
 
 
 def _cmd_iterate(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     from rig.iterate import IterateOptions, run_iterate
 
     extra = {}
@@ -54,7 +54,7 @@ def _cmd_iterate(args: argparse.Namespace) -> int:
         log=lambda line: print(f"rig iterate: {line}", file=sys.stderr, flush=True),
     )
     if args.json:
-        print(json.dumps(result.to_json(), indent=1))
+        print(dumps(result.to_json(), indent=1))
     else:
         print((result.outdir / "convergence.md").read_text(), end="")
         for key in ("drive", "plan", "summary"):

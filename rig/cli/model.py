@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 
 import numpy as np
 
 from rig.core.corners import CORNERS
+from rig.core.results import dumps
 from rig.errors import ConfigError
 from rig.model import build_model, load_car
 from rig.model.config import KINDS
@@ -76,7 +76,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
     car, model = _model(args)
     result = modes(model)
     if args.json:
-        print(json.dumps({"car": car.name, "kind": model.kind, "modes": [m.to_json() for m in result]}))
+        print(dumps({"car": car.name, "kind": model.kind, "modes": [m.to_json() for m in result]}))
         return 0
     print(f"{car.name} ({model.kind}): {len(result)} modes")
     print(f"{'mode':<28}{'fn_hz':>9}{'fd_hz':>9}{'zeta':>8}  shape")
@@ -102,7 +102,7 @@ def cmd_frf(args: argparse.Namespace) -> int:
     k = int(np.argmax(mag))
     if args.json:
         print(
-            json.dumps(
+            dumps(
                 {
                     "car": car.name,
                     "kind": model.kind,
@@ -151,7 +151,7 @@ def cmd_rootlocus(args: argparse.Namespace) -> int:
     if args.plot:
         plot_root_locus(locus, args.plot, title=f"{car.name} ({kind}): {args.corner} damping")
     if args.json:
-        print(json.dumps({"car": car.name, "kind": kind, **locus.to_json()}))
+        print(dumps({"car": car.name, "kind": kind, **locus.to_json()}))
         return 0
     if args.plot:
         print(f"wrote {args.plot}")

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M
+from rig.core.results import dumps
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +34,7 @@ def cmd_road(args: argparse.Namespace) -> int:
     )
     report = road_report(profile)
     if args.json:
-        print(json.dumps(report.to_json(), indent=2, allow_nan=False))
+        print(dumps(report.to_json(), indent=2))
         return 0
     print(f"{report.source}: {report.length_m:.1f} m at {1000 * report.spacing_m:.0f} mm spacing")
     print(f"{'track':<6} {'IRI m/km':>9} {'Gd(n0) 1e-6 m^3':>16} {'class':>5} {'free w':>7}  band cycles/m")

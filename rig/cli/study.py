@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rig.core.results import dumps
 from rig.errors import ConfigError
 from rig.model import load_car
 from rig.study import metrics as mx
@@ -181,7 +181,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if outdir is not None:
             report.write_summary(summ, outdir)
     if args.json:
-        print(json.dumps(summ.to_json()))
+        print(dumps(summ.to_json()))
         return 0
     _print_summary(summ)
     return 0
@@ -278,9 +278,9 @@ def cmd_optimise(args: argparse.Namespace) -> int:
         od = Path(args.outdir)
         od.mkdir(parents=True, exist_ok=True)
         write_car(car, [p.path for p in params], res.best.values, od / "best_car.yaml", note=res.best.change)
-        (od / OPTIMUM_FILE).write_text(json.dumps(out.to_json(), indent=1))
+        (od / OPTIMUM_FILE).write_text(dumps(out.to_json(), indent=1))
     if args.json:
-        print(json.dumps(out.to_json()))
+        print(dumps(out.to_json()))
         return 0
     print(f"{out.car}: {out.n_evaluations} evaluations, input {out.input}, method {out.method}")
     print("start: " + _values(out.start.params))

@@ -56,7 +56,6 @@ tests/test_diagnose_modal_only.py: the nominal model on its own logs is not flag
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -82,7 +81,7 @@ from rig.analysis.output_only import (
 )
 from rig.analysis.reader import Session, read_session
 from rig.core.corners import CORNERS
-from rig.core.results import JsonFields, jsonable
+from rig.core.results import JsonFields, dumps, jsonable
 from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
 from rig.diagnose.result import DiagnosisResult
@@ -1059,5 +1058,5 @@ def run(
     files = (str(out / "car_corrected.yaml"), str(out / "report.md"), str(out / "diagnosis.json"))
     timing = {"identify": t1 - t0, "diagnose": t2 - t1, "total": time.perf_counter() - t0}
     doc = jsonable({**d.to_json(), "files": files, "timing_s": timing})
-    (out / "diagnosis.json").write_text(json.dumps(doc, indent=1))
+    (out / "diagnosis.json").write_text(dumps(doc, indent=1))
     return ModalDiagnosisResult(diagnosis=d, files=files, timing_s=timing)

@@ -4,7 +4,6 @@ the before/after tables (report.md) and overlay plots (matplotlib, Agg)."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
-from rig.core.results import jsonable
+from rig.core.results import dumps
 from rig.diagnose.fit import Diagnosis, FinalEffect, State, diagnose, predictions, realise, sensor_table
 from rig.diagnose.measure import frfs_from_session
 from rig.diagnose.result import DiagnosisResult
@@ -219,7 +218,7 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tu
     images = plot_overlays(d, out) if plots else []
     (out / "report.md").write_text(markdown(d, images))
     written = (*files, str(out / "report.md"), *(str(out / p) for p in images))
-    (out / "diagnosis.json").write_text(json.dumps(jsonable({**d.to_json(), "files": written}), indent=1))
+    (out / "diagnosis.json").write_text(dumps({**d.to_json(), "files": written}, indent=1))
     return written
 
 

@@ -21,7 +21,6 @@ drive_plan.yaml`` plays it), ``convergence.md`` / ``convergence.json`` (the tabl
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from rig.core.results import JsonFields, jsonable
+from rig.core.results import JsonFields, dumps, jsonable
 
 PSD_BANDS_HZ = (0.5, 20.0)
 
@@ -343,7 +342,7 @@ def write_outputs(
             for r in result.records
         ],
     }
-    (out / "convergence.json").write_text(json.dumps(jsonable(table), indent=1))
+    (out / "convergence.json").write_text(dumps(table, indent=1))
     files = {
         **result.files,
         "convergence_md": str(out / "convergence.md"),
@@ -361,7 +360,7 @@ def write_outputs(
         )
         files.update(plots)
     result = dataclasses.replace(result, files=files)
-    (out / "summary.json").write_text(json.dumps(result.to_json(), indent=1))
+    (out / "summary.json").write_text(dumps(result.to_json(), indent=1))
     return dataclasses.replace(result, files={**files, "summary": str(out / "summary.json")})
 
 

@@ -157,6 +157,32 @@ class CarConfig:
         return dataclasses.replace(self, **{axle: new})
 
 
+_BOUNDS: tuple[tuple[str, float, float, str], ...] = (
+    ("_kg_m2", 1e-4, 1e7, "kg m^2"),
+    ("_kg", 1e-3, 1e6, "kg"),
+    ("_n_m_s_per_rad", 1e-6, 1e9, "N m s/rad"),
+    ("_n_m_per_rad", 1e-3, 1e10, "N m/rad"),
+    ("_n_s_per_m", 1e-6, 1e8, "N s/m"),
+    ("_n_per_m", 1e-3, 1e10, "N/m"),
+    ("_m_per_s", 1e-9, 1e3, "m/s"),
+    ("_per_m", 1e-9, 1e6, "1/m"),
+    ("_n", 1e-6, 1e8, "N"),
+    ("_m", 1e-9, 1e3, "m"),
+    ("motion_ratio", 1e-3, 1e3, ""),
+    ("", 1e-12, 1e12, ""),
+)
+"""Sane physical magnitudes by key suffix (the key names carry the unit): a non-zero value outside
+[low, high] is refused with its key, so no car reaches the model whose matrices overflow, underflow to
+singular or lose every digit (a 1 g mass, a 1000 t car, a 1e10 N/m spring, a 1 km wheelbase are the
+limits). The first suffix that matches applies; ``""`` is every other number."""
+
+
+def number_bounds(key: str) -> tuple[float, float, str]:
+    """(low, high, unit) of the magnitude of a non-zero value at ``key`` (:data:`_BOUNDS`)."""
+    name = key.rsplit(".", 1)[-1]
+    return next((lo, hi, unit) for suffix, lo, hi, unit in _BOUNDS if name.endswith(suffix))
+
+
 class _Checker:
     """Validation helpers that raise one-line ConfigErrors ``FILE: key.path: message``."""
 
@@ -194,6 +220,11 @@ class _Checker:
             raise self.fail(key, f"must be > 0, got {value!r}")
         if rule == "nonneg" and x < 0:
             raise self.fail(key, f"must be >= 0, got {value!r}")
+        lo, hi, unit = number_bounds(key)
+        if x != 0 and not lo <= abs(x) <= hi:
+            zero = "" if rule == "pos" else " (or 0)"
+            unit = f" {unit}" if unit else ""
+            raise self.fail(key, f"out of range: magnitude {lo:g} to {hi:g}{unit}{zero}, got {value!r}")
         return x
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.interpolate
 
-from rig.core.results import JsonFields
+from rig.core.results import JsonFields, dumps
 from rig.study.metrics import SHORT, metric_unit
 from rig.study.sweep import SweepResult
 
@@ -267,7 +266,7 @@ def summary(
 def write_summary(summ: SweepSummary, outdir: Path) -> Path:
     """``summary.json`` in ``outdir``."""
     path = outdir / SUMMARY_FILE
-    path.write_text(json.dumps(summ.to_json(), indent=1))
+    path.write_text(dumps(summ.to_json(), indent=1))
     return path
 
 

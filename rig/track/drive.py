@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ import yaml
 
 from rig.controller.plans import check_limits, geometry_from_car, load_plan, peaks
 from rig.core.corners import CORNERS
-from rig.core.results import jsonable
+from rig.core.results import dumps, jsonable
 from rig.core.rigspec import RigSpec
 from rig.errors import ConfigError, PlanError
 from rig.model import CarConfig
@@ -315,7 +314,7 @@ def write_history(result: TrackResult, outdir: str | Path) -> Path:
 def write_summary(summary: TrackSummary, outdir: str | Path) -> Path:
     """``track_summary.json`` in ``outdir``."""
     path = Path(outdir) / SUMMARY_FILE
-    path.write_text(json.dumps(summary.to_json(), indent=1))
+    path.write_text(dumps(summary.to_json(), indent=1))
     return path
 
 
