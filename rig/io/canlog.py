@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from rig.can.codec import WrongLengths, load_database, record_names
 from rig.io.formats import ImportFormat, SourceChannel, SourceLog
-from rig.io.frames import LAST_LINE, Warnings, iter_frames
+from rig.io.frames import LAST_LINE, SKIPPED_KINDS, Warnings, iter_frames
 
 
 class CanLogFormat(ImportFormat):
@@ -99,7 +99,7 @@ class CanLogFormat(ImportFormat):
         source.close()
         skipped["unknown id"] += sum(n for _where, n in unknown.values())
         skipped["wrong length"] += wrong.total
-        for kind in ("bad line", "bad record", "truncated"):  # lines and records, counted as warned
+        for kind in SKIPPED_KINDS:  # lines and records, counted as warned
             skipped[kind] = warnings.counts.get(kind, 0)
         for line in wrong.lines():
             warnings.add("length", f"{self.path}: {line}; skipped")
