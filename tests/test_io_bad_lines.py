@@ -60,8 +60,8 @@ def test_a_short_asc_line_loses_only_itself(tmp_path: Path) -> None:
     [
         ("{t} 1  101             Rx   d 8 00 11 22", "bad line", "3 data bytes, the DLC says 8"),
         ("nan 1  101             Rx   d 8 00 11 22 33 44 55 66 77", "bad timestamp", "'nan' is not a time"),
-        ("1e300 1  101             Rx   d 8 00 11 22 33 44 55 66 77", "bad timestamp", "'1e300' is not a time"),
-        ("{t} 1  101             Rx   d 9 00 11 22 33 44 55 66 77 88", "bad frame", "classic CAN frame of DLC"),
+        ("1e300 1  101   Rx   d 8 00 11 22 33 44 55 66 77", "bad timestamp", "'1e300' is not a time"),
+        ("{t} 1  101   Rx   d 9 00 11 22 33 44 55 66 77 88", "bad frame", "classic CAN frame of DLC"),
         ("{t} 1  101", "bad line", "no Rx/Tx"),
     ],
 )
