@@ -186,7 +186,10 @@ def _asc(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
         lines = _NumberedLines(fh.read().split("\n"))
     reader = can.ASCReader(io.StringIO(""))
     reader.file = lines  # type: ignore[assignment]
-    reader._extract_header()
+    try:
+        reader._extract_header()
+    except ValueError as err:
+        raise SessionReadError(f"{path}:{lines.number}: ASC header: {err}") from err
     for raw in lines:
         line = raw.strip()
         where = f"{path}:{lines.number}"

@@ -213,7 +213,10 @@ class _Checker:
     def number(self, value: Any, key: str, rule: str = "any") -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(key, f"expected a number, got {type(value).__name__} {value!r}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer past the float range
+            x = math.inf
         if not math.isfinite(x):
             raise self.fail(key, f"expected a finite number, got {value!r}")
         if rule == "pos" and x <= 0:
