@@ -138,7 +138,7 @@ const {McapIndexedReader} = require("@mcap/core");
 const fs = require("fs");
 const {decompress} = require("fzstd");
 (async () => {
-  const buf = fs.readFileSync(process.argv[2]);
+  const buf = fs.readFileSync(process.argv[process.argv.length - 1]);
   const readable = {size: async () => BigInt(buf.length),
                     read: async (o, n) => buf.subarray(Number(o), Number(o) + Number(n))};
   const reader = await McapIndexedReader.Initialize({readable, decompressHandlers: {
