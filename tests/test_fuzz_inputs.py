@@ -19,6 +19,14 @@ def table(load_script, tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, 
     return fuzz.targets(tmp_path_factory.mktemp("fuzz"))
 
 
+def test_a_damaged_inner_length_is_reported_not_allocated(load_script, table: dict) -> None:
+    """Found by the fuzz: a flipped bit in a record's inner length made the reader allocate what it
+    claimed (MemoryError)."""
+    fuzz = load_script("fuzz_inputs")
+    _strategy, check = table["mcap"]
+    assert check([fuzz.ByteEdit("flip", 316, 7), fuzz.ByteEdit("cut", 2429, 1)]) in ("refused", "truncated")
+
+
 @pytest.mark.parametrize("name", list(EXAMPLES))
 def test_no_traceback_and_no_silent_wrong_success(name: str, table: dict) -> None:
     strategy, check = table[name]

@@ -43,12 +43,12 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
-from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
+from mcap.stream_reader import CRCValidationError, read_magic
 from zstandard import ZstdError
 
 from rig.analysis.results import ReadSummary
 from rig.core.protocol import ROLES
-from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW
+from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW, ChunkDamage, chunk_data
 from rig.errors import ConfigError, SessionReadError
 
 WRAP = 65536
@@ -352,18 +352,14 @@ class _Scanner:
 
     def chunk(self, chunk: Chunk, offset: int) -> None:
         """Hold a decompressed chunk until its message indexes (which follow it) have been read; a
-        chunk that does not decompress or fails its CRC is held as its :class:`Damage`."""
+        chunk that does not decompress or fails its CRC (:func:`rig.daq.format.chunk_data`) is held
+        as its :class:`Damage`."""
         self.flush()
         self.chunks += 1
         try:
-            data_stream, length = get_chunk_data_stream(chunk, validate_crc=True)
-            self.pending = (data_stream.read(length), {})
-        except CRCValidationError as err:
-            reason = f"CRC 0x{err.actual:08X}, expected 0x{err.expected:08X}"
-            self.pending = (Damage(f"chunk {self.chunks}", offset, reason, None), {})
-        except (McapError, ZstdError, EOFError) as err:
-            reason = f"{chunk.compression or 'uncompressed'} data: {type(err).__name__}: {err}".rstrip(": ")
-            self.pending = (Damage(f"chunk {self.chunks}", offset, reason, None), {})
+            self.pending = (chunk_data(chunk), {})
+        except ChunkDamage as err:
+            self.pending = (Damage(f"chunk {self.chunks}", offset, str(err), None), {})
 
     def message_index(self, stream: ReadDataStream, rec_len: int) -> None:
         """Message index of the pending chunk: (log_time, offset) pairs, parsed with numpy."""
@@ -432,24 +428,28 @@ class _Scanner:
             if op == Opcode.MESSAGE_INDEX:
                 self.message_index(stream, rec_len)
                 continue
-            if op == Opcode.CHUNK:
-                self.chunk(Chunk.read(stream), offset)
-            elif op == Opcode.DATA_END:
-                self.flush()
-                expected = DataEnd.read(stream).data_section_crc
-                if expected not in (0, crc) and not self.damage:  # else the damaged chunk explains it
-                    reason = f"CRC 0x{crc:08X}, expected 0x{expected:08X}: a record outside the chunks"
-                    self.damage.append(Damage("data section", offset, reason, None))
-            elif op == Opcode.MESSAGE:
+            if op == Opcode.MESSAGE:
                 rec = Message.read(stream, rec_len)
                 raw = self.raws.get(rec.channel_id)
                 if raw is not None:
                     raw.payloads.append(rec.data)
                     raw.log_times.append(rec.log_time)
+                self.records += 1
+                continue
+            # the record whole, then its fields: a damaged inner length reads short, never allocates
+            body = ReadDataStream(BytesIO(stream.read(rec_len)))
+            if op == Opcode.CHUNK:
+                self.chunk(Chunk.read(body), offset)
+            elif op == Opcode.DATA_END:
+                self.flush()
+                expected = DataEnd.read(body).data_section_crc
+                if expected not in (0, crc) and not self.damage:  # else the damaged chunk explains it
+                    reason = f"CRC 0x{crc:08X}, expected 0x{expected:08X}: a record outside the chunks"
+                    self.damage.append(Damage("data section", offset, reason, None))
             elif op == Opcode.CHANNEL:
-                self.channel(Channel.read(stream))
+                self.channel(Channel.read(body))
             elif op == Opcode.METADATA:
-                rec = Metadata.read(stream)
+                rec = Metadata.read(body)
                 if rec.name == META_SESSION:
                     self.metadata.update(rec.metadata)
                 elif rec.name == META_STATS and "stats" in rec.metadata:
@@ -458,21 +458,17 @@ class _Scanner:
                     except json.JSONDecodeError:
                         self.stats = {}
             elif op == Opcode.ATTACHMENT:
-                rec = Attachment.read(stream)
+                rec = Attachment.read(body)
                 self.attachments[rec.name] = bytes(rec.data)
             elif op == Opcode.FOOTER:
                 self.flush()
-                Footer.read(stream)
+                Footer.read(body)
                 read_magic(stream)
                 self.complete = True
                 return
             else:
                 self.flush()
-                stream.read(rec_len)
             self.records += 1
-            left = rec_len - (stream.count - start)
-            if left > 0:
-                stream.read(left)
 
 
 def _indexed(

@@ -140,6 +140,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
         f"- read {ses.bytes_read} of {ses.file_bytes} bytes; {ses.frames} frames, "
         f"{ses.lost} lost (logger counted {_fmt(ses.logger_lost)}); "
         f"duration {ses.duration_s:.1f} s; truncated: {ses.truncated}",
+        *(f"- damaged (left out): {d}" for d in ses.damage),
         f"- FRF: {estimator}, Hann, nperseg {s.frf.nperseg}, overlap {s.frf.overlap}, "
         f"{s.frf.n_averages} averages, df {s.frf.df_hz:.4f} Hz, band {list(s.frf.band_hz)} Hz",
         *(f"- note: {n}" for n in s.notes),

@@ -19,6 +19,11 @@ A session file holds:
 from __future__ import annotations
 
 import json
+import zlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mcap.records import Chunk
 
 TOPIC_RAW = "/can/raw"
 TOPIC_PREFIX = "/can/"
@@ -65,3 +70,40 @@ def decoded_schema(message_name: str, signals: dict[str, str]) -> bytes:
         },
     }
     return json.dumps(schema).encode()
+
+
+MAX_CHUNK_BYTES = 1 << 30
+"""Largest uncompressed chunk a reader accepts (the writers close chunks at 256 KiB)."""
+
+
+class ChunkDamage(ValueError):
+    """A chunk whose data cannot be trusted: bad compression, implausible size or CRC mismatch."""
+
+
+def chunk_data(chunk: Chunk) -> bytes:
+    """The records of a chunk, decompressed and checked (MCAP spec, "Chunk": ``uncompressed_size``,
+    ``uncompressed_crc`` CRC-32 when non-zero; zstd or no compression). Raises :class:`ChunkDamage` with
+    the reason; the size is checked against the zstd frame header before anything is allocated."""
+    import zstandard
+
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES:
+        raise ChunkDamage(f"uncompressed size {size} bytes is implausible")
+    if chunk.compression == "zstd":
+        try:
+            framed = zstandard.frame_content_size(chunk.data)
+            if framed != size:
+                raise ChunkDamage(f"zstd frame holds {framed} bytes, the chunk says {size}")
+            data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=size)
+        except zstandard.ZstdError as err:
+            raise ChunkDamage(f"zstd data: {err}") from err
+    elif chunk.compression == "":
+        data = bytes(chunk.data)
+    else:
+        raise ChunkDamage(f"unknown compression {chunk.compression!r}")
+    if len(data) != size:
+        raise ChunkDamage(f"{len(data)} bytes of records, the chunk says {size}")
+    crc = zlib.crc32(data)
+    if chunk.uncompressed_crc not in (0, crc):
+        raise ChunkDamage(f"CRC 0x{crc:08X}, expected 0x{chunk.uncompressed_crc:08X}")
+    return data

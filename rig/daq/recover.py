@@ -2,15 +2,18 @@
 maybe a partial last record) or damaged into a complete MCAP, through the one session writer
 (:class:`rig.daq.writer.SessionWriter`), so every MCAP reader opens it with its summary and indexes.
 
-The source is read record by record (mcap's ``StreamReader``, chunks broken up here with their CRC
-checked): everything up to the first record that cannot be read is kept, a chunk that fails its CRC or
-does not decompress is left out and named. The channels are rebuilt from their schema and metadata
-(:mod:`rig.daq.format`), the frames are written in file order with their log and publish times, a raw
-frame and its decoded record under one sequence number as the logger wrote them.
+The source is read record by record (mcap's ``StreamReader``, chunks decompressed and checked by
+:func:`rig.daq.format.chunk_data`): everything up to the first record that cannot be read is kept, a
+chunk that fails its CRC or does not decompress is left out and named. The channels are rebuilt from
+their schema and metadata (:mod:`rig.daq.format`), the frames are written in file order with their log
+and publish times, a raw frame and its decoded record under one sequence number as the logger wrote
+them.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
 import struct
 from dataclasses import dataclass, field
@@ -92,16 +95,22 @@ class _Source:
         elif isinstance(record, Chunk):
             self.chunks += 1
             try:
-                for inner in breakup_chunk(record, validate_crc=True):
-                    self.add(inner)
-            except _READ_ERRORS as err:
-                self.damaged.append(f"chunk {self.chunks}: {type(err).__name__}: {err}".rstrip(": "))
+                data = fmt.chunk_data(record)
+                records = breakup_chunk(dataclasses.replace(record, compression="", data=data))
+            except (fmt.ChunkDamage, *_READ_ERRORS) as err:
+                self.damaged.append(f"chunk {self.chunks}: {err}")
+                return
+            for inner in records:
+                self.add(inner)
 
 
 def _read(path: Path) -> _Source:
+    """Every record that can be read, in file order (the file is read into memory first, so a damaged
+    length inside a record reads short instead of allocating what it claims)."""
     src = _Source()
-    with path.open("rb") as fh:
-        reader = StreamReader(fh, emit_chunks=True, record_size_limit=max(path.stat().st_size, 1))
+    data = path.read_bytes()
+    with io.BytesIO(data) as fh:
+        reader = StreamReader(fh, emit_chunks=True, record_size_limit=max(len(data), 1))
         try:
             for record in reader.records:
                 src.add(record)
