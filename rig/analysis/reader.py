@@ -47,7 +47,7 @@ from mcap.stream_reader import CRCValidationError, read_magic
 from zstandard import ZstdError
 
 from rig.analysis.results import ReadSummary
-from rig.core.protocol import ROLES
+from rig.core.protocol import ROLES, reorder_window
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW, ChunkDamage, chunk_data
 from rig.errors import ConfigError, SessionReadError
 
@@ -482,8 +482,8 @@ def _indexed(
     offsets = pairs[:, 1].astype(np.int64)
     if offsets.min() < 0 or offsets.max() + 31 > len(buf):
         return None
-    arr = np.frombuffer(buf, dtype=np.uint8)
-    heads = arr[offsets[:, None] + np.arange(31)]
+    rows = np.lib.stride_tricks.sliding_window_view(np.frombuffer(buf, dtype=np.uint8), 31)
+    heads = rows[offsets]  # the 31-byte record head at each offset, no index array per byte
     lengths = heads[:, 1:9].copy().view("<u8").ravel()
     channels = heads[:, 9:11].copy().view("<u2").ravel()
     log_times = heads[:, 15:23].copy().view("<u8").ravel()
@@ -552,12 +552,10 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
 
     A step of ``g = (c[i] - c[i-1]) mod 16`` means ``g - 1`` frames lost; ``g = 0`` is a repeat of
     the previous frame (a duplicate); a step back by less than the codec's reorder window
-    (:func:`rig.can.codec.reorder_window`, 3 or fewer) is a late frame, numbered before the one it
+    (:func:`rig.core.protocol.reorder_window`, 3 or fewer) is a late frame, numbered before the one it
     follows. Runs of 16 or more lost frames in a row are not visible in the counter (they alias to
     fewer); receive times are too jittery to resolve them (commands arrive in bursts tens of ms late).
     """
-    from rig.can.codec import reorder_window
-
     c = np.asarray(counter, dtype=np.int64)
     steps = np.diff(c) % COUNTER_PERIOD
     steps[steps > COUNTER_PERIOD - reorder_window(COUNTER_PERIOD)] -= COUNTER_PERIOD

@@ -6,9 +6,9 @@ Frame conventions of the rig databases (``dbc/rig.dbc``; documented in its comme
   (:mod:`rig.can.checksum`).
 * ``Counter`` (4 bits): +1 per frame of a message, wrapping; ``SampleIdx`` (16 bits, sensor frames):
   +1 per frame. Receivers measure frame loss with SampleIdx where a message has one, else Counter.
-  A step backwards by less than the reorder window (:func:`reorder_window`: 32 for SampleIdx, 4 for the
-  4-bit Counter) is a late (reordered) or repeated (duplicate) frame, never a wrap: one such frame must
-  not count 65,535 frames lost.
+  A step backwards by less than the reorder window (:func:`rig.core.protocol.reorder_window`: 32 for
+  SampleIdx, 4 for the 4-bit Counter) is a late (reordered) or repeated (duplicate) frame, never a wrap:
+  one such frame must not count 65,535 frames lost.
 
 Out-of-range rule (the only one): a value outside its signal's range (the DBC [min|max], narrowed
 to what the raw field can hold) is SATURATED to the nearest limit and FLAGGED: the names are in
@@ -39,7 +39,7 @@ from cantools.database.can import Database
 from cantools.database.can import Message as DbcMessage
 
 from rig.can.checksum import frame_checksum
-from rig.core.protocol import DEFAULT_COMMAND_CYCLE_MS, WHEELPAN_COMMANDS
+from rig.core.protocol import DEFAULT_COMMAND_CYCLE_MS, WHEELPAN_COMMANDS, reorder_window
 from rig.errors import CodecError, ConfigError
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
@@ -88,17 +88,6 @@ class Decoded(NamedTuple):
 
 
 _INTACT = frozenset({Status.OK, Status.COUNTER_GAP, Status.DUPLICATE, Status.REORDERED})
-REORDER_WINDOW = 32
-"""Frames a SampleIdx may step back and still be a late or repeated frame (not a wrap)."""
-
-
-def reorder_window(modulo: int) -> int:
-    """How far back (exclusive) a count of period ``modulo`` may step and be a late or repeated frame:
-    :data:`REORDER_WINDOW`, at most a quarter of the period (4 for the 4-bit Counter, so a run of 12 to
-    14 lost frames in a row reads as a late frame there)."""
-    return min(REORDER_WINDOW, modulo // 4)
-
-
 def _first_line(err: BaseException) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__

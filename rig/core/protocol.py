@@ -150,3 +150,15 @@ def signals_by_role(message_names: Sequence[str]) -> dict[str, tuple[str, str]]:
     """Role -> (message, signal) over the given messages (e.g. the messages of one loaded DBC)."""
     wanted = set(message_names)
     return {role: key for key, role in ROLES.items() if key[0] in wanted}
+
+
+REORDER_WINDOW = 32
+"""Frames a SampleIdx may step back and still be a late or repeated frame (not a wrap)."""
+
+
+def reorder_window(modulo: int) -> int:
+    """How far back (exclusive) a frame count (``SampleIdx``, ``Counter``) of period ``modulo`` may step
+    and be a late or repeated frame rather than a wrap: :data:`REORDER_WINDOW`, at most a quarter of the
+    period (4 for the 4-bit Counter, so a run of 12 to 14 lost frames in a row reads as a late frame
+    there). The codec's receive checks and the session reader both count with it."""
+    return min(REORDER_WINDOW, modulo // 4)
