@@ -79,3 +79,35 @@ def test_a_flipped_message_index_still_reads_the_same_data(good: Path, tmp_path:
     assert partial.messages == ok.messages
     for role, chan in ok.channels.items():
         assert (partial.channels[role].values == chan.values).all()
+
+
+def test_recover_leaves_a_damaged_chunk_out_and_names_it(good: Path, tmp_path: Path) -> None:
+    chunk = _chunks(good)[3]
+    bad = _flip(good, tmp_path / "bad.mcap", chunk.chunk_start_offset + chunk.chunk_length // 2, 3)
+    fixed = tmp_path / "fixed.mcap"
+    r = subprocess.run([sys.executable, "-m", "rig", "recover", str(bad), "-o", str(fixed)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.startswith(f"rig: warning: {bad}: damaged chunk 4: ") and r.stderr.count("\n") == 1
+    assert "1 damaged chunks left out" in r.stdout
+    partial = read_session(bad, allow_truncated=True)
+    whole = read_session(fixed)  # complete: no damage, no truncation, the same data as what was readable
+    assert not whole.damage and not whole.truncated
+    assert whole.messages == partial.messages
+    with fixed.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    held = (chunk.message_index_length - 15 * len(chunk.message_index_offsets)) // 16
+    with good.open("rb") as f:
+        total = make_reader(f).get_summary().statistics.message_count
+    assert summary.statistics.message_count == total - held
+
+
+@pytest.mark.parametrize("case", ["same file", "missing", "junk"])
+def test_recover_refuses_with_one_line(good: Path, tmp_path: Path, case: str) -> None:
+    src = {"same file": good, "missing": tmp_path / "nope.mcap", "junk": tmp_path / "junk.mcap"}[case]
+    if case == "junk":
+        src.write_bytes(b"\x00" * 64)
+    out = good if case == "same file" else tmp_path / "out.mcap"
+    r = subprocess.run([sys.executable, "-m", "rig", "recover", str(src), "-o", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.startswith("rig: error: ") and r.stderr.count("\n") == 1, r.stderr
