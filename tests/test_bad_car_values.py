@@ -91,3 +91,26 @@ def test_json_output_of_a_sane_car_has_no_nan(capsys: pytest.CaptureFixture[str]
     for argv in (["modes", car, "--json"], frf):
         assert main(argv) == 0
         _no_nan(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize(
+    ("argv", "text"),
+    [
+        (["frf", "{car}", "--input", "heave", "--output", "z_s", "--fmin", "nan", "--json"],
+         "argument --fmin: expected a finite number, got 'nan'"),
+        (["frf", "{car}", "--input", "heave", "--output", "z_s", "--fmax", "1e999", "--json"],
+         "argument --fmax: expected a finite number, got '1e999'"),
+        (["frf", "{car}", "--input", "heave", "--output", "z_s", "--fmax", "1e300", "--json"],
+         "--fmin/--fmax: expected 0 <= fmin < fmax <= 100000 Hz"),
+        (["rootlocus", "{car}", "--corner", "front", "--c-max", "1e300", "--json"],
+         "--c-min/--c-max: expected 0 <= c-min < c-max <= 1e+08 N s/m"),
+        (["process", "x.mcap", "-o", "out", "--overlap", "inf"], "argument --overlap: expected a finite number"),
+    ],
+)
+def test_non_finite_and_absurd_options_are_refused(argv: list[str], text: str) -> None:
+    """Through a real process: exit 2, nothing on stdout, the option named on stderr, no traceback."""
+    car = str(CARS / "champcar_street.yaml")
+    r = subprocess.run([sys.executable, "-m", "rig", *(a.format(car=car) for a in argv)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    assert text in r.stderr.strip().splitlines()[-1]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -58,6 +59,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "diff": ("rig.cli.tire", "differential tools"),
 }
 """Command -> (module, one-line help), in the order ``rig --help`` lists them."""
+
+
+def finite(text: str) -> float:
+    """argparse ``type`` of every float option: a finite number (nan, inf and 1e999 are refused with the
+    usage error, exit 2, before anything runs)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def command_of(argv: Sequence[str]) -> str | None:

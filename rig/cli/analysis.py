@@ -12,6 +12,8 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from rig.cli import finite
+
 if TYPE_CHECKING:
     from rig.analysis.pipeline import ProcessOptions
     from rig.analysis.results import AnalysisSummary, ModalRow
@@ -23,16 +25,16 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         "--car", dest="car_path", default=None, help="nominal car YAML (default: the session's car.yaml)"
     )
     p.add_argument("--nperseg", type=int, default=None, help="Welch block length in samples (default: ~8 s)")
-    p.add_argument("--overlap", type=float, default=0.75, help="block overlap fraction (default 0.75)")
+    p.add_argument("--overlap", type=finite, default=0.75, help="block overlap fraction (default 0.75)")
     p.add_argument(
         "--band",
-        type=float,
+        type=finite,
         nargs=2,
         default=(0.5, 20.0),
         metavar=("F_MIN", "F_MAX"),
         help="analysis band in Hz (default 0.5 20)",
     )
-    p.add_argument("--coherence-min", type=float, default=0.8, help="trust lines above this coherence")
+    p.add_argument("--coherence-min", type=finite, default=0.8, help="trust lines above this coherence")
     p.add_argument("--reference", default="auto", help="reference input role (default: most driven input)")
     p.add_argument(
         "--damping",
@@ -170,7 +172,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print JSON (table, identified poles and fits, notes)")
     p.add_argument(
         "--event-time",
-        type=float,
+        type=finite,
         action="append",
         default=[],
         metavar="T_S",

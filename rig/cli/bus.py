@@ -8,6 +8,7 @@ import sys
 
 from rig.can.busload import DEFAULT_BITRATE, DEFAULT_DATA_BITRATE, DEFAULT_LIMIT_PERCENT
 from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, add_dbc_arguments, remote_channel
+from rig.cli import finite
 from rig.errors import CodecError
 
 
@@ -32,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dump", help="receive frames, decode them, print one JSON line each")
     add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
     p.add_argument("--count", type=int, default=0, help="stop after this many frames (0: until Ctrl-C)")
-    p.add_argument("--timeout", type=float, default=0.0, help="stop after this many idle seconds (0: never)")
+    p.add_argument("--timeout", type=finite, default=0.0, help="stop after this many idle seconds (0: never)")
     add_bus_arguments(p)
     p.set_defaults(func=_dump)
 
@@ -44,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fd", action="store_true", help="a CAN FD bus (FD frames use the data bitrate)")
     p.add_argument("--data-bitrate", type=int, default=None,
                    help=f"CAN FD data-phase bitrate (default {DEFAULT_DATA_BITRATE} with --fd)")
-    p.add_argument("--limit", type=float, default=DEFAULT_LIMIT_PERCENT,
+    p.add_argument("--limit", type=finite, default=DEFAULT_LIMIT_PERCENT,
                    help="load budget in percent (default 60)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_busload)

@@ -7,8 +7,6 @@ modal-only comparison."""
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -36,8 +34,9 @@ def _run(args: argparse.Namespace) -> int:
         args.sessions, args.model, args.outdir, max_effects=args.max_effects, plots=not args.no_plots
     )
     if args.json:
-        json.dump(result.to_json(), sys.stdout, indent=1)
-        sys.stdout.write("\n")
+        from rig.core.results import dumps
+
+        print(dumps(result.to_json(), indent=1))
         return 0
     if result.route == "modal_only":
         return _print_modal(result.diagnosis, args)

@@ -12,6 +12,8 @@ import gc
 import sys
 from typing import TYPE_CHECKING
 
+from rig.cli import finite
+
 IMPORT_FORMATS = "candump, motec, python-can, csv, lvm, tdms, mdf"
 """The built-in import formats (rig.io.formats.FORMATS), spelt out so ``rig import --help`` loads none of
 them; ``tests/test_io_import.py`` holds the two equal."""
@@ -124,7 +126,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_dbc_arguments(p, help="DBC file(s), for message names in --filter")
     p.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed factor (default 1: recorded pace)"
+        "--speed", type=finite, default=1.0, help="playback speed factor (default 1: recorded pace)"
     )
     p.add_argument("--loop", action="store_true", help="start again after the last frame until interrupted")
     p.add_argument(
@@ -134,9 +136,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="only these frames: comma-separated ids (0x123, 291) or DBC message names",
     )
     p.add_argument(
-        "--start", type=float, default=None, metavar="S", help="skip frames before S s (from the first)"
+        "--start", type=finite, default=None, metavar="S", help="skip frames before S s (from the first)"
     )
-    p.add_argument("--stop", type=float, default=None, metavar="S", help="stop at S s (from the first frame)")
+    p.add_argument(
+        "--stop", type=finite, default=None, metavar="S", help="stop at S s (from the first frame)"
+    )
     p.add_argument(
         "--write",
         default=None,
@@ -166,7 +170,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"import format (default: by suffix and content): {IMPORT_FORMATS}",
     )
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
-    p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
+    p.add_argument("--rate-hz", type=finite, default=None, help="session rate (overrides the MAP's rate_hz)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.add_argument("--quiet", action="store_true", help="no progress bars (shown for large logs)")
     p.set_defaults(func=cmd_import)

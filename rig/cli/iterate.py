@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from rig.cli import finite
 from rig.errors import RigError
 
 
@@ -81,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--max-iter", type=int, default=8, help="most iterations (default 8)")
     p.add_argument(
-        "--tol", type=float, default=None, help="time: RMS error fraction (0.05); psd: dB per band (1.0)"
+        "--tol", type=finite, default=None, help="time: RMS error fraction (0.05); psd: dB per band (1.0)"
     )
     p.add_argument("--rig", default=None, help="rig file (actuators, limits, sensor imperfections)")
     p.add_argument("-o", "--output", required=True, help="output directory")
@@ -90,11 +91,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--window", default=None, metavar="START:END", help="target window in seconds (default: active part)"
     )
     p.add_argument("--band", default=None, metavar="LO:HI", help="iteration band in Hz (default 0.8:30)")
-    p.add_argument("--gain", type=float, default=None, help="update gain (default 1)")
-    p.add_argument("--reg", type=float, default=None, help="Tikhonov factor, time mode (default 0.01)")
+    p.add_argument("--gain", type=finite, default=None, help="update gain (default 1)")
+    p.add_argument("--reg", type=finite, default=None, help="Tikhonov factor, time mode (default 0.01)")
     p.add_argument(
         "--command-buffer",
-        type=float,
+        type=finite,
         default=None,
         metavar="S",
         help="command jitter buffer (s) for the drives when the rig file has none (default 0.25)",

@@ -7,11 +7,12 @@ import csv
 
 import numpy as np
 
+from rig.cli import finite
 from rig.core.corners import CORNERS
 from rig.core.results import dumps
 from rig.errors import ConfigError
 from rig.model import build_model, load_car
-from rig.model.config import KINDS
+from rig.model.config import KINDS, number_bounds
 from rig.model.frf import NAMED_INPUTS, frf, plot_frf
 
 
@@ -48,8 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"{'|'.join(NAMED_INPUTS)} (wheelpan inputs) or a model input such as f_aero_front",
     )
     p.add_argument("--output", required=True, help="model output name, e.g. z_s, theta_p, acc_front, f_cp_fl")
-    p.add_argument("--fmin", type=float, default=0.5, help="lowest frequency, Hz (default 0.5)")
-    p.add_argument("--fmax", type=float, default=20.0, help="highest frequency, Hz (default 20)")
+    p.add_argument("--fmin", type=finite, default=0.5, help="lowest frequency, Hz (default 0.5)")
+    p.add_argument("--fmax", type=finite, default=20.0, help="highest frequency, Hz (default 20)")
     p.add_argument("--n", type=int, default=400, help="number of frequencies (default 400)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="print one JSON object")
@@ -62,8 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_model_args(p)
     p.add_argument("--corner", required=True, choices=("front", "rear"), help="axle whose dampers vary")
-    p.add_argument("--c-min", type=float, default=0.0, help="lowest damper coefficient, N s/m (default 0)")
-    p.add_argument("--c-max", type=float, default=None, help="highest, N s/m (default 3 x nominal)")
+    p.add_argument("--c-min", type=finite, default=0.0, help="lowest damper coefficient, N s/m (default 0)")
+    p.add_argument("--c-max", type=finite, default=None, help="highest, N s/m (default 3 x nominal)")
     p.add_argument("--n", type=int, default=60, help="number of damping values (default 60)")
     p.add_argument("--plot", metavar="FILE.png", help="write the root-locus plot")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -86,9 +87,16 @@ def cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_FRF_HZ = 1e5
+"""Highest frequency ``rig frf`` evaluates (a ride model's modes are below 100 Hz; past this the response
+underflows and overflows)."""
+
+
 def _check_range(fmin: float, fmax: float, n: int) -> None:
-    if not (np.isfinite(fmin) and np.isfinite(fmax) and 0 <= fmin < fmax):
-        raise ConfigError(f"--fmin/--fmax: expected 0 <= fmin < fmax, got fmin={fmin} fmax={fmax}")
+    if not (np.isfinite(fmin) and np.isfinite(fmax) and 0 <= fmin < fmax <= MAX_FRF_HZ):
+        raise ConfigError(
+            f"--fmin/--fmax: expected 0 <= fmin < fmax <= {MAX_FRF_HZ:g} Hz, got fmin={fmin} fmax={fmax}"
+        )
     if n < 2:
         raise ConfigError(f"--n: expected at least 2 frequencies, got {n}")
 
@@ -98,6 +106,12 @@ def cmd_frf(args: argparse.Namespace) -> int:
     car, model = _model(args)
     f = np.linspace(args.fmin, args.fmax, args.n)
     h = frf(model, f, inputs=[args.input], outputs=[args.output])[0, 0]
+    bad = np.flatnonzero(~np.isfinite(h))
+    if bad.size:
+        raise ConfigError(
+            f"{args.car}: {args.output}/{args.input} is not finite at {f[bad[0]]:g} Hz "
+            f"({bad.size} of {f.size} frequencies); check the car's values"
+        )
     mag = np.abs(h)
     k = int(np.argmax(mag))
     if args.json:
@@ -141,8 +155,11 @@ def cmd_rootlocus(args: argparse.Namespace) -> int:
     kind = args.kind or ("full7" if "full7" in car.kinds else car.kinds[0])
     nominal = car.corner(args.corner).damper_n_s_per_m
     c_max = args.c_max if args.c_max is not None else (3 * nominal if nominal > 0 else 20000.0)
-    if not (np.isfinite(args.c_min) and np.isfinite(c_max) and 0 <= args.c_min < c_max):
-        raise ConfigError(f"--c-min/--c-max: expected 0 <= c-min < c-max, got {args.c_min} and {c_max}")
+    c_top = number_bounds("damper_n_s_per_m")[1]
+    if not (np.isfinite(args.c_min) and np.isfinite(c_max) and 0 <= args.c_min < c_max <= c_top):
+        raise ConfigError(
+            f"--c-min/--c-max: expected 0 <= c-min < c-max <= {c_top:g} N s/m, got {args.c_min} and {c_max}"
+        )
     if args.n < 2:
         raise ConfigError(f"--n: expected at least 2 damping values, got {args.n}")
     locus = root_locus(

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rig.cli import finite
 from rig.core.results import dumps
 from rig.errors import ConfigError
 from rig.model import load_car
@@ -55,15 +56,15 @@ def _common(p: argparse.ArgumentParser, *, bounds: bool) -> None:
     p.add_argument(
         "--units", choices=UNIT_SYSTEMS, default="si", help="parameter units (imperial: lb/in/s ...)"
     )
-    p.add_argument("--fmin", type=float, default=0.5, help="band low end, Hz (default 0.5)")
-    p.add_argument("--fmax", type=float, default=20.0, help="band high end, Hz (default 20)")
+    p.add_argument("--fmin", type=finite, default=0.5, help="band low end, Hz (default 0.5)")
+    p.add_argument("--fmax", type=finite, default=20.0, help="band high end, Hz (default 20)")
     p.add_argument("--n-freq", type=int, default=500, help="log-spaced frequencies (default 500)")
-    p.add_argument("--v-peak", type=float, default=0.1, help="swept-sine peak wheelpan velocity, m/s (0.1)")
+    p.add_argument("--v-peak", type=finite, default=0.1, help="swept-sine peak wheelpan velocity, m/s (0.1)")
     p.add_argument(
         "--method", choices=("auto", "frf", "time"), default="auto", help="auto: time domain if non-linear"
     )
-    p.add_argument("--duration-s", type=float, default=2.0, help="time-domain record length, s (default 2)")
-    p.add_argument("--dt-s", type=float, default=1e-3, help="time-domain step, s (default 0.001)")
+    p.add_argument("--duration-s", type=finite, default=2.0, help="time-domain record length, s (default 2)")
+    p.add_argument("--dt-s", type=finite, default=1e-3, help="time-domain step, s (default 0.001)")
     p.add_argument("--seed", type=int, default=0, help="ISO road realisation seed (time domain)")
     p.add_argument("--weights", default=None, help="objective weights, e.g. peak_pitch=1,peak_heave=0.5")
     p.add_argument("-o", "--outdir", default=None, help="output directory")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rig.cli import finite
 from rig.errors import ConfigError
 
 
@@ -24,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="TIRE.yaml",
         help="starting coefficients; its longitudinal/combined sections are kept for lateral-only data",
     )
-    p.add_argument("--fz0", type=float, default=None, help="nominal load fz0_n, N (default: median load)")
+    p.add_argument("--fz0", type=finite, default=None, help="nominal load fz0_n, N (default: median load)")
     p.add_argument("--name", default=None, help="tyre name in the YAML (default: output file stem)")
     p.set_defaults(func=cmd_fit)
 
@@ -40,10 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="bias diagram of a differential (seed 000 Fig 2)")
     p.add_argument("--kind", default="lsd", help="differential kind: open, locked or lsd (default lsd)")
     p.add_argument(
-        "--bias-ratio", type=float, default=2.0, help="lsd: torque bias ratio TBR >= 1 (default 2)"
+        "--bias-ratio", type=finite, default=2.0, help="lsd: torque bias ratio TBR >= 1 (default 2)"
     )
-    p.add_argument("--preload", type=float, default=0.0, help="lsd: clutch preload, N m (default 0)")
-    p.add_argument("--max-torque", type=float, default=1000.0, help="drive-torque axis limit, N m")
+    p.add_argument("--preload", type=finite, default=0.0, help="lsd: clutch preload, N m (default 0)")
+    p.add_argument("--max-torque", type=finite, default=1000.0, help="drive-torque axis limit, N m")
     p.add_argument("-o", "--output", required=True, metavar="PNG")
     p.set_defaults(func=cmd_diff_plot)
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from rig.cli import finite
+from rig.core.results import dumps
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--outdir", required=True, help="output directory")
     p.add_argument("--rig", default=None, help="rig file for the actuator limits (default: built-in rig)")
     p.add_argument(
-        "--aero-scale", type=float, default=1.0, help="scale the replayed actuator forces (default 1)"
+        "--aero-scale", type=finite, default=1.0, help="scale the replayed actuator forces (default 1)"
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--json", action="store_true", help="print the JSON summary")
@@ -54,8 +56,7 @@ def _run(args: argparse.Namespace) -> int:
     if not args.no_plots:
         files += plot_track(result, outdir)
     if args.json:
-        json.dump(summary.to_json(), sys.stdout, indent=1)
-        sys.stdout.write("\n")
+        print(dumps(summary.to_json(), indent=1))
     else:
         (v0, v1), (ay0, ay1), (ax0, ax1) = summary.speed_m_per_s, summary.ay_m_per_s2, summary.ax_m_per_s2
         print(
