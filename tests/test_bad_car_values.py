@@ -104,7 +104,8 @@ def test_json_output_of_a_sane_car_has_no_nan(capsys: pytest.CaptureFixture[str]
          "--fmin/--fmax: expected 0 <= fmin < fmax <= 100000 Hz"),
         (["rootlocus", "{car}", "--corner", "front", "--c-max", "1e300", "--json"],
          "--c-min/--c-max: expected 0 <= c-min < c-max <= 1e+08 N s/m"),
-        (["process", "x.mcap", "-o", "out", "--overlap", "inf"], "argument --overlap: expected a finite number"),
+        (["process", "x.mcap", "-o", "out", "--overlap", "inf"],
+         "argument --overlap: expected a finite number"),
     ],
 )
 def test_non_finite_and_absurd_options_are_refused(argv: list[str], text: str) -> None:
