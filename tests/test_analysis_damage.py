@@ -4,13 +4,15 @@ Offsets come from mcap's own SeekingReader summary, not from the reader under te
 
 from __future__ import annotations
 
+import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader, make_reader
 
 from rig.analysis.reader import read_session
 from rig.analysis.synth import SynthOptions, write_session
@@ -111,3 +113,21 @@ def test_recover_refuses_with_one_line(good: Path, tmp_path: Path, case: str) ->
     r = subprocess.run([sys.executable, "-m", "rig", "recover", str(src), "-o", str(out)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.startswith("rig: error: ") and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.parametrize("into_index", [0, 20])
+def test_a_cut_after_a_chunk_keeps_that_chunk(good: Path, tmp_path: Path, into_index: int) -> None:
+    """Cut just after chunk 5's record, with none or part of its message indexes written (a logger killed
+    mid-flush): every message of the five chunks is read (chunk 5 by scanning its records), as many as
+    mcap's own NonSeekingReader yields from the same file before it stops."""
+    chunk = _chunks(good)[4]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length + into_index])
+    s = read_session(cut, allow_truncated=True)
+    assert s.truncated and not s.damage
+    theirs: dict[str, int] = {}
+    with cut.open("rb") as f, pytest.raises((EndOfFile, struct.error)):  # mcap stops at the cut
+        for _schema, channel, _msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+            name = channel.topic.removeprefix("/can/")
+            theirs[name] = theirs.get(name, 0) + 1
+    assert {name: m.frames for name, m in s.messages.items()} == {n: theirs[n] for n in s.messages}
