@@ -131,3 +131,18 @@ def test_a_cut_after_a_chunk_keeps_that_chunk(good: Path, tmp_path: Path, into_i
             name = channel.topic.removeprefix("/can/")
             theirs[name] = theirs.get(name, 0) + 1
     assert {name: m.frames for name, m in s.messages.items()} == {n: theirs[n] for n in s.messages}
+
+
+def test_replay_of_a_damaged_session_leaves_the_chunk_out(good: Path, tmp_path: Path) -> None:
+    """``rig replay``'s frame reader (``/can/raw``) names the damaged chunk and replays only intact frames."""
+    from rig.io.frames import Warnings
+    from rig.io.replay import load_frames
+
+    chunk = _chunks(good)[3]
+    bad = _flip(good, tmp_path / "bad.mcap", chunk.chunk_start_offset + chunk.chunk_length // 2, 3)
+    warnings = Warnings()
+    frames = load_frames(bad, warnings=warnings)
+    assert warnings.counts == {"damaged": 1} and "damaged chunk 4" in warnings[0]
+    intact = {(f.timestamp, f.arbitration_id, bytes(f.data)) for f in load_frames(good)}
+    assert 0 < len(frames) < len(intact)
+    assert all((f.timestamp, f.arbitration_id, bytes(f.data)) in intact for f in frames)

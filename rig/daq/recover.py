@@ -61,7 +61,12 @@ class RecoverResult(JsonFields):
 
 
 @dataclass
-class _Source:
+class SessionRecords:
+    """Every record of a session file that could be read (:func:`read_records`), in file order:
+    ``messages`` with their ``channels`` and ``schemas``, the session ``metadata`` and ``stats``, the
+    ``attachments``; ``damaged``: one line per chunk left out; ``complete``: the footer was reached,
+    else ``stopped`` says why reading ended."""
+
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
@@ -104,10 +109,13 @@ class _Source:
                 self.add(inner)
 
 
-def _read(path: Path) -> _Source:
-    """Every record that can be read, in file order (the file is read into memory first, so a damaged
-    length inside a record reads short instead of allocating what it claims)."""
-    src = _Source()
+def read_records(path: str | Path) -> SessionRecords:
+    """Every record of a session file that can be read, in file order, damaged chunks left out and named
+    (:class:`SessionRecords`). The file is read into memory first, so a damaged length inside a record
+    reads short instead of allocating what it claims. A file with nothing readable is a one-line
+    :class:`~rig.errors.SessionReadError`."""
+    path = Path(path)
+    src = SessionRecords()
     data = path.read_bytes()
     with io.BytesIO(data) as fh:
         reader = StreamReader(fh, emit_chunks=True, record_size_limit=max(len(data), 1))
@@ -150,7 +158,7 @@ def recover(source: str | Path, output: str | Path) -> RecoverResult:
         raise SessionReadError(f"{source}: session file not found")
     if output.exists() and output.resolve() == source.resolve():
         raise ConfigError(f"{output}: the output must not be the file being recovered")
-    src = _read(source)
+    src = read_records(source)
     raw_id: int | None = None
     decoded: dict[int, DecodedChannel] = {}
     skipped: list[str] = []

@@ -27,11 +27,10 @@ import math
 import re
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import can
 from can.io.asc import ASC_MESSAGE_REGEX, ASC_TRIGGER_REGEX
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader
 
 from rig.daq.format import TOPIC_RAW
 from rig.errors import SessionReadError
@@ -238,27 +237,29 @@ def _asc(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
 
 def _mcap(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
     """``/can/raw`` of a session in ``log_time`` order (a stable sort: MCAP does not require messages in
-    time order); a file cut short is read up to its last complete chunk (NonSeekingReader, field notes
-    "MCAP")."""
-    frames: list[tuple[str, can.Message]] = []
-    with path.open("rb") as fh:
-        try:
-            for item in NonSeekingReader(fh).iter_messages(topics=[TOPIC_RAW], log_time_order=False):
-                frames.append(_raw_frame(path, item, len(frames)))
-        except (McapError, EOFError) as err:
-            if not frames and fh.tell() <= 8:
-                raise SessionReadError(f"{path}: not an MCAP session ({type(err).__name__})") from err
-            warnings.add(
-                "truncated",
-                f"{path}: session ends early after {len(frames)} frames "
-                f"({type(err).__name__}); using what was read",
-            )
+    time order), read by :func:`rig.daq.recover.read_records`: a file cut short is read up to its last
+    complete record, a chunk that fails its CRC is left out, each with a warning."""
+    from rig.daq.recover import read_records
+
+    records = read_records(path)
+    raw = {cid for cid, ch in records.channels.items() if ch.topic == TOPIC_RAW}
+    frames = [
+        _raw_frame(path, msg, count)
+        for count, msg in enumerate(m for m in records.messages if m.channel_id in raw)
+    ]
+    for line in records.damaged:
+        warnings.add("damaged", f"{path}: damaged {line}; its frames left out")
+    if not records.complete:
+        warnings.add(
+            "truncated",
+            f"{path}: session ends early after {len(frames)} frames ({records.stopped}); using what was read",
+        )
     frames.sort(key=lambda item: item[1].timestamp)
     yield from frames
 
 
-def _raw_frame(path: Path, item: tuple, count: int) -> tuple[str, can.Message]:
-    _schema, _channel, message = item
+def _raw_frame(path: Path, message: Any, count: int) -> tuple[str, can.Message]:
+    """One ``/can/raw`` record (an mcap ``Message``) as a frame."""
     try:
         raw = json.loads(message.data)
         data = base64.b64decode(raw["data"], validate=True)
