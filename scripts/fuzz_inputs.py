@@ -288,9 +288,12 @@ def _same(a: Session, b: Session) -> bool:
     )
 
 
-def check_mcap(good: Path, reference: Session, edits: list[ByteEdit], work: Path) -> str:
+def check_mcap(
+    good: Path, reference: Session, raw_frames: set[tuple], edits: list[ByteEdit], work: Path
+) -> str:
     """The edited session either reads the same data as ``good`` or is reported truncated or damaged (or
-    refused with one line); ``rig recover`` of it gives a one-line RigError or a complete file."""
+    refused with one line); its ``/can/raw`` frames (what ``rig replay`` sends) are frames of ``good``;
+    ``rig recover`` of it gives a one-line RigError or a complete file."""
     data = bytearray(good.read_bytes())
     for e in edits:
         if not data:
@@ -315,6 +318,16 @@ def check_mcap(good: Path, reference: Session, edits: list[ByteEdit], work: Path
             outcome = "same"
         else:
             raise FuzzFailure("read_session: different data without a word of truncation or damage")
+    try:
+        frames = [m for _w, m in iter_frames(path, Warnings())]
+    except RigError as err:
+        _one_line(err)
+    except Exception as exc:
+        raise FuzzFailure(f"iter_frames: traceback {type(exc).__name__}: {exc}") from exc
+    else:
+        foreign = [m for m in frames if _frame_key(m) not in raw_frames]
+        if foreign:
+            raise FuzzFailure(f"iter_frames: {len(foreign)} frames the session never held: {foreign[0]}")
     out = work / "recovered.mcap"
     try:
         recover(path, out)
@@ -338,12 +351,13 @@ def targets(work: Path) -> dict[str, tuple[st.SearchStrategy, Callable[[object],
     """Target name -> (strategy, check of one drawn input returning its outcome)."""
     good = good_session(work / "good.mcap")
     reference = read_session(good)
+    raw_frames = {_frame_key(m) for _w, m in iter_frames(good, Warnings())}
     candump, asc = _written(".log"), _written(".asc")
     return {
         "car_yaml": (CAR_EDITS, lambda edits: check_car_yaml(edits, work)),
         "candump": (LINE_EDITS, lambda edits: check_log(".log", candump, edits, work)),
         "asc": (LINE_EDITS, lambda edits: check_log(".asc", asc, edits, work)),
-        "mcap": (BYTE_EDITS, lambda edits: check_mcap(good, reference, edits, work)),
+        "mcap": (BYTE_EDITS, lambda edits: check_mcap(good, reference, raw_frames, edits, work)),
     }
 
 
