@@ -116,7 +116,10 @@ def read_records(path: str | Path) -> SessionRecords:
     :class:`~rig.errors.SessionReadError`."""
     path = Path(path)
     src = SessionRecords()
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise SessionReadError(f"{path}: cannot read session file: {err.strerror}") from err
     with io.BytesIO(data) as fh:
         reader = StreamReader(fh, emit_chunks=True, record_size_limit=max(len(data), 1))
         try:
