@@ -146,3 +146,13 @@ def test_replay_of_a_damaged_session_leaves_the_chunk_out(good: Path, tmp_path: 
     intact = {(f.timestamp, f.arbitration_id, bytes(f.data)) for f in load_frames(good)}
     assert 0 < len(frames) < len(intact)
     assert all((f.timestamp, f.arbitration_id, bytes(f.data)) in intact for f in frames)
+
+
+def test_allow_truncated_analyses_the_rest_with_a_warning(good: Path, tmp_path: Path) -> None:
+    chunk = _chunks(good)[3]
+    bad = _flip(good, tmp_path / "bad.mcap", chunk.chunk_start_offset + chunk.chunk_length // 2, 3)
+    r = subprocess.run([sys.executable, "-m", "rig", "modal", str(bad), "--allow-truncated", "--json"],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    warnings = [line for line in r.stderr.splitlines() if line.startswith("rig: warning: ")]
+    assert any(f"{bad}: damaged chunk 4 at byte {chunk.chunk_start_offset}" in w for w in warnings), r.stderr
