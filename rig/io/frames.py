@@ -180,7 +180,8 @@ def _asc(path: Path, warnings: Warnings) -> Iterator[tuple[str, can.Message]]:
     not digits without a word). A frame line (a time, then a channel number or ``CANFD``) that does not
     parse, whose time is not ``digits.digits`` (nan, 1e300), or that has fewer data bytes than its DLC
     says is skipped with its line number; event lines (``Statistic:``, ``Start of measurement``) are
-    not frames."""
+    not frames. It calls the ASCReader's private per-line methods, so ``pyproject.toml`` pins python-can
+    below 5 (tests/test_io_bad_lines.py holds the behaviour)."""
     with path.open("r", encoding="ascii", errors="replace", newline="") as fh:
         lines = _NumberedLines(fh.read().split("\n"))
     reader = can.ASCReader(io.StringIO(""))
