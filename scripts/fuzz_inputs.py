@@ -47,8 +47,11 @@ from rig.errors import RigError
 from rig.io.frames import Warnings, iter_frames
 
 ROOT = Path(__file__).resolve().parents[1]
-CAR = ROOT / "configs" / "cars" / "champcar_street.yaml"
-RIDE = ("mass", "geometry", "corners", "arb", "actuators", "sensors")
+CARS = (
+    ROOT / "configs" / "cars" / "champcar_street.yaml",
+    ROOT / "configs" / "cars" / "examples" / "fsae_hidden_heave_spring.yaml",  # with extra elements
+)
+RIDE = ("mass", "geometry", "corners", "arb", "actuators", "sensors", "elements", "truth")
 N_FRAMES = 120
 
 
@@ -69,13 +72,14 @@ def _one_line(err: RigError) -> str:
 def _leaves(obj: object, path: tuple = ()) -> list[tuple]:
     if isinstance(obj, dict):
         return [p for k, v in obj.items() for p in _leaves(v, (*path, k))]
+    if isinstance(obj, list):
+        return [p for i, v in enumerate(obj) for p in _leaves(v, (*path, i))]
     if isinstance(obj, int | float) and not isinstance(obj, bool):
         return [path]
     return []
 
 
-_BASE_CAR = yaml.safe_load(CAR.read_text())
-_CAR_PATHS = [p for p in _leaves(_BASE_CAR) if p[0] in RIDE]
+_BASE_CARS = [yaml.safe_load(car.read_text()) for car in CARS]
 _VALUES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([1e300, -1e300, 1e-300, -1e-300, 0.0, -1.0, 1e-9, 1e9, 1e12]),
@@ -84,13 +88,25 @@ _VALUES = st.one_of(
     st.none(),
     st.lists(st.floats(), max_size=2),
 )
-CAR_EDITS = st.lists(st.tuples(st.sampled_from(_CAR_PATHS), _VALUES), min_size=1, max_size=4)
+CAR_EDITS = st.sampled_from(range(len(CARS))).flatmap(
+    lambda i: st.tuples(
+        st.just(i),
+        st.lists(
+            st.tuples(st.sampled_from([p for p in _leaves(_BASE_CARS[i]) if p[0] in RIDE]), _VALUES),
+            min_size=1,
+            max_size=4,
+        ),
+    )
+)
+"""(index into :data:`CARS`, [(key path, new value)])."""
 
 
-def check_car_yaml(edits: list[tuple[tuple, object]], work: Path) -> str:
-    """``rig modes --json`` and ``rig frf --json`` of the car with ``edits``: exit 0 with JSON without
-    NaN whose frequencies are finite and positive, or exit 2 with one ``rig: error:`` line."""
-    car = copy.deepcopy(_BASE_CAR)
+def check_car_yaml(drawn: tuple[int, list[tuple[tuple, object]]], work: Path) -> str:
+    """``rig modes --json`` and ``rig frf --json`` of car ``drawn[0]`` with the edits ``drawn[1]``: exit 0
+    with JSON without NaN whose frequencies are finite and positive, or exit 2 with one ``rig: error:``
+    line."""
+    index, edits = drawn
+    car = copy.deepcopy(_BASE_CARS[index])
     for path, value in edits:
         node = car
         for k in path[:-1]:
