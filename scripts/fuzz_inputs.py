@@ -80,7 +80,17 @@ def _leaves(obj: object, path: tuple = ()) -> list[tuple]:
 
 
 _BASE_CARS = [yaml.safe_load(car.read_text()) for car in CARS]
+@dataclass(frozen=True)
+class Scale:
+    """An edit that multiplies the value at its key by ``10 ** decades`` (stays in type, explores the
+    magnitudes the bounds let through)."""
+
+    decades: float
+
+
 _VALUES = st.one_of(
+    st.builds(Scale, st.floats(min_value=-12, max_value=12)),
+    st.builds(Scale, st.floats(min_value=-2, max_value=2)),
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([1e300, -1e300, 1e-300, -1e-300, 0.0, -1.0, 1e-9, 1e9, 1e12]),
     st.integers(min_value=-(10**400), max_value=10**400),
@@ -111,7 +121,11 @@ def check_car_yaml(drawn: tuple[int, list[tuple[tuple, object]]], work: Path) ->
         node = car
         for k in path[:-1]:
             node = node[k]
-        node[path[-1]] = value
+        if isinstance(value, Scale):
+            with contextlib.suppress(TypeError, ValueError, OverflowError):  # an earlier edit's non-number
+                node[path[-1]] = float(node[path[-1]]) * 10**value.decades
+        else:
+            node[path[-1]] = value
     bad = work / "car.yaml"
     bad.write_text(yaml.safe_dump(car))
     outcome = ""
