@@ -8,7 +8,6 @@ receptance form, as fitted) with the fitted circles and their natural frequencie
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
 from rig.analysis.results import AnalysisSummary, OutputFiles
+from rig.core.results import dumps
 
 GROUPS = {
     "body": ("heave", "pitch", "roll"),
@@ -140,6 +140,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
         f"- read {ses.bytes_read} of {ses.file_bytes} bytes; {ses.frames} frames, "
         f"{ses.lost} lost (logger counted {_fmt(ses.logger_lost)}); "
         f"duration {ses.duration_s:.1f} s; truncated: {ses.truncated}",
+        *(f"- damaged (left out): {d}" for d in ses.damage),
         f"- FRF: {estimator}, Hann, nperseg {s.frf.nperseg}, overlap {s.frf.overlap}, "
         f"{s.frf.n_averages} averages, df {s.frf.df_hz:.4f} Hz, band {list(s.frf.band_hz)} Hz",
         *(f"- note: {n}" for n in s.notes),
@@ -226,7 +227,7 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> A
         exported = {"csv": "frf.csv", "uff58": "frf.uff"}
     summary = dataclasses.replace(a.summary, files=OutputFiles(**exported, plots=tuple(images)))
     (out / "report.md").write_text(markdown(a, images))
-    (out / "summary.json").write_text(json.dumps(summary.to_json(), indent=2))
+    (out / "summary.json").write_text(dumps(summary.to_json(), indent=2))
     return summary
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -37,6 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "rig.cli.io",
         "turn a car or lab log (CAN + DBC, CSV, MoTeC, LabVIEW, MDF) into a session file",
     ),
+    "recover": ("rig.cli.io", "rewrite a session file cut short or damaged into a complete MCAP"),
     "replay": ("rig.cli.io", "play a CAN log (candump, ASC, BLF, CSV, TRC, MCAP) onto a bus"),
     "sweep": ("rig.cli.study", "setup sweep: contour maps, Pareto front, best setups (seed 002)"),
     "optimise": ("rig.cli.study", "optimise a weighted objective or a two-metric front"),
@@ -57,6 +59,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "diff": ("rig.cli.tire", "differential tools"),
 }
 """Command -> (module, one-line help), in the order ``rig --help`` lists them."""
+
+
+def finite(text: str) -> float:
+    """argparse ``type`` of every float option: a finite number (nan, inf and 1e999 are refused with the
+    usage error, exit 2, before anything runs)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def command_of(argv: Sequence[str]) -> str | None:

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
+
+from rig.cli import finite
 
 if TYPE_CHECKING:
     from rig.analysis.pipeline import ProcessOptions
@@ -24,16 +25,16 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         "--car", dest="car_path", default=None, help="nominal car YAML (default: the session's car.yaml)"
     )
     p.add_argument("--nperseg", type=int, default=None, help="Welch block length in samples (default: ~8 s)")
-    p.add_argument("--overlap", type=float, default=0.75, help="block overlap fraction (default 0.75)")
+    p.add_argument("--overlap", type=finite, default=0.75, help="block overlap fraction (default 0.75)")
     p.add_argument(
         "--band",
-        type=float,
+        type=finite,
         nargs=2,
         default=(0.5, 20.0),
         metavar=("F_MIN", "F_MAX"),
         help="analysis band in Hz (default 0.5 20)",
     )
-    p.add_argument("--coherence-min", type=float, default=0.8, help="trust lines above this coherence")
+    p.add_argument("--coherence-min", type=finite, default=0.8, help="trust lines above this coherence")
     p.add_argument("--reference", default="auto", help="reference input role (default: most driven input)")
     p.add_argument(
         "--damping",
@@ -41,7 +42,11 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         default="viscous",
         help="circle-fit form: viscous (mobility) or hysteretic (receptance)",
     )
-    p.add_argument("--allow-truncated", action="store_true", help="analyse what a truncated file holds")
+    p.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="analyse what a truncated (cut short) or damaged (CRC mismatch) file holds",
+    )
 
 
 def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
@@ -66,13 +71,16 @@ def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
 
 
 def _warn_truncated(summary: AnalysisSummary) -> None:
+    """One warning line for a file cut short, one per damaged part (their data left out)."""
     ses = summary.session
     if ses.truncated:
         print(
-            f"rig: warning: {ses.path}: truncated ({ses.read_error or 'no footer'}); analysed "
+            f"rig: warning: {ses.path}: truncated, cut short ({ses.read_error or 'no footer'}); analysed "
             f"{ses.bytes_read} of {ses.file_bytes} bytes, {ses.duration_s:.1f} s",
             file=sys.stderr,
         )
+    for damage in ses.damage:
+        print(f"rig: warning: {ses.path}: damaged {damage}; its data left out", file=sys.stderr)
 
 
 def _read(args: argparse.Namespace) -> Any:
@@ -119,6 +127,7 @@ MODAL_JSON = (
 
 
 def cmd_modal(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     session = _read(args)
     from rig.analysis.pipeline import analyse_session
 
@@ -127,7 +136,7 @@ def cmd_modal(args: argparse.Namespace) -> int:
     _warn_truncated(summary)
     if args.json:
         full = summary.to_json()
-        print(json.dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
+        print(dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
         return 0
     print(
         f"{'mode':40s} {'theory fn Hz':>12s} {'measured fn Hz':>15s} {'model zeta':>10s} {'zeta':>12s}"
@@ -163,7 +172,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print JSON (table, identified poles and fits, notes)")
     p.add_argument(
         "--event-time",
-        type=float,
+        type=finite,
         action="append",
         default=[],
         metavar="T_S",

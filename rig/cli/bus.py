@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 
 from rig.can.busload import DEFAULT_BITRATE, DEFAULT_DATA_BITRATE, DEFAULT_LIMIT_PERCENT
 from rig.can.options import DEFAULT_HOST, DEFAULT_PORT, add_bus_arguments, add_dbc_arguments, remote_channel
+from rig.cli import finite
 from rig.errors import CodecError
 
 
@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dump", help="receive frames, decode them, print one JSON line each")
     add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
     p.add_argument("--count", type=int, default=0, help="stop after this many frames (0: until Ctrl-C)")
-    p.add_argument("--timeout", type=float, default=0.0, help="stop after this many idle seconds (0: never)")
+    p.add_argument("--timeout", type=finite, default=0.0, help="stop after this many idle seconds (0: never)")
     add_bus_arguments(p)
     p.set_defaults(func=_dump)
 
@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fd", action="store_true", help="a CAN FD bus (FD frames use the data bitrate)")
     p.add_argument("--data-bitrate", type=int, default=None,
                    help=f"CAN FD data-phase bitrate (default {DEFAULT_DATA_BITRATE} with --fd)")
-    p.add_argument("--limit", type=float, default=DEFAULT_LIMIT_PERCENT,
+    p.add_argument("--limit", type=finite, default=DEFAULT_LIMIT_PERCENT,
                    help="load budget in percent (default 60)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_busload)
@@ -106,6 +106,7 @@ def _send(args: argparse.Namespace) -> int:
 def _dump(args: argparse.Namespace) -> int:
     from rig.can.bus import open_bus
     from rig.can.codec import Codec, FrameStats, load_database
+    from rig.core.results import dumps
 
     codec = Codec(load_database(args.dbc, strict=args.strict))
     stats = FrameStats()
@@ -124,16 +125,17 @@ def _dump(args: argparse.Namespace) -> int:
                 seen += 1
                 line = {"t": frame.timestamp, "id": f"0x{frame.arbitration_id:X}", "name": result.name,
                         "status": str(result.status), "gap": result.gap, "values": result.values}
-                print(json.dumps(line), flush=True)
+                print(dumps(line), flush=True)
         except KeyboardInterrupt:
             pass
-    print(json.dumps({"stats": stats.to_json()}), file=sys.stderr)
+    print(dumps({"stats": stats.to_json()}), file=sys.stderr)
     return 0
 
 
 def _busload(args: argparse.Namespace) -> int:
     from rig.can.busload import bus_load
     from rig.can.codec import load_database
+    from rig.core.results import dumps
 
     db = load_database(args.dbc, strict=args.strict)
     result = bus_load(db.messages, bitrate=args.bitrate, fd=args.fd, data_bitrate=args.data_bitrate,
@@ -141,7 +143,7 @@ def _busload(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_json()
         out["dbc"] = list(args.dbc)
-        print(json.dumps(out, indent=2))
+        print(dumps(out, indent=2))
     else:
         print(f"{'message':<20} {'id':>5} {'bytes':>5} {'cycle ms':>8} {'us/frame':>8} {'load %':>7}")
         for m in result.messages:

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
 import sys
 from typing import TYPE_CHECKING
+
+from rig.cli import finite
 
 IMPORT_FORMATS = "candump, motec, python-can, csv, lvm, tdms, mdf"
 """The built-in import formats (rig.io.formats.FORMATS), spelt out so ``rig import --help`` loads none of
@@ -39,6 +40,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from rig.can.bus import close_bus, open_bus
     from rig.cli.procs import ProgressBar, set_scheduling
     from rig.core.procs import StopFlag
+    from rig.core.results import dumps
     from rig.io.frames import Warnings
     from rig.io.replay import load_frames, parse_ids, replay, write_log
 
@@ -49,7 +51,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     _warn(warnings.summary())
     if args.write:
         n = write_log(frames, args.write)
-        print(json.dumps({"output": args.write, "frames": n}), flush=True)
+        print(dumps({"output": args.write, "frames": n}), flush=True)
         print(f"rig replay: wrote {n} frames to {args.write}", file=sys.stderr)
         return 0
     bar = ProgressBar(sys.stderr)
@@ -69,7 +71,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     bar.close()
-    print(json.dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
+    print(dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
     print(
         f"rig replay: {stats.frames_sent} frames in {stats.duration_s:.3f} s "
         f"(recorded {stats.recorded_s:.3f} s, {stats.loops} loop(s), {stats.stopped}); "
@@ -80,6 +82,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_import(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     from rig.io.session import import_log
 
     result = import_log(
@@ -94,13 +97,23 @@ def cmd_import(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     _warn(result.warnings)
-    print(json.dumps(result.to_json()) if args.json else result.summary(), flush=True)
+    print(dumps(result.to_json()) if args.json else result.summary(), flush=True)
     print(
         f"rig import: {args.log} ({result.format}) -> {result.output}: {len(result.roles)} roles, "
         f"{result.n_samples} samples at {result.rate_hz:g} Hz from t = {result.t0_s:g} s "
         f"({', '.join(result.methods)}); {len(result.warnings)} warning(s)",
         file=sys.stderr,
     )
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
+    from rig.daq.recover import recover
+
+    result = recover(args.session, args.output)
+    _warn([f"{args.session}: damaged {line}; left out" for line in result.damaged])
+    print(dumps(result) if args.json else result.summary(), flush=True)
     return 0
 
 
@@ -113,7 +126,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_dbc_arguments(p, help="DBC file(s), for message names in --filter")
     p.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed factor (default 1: recorded pace)"
+        "--speed", type=finite, default=1.0, help="playback speed factor (default 1: recorded pace)"
     )
     p.add_argument("--loop", action="store_true", help="start again after the last frame until interrupted")
     p.add_argument(
@@ -123,9 +136,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="only these frames: comma-separated ids (0x123, 291) or DBC message names",
     )
     p.add_argument(
-        "--start", type=float, default=None, metavar="S", help="skip frames before S s (from the first)"
+        "--start", type=finite, default=None, metavar="S", help="skip frames before S s (from the first)"
     )
-    p.add_argument("--stop", type=float, default=None, metavar="S", help="stop at S s (from the first frame)")
+    p.add_argument(
+        "--stop", type=finite, default=None, metavar="S", help="stop at S s (from the first frame)"
+    )
     p.add_argument(
         "--write",
         default=None,
@@ -155,7 +170,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"import format (default: by suffix and content): {IMPORT_FORMATS}",
     )
     p.add_argument("--car", default=None, help="nominal car YAML to attach (overrides the MAP's 'car')")
-    p.add_argument("--rate-hz", type=float, default=None, help="session rate (overrides the MAP's rate_hz)")
+    p.add_argument("--rate-hz", type=finite, default=None, help="session rate (overrides the MAP's rate_hz)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.add_argument("--quiet", action="store_true", help="no progress bars (shown for large logs)")
     p.set_defaults(func=cmd_import)
+
+    p = subparsers.add_parser(
+        "recover", help="rewrite a session file cut short or damaged into a complete MCAP"
+    )
+    p.add_argument("session", help="the session file (MCAP) to recover; it is not changed")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="complete session file to write")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_recover)

@@ -6,9 +6,9 @@ Exit codes: 0 converged, 1 stopped without converging (reason printed and in the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
+from rig.cli import finite
 from rig.errors import RigError
 
 
@@ -21,6 +21,7 @@ def _pair(text: str, flag: str) -> tuple[float, float]:
 
 
 def _cmd_iterate(args: argparse.Namespace) -> int:
+    from rig.core.results import dumps
     from rig.iterate import IterateOptions, run_iterate
 
     extra = {}
@@ -54,7 +55,7 @@ def _cmd_iterate(args: argparse.Namespace) -> int:
         log=lambda line: print(f"rig iterate: {line}", file=sys.stderr, flush=True),
     )
     if args.json:
-        print(json.dumps(result.to_json(), indent=1))
+        print(dumps(result.to_json(), indent=1))
     else:
         print((result.outdir / "convergence.md").read_text(), end="")
         for key in ("drive", "plan", "summary"):
@@ -81,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--max-iter", type=int, default=8, help="most iterations (default 8)")
     p.add_argument(
-        "--tol", type=float, default=None, help="time: RMS error fraction (0.05); psd: dB per band (1.0)"
+        "--tol", type=finite, default=None, help="time: RMS error fraction (0.05); psd: dB per band (1.0)"
     )
     p.add_argument("--rig", default=None, help="rig file (actuators, limits, sensor imperfections)")
     p.add_argument("-o", "--output", required=True, help="output directory")
@@ -90,11 +91,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--window", default=None, metavar="START:END", help="target window in seconds (default: active part)"
     )
     p.add_argument("--band", default=None, metavar="LO:HI", help="iteration band in Hz (default 0.8:30)")
-    p.add_argument("--gain", type=float, default=None, help="update gain (default 1)")
-    p.add_argument("--reg", type=float, default=None, help="Tikhonov factor, time mode (default 0.01)")
+    p.add_argument("--gain", type=finite, default=None, help="update gain (default 1)")
+    p.add_argument("--reg", type=finite, default=None, help="Tikhonov factor, time mode (default 0.01)")
     p.add_argument(
         "--command-buffer",
-        type=float,
+        type=finite,
         default=None,
         metavar="S",
         help="command jitter buffer (s) for the drives when the rig file has none (default 0.25)",

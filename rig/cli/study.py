@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rig.cli import finite
+from rig.core.results import dumps
 from rig.errors import ConfigError
 from rig.model import load_car
 from rig.study import metrics as mx
@@ -55,15 +56,15 @@ def _common(p: argparse.ArgumentParser, *, bounds: bool) -> None:
     p.add_argument(
         "--units", choices=UNIT_SYSTEMS, default="si", help="parameter units (imperial: lb/in/s ...)"
     )
-    p.add_argument("--fmin", type=float, default=0.5, help="band low end, Hz (default 0.5)")
-    p.add_argument("--fmax", type=float, default=20.0, help="band high end, Hz (default 20)")
+    p.add_argument("--fmin", type=finite, default=0.5, help="band low end, Hz (default 0.5)")
+    p.add_argument("--fmax", type=finite, default=20.0, help="band high end, Hz (default 20)")
     p.add_argument("--n-freq", type=int, default=500, help="log-spaced frequencies (default 500)")
-    p.add_argument("--v-peak", type=float, default=0.1, help="swept-sine peak wheelpan velocity, m/s (0.1)")
+    p.add_argument("--v-peak", type=finite, default=0.1, help="swept-sine peak wheelpan velocity, m/s (0.1)")
     p.add_argument(
         "--method", choices=("auto", "frf", "time"), default="auto", help="auto: time domain if non-linear"
     )
-    p.add_argument("--duration-s", type=float, default=2.0, help="time-domain record length, s (default 2)")
-    p.add_argument("--dt-s", type=float, default=1e-3, help="time-domain step, s (default 0.001)")
+    p.add_argument("--duration-s", type=finite, default=2.0, help="time-domain record length, s (default 2)")
+    p.add_argument("--dt-s", type=finite, default=1e-3, help="time-domain step, s (default 0.001)")
     p.add_argument("--seed", type=int, default=0, help="ISO road realisation seed (time domain)")
     p.add_argument("--weights", default=None, help="objective weights, e.g. peak_pitch=1,peak_heave=0.5")
     p.add_argument("-o", "--outdir", default=None, help="output directory")
@@ -181,7 +182,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if outdir is not None:
             report.write_summary(summ, outdir)
     if args.json:
-        print(json.dumps(summ.to_json()))
+        print(dumps(summ.to_json()))
         return 0
     _print_summary(summ)
     return 0
@@ -278,9 +279,9 @@ def cmd_optimise(args: argparse.Namespace) -> int:
         od = Path(args.outdir)
         od.mkdir(parents=True, exist_ok=True)
         write_car(car, [p.path for p in params], res.best.values, od / "best_car.yaml", note=res.best.change)
-        (od / OPTIMUM_FILE).write_text(json.dumps(out.to_json(), indent=1))
+        (od / OPTIMUM_FILE).write_text(dumps(out.to_json(), indent=1))
     if args.json:
-        print(json.dumps(out.to_json()))
+        print(dumps(out.to_json()))
         return 0
     print(f"{out.car}: {out.n_evaluations} evaluations, input {out.input}, method {out.method}")
     print("start: " + _values(out.start.params))
