@@ -4,6 +4,7 @@ Offsets come from mcap's own SeekingReader summary, not from the reader under te
 
 from __future__ import annotations
 
+import json
 import struct
 import subprocess
 import sys
@@ -52,7 +53,7 @@ def test_a_flipped_bit_in_a_chunk_is_named_with_the_messages_lost(good: Path, tm
     with pytest.raises(SessionReadError, match=r"damaged: chunk 4 at byte \d+ \(.*\d+ messages lost\)"):
         read_session(bad)
     ok = read_session(good)
-    partial = read_session(bad, allow_truncated=True)
+    partial = read_session(bad, allow_damaged=True)
     assert len(partial.damage) == 1 and partial.damage[0].where == "chunk 4"
     # each index record: 15 bytes of header and channel, then 16 bytes per message
     held = (chunk.message_index_length - 15 * len(chunk.message_index_offsets)) // 16
@@ -75,7 +76,7 @@ def test_a_flipped_message_index_still_reads_the_same_data(good: Path, tmp_path:
     chunk = _chunks(good)[2]
     index_start = chunk.chunk_start_offset + chunk.chunk_length
     bad = _flip(good, tmp_path / "index.mcap", index_start + 9 + 6 + 8 + 3)  # an offset entry
-    partial = read_session(bad, allow_truncated=True)
+    partial = read_session(bad, allow_damaged=True)
     ok = read_session(good)
     assert [d.where for d in partial.damage] == ["data section"]
     assert partial.messages == ok.messages
@@ -92,7 +93,7 @@ def test_recover_leaves_a_damaged_chunk_out_and_names_it(good: Path, tmp_path: P
     assert r.returncode == 0, r.stderr
     assert r.stderr.startswith(f"rig: warning: {bad}: damaged chunk 4: ") and r.stderr.count("\n") == 1
     assert "1 damaged chunks left out" in r.stdout
-    partial = read_session(bad, allow_truncated=True)
+    partial = read_session(bad, allow_damaged=True)
     whole = read_session(fixed)  # complete: no damage, no truncation, the same data as what was readable
     assert not whole.damage and not whole.truncated
     assert whole.messages == partial.messages
@@ -113,6 +114,20 @@ def test_recover_refuses_with_one_line(good: Path, tmp_path: Path, case: str) ->
     r = subprocess.run([sys.executable, "-m", "rig", "recover", str(src), "-o", str(out)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.startswith("rig: error: ") and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_rig_modal_analyses_a_file_cut_short_and_says_so(good: Path, tmp_path: Path) -> None:
+    """A file cut in its fifth chunk (a killed logger's): ``rig modal`` reads it by default, says it was
+    cut short, and gives the table from what was read."""
+    chunk = _chunks(good)[4]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length // 2])
+    r = subprocess.run([sys.executable, "-m", "rig", "modal", str(cut), "--json"],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    (warning,) = [line for line in r.stderr.splitlines() if line.startswith("rig: warning: ")]
+    assert warning.startswith(f"rig: warning: {cut}: truncated, cut short")
+    assert json.loads(r.stdout)["modal_table"]
 
 
 @pytest.mark.parametrize("into_index", [0, 20])
@@ -148,10 +163,10 @@ def test_replay_of_a_damaged_session_leaves_the_chunk_out(good: Path, tmp_path: 
     assert all((f.timestamp, f.arbitration_id, bytes(f.data)) in intact for f in frames)
 
 
-def test_allow_truncated_analyses_the_rest_with_a_warning(good: Path, tmp_path: Path) -> None:
+def test_allow_damaged_analyses_the_rest_with_a_warning(good: Path, tmp_path: Path) -> None:
     chunk = _chunks(good)[3]
     bad = _flip(good, tmp_path / "bad.mcap", chunk.chunk_start_offset + chunk.chunk_length // 2, 3)
-    r = subprocess.run([sys.executable, "-m", "rig", "modal", str(bad), "--allow-truncated", "--json"],
+    r = subprocess.run([sys.executable, "-m", "rig", "modal", str(bad), "--allow-damaged", "--json"],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     warnings = [line for line in r.stderr.splitlines() if line.startswith("rig: warning: ")]

@@ -132,12 +132,12 @@ def test_cli_exit_2_with_one_line_for_bad_files(
         assert len(lines) == 1 and lines[0].startswith("rig: error: ") and pattern in lines[0]
     cut = _cut(session_file, tmp_path / "cut.mcap", 0.5)
     r = run_cli("process", str(cut), "-o", str(tmp_path / "out"))
-    assert r.returncode == 2, r.stderr
+    # a crashed logger's file is read and said to be cut short (this one's car.yaml is a stub: the
+    # analysis then stops on it, one line); tests/test_analysis_damage.py analyses a whole one
     assert "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rig: error: ") and "truncated" in lines[0]
-    assert "frames" in r.stderr and "--allow-truncated" in r.stderr
-    assert not (tmp_path / "out" / "summary.json").exists()
+    assert lines[0].startswith(f"rig: warning: {cut}: truncated, cut short") and "bytes" in lines[0]
+    assert r.returncode == 2 and len(lines) == 2 and "car.yaml" in lines[1]
 
 
 def test_reads_a_file_written_by_the_logger(tmp_path: Path) -> None:

@@ -96,14 +96,17 @@ def test_at_most_one_second_before_the_kill_is_missing(killed: tuple[Path, list[
 
 def test_reader_says_cut_short(killed: tuple[Path, list[float], float]) -> None:
     path = killed[0]
-    with pytest.raises(SessionReadError, match=r"truncated \(cut short.*--allow-truncated.*rig recover"):
+    with pytest.raises(SessionReadError, match=r"truncated \(cut short.*rig process. analyses.*rig recover"):
         read_session(path)
     r = subprocess.run(
         [sys.executable, "-m", "rig", "process", str(path), "-o", str(path.parent / "out")],
         capture_output=True, text=True, timeout=120,
     )
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert r.stderr.count("\n") == 1 and "cut short" in r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    # read, said to be cut short; the logger recorded sensors only, so the analysis stops on no inputs
+    assert lines[0].startswith(f"rig: warning: {path}: truncated, cut short"), r.stderr
+    assert r.returncode == 2 and len(lines) == 2 and "no input channels" in lines[1]
 
 
 def test_recover_writes_a_complete_mcap(killed: tuple[Path, list[float], float]) -> None:

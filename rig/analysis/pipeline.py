@@ -67,13 +67,16 @@ MODAL_FRFS = ("heave", "pitch", "roll", *(f"unsprung_{c}" for c in CORNERS))
 class ProcessOptions:
     """Options of the session analysis (keyword-only). ``reference``: input role or ``auto``;
     ``car_path``: nominal car file overriding the session's ``car.yaml`` attachment; ``event_times_s``:
-    the drops or blows of a log without inputs, when the user knows them (else they are detected)."""
+    the drops or blows of a log without inputs, when the user knows them (else they are detected);
+    ``allow_truncated`` / ``allow_damaged``: read a file cut short / with chunks failing their CRC
+    (:func:`rig.analysis.reader.read_session`)."""
 
     frf: FrfOptions = field(default_factory=FrfOptions)
     damping_form: str = "viscous"
     reference: str = "auto"
     car_path: str | None = None
-    allow_truncated: bool = False
+    allow_truncated: bool = True
+    allow_damaged: bool = False
     plots: bool = True
     exports: bool = True
     event_times_s: tuple[float, ...] = ()

@@ -216,14 +216,19 @@ def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, st
 
 
 def read_session(
-    path: str | Path, *, allow_truncated: bool = False, roles: Mapping[tuple[str, str], str] | None = None
+    path: str | Path,
+    *,
+    allow_truncated: bool = False,
+    allow_damaged: bool = False,
+    roles: Mapping[tuple[str, str], str] | None = None,
 ) -> Session:
     """Read a session file in one pass.
 
     Raises :class:`SessionReadError` (one line, with what could be read) for a missing, empty or
-    non-MCAP file, a file with no decoded sensor data, and a truncated or damaged file (a chunk or the
-    data section failing its CRC, :class:`Damage`) unless ``allow_truncated`` (then
-    ``Session.truncated`` / ``Session.damage`` say so and the data read is returned).
+    non-MCAP file, a file with no decoded sensor data, a truncated file (cut short: no summary or footer)
+    unless ``allow_truncated`` and a damaged one (a chunk or the data section failing its CRC,
+    :class:`Damage`) unless ``allow_damaged``; then ``Session.truncated`` / ``Session.damage`` say so and
+    the data read is returned.
     The partial :class:`Session` is attached to the error as ``err.session`` when there is one.
     """
     path = Path(path)
@@ -282,18 +287,18 @@ def read_session(
         )
         err.session = session  # type: ignore[attr-defined]
         raise err
-    if scan.damage and not allow_truncated:
+    if scan.damage and not allow_damaged:
         err = SessionReadError(
             f"{path}: damaged: {'; '.join(d.describe() for d in scan.damage)}; {session.describe()}; "
-            f"use --allow-truncated to analyse the rest"
+            f"use --allow-damaged to analyse the rest"
         )
         err.session = session  # type: ignore[attr-defined]
         raise err
     if not complete and not allow_truncated:
         err = SessionReadError(
             f"{path}: truncated (cut short: no MCAP summary or footer; {error or 'ended early'}; data up "
-            f"to the last complete chunk); {session.describe()}; use --allow-truncated to analyse what "
-            f"was read, or `rig recover` to rewrite it whole"
+            f"to the last complete chunk); {session.describe()}; `rig process` analyses what was read "
+            f"(with a warning), `rig recover` rewrites it whole"
         )
         err.session = session  # type: ignore[attr-defined]
         raise err

@@ -237,5 +237,5 @@ def process_session(
     """Read a session, analyse it and write every output into ``outdir``; returns the summary
     (rig.analysis.results.AnalysisSummary, with the files written)."""
     opts = options or ProcessOptions()
-    session = read_session(path, allow_truncated=opts.allow_truncated)
+    session = read_session(path, allow_truncated=opts.allow_truncated, allow_damaged=opts.allow_damaged)
     return write_outputs(analyse_session(session, opts), outdir, opts)

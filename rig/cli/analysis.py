@@ -16,7 +16,7 @@ from rig.cli import finite
 
 if TYPE_CHECKING:
     from rig.analysis.pipeline import ProcessOptions
-    from rig.analysis.results import AnalysisSummary, ModalRow
+    from rig.analysis.results import ModalRow
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -43,9 +43,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         help="circle-fit form: viscous (mobility) or hysteretic (receptance)",
     )
     p.add_argument(
-        "--allow-truncated",
+        "--allow-damaged",
         action="store_true",
-        help="analyse what a truncated (cut short) or damaged (CRC mismatch) file holds",
+        help="analyse the intact part of a damaged file (chunks failing their CRC are left out); a file "
+        "cut short (a crashed logger's) is always analysed, with a warning",
     )
 
 
@@ -65,29 +66,28 @@ def _options(args: argparse.Namespace, **extra: Any) -> ProcessOptions:
         damping_form=args.damping,
         reference=args.reference,
         car_path=args.car_path,
-        allow_truncated=args.allow_truncated,
+        allow_damaged=args.allow_damaged,
         **extra,
     )
 
 
-def _warn_truncated(summary: AnalysisSummary) -> None:
-    """One warning line for a file cut short, one per damaged part (their data left out)."""
-    ses = summary.session
-    if ses.truncated:
-        print(
-            f"rig: warning: {ses.path}: truncated, cut short ({ses.read_error or 'no footer'}); analysed "
-            f"{ses.bytes_read} of {ses.file_bytes} bytes, {ses.duration_s:.1f} s",
-            file=sys.stderr,
-        )
-    for damage in ses.damage:
-        print(f"rig: warning: {ses.path}: damaged {damage}; its data left out", file=sys.stderr)
-
-
 def _read(args: argparse.Namespace) -> Any:
-    """Read the session first (light imports), so a bad file fails fast with its one-line error."""
+    """Read the session first (light imports), so a bad file fails fast with its one-line error; a file
+    cut short is read (one warning line), a damaged one only with ``--allow-damaged`` (one warning line
+    per damaged part, its data left out)."""
     from rig.analysis.reader import read_session
 
-    return read_session(args.session, allow_truncated=args.allow_truncated)
+    session = read_session(args.session, allow_truncated=True, allow_damaged=args.allow_damaged)
+    if session.truncated:
+        print(
+            f"rig: warning: {session.path}: truncated, cut short ({session.read_error or 'no footer'}); "
+            f"analysing what was read: {session.describe()}",
+            file=sys.stderr,
+        )
+    for damage in session.damage:
+        print(f"rig: warning: {session.path}: damaged {damage.describe()}; its data left out",
+              file=sys.stderr)
+    return session
 
 
 def cmd_process(args: argparse.Namespace) -> int:
@@ -100,7 +100,6 @@ def cmd_process(args: argparse.Namespace) -> int:
     if not analysis.specs:
         opts = dataclasses.replace(opts, exports=False)
     summary = write_outputs(analysis, args.outdir, opts)
-    _warn_truncated(summary)
     n_plots = len(summary.files.plots) if summary.files else 0
     exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
     print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
@@ -133,7 +132,6 @@ def cmd_modal(args: argparse.Namespace) -> int:
 
     opts = _options(args, plots=False, exports=False, event_times_s=tuple(args.event_time))
     summary = analyse_session(session, opts).summary
-    _warn_truncated(summary)
     if args.json:
         full = summary.to_json()
         print(dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
