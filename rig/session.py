@@ -47,6 +47,7 @@ from rig.controller.plans import prepare_plan
 from rig.controller.streamer import StreamResult
 from rig.core.procs import die_with_parent, stop_process
 from rig.core.protocol import new_session_key
+from rig.core.results import dumps
 from rig.core.rigspec import RigSpec, load_rig_file
 from rig.errors import BusError, RigError
 from rig.model import load_car
@@ -267,6 +268,7 @@ def run_session(
             children["bridge"].wait_ready(ready_timeout_s, lambda: port_accepts(port))
             bus_args = ["-i", "remote", "-c", remote_channel(port), "--bus-token-file", str(token_file)]
             log(f"bridge on {remote_channel(port)} (its token: --bus-token-file {token_file})")
+            log(f"e-stop: rig estop {' '.join(bus_args)}")
         else:
             bus_args = list(options.bus_args)
         car_args = [
@@ -390,7 +392,7 @@ def run_session(
         samples=int(traj.t_s.size),
         analysis=analysis,
     )
-    (outdir / SUMMARY_FILE).write_text(json.dumps(summary.to_json(), indent=1))
+    (outdir / SUMMARY_FILE).write_text(dumps(summary.to_json(), indent=1))
     return SessionResult(exit_code=1 if problems else 0, summary=summary)
 
 

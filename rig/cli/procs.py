@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rig.can.options import add_bus_arguments, add_dbc_arguments
+from rig.cli import finite
 from rig.core.procs import StopFlag, one_thread_each
 from rig.errors import BusError
 
@@ -50,7 +50,9 @@ def _open_bus(args: argparse.Namespace) -> Any:
 
 
 def _print_json(obj: Any) -> None:
-    print(json.dumps(obj, default=float), flush=True)
+    from rig.core.results import dumps
+
+    print(dumps(obj), flush=True)
 
 
 def session_key(text: str) -> int:
@@ -132,7 +134,9 @@ def _cmd_car(args: argparse.Namespace) -> int:
             output_names=np.array(daemon.physics.model.output_names),
         )
     if args.summary:
-        Path(args.summary).write_text(json.dumps(summary.to_json(), indent=1, default=float))
+        from rig.core.results import dumps
+
+        Path(args.summary).write_text(dumps(summary.to_json(), indent=1))
     _print_json(summary.to_json())
     p = summary.pacing
     print(
@@ -473,7 +477,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("car", help="run the real-time car daemon (ride model on the rig's actuators)")
     p.add_argument("car", help="car YAML (configs/cars/...)")
     p.add_argument("--rig", default=None, help="rig file: actuators, safety timing, sensor imperfections")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--rate-hz", type=finite, default=1000.0, help="physics rate (default 1000)")
     p.add_argument("--kind", default="full7", help="model kind (default full7)")
     p.add_argument(
         "--sched",
@@ -481,7 +485,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help="scheduling: auto tries SCHED_FIFO, then nice -5, then leaves it (default auto)",
     )
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--duration", type=finite, default=None, help="stop after this many seconds")
     p.add_argument("--summary", default=None, help="also write the exit summary JSON here")
     p.add_argument("--dump", default=None, help="write every step's model inputs and outputs (.npz) at exit")
     p.add_argument(
@@ -498,7 +502,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("plan", help="test plan YAML (configs/tests/...)")
     p.add_argument("--car", default=None, help="car YAML (geometry for road delays and aero moments)")
     p.add_argument("--rig", default=None, help="rig file (actuator limits)")
-    p.add_argument("--rate-hz", type=float, default=None, help="command rate (default: the DBC cycle)")
+    p.add_argument("--rate-hz", type=finite, default=None, help="command rate (default: the DBC cycle)")
     p.add_argument("--check", action="store_true", help="validate and limit-check only; print peaks")
     p.add_argument(
         "--sched",
@@ -513,7 +517,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NODES",
         help="start only after heartbeats from these nodes, e.g. car,logger",
     )
-    p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for --wait-for")
+    p.add_argument("--wait-timeout", type=finite, default=60.0, help="seconds to wait for --wait-for")
     p.add_argument(
         "--session-key", type=session_key, default=None, help="the key to command under (default: random)"
     )
@@ -525,10 +529,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="session file (.mcap)")
     p.add_argument("--car", default=None, help="car YAML to attach (nominal part only)")
     p.add_argument("--plan", default=None, help="test plan YAML to attach")
-    p.add_argument("--physics-dt-s", type=float, default=1e-3, help="the car's physics step (metadata)")
+    p.add_argument("--physics-dt-s", type=finite, default=1e-3, help="the car's physics step (metadata)")
     p.add_argument("--source", default="rig logger", help="metadata 'source'")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--flush-interval-s", type=float, default=0.5, help="close a chunk at least this often")
+    p.add_argument("--duration", type=finite, default=None, help="stop after this many seconds")
+    p.add_argument("--flush-interval-s", type=finite, default=0.5, help="close a chunk at least this often")
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_logger)
@@ -540,7 +544,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--car", required=True, help="car YAML")
     p.add_argument("-o", "--output", required=True, help="output directory")
     p.add_argument("--rig", default=None, help="rig file")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--rate-hz", type=finite, default=1000.0, help="physics rate (default 1000)")
     p.add_argument("--dump", action="store_true", help="car writes its model inputs/outputs (car_steps.npz)")
     p.add_argument("--no-analysis", action="store_true", help="skip the FRF processing")
     p.add_argument("--json", action="store_true", help="print the whole session summary as one JSON object")
@@ -559,9 +563,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_session)
 
     p = subparsers.add_parser("monitor", help="live view of the bus: frames/s, latest values, faults")
-    p.add_argument("--duration", type=float, default=None, help="collect this long, print once, exit")
+    p.add_argument("--duration", type=finite, default=None, help="collect this long, print once, exit")
     p.add_argument("--once", action="store_true", help="collect 1 s (or --duration), print once, exit")
-    p.add_argument("--interval", type=float, default=1.0, help="refresh period (s) when running live")
+    p.add_argument("--interval", type=finite, default=1.0, help="refresh period (s) when running live")
     p.add_argument("--json", action="store_true", help="print one JSON object at exit")
     _dbc_args(p)
     add_bus_arguments(p)
