@@ -472,16 +472,27 @@ def _read_car_summary(path: Path) -> DaemonSummary | None:
 
 
 def _logger_stats(mcap_path: Path) -> FrameTotals | Failure | None:
-    """The logger's frame totals from the session file's statistics record (rig.daq.logger.read_stats)."""
+    """The logger's frame totals from the session file's statistics record (rig.daq.logger.read_stats);
+    a file without one (the logger was killed before it closed the file) is read for what it holds and
+    reported as a :class:`Failure` saying so, never as zero frames."""
+    from rig.analysis.reader import read_session
     from rig.daq.logger import read_stats
 
     if not mcap_path.exists():
         return None
     try:
         stats = read_stats(mcap_path)
-    except Exception as err:  # a truncated file: report, do not fail the session summary
+    except Exception:  # a truncated file: no statistics record to find; counted from its frames below
+        stats = None
+    if stats:
+        return FrameTotals.from_json(stats["totals"])
+    try:
+        session = read_session(mcap_path, allow_truncated=True, allow_damaged=True)
+    except RigError as err:
         return Failure(f"{type(err).__name__}: {err}")
-    return FrameTotals.from_json(stats["totals"]) if stats else None
+    return Failure(
+        f"SessionReadError: {mcap_path}: cut short (the logger did not close it): {session.describe()}"
+    )
 
 
 def _analyse(mcap_path: Path, outdir: Path, log: Callable[[str], None]) -> AnalysisSummary | Failure:

@@ -101,7 +101,8 @@ def test_session_report_says_when_the_analysis_failed_or_the_car_wrote_nothing()
         Path("out"),
     )
     lines = text.splitlines()
-    assert lines[1].startswith("frames 0, lost 0, corrupt 0; car step lateness p50 0.00 ms")
+    assert lines[1].startswith("frames ?; car step lateness p50 0.00 ms")  # never "frames 0" for a cut file
+    assert lines[2] == "logger statistics unavailable: EOFError: cut"
     assert lines[-2] == "analysis failed: ValueError: no data"
     assert not any(line.startswith("heave") for line in lines)
 

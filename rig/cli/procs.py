@@ -340,15 +340,18 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
     from rig.can.codec import FrameTotals
     from rig.session import Failure
 
-    logger = summary.logger if isinstance(summary.logger, FrameTotals) else FrameTotals(0, 0, 0, 0)
+    logger = summary.logger if isinstance(summary.logger, FrameTotals) else None
+    frames = f"frames {logger.frames}, lost {logger.lost}, corrupt {logger.corrupt}" if logger else "frames ?"
     pacing = summary.car_summary.pacing if summary.car_summary else None
     lines = [
         f"session {summary.plan} on {summary.car}: {summary.duration_s:.1f} s of plan "
         f"in {summary.wall_s:.1f} s wall",
-        f"frames {logger.frames}, lost {logger.lost}, corrupt {logger.corrupt}; "
+        f"{frames}; "
         f"car step lateness p50 {(pacing.p50_s if pacing else 0) * 1e3:.2f} ms, "
         f"p99 {(pacing.p99_s if pacing else 0) * 1e3:.2f} ms, overruns {pacing.overruns if pacing else 0}",
     ]
+    if isinstance(summary.logger, Failure):
+        lines.append(f"logger statistics unavailable: {summary.logger.error}")
     if summary.car_summary is not None:
         lines.append(command_path_report(summary.car_summary))
     frfs = summary.frfs
