@@ -1,6 +1,7 @@
 """Test-run settings: under pytest-xdist each worker (and every process it starts) keeps one BLAS thread,
 so two workers on two cores do not oversubscribe them (rig.core.procs.one_thread_each, field notes).
-``load_script``: a module of scripts/ (the sample-data generators) loaded by file name."""
+``load_script``: a module of scripts/ (the sample-data generators) loaded by file name; ``bridge``: a
+private loopback bridge process for one test."""
 
 import importlib.util
 import os
@@ -25,6 +26,19 @@ def _load_script(name: str) -> ModuleType:
 def load_script():
     """``load_script("make_sample_logs")``: that script as a module."""
     return _load_script
+
+
+@pytest.fixture
+def bridge():
+    """A real ``rig bus serve`` process on a free 127.0.0.1 port, no token; its ``ws://`` channel."""
+    from rig.can.bus import free_port, start_bridge
+    from rig.can.options import remote_channel
+    from rig.core.procs import stop_process
+
+    port = free_port()
+    proc = start_bridge(port)
+    yield remote_channel(port)
+    stop_process(proc)
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -16,11 +16,9 @@ import numpy as np
 import pytest
 
 from rig.can import Codec, load_database
-from rig.can.bus import free_port, start_bridge
 from rig.can.checksum import frame_checksum
 from rig.can.codec import Status
 from rig.can.control import CONTROL_ID, control_payload
-from rig.can.options import remote_channel
 from rig.car.actuators import ServoBank
 from rig.car.daemon import CarDaemon, DaemonSummary
 from rig.cli.procs import command_path_report
@@ -372,14 +370,6 @@ def test_keyed_frames_decode_under_the_own_or_an_announced_key_only():
     data[0] = frame_checksum(frame.arbitration_id, data, 0)  # the unkeyed CRC of the same frame
     plain = can.Message(arbitration_id=frame.arbitration_id, is_extended_id=False, data=bytes(data))
     assert rx.decode(plain).status is Status.BAD_CHECKSUM
-
-
-@pytest.fixture
-def bridge():
-    port = free_port()
-    proc = start_bridge(port)
-    yield remote_channel(port)
-    stop_process(proc)
 
 
 def _rig(*args: str) -> subprocess.Popen:

@@ -15,12 +15,11 @@ import can
 import can.cli
 import pytest
 
-from rig.can.bus import close_bus, free_port, open_bus, start_bridge
+from rig.can.bus import close_bus, open_bus
 from rig.can.codec import DEFAULT_DBC, Codec, Status, load_database
 from rig.can.control import CONTROL_ID, control_payload
-from rig.can.options import add_bus_arguments, remote_channel
+from rig.can.options import add_bus_arguments
 from rig.cli import COMMANDS, build_parser, command_of
-from rig.core.procs import stop_process
 from rig.core.protocol import Command
 from rig.errors import CodecError
 
@@ -150,14 +149,6 @@ def test_control_payload_is_the_dbc_frame_byte_for_byte():
 def test_control_payload_refuses_what_its_field_cannot_hold(kwargs, field):
     with pytest.raises(CodecError, match=rf"RigControl\.{field}: "):
         control_payload(Command.ESTOP, **kwargs)
-
-
-@pytest.fixture
-def bridge():
-    port = free_port()
-    proc = start_bridge(port)
-    yield remote_channel(port)
-    stop_process(proc)
 
 
 @pytest.mark.parametrize(("extra", "command"), [([], Command.ESTOP), (["--reset"], Command.RESET),
