@@ -137,13 +137,14 @@ class _PackedIndex(MessageIndex):
 class _BatchWriter(Writer):
     """mcap's ``Writer`` with :meth:`add_messages`, the batch form of ``add_message``.
 
-    mcap's Python writer has no batch API and spends about 12 us a message in ``add_message``; a log import
-    writes hundreds of thousands. :meth:`add_messages` fills the writer's chunk builder, its message
-    indices and its statistics as ``add_message`` does, one chunk at a time with the record headers packed
-    by numpy (MCAP spec, "Message" record: opcode 0x05, length, channel id u16, sequence u32, log and
-    publish time u64), and closes each chunk where ``add_message`` would: the file is byte for byte the
-    one ``add_message`` writes (``tests/test_daq_writer.py``). It reads mcap's private writer state, so
-    ``pyproject.toml`` pins mcap below 2.
+    mcap's Python writer has no batch API and spends about 3.2 us a message in ``add_message`` (this
+    path 0.6 us, both on 200k small JSON messages); a log import writes hundreds of thousands.
+    :meth:`add_messages` fills the writer's chunk builder, its message indices and its statistics as
+    ``add_message`` does, one chunk at a time with the record headers packed by numpy (MCAP spec,
+    "Message" record: opcode 0x05, length, channel id u16, sequence u32, log and publish time u64), and
+    closes each chunk where ``add_message`` would: the file is byte for byte the one ``add_message``
+    writes (``tests/test_daq_writer.py``). It reads mcap's private writer state, so ``pyproject.toml``
+    pins mcap below 2.
     """
 
     def add_messages(
