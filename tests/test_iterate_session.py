@@ -9,7 +9,11 @@ measured wheelpan motion not good enough (the servo acts twice).
 The drive error is about 2.2x the response error left (the inverse FRF amplifies what the response
 match leaves: 3.6 % response gave 7-8.5 % drive on the dev machine; CI, stopping at a 5 % tolerance,
 saw 10.6 %), so the iteration runs to 4 % to check the 10 % drive claim with a margin; the 5 % claim
-is checked on the same run.
+is checked on the same run. Each update at gain 1 also adds the inverse of that run's sensor noise to the
+drive in full: in two runs at gain 1 the damper errors levelled off at 3.0-3.3 % whatever the iteration
+and the drive error came out 5.1-6.4 % in one, 7.3-8.9 % in the other (CI: 8.8-10.7 %). At gain 0.7 the
+same rig reached 2.4 % damper error at iteration 4 with a drive error of 4.7-5.5 %, so the test runs at
+gain 0.7.
 """
 
 from __future__ import annotations
@@ -71,7 +75,7 @@ def twr(tmp_path_factory):
         outdir=base / "out",
         channels=CHANNELS,
         runner="session",
-        options=IterateOptions(mode="time", max_iter=8, tol=0.04),
+        options=IterateOptions(mode="time", max_iter=8, tol=0.04, gain=0.7),
     )
     return known, target_run, result
 
