@@ -16,8 +16,11 @@ finishes its ramp to neutral. When the bridge dies, the session names it as the 
 each exit with one line naming it too). Each wait for a child to be ready is ``ready_timeout_s``
 (default :func:`default_ready_timeout`). Where the OS permits, the car and the controller run under
 SCHED_FIFO (their ``--sched auto``), the bridge, which every frame crosses, just below them, and the
-logger below the bridge. Finally it runs ``rig.analysis`` ``process_session`` on the MCAP (into
-``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json`` (:class:`SessionSummary`).
+logger below the bridge. With ``live_port`` the logger also serves the live view
+(:mod:`rig.daq.live`: every frame, the car's state and faults) on 127.0.0.1, and the session feeds it the
+controller's progress lines on its standard input. Finally it runs ``rig.analysis`` ``process_session`` on
+the MCAP (into ``OUTDIR/analysis``) when that exists, and writes ``OUTDIR/summary.json``
+(:class:`SessionSummary`).
 """
 
 from __future__ import annotations
@@ -79,7 +82,8 @@ def default_ready_timeout() -> float:
 @dataclass(frozen=True)
 class SessionOptions:
     """What ``rig session`` runs. ``bus_args`` None = a private bridge on a free 127.0.0.1 port;
-    ``ready_timeout_s`` None = :func:`default_ready_timeout`."""
+    ``ready_timeout_s`` None = :func:`default_ready_timeout`; ``live_port`` None = no live view, 0 = the
+    live view on a free port."""
 
     plan: str
     car: str
@@ -93,6 +97,7 @@ class SessionOptions:
     analysis: bool = True
     settle_s: float | None = None
     ready_timeout_s: float | None = None
+    live_port: int | None = None
 
 
 @dataclass(frozen=True)
@@ -154,7 +159,9 @@ class SessionResult:
 class _Child:
     """One child process in its own process group, output to a log file."""
 
-    def __init__(self, name: str, argv: list[str], outdir: Path, *, stdout_pipe: bool = False) -> None:
+    def __init__(
+        self, name: str, argv: list[str], outdir: Path, *, stdout_pipe: bool = False, stdin_pipe: bool = False
+    ) -> None:
         self.name = name
         self.log_path = outdir / f"{name}.log"
         self.ready_path = outdir / f".{name}.ready"
@@ -163,7 +170,7 @@ class _Child:
         argv = [*argv, "--ready-file", str(self.ready_path)] if name != "bridge" else argv
         self.proc = subprocess.Popen(
             argv,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
             stdout=subprocess.PIPE if stdout_pipe else self._log,
             stderr=self._log,
             text=True,
@@ -197,6 +204,9 @@ class _Child:
     def stop(self, timeout_s: float = 5.0) -> int:
         """SIGINT, then SIGTERM, then SIGKILL (to the whole group) until it exits."""
         code = stop_process(self.proc, timeout_s=timeout_s, group=True)
+        if self.proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()
         self.ready_path.unlink(missing_ok=True)
         self._log.close()
         return code
@@ -212,7 +222,12 @@ def run_session(
     progress: Callable[[float, float, float], None] | None = None,
     log: Callable[[str], None] = lambda line: None,
 ) -> SessionResult:
-    """Run one session (module docstring). Plan and limits are checked before any process starts."""
+    """Run one session (module docstring). Plan and limits (and the live view's foxglove-sdk) are checked
+    before any process starts."""
+    if options.live_port is not None:
+        from rig.daq.live import require_sdk
+
+        require_sdk()
     codec = Codec(load_database(options.dbc, strict=options.strict))
     car = load_car(options.car)
     rig = load_rig_file(options.rig).rig
@@ -285,6 +300,10 @@ def run_session(
         ]
         if options.dump:
             car_args += ["--dump", str(outdir / CAR_DUMP)]
+        live_args: list[str] = []
+        if options.live_port is not None:
+            live_port = options.live_port or free_port()
+            live_args = ["--live", "--live-port", str(live_port), "--progress-stdin"]
         (outdir / CAR_SUMMARY).unlink(missing_ok=True)
         # All three start at once (their imports overlap); the controller streams only after it has
         # heard the car's and the logger's heartbeats, so nothing is missed.
@@ -303,10 +322,12 @@ def run_session(
                 repr(1.0 / options.rate_hz),
                 "--source",
                 "rig session",
+                *live_args,
                 *dbc_args,
                 *bus_args,
             ),
             outdir,
+            stdin_pipe=bool(live_args),
         )
         children["controller"] = _Child(
             "controller",
@@ -332,8 +353,13 @@ def run_session(
         for name in ("car", "logger"):
             children[name].wait_ready(ready_timeout_s)
         _raise_priority(children["logger"].pid, priority=5)  # below the bridge; it must keep up
+        if live_args:
+            url = f"ws://{DEFAULT_HOST}:{live_port}"
+            log(f"live view on {url} (Foxglove: Open connection -> Foxglove WebSocket -> {url})")
         reader = threading.Thread(
-            target=_read_controller, args=(children["controller"], controller_out, progress), daemon=True
+            target=_read_controller,
+            args=(children["controller"], controller_out, progress, children["logger"].proc.stdin),
+            daemon=True,
         )
         reader.start()
         code = _wait_controller(children)
@@ -448,8 +474,13 @@ def _wait_controller(children: dict[str, _Child]) -> int:
 
 
 def _read_controller(
-    child: _Child, out: list[dict[str, Any]], progress: Callable[[float, float, float], None] | None
+    child: _Child,
+    out: list[dict[str, Any]],
+    progress: Callable[[float, float, float], None] | None,
+    forward: IO[str] | None = None,
 ) -> None:
+    """Collect the controller's JSON lines; pass its progress to ``progress`` and, verbatim, to
+    ``forward`` (the live view's logger) until that pipe closes."""
     assert child.proc.stdout is not None
     for line in child.proc.stdout:
         try:
@@ -457,8 +488,16 @@ def _read_controller(
         except json.JSONDecodeError:
             continue
         out.append(obj)
-        if progress is not None and "progress" in obj:
+        if "progress" not in obj:
+            continue
+        if progress is not None:
             progress(obj["progress"], obj["t_s"], obj["duration_s"])
+        if forward is not None:
+            try:
+                forward.write(line)
+                forward.flush()
+            except (OSError, ValueError):  # the logger is gone or stopping: the file is what counts
+                forward = None
 
 
 def _read_car_summary(path: Path) -> DaemonSummary | None:

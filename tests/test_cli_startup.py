@@ -24,7 +24,7 @@ from rig.core.protocol import Command
 from rig.errors import CodecError
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("numpy", "scipy", "can", "cantools", "can_remote", "mcap", "matplotlib", "yaml")
+HEAVY = ("numpy", "scipy", "can", "cantools", "can_remote", "mcap", "matplotlib", "yaml", "foxglove")
 
 PROBE = """
 import sys
@@ -53,6 +53,7 @@ def test_top_level_and_estop_help_import_no_heavy_library(argv):
 
 HEAVY_FOR_HELP = (
     "scipy.signal", "scipy.optimize", "scipy.stats", "matplotlib", "mcap", "cantools", "can_remote",
+    "foxglove",
 )  # fmt: skip
 
 

@@ -22,6 +22,7 @@ from rig.errors import BusError
 if TYPE_CHECKING:
     from rig.can.codec import Codec
     from rig.car.daemon import DaemonSummary
+    from rig.daq.live import LiveServer
     from rig.session import SessionSummary
 
 
@@ -47,6 +48,38 @@ def _open_bus(args: argparse.Namespace) -> Any:
     from rig.can.bus import open_bus
 
     return open_bus(args)
+
+
+def tcp_port(text: str) -> int:
+    """``--live-port``: 0..65535 (0 = any free port)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 0xFFFF:
+        raise argparse.ArgumentTypeError(f"{text}: a TCP port is 0..65535 (0 = any free port)")
+    return port
+
+
+def _live_port_arg(parser: argparse.ArgumentParser, enabled_by: str) -> None:
+    from rig.daq.live import DEFAULT_LIVE_PORT
+
+    parser.add_argument(
+        "--live-port", type=tcp_port, default=DEFAULT_LIVE_PORT, metavar="PORT",
+        help=f"with {enabled_by}: the live view's port on 127.0.0.1 (default {DEFAULT_LIVE_PORT}, "
+             "Foxglove's own; 0 = any free port, printed)",
+    )
+
+
+def _start_live(args: argparse.Namespace, codec: Codec, command: str) -> LiveServer:
+    """The live view (:class:`rig.daq.live.LiveServer`) with the codec's channels; its address on stderr."""
+    from rig.daq.live import LiveServer
+    from rig.daq.writer import dbc_channels
+
+    live = LiveServer(dbc_channels(codec.db.messages), port=args.live_port)
+    print(f"rig {command}: live view on {live.url} (Foxglove: Open connection -> Foxglove WebSocket -> "
+          f"{live.url})", file=sys.stderr, flush=True)
+    return live
 
 
 def _print_json(obj: Any) -> None:
@@ -244,6 +277,11 @@ def _cmd_logger(args: argparse.Namespace) -> int:
         source=args.source,
     )
     attachments = session_attachments(car=args.car, plan=args.plan, dbc=dbc_paths)
+    live = _start_live(args, codec, "logger") if args.live else None
+    if live is not None and args.progress_stdin:
+        from rig.daq.live import follow_progress
+
+        follow_progress(sys.stdin, live)
     stop = StopFlag()
     bus = _open_bus(args)
     try:
@@ -253,11 +291,14 @@ def _cmd_logger(args: argparse.Namespace) -> int:
             metadata=metadata,
             attachments=attachments,
             flush_interval_s=args.flush_interval_s,
+            live=live,
         ) as recorder:
             _touch(args.ready_file)
             stats = run_logger(bus, recorder, should_stop=stop, duration_s=args.duration)
     finally:
         bus.shutdown()
+        if live is not None:
+            live.close()
     for line in stats.wrong_length.lines():
         print(f"rig logger: warning: {line}", file=sys.stderr)
     _print_json(
@@ -307,6 +348,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
         dump=args.dump,
         analysis=not args.no_analysis,
         ready_timeout_s=args.ready_timeout,
+        live_port=args.live_port if args.live else None,
     )
     bar = ProgressBar(sys.stderr)
     result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
@@ -414,6 +456,7 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
     from rig.daq.logger import BusMonitor
 
     codec = _codec(args)
+    live = _start_live(args, codec, "monitor") if args.foxglove else None
     stop = StopFlag()
     bus = _open_bus(args)
     monitor = BusMonitor(codec)
@@ -425,7 +468,13 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
         while not stop():
             msg = bus.recv(timeout=0.05)
             if msg is not None:
-                monitor.add(msg, time.time())
+                result = monitor.add(msg, time.time())
+                if live is not None:
+                    from rig.daq.writer import raw_frame_json
+
+                    raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id,
+                                         fd=msg.is_fd)
+                    live.publish(time.time_ns(), raw=raw, result=result)
             now = time.monotonic()
             if args.duration is not None and now - start >= args.duration:
                 break
@@ -434,6 +483,8 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
                 next_print += args.interval
     finally:
         bus.shutdown()
+        if live is not None:
+            live.close()
     if args.json:
         _print_json(monitor.snapshot())
     else:
@@ -536,6 +587,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--source", default="rig logger", help="metadata 'source'")
     p.add_argument("--duration", type=finite, default=None, help="stop after this many seconds")
     p.add_argument("--flush-interval-s", type=finite, default=0.5, help="close a chunk at least this often")
+    p.add_argument("--live", action="store_true",
+                   help="also serve every frame live over the Foxglove WebSocket protocol (needs rig[live])")
+    _live_port_arg(p, "--live")
+    p.add_argument("--progress-stdin", action="store_true", help=argparse.SUPPRESS)
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_logger)
@@ -554,6 +609,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ready-timeout", type=_positive_seconds, default=None, metavar="S",
                    help="seconds each process may take to start (default 60, times the load per core "
                         "when the machine is busy)")
+    p.add_argument("--live", action="store_true",
+                   help="live view: serve the bus and the controller's progress over the Foxglove WebSocket "
+                        "protocol on 127.0.0.1 while the test runs (needs rig[live])")
+    _live_port_arg(p, "--live")
     add_dbc_arguments(p, help="DBC file(s)")
     g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
     g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")
@@ -570,6 +629,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--once", action="store_true", help="collect 1 s (or --duration), print once, exit")
     p.add_argument("--interval", type=finite, default=1.0, help="refresh period (s) when running live")
     p.add_argument("--json", action="store_true", help="print one JSON object at exit")
+    p.add_argument("--foxglove", action="store_true",
+                   help="also serve the bus live over the Foxglove WebSocket protocol (needs rig[live])")
+    _live_port_arg(p, "--foxglove")
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_monitor)

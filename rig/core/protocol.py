@@ -112,6 +112,15 @@ class Reject(IntEnum):
     REFUSED_CONTROL = 5
 
 
+def label(enum: type[IntEnum], value: float) -> str:
+    """The lower-case name of ``value`` in ``enum`` (``State``, ``Hydraulics``, ``Fault``), ``"?"`` for a
+    value it does not define."""
+    try:
+        return enum(int(value)).name.lower()
+    except ValueError:
+        return "?"
+
+
 ACK_CODE = 0xA5
 """``RigControl.Ack`` of a deliberate START or RESET."""
 FRESHNESS_S = 0.05

@@ -41,8 +41,11 @@ SESSION_KEYS = (
 ATTACH_CAR = "car.yaml"
 ATTACH_PLAN = "plan.yaml"
 
+SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = "json"
+RAW_SCHEMA_NAME = "rig.CanFrame"
 RAW_FRAME_SCHEMA = {
-    "title": "rig.CanFrame",
+    "title": RAW_SCHEMA_NAME,
     "type": "object",
     "properties": {
         "id": {"type": "integer", "description": "arbitration id"},
@@ -60,10 +63,20 @@ def decoded_topic(message_name: str) -> str:
     return f"{TOPIC_PREFIX}{message_name}"
 
 
+def raw_schema() -> bytes:
+    """The JSON schema of ``/can/raw`` as written (:data:`RAW_FRAME_SCHEMA`)."""
+    return json.dumps(RAW_FRAME_SCHEMA).encode()
+
+
+def decoded_schema_name(message_name: str) -> str:
+    """Schema name of a decoded message's channel."""
+    return f"rig.{message_name}"
+
+
 def decoded_schema(message_name: str, signals: dict[str, str]) -> bytes:
     """JSON schema of a decoded message; ``signals`` maps signal name to unit."""
     schema = {
-        "title": f"rig.{message_name}",
+        "title": decoded_schema_name(message_name),
         "type": "object",
         "properties": {
             name: {"type": "number", "description": unit} for name, unit in signals.items()

@@ -15,14 +15,18 @@ import json
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
 from rig.can import Codec, FrameStats
-from rig.core.protocol import State
+from rig.core.protocol import State, label
 from rig.daq import format as fmt
 from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json
+
+if TYPE_CHECKING:
+    from rig.can.codec import Decoded
+    from rig.daq.live import LiveServer
 
 _MAX_DRAIN = 2000
 HEARTBEAT = "LoggerHeartbeat"
@@ -32,7 +36,8 @@ class SessionRecorder:
     """Record received frames into a session file (:class:`~rig.daq.writer.SessionWriter`: the raw
     channel and one decoded channel per message of the codec's database), counting them.
 
-    Use as a context manager; :meth:`record` takes one received frame and its receive time.
+    Use as a context manager; :meth:`record` takes one received frame and its receive time, and passes
+    it on to ``live`` (:class:`~rig.daq.live.LiveServer`) when given.
     """
 
     def __init__(
@@ -45,8 +50,10 @@ class SessionRecorder:
         chunk_size: int = 256 * 1024,
         flush_interval_s: float = 0.5,
         clock: Callable[[], float] = time.monotonic,
+        live: LiveServer | None = None,
     ) -> None:
         self.codec = codec
+        self.live = live
         self.stats = FrameStats()
         self._writer = SessionWriter(
             path,
@@ -69,13 +76,16 @@ class SessionRecorder:
         raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id, fd=msg.is_fd)
         result = self.codec.decode(msg)
         self.stats.add(result)
+        values = json.dumps(result.values).encode() if result.valid else None
         self._writer.write(
             rx_time_ns,
             raw=raw,
             message=result.name if result.valid else None,
-            values=json.dumps(result.values).encode() if result.valid else None,
+            values=values,
             publish_time_ns=int(msg.timestamp * 1e9) if msg.timestamp else None,
         )
+        if self.live is not None:
+            self.live.publish(rx_time_ns, raw=raw, result=result, values=values)
 
     def maybe_flush(self) -> None:
         """Close the chunk and flush the stream if ``flush_interval_s`` has passed."""
@@ -160,9 +170,10 @@ class BusMonitor:
         self.start: float | None = None
         self.last = 0.0
 
-    def add(self, msg: can.Message, now: float) -> None:
-        """Count one frame. Rates use the frame's own timestamp (the bridge's relay time) when it has
-        one, so a monitor that falls behind still reports the rate on the bus, not its own."""
+    def add(self, msg: can.Message, now: float) -> Decoded:
+        """Count one frame; returns it decoded. Rates use the frame's own timestamp (the bridge's relay
+        time) when it has one, so a monitor that falls behind still reports the rate on the bus, not its
+        own."""
         stamp = msg.timestamp or now
         if self.start is None:
             self.start = stamp
@@ -176,6 +187,7 @@ class BusMonitor:
             if len(times) > 4096 or times[0] < stamp - self.window_s:
                 cut = next((i for i, t in enumerate(times) if t >= stamp - self.window_s), len(times))
                 del times[:cut]
+        return result
 
     def rates_hz(self) -> dict[str, float]:
         """Frames per second of each message over the last ``window_s`` of bus time."""
@@ -194,8 +206,7 @@ class BusMonitor:
         out: dict[str, Any] = {k: int(v) for k, v in status.items() if k.startswith("Fault") and v}
         for beat in ("RigHeartbeat", "CarHeartbeat", "LoggerHeartbeat"):
             if beat in self.latest:
-                value = int(self.latest[beat]["State"])
-                out[beat] = State(value).name.lower() if value in State._value2member_map_ else "?"
+                out[beat] = label(State, self.latest[beat]["State"])
         return out
 
     def snapshot(self) -> dict[str, Any]:

@@ -53,6 +53,15 @@ class DecodedChannel:
     cycle_time_ms: float = 0.0
     source: str = ""
 
+    @property
+    def topic(self) -> str:
+        """``/can/<message>`` (:func:`~rig.daq.format.decoded_topic`)."""
+        return fmt.decoded_topic(self.message)
+
+    def schema(self) -> bytes:
+        """The channel's JSON schema (:func:`~rig.daq.format.decoded_schema`)."""
+        return fmt.decoded_schema(self.message, dict(self.units))
+
     def metadata(self) -> dict[str, str]:
         """The channel metadata record (:mod:`rig.daq.format`)."""
         out = {
@@ -245,17 +254,15 @@ class SessionWriter:
         self._writer.start(profile="", library=f"rig {__version__}")
         self._raw: int | None = None
         if raw:
-            schema = self._writer.register_schema(
-                "rig.CanFrame", "jsonschema", json.dumps(fmt.RAW_FRAME_SCHEMA).encode()
-            )
-            self._raw = self._writer.register_channel(fmt.TOPIC_RAW, "json", schema)
+            schema = self._writer.register_schema(fmt.RAW_SCHEMA_NAME, fmt.SCHEMA_ENCODING, fmt.raw_schema())
+            self._raw = self._writer.register_channel(fmt.TOPIC_RAW, fmt.MESSAGE_ENCODING, schema)
         self._channels: dict[str, int] = {}
         for ch in channels:
             schema = self._writer.register_schema(
-                f"rig.{ch.message}", "jsonschema", fmt.decoded_schema(ch.message, dict(ch.units))
+                fmt.decoded_schema_name(ch.message), fmt.SCHEMA_ENCODING, ch.schema()
             )
             self._channels[ch.message] = self._writer.register_channel(
-                fmt.decoded_topic(ch.message), "json", schema, metadata=ch.metadata()
+                ch.topic, fmt.MESSAGE_ENCODING, schema, metadata=ch.metadata()
             )
         self._writer.add_metadata(fmt.META_SESSION, dict(metadata))
         stamp = time.time_ns() if attach_time_ns is None else attach_time_ns
