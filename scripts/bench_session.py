@@ -11,9 +11,12 @@ processes, as ``rig session`` starts them, then a latency probe; prints one JSON
   move (includes the wait for the next 200 Hz sensor sample, up to 5 ms, and the servo's first 5 um);
 * CPU % of each process over the streaming phase (from /proc/PID/stat), and the machine's steal
   time (CPU time the hypervisor gave to other guests) and load over the same phase: on a shared
-  2-core VM these, not the code, often decide the tail latencies.
+  2-core VM these, not the code, often decide the tail latencies;
+* with ``--live``: the logger also serves the live view (``rig logger --live``), with ``--live-client``
+  to a WebSocket client in this process that subscribes to every channel (the worst case): how many
+  messages it received.
 
-Usage: ``python scripts/bench_session.py [--duration 60] [--probes 50]``.
+Usage: ``python scripts/bench_session.py [--duration 60] [--probes 50] [--live [--live-client]]``.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -153,6 +157,38 @@ def probe_latency(channel: str, probes: int) -> list[float]:
     return latencies
 
 
+def live_client(port: int, counts: dict[str, int]) -> None:
+    """Subscribe to every channel of the live view at ``port``; count the message data frames received
+    until the server closes (Foxglove WebSocket protocol; needs the ``websockets`` package)."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], proxy=None)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    with ws:
+        channels: list[int] = []
+        while not channels:
+            frame = ws.recv(timeout=30)
+            if isinstance(frame, str) and json.loads(frame)["op"] == "advertise":
+                channels = [c["id"] for c in json.loads(frame)["channels"]]
+        subscriptions = [{"id": c, "channelId": c} for c in channels]
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+        counts["channels"] = len(channels)
+        try:
+            while True:
+                if isinstance(ws.recv(), bytes):
+                    counts["messages"] = counts.get("messages", 0) + 1
+        except ConnectionClosed:
+            pass
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="plan duration in seconds (default 60)")
@@ -160,6 +196,8 @@ def main() -> int:
     parser.add_argument(
         "--baseline-s", type=float, default=5.0, help="seconds of the no-work pacing baseline"
     )
+    parser.add_argument("--live", action="store_true", help="the logger serves the live view")
+    parser.add_argument("--live-client", action="store_true", help="with --live: subscribe to every channel")
     args = parser.parse_args()
 
     from rig.cli.procs import set_scheduling
@@ -192,8 +230,13 @@ def main() -> int:
                 stderr=subprocess.DEVNULL,
                 start_new_session=True,
             )
+            live_port = free_port()
+            live_args = ["--live", "--live-port", str(live_port)] if args.live else []
+            live_counts: dict[str, int] = {}
+            if args.live and args.live_client:
+                threading.Thread(target=live_client, args=(live_port, live_counts), daemon=True).start()
             procs["logger"] = subprocess.Popen(
-                [*RIG, "logger", "-o", str(out / "s.mcap"), *bus],
+                [*RIG, "logger", "-o", str(out / "s.mcap"), *live_args, *bus],
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
                 start_new_session=True,
@@ -285,6 +328,7 @@ def main() -> int:
             "probes": len(latencies),
         },
         "cpu_percent": cpu,
+        "live": live_counts if args.live else None,
         "machine": {
             "steal_percent": steal_percent,
             "load_average_1min": os.getloadavg()[0],
