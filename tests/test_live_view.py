@@ -302,3 +302,18 @@ def test_live_view_without_foxglove_sdk_is_one_line_naming_the_extra(argv, tmp_p
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "rig[live]" in lines[0] and "foxglove-sdk" in lines[0], result.stderr
     assert not (tmp_path / "out" / "session.mcap").exists()
+
+
+def test_live_port_in_use_is_one_line_naming_it():
+    pytest.importorskip("foxglove")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run(
+            [*RIG, "monitor", "--foxglove", "--live-port", str(port), "--duration", "0.1"],
+            capture_output=True, text=True, timeout=120, cwd=ROOT,
+        )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"127.0.0.1:{port}" in lines[0] and "Traceback" not in result.stderr

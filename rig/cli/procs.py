@@ -454,6 +454,7 @@ class ProgressBar:
 
 def _cmd_monitor(args: argparse.Namespace) -> int:
     from rig.daq.logger import BusMonitor
+    from rig.daq.writer import raw_frame_json
 
     codec = _codec(args)
     live = _start_live(args, codec, "monitor") if args.foxglove else None
@@ -470,8 +471,6 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
             if msg is not None:
                 result = monitor.add(msg, time.time())
                 if live is not None:
-                    from rig.daq.writer import raw_frame_json
-
                     raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id,
                                          fd=msg.is_fd)
                     live.publish(time.time_ns(), raw=raw, result=result)

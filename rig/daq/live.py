@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import threading
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import IO, TYPE_CHECKING, Any
 
 from rig.core.protocol import CAR_SAFETY, HEARTBEAT, Fault, Hydraulics, State, label
@@ -111,17 +111,8 @@ class RigState:
         return True
 
     def to_json(self) -> dict[str, Any]:
-        """The :data:`TOPIC_STATE` message."""
-        return {
-            "car": self.car,
-            "controller": self.controller,
-            "logger": self.logger,
-            "hydraulics": self.hydraulics,
-            "guard_closed": self.guard_closed,
-            "mastered": self.mastered,
-            "fault": self.fault,
-            "faults": list(self.faults),
-        }
+        """The :data:`TOPIC_STATE` message (the fields by name)."""
+        return asdict(self)
 
 
 def _snake(name: str) -> str:
