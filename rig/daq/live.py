@@ -1,7 +1,9 @@
 """The live view: the bus served over the Foxglove WebSocket protocol by foxglove-sdk (the optional extra
 ``rig[live]``), on 127.0.0.1 only. ``rig session --live`` serves it from the logger (``rig logger
---live-port``), ``rig monitor --foxglove`` from the monitor: processes that already read and decode every
-frame, so the live view adds no bus client.
+--live``), ``rig monitor --foxglove`` from the monitor: processes that already read and decode every
+frame, so the live view adds no bus client. Unwatched it costs about 0.8 us a message (``Channel.log``
+with no subscriber); each message sent to a client costs tens of us of CPU in foxglove-sdk's sender
+threads (measured: README, "Live view in Foxglove").
 
 Channels (schema encoding ``jsonschema``, message encoding ``json``, log time = receive time in ns since
 the Unix epoch):
