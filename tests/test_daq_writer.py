@@ -62,7 +62,8 @@ def test_layout_record_by_record(tmp_path: Path) -> None:
         assert (raw_schema.name, raw_schema.encoding) == ("rig.CanFrame", "jsonschema")
         assert json.loads(raw_schema.data) == fmt.RAW_FRAME_SCHEMA
         load_schema = json.loads(schemas[topics["/can/CarLoadF"].schema_id].data)
-        assert load_schema["properties"]["LoadFL"] == {"type": "number", "description": "N"}
+        # the unit a field of its own (and a description for readers that show only those)
+        assert load_schema["properties"]["LoadFL"] == {"type": "number", "unit": "N", "description": "N"}
         by_topic: dict[str, list] = {}
         for _schema, channel, message in reader.iter_messages(log_time_order=False):
             by_topic.setdefault(channel.topic, []).append(message)
@@ -206,3 +207,13 @@ def test_batch_messages_are_byte_for_byte_what_add_message_writes(chunk_size: in
     got = [(c.id, m.log_time, m.sequence, m.data) for _s, c, m in reader.iter_messages(log_time_order=False)]
     assert got == list(zip(channels.tolist(), times.tolist(), sequences.tolist(), payloads, strict=True))
     assert reader.get_summary().statistics.message_count == n
+
+
+def test_the_rig_dbcs_channels_name_the_role_of_each_signal_in_their_schema() -> None:
+    from rig.can import load_database
+    from rig.daq.writer import dbc_channels
+
+    channels = {ch.message: ch for ch in dbc_channels(load_database().messages)}
+    props = json.loads(channels["CarLoadF"].schema())["properties"]
+    assert props["LoadFL"] == {"type": "number", "unit": "N", "description": "N", "role": "load_fl"}
+    assert "role" not in props["SampleIdx"]

@@ -101,6 +101,23 @@ def test_candump_import_reproduces_the_channels(tmp_path: Path, gen, hammer) -> 
         session.attachments["car.yaml"]
     )
     assert len(load_frames(out)) == result.raw_frames == len(log.read_text().splitlines())
+    # each imported signal's schema (read by the mcap library's own reader) names its unit as a field,
+    # its rig role and the log's own channel it came from
+    from mcap.reader import make_reader
+
+    with out.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    props = {}
+    for channel in summary.channels.values():
+        schema = summary.schemas[channel.schema_id]
+        if channel.topic != "/can/raw":
+            props.update(json.loads(schema.data)["properties"])
+    by_role = {p["role"]: p for p in props.values() if "role" in p}
+    assert set(by_role) == set(mapping.channels)
+    for role, entry in mapping.channels.items():
+        assert by_role[role]["source_name"] == entry.channel, role
+        assert by_role[role]["unit"] in ("m/s^2", "m", "rad/s", "N", "rad"), (role, by_role[role])
+    assert by_role["acc_unsprung_fl"]["unit"] == "m/s^2"
 
 
 def test_sample_data_is_what_the_script_makes(tmp_path: Path, gen) -> None:

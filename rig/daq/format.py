@@ -6,7 +6,8 @@ A session file holds:
 * ``/can/raw``: every frame as received, schema :data:`RAW_FRAME_SCHEMA` (JSON), ``log_time`` = the
   logger's receive time in integer ns since the Unix epoch.
 * ``/can/<MessageName>``: one channel per DBC message, JSON objects of the decoded physical values
-  (SI units, as scaled by the DBC) with schema :func:`decoded_schema`; channel metadata holds
+  (SI units, as scaled by the DBC) with schema :func:`decoded_schema` (each property's ``unit``, its
+  rig ``role`` and, imported, the log's own ``source_name``); channel metadata holds
   ``frame_id`` (hex) and ``cycle_time_ms``. Sensor messages carry a ``SampleIdx`` signal that
   increments once per frame; sample ``i`` of a message with cycle time ``T`` was taken at
   ``t = i * T`` after the car daemon's start (16-bit, unwrapped by the reader).
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import json
 import zlib
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -73,14 +75,32 @@ def decoded_schema_name(message_name: str) -> str:
     return f"rig.{message_name}"
 
 
-def decoded_schema(message_name: str, signals: dict[str, str]) -> bytes:
-    """JSON schema of a decoded message; ``signals`` maps signal name to unit."""
+def decoded_schema(
+    message_name: str,
+    signals: Mapping[str, str],
+    *,
+    roles: Mapping[str, str] | None = None,
+    sources: Mapping[str, str] | None = None,
+) -> bytes:
+    """JSON schema of a decoded message; ``signals`` maps signal name to unit. Each property holds its
+    unit as the field ``unit`` (and, for readers that show descriptions only, as ``description``), the
+    rig role it carries (``role``, from ``roles``) and, for an imported log, the name of the log's own
+    channel (``source_name``, from ``sources``: a DBC ``Message.Signal``, a CSV column, an LVM channel)."""
+    roles, sources = roles or {}, sources or {}
+
+    def prop(name: str, unit: str) -> dict[str, str]:
+        out = {"type": "number", "unit": unit, "description": unit}
+        if name in roles:
+            out["role"] = roles[name]
+        if name in sources:
+            out["source_name"] = sources[name]
+            out["description"] = f"{unit}; {roles.get(name, name)} from {sources[name]}".lstrip("; ")
+        return out
+
     schema = {
         "title": decoded_schema_name(message_name),
         "type": "object",
-        "properties": {
-            name: {"type": "number", "description": unit} for name, unit in signals.items()
-        },
+        "properties": {name: prop(name, unit) for name, unit in signals.items()},
     }
     return json.dumps(schema).encode()
 

@@ -134,12 +134,17 @@ def read_records(path: str | Path) -> SessionRecords:
 
 
 def _decoded_channel(channel: Channel, schema: Schema | None) -> DecodedChannel:
-    """A ``/can/<Message>`` channel back from its record: units from its JSON schema's descriptions
-    (:func:`rig.daq.format.decoded_schema`), frame id, cycle time and source from its metadata."""
+    """A ``/can/<Message>`` channel back from its record: units, roles and source names from its JSON
+    schema's properties (:func:`rig.daq.format.decoded_schema`; a file written before units were a
+    field has them as descriptions), frame id, cycle time and source from its metadata."""
     units: dict[str, str] = {}
+    roles: dict[str, str] = {}
+    sources: dict[str, str] = {}
     try:
         props = json.loads(schema.data)["properties"] if schema is not None else {}
-        units = {str(k): str(v.get("description", "")) for k, v in props.items()}
+        units = {str(k): str(v.get("unit", v.get("description", ""))) for k, v in props.items()}
+        roles = {str(k): str(v["role"]) for k, v in props.items() if "role" in v}
+        sources = {str(k): str(v["source_name"]) for k, v in props.items() if "source_name" in v}
     except (ValueError, KeyError, TypeError, AttributeError):
         units = {}
     meta = channel.metadata
@@ -149,7 +154,7 @@ def _decoded_channel(channel: Channel, schema: Schema | None) -> DecodedChannel:
     except ValueError:
         frame_id, cycle = None, 0.0
     return DecodedChannel(
-        channel.topic[len(fmt.TOPIC_PREFIX) :], units, frame_id, cycle, meta.get("source", "")
+        channel.topic[len(fmt.TOPIC_PREFIX) :], units, frame_id, cycle, meta.get("source", ""), roles, sources
     )
 
 

@@ -19,7 +19,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -45,13 +45,17 @@ _MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml"}
 class DecodedChannel:
     """The decoded channel of one message: ``units`` (signal -> unit, in the order of the JSON objects),
     the bus ``frame_id`` (None for a channel that was never a frame, e.g. an imported log's), the
-    ``cycle_time_ms`` and, when given, the ``source`` that made it (channel metadata)."""
+    ``cycle_time_ms`` and, when given, the ``source`` that made it (channel metadata); ``roles`` (signal
+    -> rig role) and, for an imported log, ``sources`` (signal -> the log's own channel name) go into
+    the schema (:func:`~rig.daq.format.decoded_schema`)."""
 
     message: str
     units: Mapping[str, str]
     frame_id: int | None = None
     cycle_time_ms: float = 0.0
     source: str = ""
+    roles: Mapping[str, str] = field(default_factory=dict)
+    sources: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def topic(self) -> str:
@@ -60,7 +64,7 @@ class DecodedChannel:
 
     def schema(self) -> bytes:
         """The channel's JSON schema (:func:`~rig.daq.format.decoded_schema`)."""
-        return fmt.decoded_schema(self.message, dict(self.units))
+        return fmt.decoded_schema(self.message, self.units, roles=self.roles, sources=self.sources)
 
     def metadata(self) -> dict[str, str]:
         """The channel metadata record (:mod:`rig.daq.format`)."""
@@ -89,8 +93,10 @@ class _DbcMessage(Protocol):
 
 def dbc_channels(messages: Iterable[_DbcMessage]) -> list[DecodedChannel]:
     """The decoded channels of DBC messages (cantools ``Message``: units, frame id, cycle time), named
-    as the codec records them (:func:`rig.can.codec.record_names`)."""
+    as the codec records them (:func:`rig.can.codec.record_names`), with the rig role of each signal the
+    rig's protocol gives one (:data:`rig.core.protocol.ROLES`)."""
     from rig.can.codec import record_names
+    from rig.core.protocol import ROLES
 
     messages = list(messages)
     return [
@@ -99,6 +105,7 @@ def dbc_channels(messages: Iterable[_DbcMessage]) -> list[DecodedChannel]:
             {s.name: s.unit or "" for s in m.signals},
             frame_id=m.frame_id,
             cycle_time_ms=float(m.cycle_time or 0),
+            roles={s.name: ROLES[name, s.name] for s in m.signals if (name, s.name) in ROLES},
         )
         for m, name in zip(messages, record_names(messages), strict=True)
     ]

@@ -377,6 +377,7 @@ def import_log(
     write_uniform(
         output,
         uni,
+        sources={role: str(info[role]["channel"]) for role in uni.values},
         t_zero_ns=t_zero_ns,
         metadata=metadata,
         attachments=attachments,
@@ -418,6 +419,7 @@ def write_uniform(
     path: str | Path,
     uni: Uniform,
     *,
+    sources: Mapping[str, str] | None = None,
     t_zero_ns: int,
     metadata: Mapping[str, str],
     attachments: Mapping[str, bytes],
@@ -427,7 +429,10 @@ def write_uniform(
     """Write role signals on their grid as a session (module docstring layout): each role into the
     decoded channel of its rig message (:data:`ROLE_SIGNALS`), one record per grid sample at
     ``t_zero_ns + t``, and ``frames`` (a CAN log's own frames) on ``/can/raw`` in time order among them,
-    in one batch through :meth:`SessionWriter.write_records` (a tqdm bar with ``progress``)."""
+    in one batch through :meth:`SessionWriter.write_records` (a tqdm bar with ``progress``). Each
+    signal's schema names its role and, from ``sources`` (role -> the log's own channel name), the
+    channel it came from."""
+    names = dict(sources or {})
     groups: dict[str, dict[str, str]] = {}
     for role in uni.values:
         msg, sig = ROLE_SIGNALS[role]
@@ -438,6 +443,8 @@ def write_uniform(
             {**{sig: SI_UNIT[role_quantity(role)] for sig, role in sig_roles.items()}, "SampleIdx": ""},
             cycle_time_ms=1000.0 * uni.dt_s,
             source="rig import",
+            roles=sig_roles,
+            sources={sig: names[role] for sig, role in sig_roles.items() if role in names},
         )
         for msg, sig_roles in groups.items()
     ]
