@@ -206,7 +206,8 @@ def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> N
     assert set(summary["decay_fits"]) == {f"acc_unsprung_{c}" for c in CORNERS}
     for row in summary["modal_table"]:
         assert list(row) == [
-            "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "method", "source", "fn_measured_hz",
+            "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "overdamped", "method", "source",
+            "fn_measured_hz",
             "fn_std_hz", "zeta", "zeta_std", "note", "reliable", "unreliable_reasons",
         ]  # fmt: skip
     assert "Modal table" in (tmp_path / "p" / "report.md").read_text()

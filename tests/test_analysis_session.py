@@ -23,6 +23,7 @@ from rig.analysis.results import AnalysisSummary
 from rig.analysis.synth import SynthOptions, simulated_session
 from rig.model import build_model, load_car
 from rig.model.frf import frf as model_frf
+from rig.model.modal import modes
 
 CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "champcar_street.yaml"
 OPTIONS = ProcessOptions(frf=FrfOptions(nperseg=4096))
@@ -159,6 +160,39 @@ def test_uff58_round_trip_with_pyuff(processed, analysis) -> None:
     assert np.allclose(first["data"], h, rtol=1e-9, atol=1e-12 * np.abs(h).max())
 
 
+# UFF58 record 6 direction and records 9-10 (type, length exp, force exp) per FRF family, written out by
+# hand from the dataset 58 definition and rig.model's axes (x forward, y left, z up; pitch nose up is a
+# rotation about -Y, roll left side up about +X); the reference is a wheelpan displacement, +Z, except
+# for the contact-patch load (per input acceleration) and the damper (per input velocity).
+UFF_EXPECTED = {
+    "heave": (3, (8, 1, 0), (8, 1, 0)),
+    "pitch": (-5, (8, 0, 0), (8, 1, 0)),
+    "roll": (4, (8, 0, 0), (8, 1, 0)),
+    "sprung": (3, (8, 1, 0), (8, 1, 0)),
+    "unsprung": (3, (8, 1, 0), (8, 1, 0)),
+    "cp_load": (3, (9, 0, 1), (12, 1, 0)),
+    "damper_vel": (3, (11, 1, 0), (11, 1, 0)),
+}
+
+
+def test_uff58_sets_directions_and_data_types_per_degree_of_freedom(processed) -> None:
+    pyuff = pytest.importorskip("pyuff")
+    out, _ = processed
+    sets = pyuff.UFF(str(out / "frf.uff")).read_sets()
+    seen = set()
+    for ds in sets if isinstance(sets, list) else [sets]:
+        name = ds["id1"].strip()
+        family = name if name in UFF_EXPECTED else name.rsplit("_", 1)[0]
+        direction, num, den = UFF_EXPECTED[family]
+        seen.add(family)
+        assert (ds["rsp_dir"], ds["ref_dir"]) == (direction, 3), name
+        got_num = (ds["ordinate_spec_data_type"], ds["ordinate_len_unit_exp"], ds["ordinate_force_unit_exp"])
+        got_den = (ds["orddenom_spec_data_type"], ds["orddenom_len_unit_exp"], ds["orddenom_force_unit_exp"])
+        assert (got_num, got_den) == (num, den), name
+        assert ds["abscissa_spec_data_type"] == 18
+    assert {"heave", "pitch", "sprung", "cp_load", "damper_vel"} <= seen
+
+
 def _fit(fn_hz: float, n_points: int = 40, residual_rel: float = 0.01) -> CircleFit:
     return CircleFit(
         fn_hz=fn_hz, zeta=0.2, zeta_std=0.01, n_pairs=100, center=1j, radius=1.0, f_lo_hz=fn_hz - 2,
@@ -168,7 +202,7 @@ def _fit(fn_hz: float, n_points: int = 40, residual_rel: float = 0.01) -> Circle
 
 def test_modal_table_takes_one_fit_per_mode_nearest_the_pole_and_flags_unreliable_fits() -> None:
     """The short-session pitch FRF's three fits (9.56, 11.5, 12.9 Hz) against the 9.03 Hz pole."""
-    pole = SimpleNamespace(name="pitch", wn_hz=9.03, fn_hz=7.13, zeta=0.16, energy={})
+    pole = SimpleNamespace(name="pitch", wn_hz=9.03, fn_hz=7.13, zeta=0.16, energy={}, overdamped=False)
     circles = {"pitch": [_fit(12.9), _fit(9.56), _fit(11.5)]}
     [_, pitch, _] = modal_table([pole], circles, {}, n_averages=1)
     assert pitch.fn_measured_hz == (9.56,) and len(pitch.zeta) == 1
@@ -183,6 +217,17 @@ def test_modal_table_takes_one_fit_per_mode_nearest_the_pole_and_flags_unreliabl
     assert not ragged.reliable and "off the circle by 16%" in ragged.unreliable_reasons[0]
     [_, far, _] = modal_table([pole], {"pitch": [_fit(20.0)]}, {}, n_averages=20)
     assert far.fn_measured_hz == () and far.extra_peaks_hz == (20.0,) and not far.reliable
+
+
+def test_an_overdamped_model_mode_is_matched_to_no_circle_fit() -> None:
+    """The Champcar's roll mode has two real poles: a circle fit near its |lambda| is an extra peak, not
+    its measurement, and the markdown table says overdamped instead of a pseudo damping ratio."""
+    roll = next(m for m in modes(build_model(load_car(CAR))) if m.name == "roll")
+    assert roll.overdamped and roll.zeta > 1
+    [_, _, row] = modal_table([roll], {"roll": [_fit(roll.wn_hz)]}, {}, n_averages=20)
+    assert row.overdamped and row.fn_measured_hz == () and row.extra_peaks_hz == (roll.wn_hz,)
+    assert not row.reliable and "overdamped" in row.unreliable_reasons[0]
+    assert row.to_json()["overdamped"] is True
 
 
 def test_short_session_notes_one_average_and_reports_no_band_edge_peaks(tmp_path: Path) -> None:
@@ -218,8 +263,8 @@ FRF_KEYS = [
     "label", "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",
 ]  # fmt: skip
 FRF_ROW_KEYS = [
-    "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "method", "source", "match_band_hz",
-    "fn_measured_hz", "zeta", "zeta_std", "extra_peaks_hz", "reliable", "unreliable_reasons",
+    "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "overdamped", "method", "source",
+    "match_band_hz", "fn_measured_hz", "zeta", "zeta_std", "extra_peaks_hz", "reliable", "unreliable_reasons",
 ]  # fmt: skip
 
 
@@ -245,7 +290,8 @@ def test_summary_json_has_the_documented_keys_and_no_nan(analysis) -> None:
     assert isinstance(fit["center"], list) and len(fit["center"]) == 2 and fit["damping_form"] == "viscous"
     assert {"fn_hz", "zeta", "peak_magnitude", "f1_hz", "f2_hz"} == set(data["half_power"]["heave"][0])
     assert {m["name"] for m in data["theory_modes"]} >= {"heave", "pitch", "roll"}
-    assert all(list(m) == ["name", "fn_hz", "fn_undamped_hz", "zeta"] for m in data["theory_modes"])
+    theory_keys = ["name", "fn_hz", "fn_undamped_hz", "fd_hz", "zeta", "overdamped"]
+    assert all(list(m) == theory_keys for m in data["theory_modes"])
     assert "files" not in data and "mimo" not in data and "output_only" not in data
 
 

@@ -29,8 +29,26 @@ def test_modes_json(capsys):
     names = [m["name"] for m in data["modes"]]
     assert names[:3] == ["heave", "pitch", "roll"] and len(names) == 7
     heave = data["modes"][0]
-    assert set(heave) >= {"name", "fn_hz", "fd_hz", "zeta", "shape"}
-    assert heave["fn_hz"] == pytest.approx(3.31, rel=0.01) and heave["shape"]["z_s"] == pytest.approx(1.0)
+    assert set(heave) >= {"name", "fn_hz", "fn_undamped_hz", "fd_hz", "zeta", "overdamped", "shape"}
+    assert heave["fn_undamped_hz"] == pytest.approx(3.31, rel=0.01)
+    assert heave["shape"]["z_s"] == pytest.approx(1.0) and not heave["overdamped"]
+    # rig modal's names: fn_hz is the pole's |lambda| / 2 pi, fd_hz its imaginary part / 2 pi
+    re, im = heave["poles"][0]
+    assert heave["fn_hz"] == pytest.approx(np.hypot(re, im) / (2 * np.pi), rel=1e-12)
+    assert heave["fd_hz"] == pytest.approx(abs(im) / (2 * np.pi), rel=1e-12)
+
+
+def test_modes_show_an_overdamped_mode_as_overdamped(capsys):
+    """The Champcar's roll mode has two real poles (the damping ratio formula gives a pseudo-zeta > 1)."""
+    car = str(CARS / "champcar_street.yaml")
+    roll = next(m for m in _json(capsys, ["modes", car, "--json"])["modes"] if m["name"] == "roll")
+    assert roll["overdamped"] and roll["fd_hz"] == 0 and roll["zeta"] > 1
+    assert all(im == 0 for _, im in roll["poles"])
+    (p1, _), (p2, _) = roll["poles"]
+    assert roll["fn_hz"] == pytest.approx(np.sqrt(p1 * p2) / (2 * np.pi), rel=1e-12)
+    assert main(["modes", car]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("roll "))
+    assert "overdamped" in line and f"{roll['zeta']:.3f}" not in line
 
 
 def test_modes_text_and_kinds(capsys):

@@ -211,7 +211,7 @@ def test_diagnosis_json_holds_the_documented_keys(diagnosis):
     assert list(j["modal"]) == ["nominal", "corrected"]
     assert j["modal"]["nominal"][0] == {
         "mode": "heave", "fn_theory_hz": 3.5, "fn_undamped_hz": 3.2, "zeta_theory": 0.3,
-        "method": "circle fit",
+        "overdamped": False, "method": "circle fit",
         "source": "heave FRF", "match_band_hz": [2.1, 5.6], "fn_measured_hz": [3.8], "zeta": [0.35],
         "zeta_std": [0.01], "extra_peaks_hz": [], "reliable": True, "unreliable_reasons": [],
         "fn_model_fit_hz": [3.55], "zeta_model_fit": [0.34],

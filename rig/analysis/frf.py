@@ -333,7 +333,9 @@ class FrfSpec:
     """One presented FRF: which derived channel, as measured and as shown, and its model twin.
 
     Orders are derivative orders (module docstring). ``model_output``/``model_order`` name the
-    rig.model output (and its order) that gives the same FRF analytically.
+    rig.model output (and its order) that gives the same FRF analytically. ``dof``: the output's degree
+    of freedom in body axes (rig.model: x forward, y left, z up): ``z`` (vertical translation),
+    ``pitch`` (nose up) or ``roll`` (left side up); ``quantity``: ``motion`` or ``force``.
     """
 
     name: str
@@ -345,6 +347,8 @@ class FrfSpec:
     label: str
     model_output: str
     model_order: int
+    dof: str = "z"
+    quantity: str = "motion"
 
 
 def frf_specs(channels: Sequence[str], *, input_quantity: str = "displacement") -> list[FrfSpec]:
@@ -400,6 +404,8 @@ def frf_specs(channels: Sequence[str], *, input_quantity: str = "displacement") 
             label=label,
             model_output=model_output,
             model_order=model_order,
+            dof=name if name in ("pitch", "roll") else "z",
+            quantity="force" if name.startswith("cp_load") else "motion",
         )
         for name, channel, measured, out_order, in_order, unit, label, model_output, model_order in rows
         if channel in channels

@@ -784,7 +784,9 @@ def modal_table(
     pitch, roll FRF; each wheel: its unsprung FRF, against the wheel-hop mode in which that wheel
     carries the most energy) nearest the model's pole among those within ``window`` x the pole's
     fn (``match_band_hz``); the FRF's other fits are listed as ``extra_peaks_hz``, not as the mode's
-    measurement. Without a model pole the fit with the largest circle is taken. ``reliable`` is
+    measurement. An overdamped model mode (two real poles) has no resonance: no fit is matched to it
+    (every fit of its FRF is an extra peak). Without a model pole the fit with the largest circle is
+    taken. ``reliable`` is
     False with ``unreliable_reasons`` from :func:`fit_reliability`. Hammer-blow decay fits (seed 000
     Figs 5-6) are repeated measurements of one mode: every blow within the window is listed.
     """
@@ -794,7 +796,9 @@ def modal_table(
     def row(
         mode: str, m: Mode | None, method: str, source: str, fits: list[Any], band: tuple[float, float]
     ) -> ModalRow:
-        if method == "circle fit":
+        if m is not None and m.overdamped:
+            sel = []  # two real poles: no resonance for a fit to measure
+        elif method == "circle fit":
             inside = [x for x in fits if band[0] <= x.fn_hz <= band[1]]
             if m is not None:
                 sel = [min(inside, key=lambda x: abs(x.fn_hz - m.wn_hz))] if inside else []
@@ -813,7 +817,10 @@ def modal_table(
             if method == "circle fit" and sel
             else []
         )
-        if m is not None and not sel and band_hz is not None and not band_hz[0] <= m.wn_hz <= band_hz[1]:
+        if m is not None and m.overdamped:
+            poles = ", ".join(f"{p.real:.1f}" for p in m.poles)
+            reasons.append(f"the model mode is overdamped (real poles {poles} 1/s): no resonance to fit")
+        elif m is not None and not sel and band_hz is not None and not band_hz[0] <= m.wn_hz <= band_hz[1]:
             reasons.append(f"model pole {m.wn_hz:.2f} Hz outside the analysis band {list(band_hz)} Hz")
         elif m is not None and not sel and method == "circle fit":
             reasons.append(f"no circle fit within the match band {band[0]:.2f}-{band[1]:.2f} Hz")

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from rig.analysis.export import ExportFrf, write_csv, write_uff58
+from rig.analysis.export import DIRECTIONS, ExportFrf, uff_axis, write_csv, write_uff58
 from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
@@ -187,7 +187,8 @@ def markdown(a: Analysis, images: list[str]) -> str:
         verdict = "yes" if r.reliable else f"no{': ' + why if why else ''}"
         lines.append(
             f"| {r.mode} | {_fmt(r.fn_theory_hz, 2)} ({_fmt(r.fn_undamped_hz, 2)}) | "
-            f"{_fmt(r.fn_measured_hz, 2)} | {_fmt(r.zeta_theory, 3)} | {_fmt(r.zeta, 3)} | "
+            f"{_fmt(r.fn_measured_hz, 2)} | {'overdamped' if r.overdamped else _fmt(r.zeta_theory, 3)} | "
+            f"{_fmt(r.zeta, 3)} | "
             f"{r.method} ({r.source}) | {_fmt(r.extra_peaks_hz, 2)} | {verdict} |"
         )
     lines += ["", "## Plots", ""] + [f"![{Path(p).stem}]({p})" for p in images]
@@ -209,6 +210,7 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> A
                 images.append(f"nyquist_{name}.png")
     exported: dict[str, str] = {}
     if options.exports:
+        reference = {"displacement": "motion", "force": "input_force"}.get(a.summary.input_quantity, "")
         exports = [
             ExportFrf(
                 name=s.name,
@@ -217,6 +219,9 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> A
                 unit=s.unit,
                 reference=a.summary.reference_input or "",
                 response_node=i + 1,
+                numerator=uff_axis(s.quantity, s.shown_output_order, s.dof),
+                denominator=uff_axis(reference, s.shown_input_order),
+                response_direction=DIRECTIONS[s.dof],
             )
             for i, s in enumerate(a.specs)
         ]

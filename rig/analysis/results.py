@@ -139,7 +139,8 @@ class ModalRow:
     to be the mode's measurement; None without a model pole) and ``extra_peaks_hz`` (the FRF's other
     fits). The output-only path (rig.analysis.output_only) adds ``fn_std_hz`` (1-sigma of each measured
     fn) and ``note`` (what the numbers are). A row is an output-only row when it has a ``note``; its
-    JSON holds the keys of its own path only."""
+    JSON holds the keys of its own path only. ``overdamped``: the model mode has two real poles (its
+    ``zeta_theory`` >= 1 is a pseudo damping ratio; no resonance, nothing measured)."""
 
     mode: str
     fn_theory_hz: float | None
@@ -156,6 +157,7 @@ class ModalRow:
     extra_peaks_hz: tuple[float, ...] = ()
     fn_std_hz: tuple[float, ...] = ()
     note: str | None = None
+    overdamped: bool = False
 
     @classmethod
     def of(
@@ -184,6 +186,7 @@ class ModalRow:
             zeta_std=tuple(x.zeta_std for x in fits),
             reliable=bool(fits) and not reasons,
             unreliable_reasons=tuple(reasons),
+            overdamped=bool(theory and theory.overdamped),
             **path_fields,
         )
 
@@ -194,6 +197,7 @@ class ModalRow:
             "fn_theory_hz": self.fn_theory_hz,
             "fn_undamped_hz": self.fn_undamped_hz,
             "zeta_theory": self.zeta_theory,
+            "overdamped": self.overdamped,
             "method": self.method,
             "source": self.source,
         }
@@ -219,18 +223,28 @@ class ModalRow:
 
 @dataclass(frozen=True, kw_only=True)
 class TheoryMode(JsonFields):
-    """A nominal-model mode as summary.json lists it: ``fn_hz`` the pole's ``|lambda| / 2 pi``,
-    ``fn_undamped_hz`` the undamped natural frequency, ``zeta`` the damping ratio."""
+    """A nominal-model mode as summary.json lists it, under ``rig modes --json``'s names: ``fn_hz`` the
+    pole's ``|lambda| / 2 pi``, ``fn_undamped_hz`` the undamped natural frequency, ``fd_hz`` the damped
+    one, ``zeta`` the damping ratio, ``overdamped`` two real poles (``zeta`` >= 1, no resonance)."""
 
     name: str
     fn_hz: float
     fn_undamped_hz: float
+    fd_hz: float
     zeta: float
+    overdamped: bool
 
     @classmethod
     def of(cls, mode: Mode) -> TheoryMode:
         """From a rig.model.modal mode (its ``wn_hz`` is the pole's natural frequency)."""
-        return cls(name=mode.name, fn_hz=mode.wn_hz, fn_undamped_hz=mode.fn_hz, zeta=mode.zeta)
+        return cls(
+            name=mode.name,
+            fn_hz=mode.wn_hz,
+            fn_undamped_hz=mode.fn_hz,
+            fd_hz=mode.fd_hz,
+            zeta=mode.zeta,
+            overdamped=mode.overdamped,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

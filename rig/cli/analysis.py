@@ -136,16 +136,19 @@ def cmd_modal(args: argparse.Namespace) -> int:
         full = summary.to_json()
         print(dumps({k: full[k] for k in MODAL_JSON if k in full}, indent=2))
         return 0
+    print("model fn_hz: the pole's |lambda|/2pi; fn_undamped_hz: K phi = w^2 M phi (as in rig modes)")
     print(
-        f"{'mode':40s} {'theory fn Hz':>12s} {'measured fn Hz':>15s} {'model zeta':>10s} {'zeta':>12s}"
-        "  method"
+        f"{'mode':40s} {'model fn_hz':>11s} {'fn_undamped_hz':>14s} {'measured fn_hz':>14s} "
+        f"{'model zeta':>10s} {'zeta':>12s}  method"
     )
     for r in summary.modal_table:
         theory_fn = f"{r.fn_theory_hz:.2f}" if _finite(r.fn_theory_hz) else "-"
-        model_zeta = f"{r.zeta_theory:.3f}" if _finite(r.zeta_theory) else "-"
+        undamped = f"{r.fn_undamped_hz:.2f}" if _finite(r.fn_undamped_hz) else "-"
+        model_zeta = "-" if not _finite(r.zeta_theory) else f"{r.zeta_theory:.3f}"
+        model_zeta = "overdamped" if r.overdamped else model_zeta
         print(
-            f"{r.mode:40s} {theory_fn:>12s} {_cell(r.fn_measured_hz, 2):>15s} {model_zeta:>10s} "
-            f"{_zeta_cell(r):>12s}  {r.method} ({r.source})"
+            f"{r.mode:40s} {theory_fn:>11s} {undamped:>14s} {_cell(r.fn_measured_hz, 2):>14s} "
+            f"{model_zeta:>10s} {_zeta_cell(r):>12s}  {r.method} ({r.source})"
         )
     for note in summary.notes:
         print(f"note: {note}")

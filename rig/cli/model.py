@@ -80,10 +80,13 @@ def cmd_modes(args: argparse.Namespace) -> int:
         print(dumps({"car": car.name, "kind": model.kind, "modes": [m.to_json() for m in result]}))
         return 0
     print(f"{car.name} ({model.kind}): {len(result)} modes")
-    print(f"{'mode':<28}{'fn_hz':>9}{'fd_hz':>9}{'zeta':>8}  shape")
+    print("fn_hz: the pole's |lambda|/2pi (rig modal's fn); fn_undamped_hz: K phi = w^2 M phi; fd_hz: Im/2pi")
+    print(f"{'mode':<28}{'fn_hz':>9}{'fn_undamped_hz':>16}{'fd_hz':>9}{'zeta':>12}  shape")
     for m in result:
         shape = " ".join(f"{d}={v:+.2f}" for d, v in m.shape.items() if abs(v) >= 0.05)
-        print(f"{m.name:<28}{m.fn_hz:9.3f}{m.fd_hz:9.3f}{m.zeta:8.3f}  {shape}")
+        zeta = "overdamped" if m.overdamped else f"{m.zeta:.3f}"
+        fd = "-" if m.overdamped else f"{m.fd_hz:.3f}"
+        print(f"{m.name:<28}{m.wn_hz:9.3f}{m.fn_hz:16.3f}{fd:>9}{zeta:>12}  {shape}")
     return 0
 
 

@@ -94,8 +94,8 @@ FIT_FRFS = ("heave", "pitch", "roll", "unsprung_", "cp_load_", "damper_vel_")
 """The FRFs a diagnosis fits (by name prefix), besides the gyro rows; a quarter car's body is its corner's
 sprung accelerometer (``sprung_<c>``)."""
 GYRO_SPECS = (
-    FrfSpec("pitch_rate", "gyro_pitch", 1, 0, 0, "rad/m", "pitch (gyro) / input", "theta_p", 0),
-    FrfSpec("roll_rate", "gyro_roll", 1, 0, 0, "rad/m", "roll (gyro) / input", "theta_r", 0),
+    FrfSpec("pitch_rate", "gyro_pitch", 1, 0, 0, "rad/m", "pitch (gyro) / input", "theta_p", 0, "pitch"),
+    FrfSpec("roll_rate", "gyro_roll", 1, 0, 0, "rad/m", "roll (gyro) / input", "theta_r", 0, "roll"),
 )
 """The pitch and roll gyros as FRFs (rad/s measured, shown as rad per m of input like the
 accelerometer-derived pitch and roll)."""

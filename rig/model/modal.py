@@ -31,8 +31,12 @@ _BODY_LABELS = {"z_s": "heave", "theta_p": "pitch", "theta_r": "roll", "theta_t"
 
 @dataclasses.dataclass(frozen=True)
 class Mode:
-    """One mode. ``shape`` maps DoF name -> real amplitude (largest component 1, phase-aligned);
-    ``energy`` maps DoF name -> kinetic-energy fraction; ``poles`` are the damped poles (rad/s)."""
+    """One mode. ``fn_hz``: the undamped natural frequency (``K phi = w^2 M phi``); ``wn_hz``: the
+    pole's ``|lambda| / 2 pi`` (what a modal fit of a measurement identifies); ``fd_hz``: the damped
+    ``Im(lambda) / 2 pi`` (0 when overdamped). ``shape`` maps DoF name -> real amplitude (largest
+    component 1, phase-aligned); ``energy`` maps DoF name -> kinetic-energy fraction; ``poles`` are the
+    damped poles (rad/s). JSON (``rig modes --json``) names them as ``rig modal`` does: ``fn_hz`` the
+    pole's frequency, ``fn_undamped_hz``, ``fd_hz``."""
 
     name: str
     fn_hz: float
@@ -43,13 +47,19 @@ class Mode:
     energy: dict[str, float]
     poles: tuple[complex, ...]
 
+    @property
+    def overdamped(self) -> bool:
+        """Real poles only (two for an overdamped mode, ``zeta >= 1``): no resonance, no oscillation."""
+        return all(p.imag == 0 for p in self.poles)
+
     def to_json(self) -> dict[str, Any]:
         return {
             "name": self.name,
-            "fn_hz": self.fn_hz,
+            "fn_hz": self.wn_hz,
+            "fn_undamped_hz": self.fn_hz,
             "fd_hz": self.fd_hz,
             "zeta": self.zeta,
-            "wn_hz": self.wn_hz,
+            "overdamped": self.overdamped,
             "shape": dict(self.shape),
             "energy": dict(self.energy),
             "poles": [[p.real, p.imag] for p in self.poles],
