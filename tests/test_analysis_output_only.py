@@ -202,7 +202,12 @@ def test_rig_modal_and_process_on_imported_logs(sessions, tmp_path, capsys) -> N
     ]  # fmt: skip
     assert summary["output_only"]["drop_events_s"] == [] and summary["output_only"]["road_events_s"] == []
     assert list(summary["output_only"]["blows"][0]) == ["struck", "start", "t_s", "peaks_m_s2"]
-    assert summary["files"] == {"summary": "summary.json", "report": "report.md", "plots": []}
+    assert summary["files"] == {
+        "summary": "summary.json",
+        "report": "report.md",
+        "report_html": "report.html",
+        "plots": [],
+    }
     assert set(summary["decay_fits"]) == {f"acc_unsprung_{c}" for c in CORNERS}
     for row in summary["modal_table"]:
         assert list(row) == [

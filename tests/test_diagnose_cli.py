@@ -7,6 +7,7 @@ import sys
 
 from rig.diagnose.synthetic import write_truth_session
 from rig.model import load_car
+from tests._html import check_self_contained
 
 EXAMPLE = "configs/cars/examples/fsae_hidden_heave_spring.yaml"
 
@@ -30,7 +31,6 @@ def test_cli_names_hidden_heave_spring(tmp_path):
             "-o",
             str(out),
             "--json",
-            "--no-plots",
         ],
         capture_output=True,
         text=True,
@@ -49,6 +49,11 @@ def test_cli_names_hidden_heave_spring(tmp_path):
     assert any(e["type"] == "heave_spring" and e["axle"] == "rear" for e in corrected.elements)
     assert corrected.truth is None
     assert (out / "report.md").read_text().startswith("# Diagnosis: missing effect(s): heave_spring_rear")
+    # report.html: the tables and the overlay of each step (measured, nominal, corrected) of each session
+    html = check_self_contained(out / "report.html", out / "report.md")
+    overlays = {(out / f"overlay_{k}.png").read_bytes() for k in (0, 1)}
+    assert len(html.images) == 2 and set(html.images) == overlays
+    assert str(out / "report.html") in result["files"]
     # the round trip, as a user runs it: the same sessions against the written car name nothing more; the
     # text output's first line is the verdict
     args = ["--model", str(out / "car_corrected.yaml"), "-o", str(tmp_path / "again"), "--no-plots"]

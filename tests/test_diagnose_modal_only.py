@@ -37,6 +37,7 @@ from rig.diagnose.effects import with_truth
 from rig.diagnose.modal_only import diagnose_modal, measure
 from rig.io import import_log
 from rig.model import build_model, load_car
+from tests._html import check_self_contained
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -159,6 +160,7 @@ def test_shipped_logs_no_false_positive(tmp_path, capsys):
     assert {"wheel_hop_heave", "wheel_hop_roll", "roll"} <= {r["mode"] for r in result["modes"]}
     assert load_car(out / "car_corrected.yaml").elements == load_car(CAR).elements
     assert (out / "report.md").read_text().startswith("# Modal-only diagnosis: no significant")
+    assert check_self_contained(out / "report.html", out / "report.md").tables == 1
 
 
 @pytest.mark.parametrize(("name", "seed"), [("chassis_torsion", 61), ("unsprung_mass_rear", 62)])

@@ -92,7 +92,7 @@ def test_session_report_lists_frf_peaks_and_marks_missing_values() -> None:
     assert heave.split() == ["heave", "2.03", "m/m", "3.93", "0.02"]
     roll = next(line for line in lines if line.startswith("roll"))
     assert roll.split() == ["roll", "-", "rad/m", "-", "-"]
-    assert lines[-2] == f"report: {Path('out') / 'analysis' / 'report.md'}"
+    assert lines[-2] == f"report: {Path('out') / 'analysis' / 'report.md'} and report.html"
 
 
 def test_session_report_says_when_the_analysis_failed_or_the_car_wrote_nothing() -> None:

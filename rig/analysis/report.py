@@ -1,4 +1,5 @@
-"""Outputs of ``rig process``: PNG plots, a Markdown report, ``summary.json``, FRF CSV and UFF58.
+"""Outputs of ``rig process``: PNG plots, a Markdown report and the same as one self-contained HTML file
+(rig.core.html), ``summary.json``, FRF CSV and UFF58.
 
 Plots (matplotlib, Agg backend, no global state changed): per FRF group magnitude / phase /
 coherence with the nominal model's overlay; Nyquist plots of the modal FRFs (mobility or
@@ -21,6 +22,7 @@ from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
 from rig.analysis.results import AnalysisSummary, OutputFiles
+from rig.core.html import write_html_report
 from rig.core.results import dumps
 
 GROUPS = {
@@ -227,6 +229,7 @@ def write_outputs(a: Analysis, outdir: str | Path, options: ProcessOptions) -> A
         exported = {"csv": "frf.csv", "uff58": "frf.uff"}
     summary = dataclasses.replace(a.summary, files=OutputFiles(**exported, plots=tuple(images)))
     (out / "report.md").write_text(markdown(a, images))
+    write_html_report(out / "report.md", title=f"Session report: {Path(a.session.path).name}")
     (out / "summary.json").write_text(dumps(summary.to_json(), indent=2))
     return summary
 

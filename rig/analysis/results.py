@@ -236,12 +236,14 @@ class TheoryMode(JsonFields):
 @dataclass(frozen=True, kw_only=True)
 class OutputFiles(JsonFields):
     """What ``rig process`` wrote into its output directory (names relative to it): the summary and
-    the report, the FRF exports (None when not written: left out of the JSON) and the plots."""
+    the report (Markdown, and HTML with the plots embedded), the FRF exports (None when not written: left
+    out of the JSON) and the plots."""
 
     OPTIONAL = ("csv", "uff58")
 
     summary: str = "summary.json"
     report: str = "report.md"
+    report_html: str = "report.html"
     csv: str | None = None
     uff58: str | None = None
     plots: tuple[str, ...] = ()

@@ -102,7 +102,7 @@ def cmd_process(args: argparse.Namespace) -> int:
     summary = write_outputs(analysis, args.outdir, opts)
     n_plots = len(summary.files.plots) if summary.files else 0
     exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
-    print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
+    print(f"wrote {args.outdir}/report.md, report.html, summary.json, {n_plots} plots{exported}")
     for name, v in summary.frfs.items():
         print(
             f"  {name:16s} peak {v.peak_f_hz:6.2f} Hz  |H| {v.peak_magnitude:.4g} {v.unit:12s} "

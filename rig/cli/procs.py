@@ -367,7 +367,7 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
     if isinstance(summary.analysis, Failure):
         lines.append(f"analysis failed: {summary.analysis.error}")
     elif summary.analysis is not None:
-        lines.append(f"report: {outdir / 'analysis' / 'report.md'}")
+        lines.append(f"report: {outdir / 'analysis' / 'report.md'} and report.html")
     lines.append(f"session file: {summary.mcap}; summary: {outdir / 'summary.json'}")
     return "\n".join(lines)
 

@@ -81,6 +81,7 @@ from rig.analysis.output_only import (
 )
 from rig.analysis.reader import Session, read_session
 from rig.core.corners import CORNERS
+from rig.core.html import write_html_report
 from rig.core.results import JsonFields, dumps, jsonable
 from rig.diagnose.effects import EFFECTS
 from rig.diagnose.fit import bounded_fit, grid_scan, realise, verdict
@@ -1041,9 +1042,9 @@ def run(
     max_effects: int = 2,
 ) -> ModalDiagnosisResult:
     """Read (if paths), identify, diagnose and write ``car_corrected.yaml`` (every section of the nominal
-    car file kept, rig.model.save_car), ``report.md`` and ``diagnosis.json`` (the diagnosis' JSON,
-    ``files`` and ``timing_s``) into ``outdir``; ``timing_s``: identify (reading included), diagnose,
-    total."""
+    car file kept, rig.model.save_car), ``report.md``, ``report.html`` and ``diagnosis.json`` (the
+    diagnosis' JSON, ``files`` and ``timing_s``) into ``outdir``; ``timing_s``: identify (reading
+    included), diagnose, total."""
     t0 = time.perf_counter()
     base = car if isinstance(car, CarConfig) else load_car(car)
     read = [s if isinstance(s, Session) else read_session(s) for s in sessions]
@@ -1055,7 +1056,8 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     save_car(d.car, out / "car_corrected.yaml", header=f"rig diagnose (modal-only): {d.verdict}")
     (out / "report.md").write_text(markdown(d))
-    files = (str(out / "car_corrected.yaml"), str(out / "report.md"), str(out / "diagnosis.json"))
+    html = write_html_report(out / "report.md", title=f"Modal-only diagnosis: {d.verdict}")
+    files = (str(out / "car_corrected.yaml"), str(out / "report.md"), str(html), str(out / "diagnosis.json"))
     timing = {"identify": t1 - t0, "diagnose": t2 - t1, "total": time.perf_counter() - t0}
     doc = jsonable({**d.to_json(), "files": files, "timing_s": timing})
     (out / "diagnosis.json").write_text(dumps(doc, indent=1))

@@ -1,5 +1,6 @@
 """``rig diagnose`` outputs: read the sessions, run the loop, write the corrected car(s), the JSON summary,
-the before/after tables (report.md) and overlay plots (matplotlib, Agg)."""
+the before/after tables (report.md, and report.html with the plots embedded, rig.core.html) and overlay
+plots of each step (matplotlib, Agg)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rig.analysis.reader import Session, read_session
+from rig.core.html import write_html_report
 from rig.core.results import dumps
 from rig.diagnose.fit import Diagnosis, FinalEffect, State, diagnose, predictions, realise, sensor_table
 from rig.diagnose.measure import frfs_from_session
@@ -157,24 +159,29 @@ def markdown(d: Diagnosis, images: Sequence[str]) -> str:
 
 
 def plot_overlays(d: Diagnosis, outdir: Path) -> list[str]:
-    """Measured vs nominal vs corrected magnitude for the main FRFs of every session."""
+    """Measured vs the model at each step (nominal, after each added effect as in ``car_step<i>.yaml``,
+    corrected) magnitude for the main FRFs of every session."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    before = predictions(realise(d.base, []), d.meas)
-    after = predictions(d.final, d.meas)
+    added = d.final.added
+    steps = [("nominal", realise(d.base, []))]
+    steps += [(f"step {i}: + {added[i - 1][0]}", realise(d.base, added[:i])) for i in range(1, len(added))]
+    steps.append(("corrected" + (f" (step {len(added)}: + {added[-1][0]})" if added else ""), d.final))
+    styles = ["r--", *(":" for _ in steps[1:-1]), "b-"]
+    curves = [predictions(state, d.meas) for _, state in steps]
     out = []
-    for k, (m, pb, pa) in enumerate(zip(d.meas, before, after, strict=True)):
+    for k, m in enumerate(d.meas):
         rows = [i for i, n in enumerate(m.names) if n.split("/")[0] in PLOT_FRFS and m.mask[i].any()]
         if not rows:
             continue
         fig, axes = plt.subplots(len(rows), 1, figsize=(7, 2.2 * len(rows)), squeeze=False)
         for ax, i in zip(axes[:, 0], rows, strict=True):
             ax.semilogy(m.f_hz, np.abs(m.h[i]), "k.", ms=3, label="measured")
-            ax.semilogy(m.f_hz, np.abs(pb[i]), "r--", label="nominal")
-            ax.semilogy(m.f_hz, np.abs(pa[i]), "b-", label="corrected")
+            for (label, _), style, pred in zip(steps, styles, curves, strict=True):
+                ax.semilogy(m.f_hz, np.abs(pred[k][i]), style, label=label)
             ax.set_ylabel(f"{m.names[i]} [{m.specs[i].unit}]")
         axes[0, 0].legend(fontsize=7)
         axes[0, 0].set_title(Path(m.name).name)
@@ -217,7 +224,8 @@ def write_outputs(d: Diagnosis, outdir: str | Path, *, plots: bool = True) -> tu
     files.append(str(out / "car_corrected.yaml"))
     images = plot_overlays(d, out) if plots else []
     (out / "report.md").write_text(markdown(d, images))
-    written = (*files, str(out / "report.md"), *(str(out / p) for p in images))
+    html = write_html_report(out / "report.md", title=f"Diagnosis: {d.verdict}")
+    written = (*files, str(out / "report.md"), str(html), *(str(out / p) for p in images))
     (out / "diagnosis.json").write_text(dumps({**d.to_json(), "files": written}, indent=1))
     return written
 
