@@ -79,13 +79,15 @@ def default_ready_timeout() -> float:
 @dataclass(frozen=True)
 class SessionOptions:
     """What ``rig session`` runs. ``bus_args`` None = a private bridge on a free 127.0.0.1 port;
-    ``ready_timeout_s`` None = :func:`default_ready_timeout`."""
+    ``bus_timing``: python-can's ``-b``/``--fd``/``--data-bitrate`` flags, given to every process on
+    either bus; ``ready_timeout_s`` None = :func:`default_ready_timeout`."""
 
     plan: str
     car: str
     outdir: Path
     rig: str | None = None
     bus_args: list[str] | None = None
+    bus_timing: tuple[str, ...] = ()
     rate_hz: float = 1000.0
     dbc: list[str] | None = None
     strict: bool = True
@@ -267,10 +269,11 @@ def run_session(
             _raise_priority(children["bridge"].pid)  # before any client: its threads inherit it
             children["bridge"].wait_ready(ready_timeout_s, lambda: port_accepts(port))
             bus_args = ["-i", "remote", "-c", remote_channel(port), "--bus-token-file", str(token_file)]
+            bus_args += options.bus_timing
             log(f"bridge on {remote_channel(port)} (its token: --bus-token-file {token_file})")
             log(f"e-stop: rig estop {' '.join(bus_args)}")
         else:
-            bus_args = list(options.bus_args)
+            bus_args = [*options.bus_args, *options.bus_timing]
         car_args = [
             "car",
             options.car,
@@ -278,6 +281,7 @@ def run_session(
             str(options.rate_hz),
             "--summary",
             str(outdir / CAR_SUMMARY),
+            "--json",
             *rig_args,
             *key_args,
             *dbc_args,
@@ -303,6 +307,7 @@ def run_session(
                 repr(1.0 / options.rate_hz),
                 "--source",
                 "rig session",
+                "--json",
                 *dbc_args,
                 *bus_args,
             ),
@@ -316,6 +321,7 @@ def run_session(
                 "--car",
                 options.car,
                 "--progress",
+                "--json",
                 "--wait-for",
                 "car,logger",
                 "--wait-timeout",

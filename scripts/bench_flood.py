@@ -148,7 +148,8 @@ def flood(seconds: float, rate: float) -> dict[str, object]:
             flooder = open_bus({"interface": "remote", "channel": channel})
             controller = subprocess.Popen(
                 [*RIG, "controller", str(SMOKE), "--car", str(CAR), "--session-key", str(KEY),
-                 "--wait-for", "car", *bus_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 "--wait-for", "car", "--json", *bus_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                text=True)
             rng = np.random.default_rng(5)
             sent, start = 0, time.monotonic()
             while controller.poll() is None and time.monotonic() - start < seconds + 60:

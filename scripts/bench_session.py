@@ -208,6 +208,7 @@ def main() -> int:
                     "--wait-for",
                     "car,logger",
                     "--progress",
+                    "--json",
                     *bus,
                 ],
                 stdout=subprocess.PIPE,

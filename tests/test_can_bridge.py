@@ -144,7 +144,8 @@ def test_can_logger_records_and_cantools_decodes(bridge, tmp_path):
 def test_cli_send_and_dump_between_processes(bridge):
     channel = remote_channel(bridge)
     dump = subprocess.Popen([sys.executable, "-m", "rig", "bus", "dump", "-c", channel, "--count", "1",
-                             "--timeout", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--timeout", "20", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     try:
         time.sleep(1.5)  # the dump connects; the bridge does not buffer for late clients
         sent = _run("bus", "send", "CarHeartbeat", "State=running", "-c", channel)

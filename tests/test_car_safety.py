@@ -476,7 +476,7 @@ def test_a_flood_through_the_bridge_leaves_a_test_running(bridge, tmp_path):
     flooder = can.Bus(interface="remote", channel=bridge)
     try:
         controller = _rig("controller", str(SMOKE), "--car", str(CHAMPCAR), "--session-key", str(KEY),
-                          "--wait-for", "car", *bus)
+                          "--wait-for", "car", "--json", *bus)
         rng = np.random.default_rng(3)
         sent, start = 0, time.monotonic()
         while controller.poll() is None and time.monotonic() - start < 120:

@@ -172,7 +172,7 @@ def test_rig_estop_puts_three_valid_control_frames_on_the_bus(bridge, extra, com
     assert [d.name for d in decoded] == ["RigControl"] * 3
     assert {int(d.values["Command"]) for d in decoded} == {int(command)}
     assert [int(d.values["Counter"]) for d in decoded] == [0, 1, 2]
-    assert f"sent RigControl {command.name.lower()}" in result.stderr
+    assert f"sent RigControl {command.name.lower()}" in result.stdout
 
 
 def test_bench_cli_prints_its_ratios():

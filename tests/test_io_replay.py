@@ -154,11 +154,13 @@ def test_round_trip_replay_onto_the_bridge_into_the_logger(tmp_path: Path) -> No
         jitter = _SchedulerJitter()
         jitter.start()
         while attempts < ATTEMPTS:
-            result = _run("replay", str(log), "-c", remote_channel(port), "--quiet")
+            result = _run("replay", str(log), "-c", remote_channel(port), "--quiet", "--json")
             assert result.returncode == 0, result.stderr
             attempts += 1
-            replay_lines.append(result.stderr.strip().splitlines()[-1])
-            sender_max_s.append(json.loads(result.stdout)["spacing_error_s"]["max"])
+            stats = json.loads(result.stdout)
+            spacing = stats["spacing_error_s"]
+            replay_lines.append(f"rig replay: {stats['frames_sent']} frames, spacing error {spacing}")
+            sender_max_s.append(stats["spacing_error_s"]["max"])
             if sender_max_s[-1] < 0.5e-3:
                 break
             time.sleep(0.3)

@@ -209,7 +209,8 @@ def test_a_car_holding_each_written_element_loads_in_rig_modes_and_rig_car(tmp_p
     expected = modes(build_model(load_car(car), "full7"))
     assert [r["fn_hz"] for r in rows] == pytest.approx([m.fn_hz for m in expected], rel=1e-9)
     proc = _rig(
-        "car", str(car), "--duration", "0.3", "--sched", "none", "-i", "virtual", "-c", f"reg_{type_name}"
+        "car", str(car), "--duration", "0.3", "--sched", "none", "-i", "virtual", "-c", f"reg_{type_name}",
+        "--json",
     )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.splitlines()[0])

@@ -7,7 +7,11 @@ destinations (``-i -c -b --fd --data-bitrate --timing --bus-kwargs``, as ``can.c
 ``--bus-context NAME`` for a python-can configuration file and ``--bus-token-file FILE`` for a bridge
 that requires a token (key ``token_file``). ``--timing`` and ``--bus-kwargs`` are parsed by
 python-can's own actions, imported when the flag is given. :func:`bus_config` turns the parsed flags into
-the keyword arguments of ``can.Bus``.
+the keyword arguments of ``can.Bus``: without ``-i`` and ``--bus-config`` a standalone process takes
+python-can's own configuration (``can.util.load_config``: the ``CAN_INTERFACE``, ``CAN_CHANNEL``,
+``CAN_BITRATE`` environment variables, ``~/can.conf``, ``/etc/can.conf``, ``~/.can``, ``~/.canrc``,
+``can.ini`` on Windows), and the rig's loopback bridge where that names no interface. ``rig session``
+gives its processes ``-i`` explicitly, so it keeps its private bridge unless told otherwise.
 """
 
 from __future__ import annotations
@@ -104,12 +108,30 @@ def bus_config(args_or_mapping: argparse.Namespace | Mapping[str, Any]) -> dict[
             config = can.util.load_config(path=path, config=explicit, context=given.get("bus_context"))
         except (can.CanInterfaceNotImplementedError, ValueError) as err:
             raise BusError(f"{path}: {err}") from err
-    else:
+    elif "interface" in explicit:
         config = dict(explicit)
+    else:
+        config = _python_can_config(explicit, given.get("bus_context")) or dict(explicit)
     config.setdefault("interface", DEFAULT_INTERFACE)
     if config.get("channel") is None and config["interface"] in DEFAULT_CHANNELS:
         config["channel"] = DEFAULT_CHANNELS[config["interface"]]
     return config
+
+
+def _python_can_config(explicit: dict[str, Any], context: str | None) -> dict[str, Any] | None:
+    """python-can's own configuration under the ``explicit`` flags (module docstring), or None when no
+    source names an interface."""
+    import can
+    import can.util
+
+    try:
+        return dict(can.util.load_config(config=explicit, context=context))
+    except can.CanInterfaceNotImplementedError as err:
+        env, files = can.util.load_environment_config(context), can.util.load_file_config(None, context)
+        sources = [can.rc, env, files]
+        if any(src.get("interface") or src.get("bustype") for src in sources):
+            raise BusError(f"python-can configuration (environment or config file): {err}") from err
+        return None
 
 
 def add_dbc_arguments(parser: argparse.ArgumentParser, *, required: bool = False, help: str) -> None:

@@ -73,6 +73,19 @@ def finite(text: str) -> float:
     return value
 
 
+def add_json_flag(parser: argparse.ArgumentParser, what: str = "the summary") -> None:
+    """``--json``: every command prints a human summary by default and ``what`` as one JSON object with
+    it (:func:`print_json`)."""
+    parser.add_argument("--json", action="store_true", help=f"print {what} as one JSON object")
+
+
+def print_json(obj: object) -> None:
+    """One JSON object on stdout (rig.core.results.dumps: NaN as null)."""
+    from rig.core.results import dumps
+
+    print(dumps(obj), flush=True)
+
+
 def command_of(argv: Sequence[str]) -> str | None:
     """The command named on the command line (the first argument that is not an option), if any."""
     for arg in argv:

@@ -100,6 +100,11 @@ def cmd_process(args: argparse.Namespace) -> int:
     if not analysis.specs:
         opts = dataclasses.replace(opts, exports=False)
     summary = write_outputs(analysis, args.outdir, opts)
+    if args.json:
+        from rig.cli import print_json
+
+        print_json(summary.to_json())
+        return 0
     n_plots = len(summary.files.plots) if summary.files else 0
     exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
     print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
@@ -164,6 +169,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_common(p)
     p.add_argument("-o", "--outdir", required=True, help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--json", action="store_true", help="print summary.json's object instead of the summary")
     p.set_defaults(func=cmd_process)
     p = subparsers.add_parser("modal", help="modal table of a session (seed 000 form)")
     _add_common(p)

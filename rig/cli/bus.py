@@ -30,13 +30,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("message", help="DBC message name, e.g. RigControl")
     p.add_argument("values", nargs="*", metavar="SIGNAL=VALUE", help="SI values or enum labels")
     add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
+    p.add_argument("--json", action="store_true", help="print the frame sent as one JSON object")
     add_bus_arguments(p)
     p.set_defaults(func=_send)
 
-    p = sub.add_parser("dump", help="receive frames, decode them, print one JSON line each")
+    p = sub.add_parser("dump", help="receive frames, decode them, print one line each (--json: JSON lines)")
     add_dbc_arguments(p, help="DBC file(s) (default dbc/rig.dbc)")
     p.add_argument("--count", type=int, default=0, help="stop after this many frames (0: until Ctrl-C)")
     p.add_argument("--timeout", type=finite, default=0.0, help="stop after this many idle seconds (0: never)")
+    p.add_argument("--json", action="store_true", help="one JSON object per frame, and the totals as JSON")
     add_bus_arguments(p)
     p.set_defaults(func=_dump)
 
@@ -99,7 +101,12 @@ def _send(args: argparse.Namespace) -> int:
         print(f"rig bus: saturated to range: {', '.join(codec.last_saturated)}", file=sys.stderr)
     with open_bus(args) as bus:
         bus.send(frame)
-    print(f"{frame.arbitration_id:03X}#{frame.data.hex().upper()}")
+    if args.json:
+        from rig.cli import print_json
+
+        print_json({"message": args.message, "id": f"0x{frame.arbitration_id:X}", "data": frame.data.hex()})
+    else:
+        print(f"{frame.arbitration_id:03X}#{frame.data.hex().upper()}")
     return 0
 
 
@@ -123,12 +130,23 @@ def _dump(args: argparse.Namespace) -> int:
                 result = codec.decode(frame)
                 stats.add(result)
                 seen += 1
-                line = {"t": frame.timestamp, "id": f"0x{frame.arbitration_id:X}", "name": result.name,
-                        "status": str(result.status), "gap": result.gap, "values": result.values}
-                print(dumps(line), flush=True)
+                if args.json:
+                    line = {"t": frame.timestamp, "id": f"0x{frame.arbitration_id:X}", "name": result.name,
+                            "status": str(result.status), "gap": result.gap, "values": result.values}
+                    print(dumps(line), flush=True)
+                else:
+                    values = " ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                                      for k, v in (result.values or {}).items())
+                    print(f"{frame.timestamp:.6f} {frame.arbitration_id:03X} {result.name or '?'} "
+                          f"{result.status} {values}".rstrip(), flush=True)
         except KeyboardInterrupt:
             pass
-    print(dumps({"stats": stats.to_json()}), file=sys.stderr)
+    if args.json:
+        print(dumps({"stats": stats.to_json()}), file=sys.stderr)
+    else:
+        t = stats.totals
+        print(f"rig bus dump: {t.frames} frames, lost {t.lost}, corrupt {t.corrupt}, unknown {t.unknown}",
+              file=sys.stderr)
     return 0
 
 

@@ -51,10 +51,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     _warn(warnings.summary())
     if args.write:
         n = write_log(frames, args.write)
-        print(dumps({"output": args.write, "frames": n}), flush=True)
-        print(f"rig replay: wrote {n} frames to {args.write}", file=sys.stderr)
+        if args.json:
+            print(dumps({"output": args.write, "frames": n}), flush=True)
+        else:
+            print(f"rig replay: wrote {n} frames to {args.write}", flush=True)
         return 0
-    bar = ProgressBar(sys.stderr)
+    bar = ProgressBar(sys.stderr, "rig replay")
 
     def progress(sent: int, t_s: float, total_s: float) -> None:
         if not args.quiet:
@@ -71,13 +73,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     bar.close()
-    print(dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
-    print(
-        f"rig replay: {stats.frames_sent} frames in {stats.duration_s:.3f} s "
-        f"(recorded {stats.recorded_s:.3f} s, {stats.loops} loop(s), {stats.stopped}); "
-        f"spacing error {_ms(stats.spacing_error)}; lateness {_ms(stats.lateness)}",
-        file=sys.stderr,
-    )
+    if args.json:
+        print(dumps({**stats.to_json(), "log": args.log, "scheduling": scheduling}), flush=True)
+    else:
+        print(
+            f"rig replay: {stats.frames_sent} frames in {stats.duration_s:.3f} s "
+            f"(recorded {stats.recorded_s:.3f} s, {stats.loops} loop(s), {stats.stopped}); "
+            f"spacing error {_ms(stats.spacing_error)}; lateness {_ms(stats.lateness)}",
+            flush=True,
+        )
     return 0
 
 
@@ -148,6 +152,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="write the (filtered) frames to a log file instead of a bus (suffix picks the format)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the replay statistics as one JSON object")
     p.add_argument(
         "--sched",
         choices=("auto", "fifo", "nice", "normal"),

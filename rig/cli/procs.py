@@ -1,7 +1,7 @@
 """The rig's processes: ``rig car``, ``controller``, ``logger``, ``session``, ``monitor``, ``estop``.
 
 Each long-running command stops cleanly on SIGINT or SIGTERM (a flag its loop polls) and prints a
-one-object JSON summary on stdout at exit.
+human summary on stdout at exit, or with ``--json`` one JSON object.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rig.can.options import add_bus_arguments, add_dbc_arguments
-from rig.cli import finite
+from rig.cli import add_json_flag, finite, print_json
 from rig.core.procs import StopFlag, one_thread_each
 from rig.errors import BusError
 
@@ -49,10 +49,6 @@ def _open_bus(args: argparse.Namespace) -> Any:
     return open_bus(args)
 
 
-def _print_json(obj: Any) -> None:
-    from rig.core.results import dumps
-
-    print(dumps(obj), flush=True)
 
 
 def session_key(text: str) -> int:
@@ -137,15 +133,17 @@ def _cmd_car(args: argparse.Namespace) -> int:
         from rig.core.results import dumps
 
         Path(args.summary).write_text(dumps(summary.to_json(), indent=1))
-    _print_json(summary.to_json())
     p = summary.pacing
-    print(
-        f"rig car: {summary.steps} steps, lateness p50 {p.p50_s * 1e6:.0f} us, "
-        f"p99 {p.p99_s * 1e6:.0f} us, max {p.max_s * 1e3:.2f} ms, "
-        f"overruns {p.overruns}, faults {len(summary.faults)}",
-        file=sys.stderr,
-    )
-    print(f"rig car: {command_path_report(summary)}", file=sys.stderr)
+    if args.json:
+        print_json(summary.to_json())
+    else:
+        print(
+            f"rig car: {summary.steps} steps, lateness p50 {p.p50_s * 1e6:.0f} us, "
+            f"p99 {p.p99_s * 1e6:.0f} us, max {p.max_s * 1e3:.2f} ms, "
+            f"overruns {p.overruns}, faults {len(summary.faults)}\n"
+            f"rig car: {command_path_report(summary)}",
+            flush=True,
+        )
     for fault in summary.faults:
         line = f"rig car: fault {fault.fault} at t = {fault.t_s:.3f} s {fault.detail}"
         print(line.rstrip(), file=sys.stderr)
@@ -173,21 +171,28 @@ def _cmd_controller(args: argparse.Namespace) -> int:
         cycle_s=codec.command_cycle_s,
     )
     if args.check:
-        _print_json(
-            {
-                "plan": plan.name,
-                "duration_s": plan.duration_s,
-                "rate_hz": traj.rate_hz,
-                "samples": int(traj.t_s.size),
-                "peaks": peaks(traj),
-                "limits": limits.__dict__,
-            }
-        )
+        checked = {
+            "plan": plan.name,
+            "duration_s": plan.duration_s,
+            "rate_hz": traj.rate_hz,
+            "samples": int(traj.t_s.size),
+            "peaks": peaks(traj),
+            "limits": limits.__dict__,
+        }
+        if args.json:
+            print_json(checked)
+        else:
+            print(
+                f"plan {plan.name}: {plan.duration_s:g} s at {traj.rate_hz:g} Hz, {traj.t_s.size} samples,"
+                " within the actuator limits; peaks:"
+            )
+            for channel, peak in checked["peaks"].items():
+                print(f"  {channel}: {peak:.4g}")
         return 0
 
     def progress(fraction: float, t_s: float) -> None:
         if args.progress:
-            _print_json({"progress": round(fraction, 4), "t_s": round(t_s, 3), "duration_s": plan.duration_s})
+            print_json({"progress": round(fraction, 4), "t_s": round(t_s, 3), "duration_s": plan.duration_s})
 
     set_scheduling(args.sched)
     if args.session_key is None:
@@ -209,7 +214,12 @@ def _cmd_controller(args: argparse.Namespace) -> int:
         result = Streamer(bus, codec, plan, traj, progress=progress).run(stop)
     finally:
         bus.shutdown()
-    _print_json(result.to_json())
+    if args.json:
+        print_json(result.to_json())
+    else:
+        state = "completed" if result.completed else "stopped early"
+        sent = f"{result.samples_sent}/{result.total_samples}"
+        print(f"rig controller: plan {plan.name} {state}: {sent} samples")
     if not result.completed:
         print(
             f"rig controller: plan {plan.name} stopped early: {result.reason} "
@@ -260,9 +270,15 @@ def _cmd_logger(args: argparse.Namespace) -> int:
         bus.shutdown()
     for line in stats.wrong_length.lines():
         print(f"rig logger: warning: {line}", file=sys.stderr)
-    _print_json(
-        {"output": str(args.output), **stats.totals.to_json(), "wrong_length": stats.wrong_length.to_json()}
-    )
+    if args.json:
+        totals = {**stats.totals.to_json(), "wrong_length": stats.wrong_length.to_json()}
+        print_json({"output": str(args.output), **totals})
+    else:
+        t = stats.totals
+        print(
+            f"rig logger: wrote {args.output}: {t.frames} frames, lost {t.lost}, corrupt {t.corrupt}, "
+            f"unknown {t.unknown}"
+        )
     return 0
 
 
@@ -295,12 +311,15 @@ def _cmd_session(args: argparse.Namespace) -> int:
         ):
             if value is not None:
                 bus_args += [flag, str(value)]
+    timing = [*(["-b", str(args.bitrate)] if args.bitrate else []), *(["--fd"] if args.fd else [])]
+    timing += ["--data-bitrate", str(args.data_bitrate)] if args.data_bitrate else []
     options = SessionOptions(
         plan=args.plan,
         car=args.car,
         outdir=Path(args.output),
         rig=args.rig,
         bus_args=bus_args,
+        bus_timing=tuple(timing),
         rate_hz=args.rate_hz,
         dbc=args.dbc,
         strict=args.strict,
@@ -312,7 +331,7 @@ def _cmd_session(args: argparse.Namespace) -> int:
     result = run_session(options, progress=bar.update, log=lambda line: bar.message(line))
     bar.close()
     if args.json:
-        _print_json(result.summary.to_json())
+        print_json(result.summary.to_json())
     else:
         print(session_report(result.summary, Path(args.output)))
     for problem in result.problems:
@@ -373,38 +392,30 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
 
 
 class ProgressBar:
-    """A one-line progress bar on a stream (a line per 10 % when the stream is not a terminal)."""
+    """tqdm's bar over a run's seconds on ``stream`` (off where the stream is not a terminal, tqdm's
+    ``disable=None``); :meth:`message` prints a line above it (``tqdm.write``)."""
 
-    def __init__(self, stream: Any, width: int = 30) -> None:
-        self.stream = stream
-        self.width = width
-        self.tty = stream.isatty()
-        self._last_decile = -1
-        self._shown = False
+    def __init__(self, stream: Any, prefix: str = "rig session") -> None:
+        from tqdm import tqdm
+
+        self._tqdm = tqdm
+        self.stream, self.prefix = stream, prefix
+        self._bar: Any = None
 
     def update(self, fraction: float, t_s: float, duration_s: float) -> None:
-        filled = round(fraction * self.width)
-        bar = f"[{'#' * filled}{'.' * (self.width - filled)}]"
-        text = f"{bar} {fraction * 100:5.1f} %  t = {t_s:7.2f} / {duration_s:.2f} s"
-        if self.tty:
-            self.stream.write("\r" + text)
-            self._shown = True
-        elif int(fraction * 10) > self._last_decile:
-            self._last_decile = int(fraction * 10)
-            self.stream.write(text + "\n")
-        self.stream.flush()
+        if self._bar is None:
+            self._bar = self._tqdm(
+                total=round(duration_s, 2), unit="s", file=self.stream, disable=None, leave=True,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
+            )  # fmt: skip
+        self._bar.update(round(min(max(t_s, 0.0), duration_s), 2) - self._bar.n)
 
     def message(self, line: str) -> None:
-        if self._shown:
-            self.stream.write("\n")
-            self._shown = False
-        self.stream.write(f"rig session: {line}\n")
-        self.stream.flush()
+        self._tqdm.write(f"{self.prefix}: {line}", file=self.stream)
 
     def close(self) -> None:
-        if self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
 
 
 # ---- rig monitor / estop ---------------------------------------------------------------------
@@ -435,7 +446,7 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     if args.json:
-        _print_json(monitor.snapshot())
+        print_json(monitor.snapshot())
     else:
         print(monitor.table(), flush=True)
     return 0
@@ -470,7 +481,10 @@ def _cmd_estop(args: argparse.Namespace) -> int:
             bus.send(frame)
     finally:
         bus.shutdown()
-    print(f"rig estop: sent RigControl {command.name.lower()}", file=sys.stderr)
+    if args.json:
+        print_json({"sent": command.name.lower(), "frames": len(frames), "key": key, "ack": bool(ack)})
+    else:
+        print(f"rig estop: sent RigControl {command.name.lower()} ({len(frames)} frames)")
     if args.reset and not (args.key and args.ack):
         print("rig estop: the car refuses a reset without the master's --key and --ack", file=sys.stderr)
     return 0
@@ -491,6 +505,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=finite, default=None, help="stop after this many seconds")
     p.add_argument("--summary", default=None, help="also write the exit summary JSON here")
     p.add_argument("--dump", default=None, help="write every step's model inputs and outputs (.npz) at exit")
+    add_json_flag(p, "the exit summary")
     p.add_argument(
         "--session-key",
         type=session_key,
@@ -514,6 +529,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="scheduling of the paced stream, as for rig car (default auto)",
     )
     p.add_argument("--progress", action="store_true", help="print JSON progress lines on stdout")
+    add_json_flag(p, "the result (or with --check the checked plan)")
     p.add_argument(
         "--wait-for",
         default="",
@@ -536,6 +552,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--source", default="rig logger", help="metadata 'source'")
     p.add_argument("--duration", type=finite, default=None, help="stop after this many seconds")
     p.add_argument("--flush-interval-s", type=finite, default=0.5, help="close a chunk at least this often")
+    add_json_flag(p, "the frame totals")
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_logger)
@@ -558,6 +575,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("CAN bus (default: a private loopback bridge on a free 127.0.0.1 port)")
     g.add_argument("-i", "--interface", default=None, help="use this python-can interface instead")
     g.add_argument("-c", "--channel", default=None, help="channel, e.g. vcan0 or ws://127.0.0.1:54701/")
+    g.add_argument("-b", "--bitrate", type=int, default=None, metavar="BITRATE", help="CAN bit rate")
+    g.add_argument("--fd", action="store_true", help="activate CAN FD")
+    g.add_argument("--data-bitrate", type=int, default=None, metavar="DATA_BITRATE",
+                   help="bit rate of the CAN FD data phase")
     g.add_argument("--bus-config", default=None, help="python-can configuration file")
     g.add_argument("--bus-context", default=None, help="section of --bus-config")
     g.add_argument("--bus-token-file", dest="token_file", default=None, metavar="FILE",
@@ -580,6 +601,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--key", type=session_key, default=None, help="the command master's key (for --reset)")
     p.add_argument("--ack", action="store_true", help="acknowledge the reset deliberately")
+    add_json_flag(p, "what was sent")
     _dbc_args(p)
     add_bus_arguments(p)
     p.set_defaults(func=_cmd_estop)

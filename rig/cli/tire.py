@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rig.cli import finite
+from rig.cli import add_json_flag, finite, print_json
 from rig.errors import ConfigError
 
 
@@ -27,12 +27,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--fz0", type=finite, default=None, help="nominal load fz0_n, N (default: median load)")
     p.add_argument("--name", default=None, help="tyre name in the YAML (default: output file stem)")
+    add_json_flag(p, "what was written")
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("plot", help="lateral-force surface of a coefficient file (seed 000 Fig 1)")
     p.add_argument("tire", metavar="TIRE.yaml")
     p.add_argument("-o", "--output", required=True, metavar="PNG")
     p.add_argument("--data", metavar="DATA.csv", help="overlay these test points")
+    add_json_flag(p, "what was written")
     p.set_defaults(func=cmd_plot)
 
     diff = subparsers.add_parser("diff", help="differential tools")
@@ -46,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--preload", type=finite, default=0.0, help="lsd: clutch preload, N m (default 0)")
     p.add_argument("--max-torque", type=finite, default=1000.0, help="drive-torque axis limit, N m")
     p.add_argument("-o", "--output", required=True, metavar="PNG")
+    add_json_flag(p, "what was written")
     p.set_defaults(func=cmd_diff_plot)
 
 
@@ -69,11 +72,15 @@ def cmd_fit(args: argparse.Namespace) -> int:
         )
     except OSError as err:
         raise ConfigError(f"{out}: cannot write tyre file: {err.strerror or err}") from err
+    reports = write_fit_report(result, data, args.report) if args.report else ()
+    written = [str(out), *(str(path) for path in reports)]
+    if args.json:
+        fit = {"n_points": result.n_points, "rms_fy_n": result.rms_fy_n, "r2_fy": result.r2_fy}
+        print_json({"output": str(out), **fit, "files": written})
+        return 0
     print(result.report_markdown(), end="")
-    print(f"wrote {out}")
-    if args.report:
-        for path in write_fit_report(result, data, args.report):
-            print(f"wrote {path}")
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 
@@ -83,7 +90,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     tire = load_tire(args.tire)
     data = read_tire_csv(args.data) if args.data else None
-    print(f"wrote {plot_tire_surface(tire, args.output, data=data)}")
+    path = plot_tire_surface(tire, args.output, data=data)
+    if args.json:
+        print_json({"output": str(path)})
+    else:
+        print(f"wrote {path}")
     return 0
 
 
@@ -95,9 +106,17 @@ def cmd_diff_plot(args: argparse.Namespace) -> int:
     cls = DIFFERENTIALS.get(args.kind, where="--kind")
     options = {"bias_ratio": args.bias_ratio, "preload_n_m": args.preload}
     diff = cls(**{name: value for name, value in options.items() if name in cls.PARAMS})
+    capacity = diff.capacity_n_m(args.max_torque)
+    path = plot_bias_diagram(diff, args.output, max_drive_torque_n_m=args.max_torque)
+    if args.json:
+        print_json({
+            "kind": diff.kind, "bias_ratio": diff.bias_ratio, "preload_n_m": diff.preload_n_m,
+            "locked_capacity_n_m": capacity, "max_drive_torque_n_m": args.max_torque, "output": str(path),
+        })  # fmt: skip
+        return 0
     print(
         f"{diff.kind}: TBR {diff.bias_ratio:g}, preload {diff.preload_n_m:g} N m; locked while "
-        f"|T_left - T_right| <= {diff.capacity_n_m(args.max_torque):.4g} N m at {args.max_torque:g} N m drive"
+        f"|T_left - T_right| <= {capacity:.4g} N m at {args.max_torque:g} N m drive"
     )
-    print(f"wrote {plot_bias_diagram(diff, args.output, max_drive_torque_n_m=args.max_torque)}")
+    print(f"wrote {path}")
     return 0
