@@ -109,7 +109,7 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_progress_is_a_tqdm_bar_on_a_terminal_and_silent_elsewhere() -> None:
+def test_progress_is_a_tqdm_bar_on_a_terminal_and_a_line_per_10_percent_elsewhere() -> None:
     tty = _Terminal()
     bar = ProgressBar(tty)
     for k in range(11):
@@ -120,7 +120,13 @@ def test_progress_is_a_tqdm_bar_on_a_terminal_and_silent_elsewhere() -> None:
     assert "100%" in text and "10.0/10.0 s" in text and "rig session: bridge up" in text
     pipe = io.StringIO()
     quiet = ProgressBar(pipe)
+    quiet.update(0.0, 0.0, 10.0)
     quiet.update(0.5, 5.0, 10.0)
+    quiet.update(0.52, 5.2, 10.0)
     quiet.message("bridge up")
     quiet.close()
-    assert pipe.getvalue() == "rig session: bridge up\n"
+    assert pipe.getvalue().splitlines() == [
+        "rig session: 0 % (t = 0.00 / 10.00 s)",
+        "rig session: 50 % (t = 5.00 / 10.00 s)",
+        "rig session: bridge up",
+    ]

@@ -44,7 +44,7 @@ def _until_progress(proc: subprocess.Popen, percent: float) -> list[str]:
     lines = []
     for line in proc.stderr:
         lines.append(line)
-        match = re.match(r"\[[#.]+\]\s+([\d.]+) %", line)
+        match = re.match(r"rig session: ([\d.]+) % \(t = ", line)
         if match and float(match.group(1)) >= percent:
             return lines
     raise AssertionError(f"session ended before {percent} %: {''.join(lines)}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -214,7 +215,8 @@ def test_killing_the_controller_brings_the_car_to_neutral_and_fails_the_session(
     killed: dict[str, float] = {}
 
     def kill_at_40_percent(line, proc):
-        percent = line.split("]")[1].split("%")[0] if line.startswith("[") and "%" in line else "0"
+        match = re.match(r"rig session: ([\d.]+) % \(t = ", line)
+        percent = match.group(1) if match else "0"
         if "killed" not in killed and float(percent) >= 40.0:
             pid = json.loads((tmp_path / "processes.json").read_text())["controller"]
             os.kill(pid, signal.SIGKILL)
@@ -348,7 +350,8 @@ def test_ctrl_c_stops_every_process_and_leaves_no_orphans(tmp_path):
     interrupted: dict[str, bool] = {}
 
     def interrupt_at_30_percent(line, proc):
-        percent = line.split("]")[1].split("%")[0] if line.startswith("[") and "%" in line else "0"
+        match = re.match(r"rig session: ([\d.]+) % \(t = ", line)
+        percent = match.group(1) if match else "0"
         if not interrupted and float(percent) >= 30.0:
             proc.send_signal(signal.SIGINT)
             interrupted["yes"] = True

@@ -392,20 +392,29 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
 
 
 class ProgressBar:
-    """tqdm's bar over a run's seconds on ``stream`` (off where the stream is not a terminal, tqdm's
-    ``disable=None``); :meth:`message` prints a line above it (``tqdm.write``)."""
+    """tqdm's bar over a run's seconds on a terminal ``stream``; where the stream is not a terminal (a
+    log, a pipe) one line per 10 % instead, ``<prefix>: 30 % (t = 3.00 / 10.00 s)``. :meth:`message`
+    prints a line above the bar (``tqdm.write``)."""
 
     def __init__(self, stream: Any, prefix: str = "rig session") -> None:
         from tqdm import tqdm
 
         self._tqdm = tqdm
         self.stream, self.prefix = stream, prefix
+        self.tty = stream.isatty()
         self._bar: Any = None
+        self._decile = -1
 
     def update(self, fraction: float, t_s: float, duration_s: float) -> None:
+        if not self.tty:
+            decile = int(fraction * 10 + 1e-9)
+            if decile > self._decile:
+                self._decile = decile
+                self.message(f"{10 * decile} % (t = {t_s:.2f} / {duration_s:.2f} s)")
+            return
         if self._bar is None:
             self._bar = self._tqdm(
-                total=round(duration_s, 2), unit="s", file=self.stream, disable=None, leave=True,
+                total=round(duration_s, 2), unit="s", file=self.stream, leave=True,
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
             )  # fmt: skip
         self._bar.update(round(min(max(t_s, 0.0), duration_s), 2) - self._bar.n)
