@@ -251,6 +251,7 @@ def main() -> int:
                     "--wait-for",
                     "car,logger",
                     "--progress",
+                    "--json",
                     *bus,
                 ],
                 stdout=subprocess.PIPE,
