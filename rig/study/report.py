@@ -106,15 +106,58 @@ class SweepSummary(JsonFields):
 
 
 def pareto_mask(metrics: np.ndarray, *, block: int = 256) -> np.ndarray:
-    """True for the non-dominated rows of ``metrics`` (setups, metrics), all minimised."""
+    """True for the non-dominated rows of ``metrics`` (setups, metrics), all minimised: row ``i`` is
+    dominated when some row ``j`` has ``m_j <= m_i`` in every metric and ``m_j < m_i`` in one. Equal rows
+    do not dominate each other; a row holding a NaN is never dominated and dominates none.
+
+    Two metrics (:func:`_pareto2`): O(S log S), a sort and one pass. Otherwise the rows in lexicographic
+    order are checked in blocks of ``block`` against the front found so far (a dominator of a row comes
+    before it in that order, and a dominated dominator is dominated by a front row): O(S F) for a front
+    of F rows."""
     m = np.asarray(metrics, dtype=float)
     keep = np.ones(len(m), dtype=bool)
-    for s0 in range(0, len(m), block):
-        blk = m[s0 : s0 + block, None, :]
-        le = np.all(m[None] <= blk, axis=2)
-        lt = np.any(m[None] < blk, axis=2)
-        keep[s0 : s0 + block] = ~np.any(le & lt, axis=1)
+    rows = np.flatnonzero(~np.isnan(m).any(axis=1))
+    if len(rows) < 2 or m.shape[1] == 0:
+        return keep
+    if m.shape[1] == 2:
+        keep[rows] = _pareto2(m[rows, 0], m[rows, 1])
+        return keep
+    sub = m[rows]
+    order = np.lexsort(sub.T[::-1])
+    front = np.empty((0, m.shape[1]))
+    for s0 in range(0, len(order), block):
+        idx = order[s0 : s0 + block]
+        blk = sub[idx]
+        cand = np.concatenate([front, blk])
+        le = np.all(cand[None] <= blk[:, None], axis=2)
+        lt = np.any(cand[None] < blk[:, None], axis=2)
+        ok = ~np.any(le & lt, axis=1)
+        keep[rows[idx]] = ok
+        front = np.concatenate([front, blk[ok]])
     return keep
+
+
+def _pareto2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`pareto_mask` of two metrics without NaN. Sorted by ``(a, b)``, a row with ``a`` equal to
+    that of its group is dominated by a row of an earlier group (smaller ``a``) with ``b`` no larger (the
+    running minimum of ``b`` up to the group) or by a row of its own group with ``b`` smaller (the group's
+    first ``b``)."""
+    order = np.lexsort((b, a))
+    sa, sb = a[order], b[order]
+    new_group = np.concatenate([[True], sa[1:] != sa[:-1]])
+    starts = np.flatnonzero(new_group)
+    group = np.cumsum(new_group) - 1
+    running = np.minimum.accumulate(sb)
+    prev_min = np.concatenate([[np.nan], running[starts[1:] - 1]])[group]
+    dominated = ((group > 0) & (prev_min <= sb)) | (sb[starts][group] < sb)
+    out = np.empty(len(a), dtype=bool)
+    out[order] = ~dominated
+    return out
+
+
+def pareto_front(result: SweepResult) -> np.ndarray | None:
+    """:func:`pareto_mask` of the sweep's metrics; None for a single metric."""
+    return pareto_mask(result.metrics) if len(result.metric_names) > 1 else None
 
 
 def objective(result: SweepResult, weights: dict[str, float] | None = None) -> np.ndarray:
@@ -212,13 +255,19 @@ def _slice2d(result: SweepResult, metric: str, axes: tuple[int, int]):
 
 
 def summary(
-    result: SweepResult, *, weights: dict[str, float] | None = None, units: str = "si", top: int = 5
+    result: SweepResult,
+    *,
+    weights: dict[str, float] | None = None,
+    units: str = "si",
+    top: int = 5,
+    front: np.ndarray | None = None,
 ) -> SweepSummary:
     """The summary of ``result`` (summary.json), parameters in ``units``, the ``top`` setups of the
-    weighted objective."""
+    weighted objective; ``front``: the :func:`pareto_front` when already computed."""
     cols, disp, start_disp = _display(result, units)
     names = result.metric_names
-    front = pareto_mask(result.metrics) if len(names) > 1 else None
+    if front is None:
+        front = pareto_front(result)
     obj = objective(result, weights)
     opts = result.options
     timed = result.method == "time"
@@ -270,9 +319,14 @@ def write_summary(summ: SweepSummary, outdir: Path) -> Path:
     return path
 
 
-def write_csv(result: SweepResult, path: Path, *, units: str = "si") -> None:
+def write_csv(result: SweepResult, path: Path, *, units: str = "si", front: np.ndarray | None = None) -> None:
+    """results.csv: each setup's parameters (``units``), metrics and whether it is on the ``front``
+    (:func:`pareto_front`, computed when None; all 0 for a single metric)."""
     cols, disp, _ = _display(result, units)
-    front = pareto_mask(result.metrics) if len(result.metric_names) > 1 else np.zeros(len(disp), bool)
+    if front is None:
+        front = pareto_front(result)
+    if front is None:
+        front = np.zeros(len(disp), bool)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["setup", *cols, *result.metric_names, "pareto"])
@@ -294,16 +348,22 @@ def write_outputs(
     """results.csv, summary.json, and (``plots``) contour_<metric>.png, contour_overlay.png, pareto.png;
     returns the summary with ``files`` (names in ``outdir``)."""
     outdir.mkdir(parents=True, exist_ok=True)
-    write_csv(result, outdir / "results.csv", units=units)
+    front = pareto_front(result)
+    write_csv(result, outdir / "results.csv", units=units, front=front)
     files = ["results.csv", SUMMARY_FILE]
     if plots:
-        files += plot_all(result, outdir, units=units)
-    summ = dataclasses.replace(summary(result, weights=weights, units=units, top=top), files=tuple(files))
+        files += plot_all(result, outdir, units=units, front=front)
+    summ = summary(result, weights=weights, units=units, top=top, front=front)
+    summ = dataclasses.replace(summ, files=tuple(files))
     write_summary(summ, outdir)
     return summ
 
 
-def plot_all(result: SweepResult, outdir: Path, *, units: str = "si") -> list[str]:
+def plot_all(
+    result: SweepResult, outdir: Path, *, units: str = "si", front: np.ndarray | None = None
+) -> list[str]:
+    """The contour plots and (two or more metrics) pareto.png of the ``front`` (:func:`pareto_front`,
+    computed when None); returns the file names."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -339,7 +399,8 @@ def plot_all(result: SweepResult, outdir: Path, *, units: str = "si") -> list[st
     if len(result.metric_names) > 1:
         fig, ax = plt.subplots(figsize=(6.5, 5.2))
         m0, m1 = result.metrics[:, 0], result.metrics[:, 1]
-        front = pareto_mask(result.metrics)
+        if front is None:
+            front = pareto_mask(result.metrics)
         ax.scatter(m0, m1, s=4, c="0.7", label="setups")
         order = np.argsort(m0[front])
         ax.plot(m0[front][order], m1[front][order], "o-", color="tab:red", ms=3, label="Pareto front")
