@@ -27,7 +27,7 @@ import scipy.linalg
 import scipy.signal
 
 from rig.controller.profile import RoadProfile, uniform_grid
-from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
+from rig.core.iso8608 import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.core.results import JsonFields
 from rig.errors import ConfigError
 

@@ -27,6 +27,7 @@ from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_profile, uniform_grid
 from rig.core.corners import CORNERS
+from rig.core.iso8608 import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError, PlanError
@@ -41,19 +42,6 @@ MODES: dict[str, tuple[float, float, float, float]] = {
     "rl": (0.0, 0.0, 1.0, 0.0),
     "rr": (0.0, 0.0, 0.0, 1.0),
 }
-ISO8608_GD_N0_M3 = {
-    # ISO 8608:2016 Table 1, geometric mean of each class, Gd(n0) in 1e-6 m^3 at n0 = 0.1 cycles/m.
-    "A": 16e-6,
-    "B": 64e-6,
-    "C": 256e-6,
-    "D": 1024e-6,
-    "E": 4096e-6,
-    "F": 16384e-6,
-    "G": 65536e-6,
-    "H": 262144e-6,
-}
-ISO8608_N0_PER_M = 0.1
-ISO8608_WAVINESS = 2.0
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@
   role-to-signal table;
 * :mod:`rig.core.rigspec`: the rig hardware (actuators, safety timing) and the rig file;
 * :mod:`rig.core.sensors`: the sensor chain (model outputs to roles, latency, gain, noise);
+* :mod:`rig.core.iso8608`: the ISO 8608 road classes (displacement PSD levels);
 * :mod:`rig.core.pacing`: the absolute-deadline loop; :mod:`rig.core.batch`: one socket write per step;
 * :mod:`rig.core.procs`: stopping child processes and the stop flag of a process's own loop;
 * :mod:`rig.core.results`: the JSON of typed results (``to_json()``, :func:`~rig.core.results.jsonable`).

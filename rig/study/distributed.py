@@ -7,6 +7,7 @@ are submitted as futures and gathered in submission order, so the result equals 
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -14,11 +15,8 @@ from rig.errors import ConfigError, RigError
 
 
 def available() -> bool:
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether dask.distributed is installed (found, not imported: importing it costs 0.7 s)."""
+    return importlib.util.find_spec("distributed") is not None
 
 
 def _one_thread(func: Callable[..., Any], *args: Any) -> Any:

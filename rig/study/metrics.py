@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.core.corners import CORNERS
+from rig.core.iso8608 import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.errors import ConfigError
 
 METRICS = ("peak_heave", "peak_pitch", "peak_roll", "cplv_front", "cplv_rear", "body_accel_rms")
@@ -87,8 +88,6 @@ class InputSpec:
 
 def parse_input(text: str, *, v_peak_m_per_s: float = 0.1) -> InputSpec:
     """``heave|pitch|roll`` or ``ISO8608:CLASS:SPEED`` (speed in m/s)."""
-    from rig.controller.signals import ISO8608_GD_N0_M3
-
     if text in SWEPT_INPUTS:
         if not (v_peak_m_per_s > 0 and np.isfinite(v_peak_m_per_s)):
             raise ConfigError(f"--v-peak: must be > 0 m/s, got {v_peak_m_per_s!r}")
@@ -148,8 +147,6 @@ def input_gain(inp: InputSpec, a_m: float, b_m: float, track_f_m: float, track_r
 
 def input_psd(inp: InputSpec, f_hz: np.ndarray, gain: np.ndarray) -> np.ndarray:
     """One-sided PSD (setups, freq) of the named input (swept) or of each track (ISO): module docstring."""
-    from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
-
     f = np.asarray(f_hz, dtype=float)
     g = np.asarray(gain, dtype=float)[:, None]
     if inp.kind == "iso8608":

@@ -44,7 +44,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rig.controller.signals import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
+from rig.core.iso8608 import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.core.registry import Registry
 from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError
