@@ -10,7 +10,7 @@
   sent on that schedule to two receivers (the car/controller and the logger) for a few seconds: the
   bridge's CPU share of one core and frames lost.
 
-Usage: ``python scripts/bench_can.py [--frames 20000] [--seconds 3]``.
+Usage: ``python scripts/bench_can.py [--frames 20000] [--seconds 3] [--codec-calls 20000]``.
 """
 
 from __future__ import annotations
@@ -186,8 +186,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--codec-calls", type=int, default=20000, help="calls per codec timing (20000)")
     args = parser.parse_args()
-    out = {"codec": bench_codec(20000), "virtual": bench_virtual(args.frames)}
+    out = {"codec": bench_codec(args.codec_calls), "virtual": bench_virtual(args.frames)}
     port = free_port()
     bridge = start_bridge(port)
     try:

@@ -10,8 +10,12 @@ diagnose, outputs, total), per 60 s session, and where the diagnosis and output 
 cumulative seconds of the main functions in a second, cProfiled run, profiler overhead included).
 Baseline in the same process: one nominal-model residual evaluation over the sessions
 (``ratio`` = diagnosis / residual time).
+
+Usage: ``python scripts/bench_diagnose.py [--session-s 60] [--cases linear,friction,road]`` (run from the
+repository root).
 """
 
+import argparse
 import cProfile
 import json
 import pstats
@@ -46,9 +50,9 @@ PROFILED = {
 }
 
 
-def road_session(path: Path, truth, car) -> Path:
-    """A 60 s random-road session (rig.controller.plans road rendered at the 1 kHz physics step)."""
-    inputs = road_inputs(car, duration_s=SESSION_S, seed=8608)
+def road_session(path: Path, truth, car, session_s: float) -> Path:
+    """A random-road session (rig.controller.plans road rendered at the 1 kHz physics step)."""
+    inputs = road_inputs(car, duration_s=session_s, seed=8608)
     return write_truth_session(path, truth, "road", inputs=inputs, seed=1)
 
 
@@ -71,20 +75,29 @@ def profile(paths: list[Path], car, outdir: Path) -> dict[str, float]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--session-s", type=float, default=SESSION_S, help="session length, s (default 60)")
+    parser.add_argument("--cases", default=",".join(CASES), help=f"comma-separated of {', '.join(CASES)}")
+    args = parser.parse_args()
+    cases = args.cases.split(",")
+    unknown = sorted(set(cases) - set(CASES))
+    if unknown:
+        parser.error(f"--cases: unknown {', '.join(unknown)} (known: {', '.join(CASES)})")
     car = load_car("configs/cars/fsae.yaml")
-    out = {"session_s": SESSION_S, "fs_hz": 200.0, "target_s_per_session": TARGET_S_PER_SESSION}
+    out = {"session_s": args.session_s, "fs_hz": 200.0, "target_s_per_session": TARGET_S_PER_SESSION}
     with tempfile.TemporaryDirectory() as tmp:
-        for case, (hidden, sessions) in CASES.items():
+        for case in cases:
+            hidden, sessions = CASES[case]
             truth = with_truth(car, hidden)
             t0 = time.perf_counter()
             paths = [
-                road_session(Path(tmp) / f"{case}_{i}.mcap", truth, car)
+                road_session(Path(tmp) / f"{case}_{i}.mcap", truth, car, args.session_s)
                 if kind == "road"
                 else write_truth_session(
                     Path(tmp) / f"{case}_{i}.mcap",
                     truth,
                     kind,
-                    duration_s=SESSION_S,
+                    duration_s=args.session_s,
                     seed=i,
                     velocity_rms_m_per_s=v,
                 )

@@ -7,6 +7,7 @@ bank and DBC quantisation on top of the physics. ``realtime_factor`` < 1 means f
 
 from __future__ import annotations
 
+import argparse
 import json
 import tempfile
 import time
@@ -21,13 +22,15 @@ from rig.model.simulate import Stepper
 
 CAR = "configs/cars/fsae.yaml"
 RIG = "configs/tests/iterate_rig.yaml"
-SECONDS = 8.0
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=8.0, help="drive length, s (default 8)")
+    seconds = parser.parse_args().seconds
     runner = InProcessRunner(car=CAR, rig=RIG, channels=("damper_fl", "damper_fr", "damper_rl", "damper_rr"))
     drive = broadband_drive(
-        round(SECONDS * runner.fs_hz),
+        round(seconds * runner.fs_hz),
         runner.fs_hz,
         band_hz=(0.5, 25.0),
         v_rms_m_per_s=0.05,
@@ -38,7 +41,8 @@ def main() -> None:
         t0 = time.perf_counter()
         response = runner.run(drive, Path(tmp), label="bench")
         run_s = time.perf_counter() - t0
-    steps = round((SECONDS + runner.LEAD_S + runner.SETTLE_S) * 1000)
+    simulated_s = seconds + runner.LEAD_S + runner.SETTLE_S
+    steps = round(simulated_s * 1000)
     stepper = Stepper(build_model(load_car(CAR), "full7"), 1e-3)
     u = np.zeros(len(stepper.input_names))
     t0 = time.perf_counter()
@@ -49,9 +53,9 @@ def main() -> None:
         json.dumps(
             {
                 "bench": "iterate_inprocess_runner",
-                "simulated_s": SECONDS + runner.LEAD_S + runner.SETTLE_S,
+                "simulated_s": simulated_s,
                 "run_wall_s": round(run_s, 3),
-                "realtime_factor": round(run_s / (SECONDS + runner.LEAD_S + runner.SETTLE_S), 3),
+                "realtime_factor": round(run_s / simulated_s, 3),
                 "stepper_wall_s": round(stepper_s, 3),
                 "ratio_to_stepper": round(run_s / stepper_s, 2),
                 "playback_error": round(response.info["playback_error"], 5),

@@ -6,7 +6,13 @@
    free, metrics computed the same way), timed on ``--baseline-setups`` setups and scaled to 10,000.
 2. Time domain: 1,000 setups (front damping x rear damping x rebound of a bilinear damper on every corner)
    simulated for ``--duration-s`` each, serial and on a local Dask cluster (2 worker processes, 127.0.0.1),
-   speed-up and identity of the results.
+   speed-up and identity of the results. The serial baseline runs in this process with one BLAS/OpenMP
+   thread (threadpoolctl, as each Dask worker has): with the default thread pools a 14-state step on two
+   processes' worth of BLAS threads is several times slower and the speed-up is overstated. The speed-up is
+   given without and with the cluster's start.
+
+Small sizes (``--linear-side 10 --baseline-setups 10 --time-setups-side 2 --duration-s 0.2``) check that
+the script runs (tests/test_benches.py).
 """
 
 from __future__ import annotations
@@ -18,7 +24,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_info
 
+from rig.core.procs import one_thread_each
 from rig.model import car_from_dict, car_to_dict, load_car
 from rig.study import SweepOptions, parse_vary, run_sweep
 from rig.study import metrics as mx
@@ -55,6 +63,7 @@ def baseline(car, paths, values, opts: SweepOptions) -> np.ndarray:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--linear-side", type=int, default=100, help="linear setups = side^2 (default 10,000)")
     ap.add_argument("--baseline-setups", type=int, default=1000)
     ap.add_argument("--time-setups-side", type=int, default=10, help="setups = side^3 (default 1000)")
     ap.add_argument("--duration-s", type=float, default=2.0)
@@ -62,7 +71,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     car = load_car(CAR)
-    params = [parse_vary(car, "front_damping=1000:20000:100"), parse_vary(car, "rear_damping=1000:20000:100")]
+    side = args.linear_side
+    params = [
+        parse_vary(car, f"front_damping=1000:20000:{side}"),
+        parse_vary(car, f"rear_damping=1000:20000:{side}"),
+    ]
     opts = SweepOptions(metrics=METRICS, n_freq=500)
     times = []
     for _ in range(2):
@@ -101,9 +114,11 @@ def main() -> None:
     ]
     topts = SweepOptions(metrics=METRICS, duration_s=args.duration_s, dt_s=args.dt_s)
     run_sweep(nl, [parse_vary(nl, "front_damping=4000,5000")], topts)  # warm-up (imports, first calls)
-    t0 = time.perf_counter()
-    serial = run_sweep(nl, tparams, topts)
-    t_serial = time.perf_counter() - t0
+    with one_thread_each():
+        blas_threads = sorted({pool["num_threads"] for pool in threadpool_info()})
+        t0 = time.perf_counter()
+        serial = run_sweep(nl, tparams, topts)
+        t_serial = time.perf_counter() - t0
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
@@ -124,10 +139,12 @@ def main() -> None:
         "duration_s_each": args.duration_s,
         "dt_s": args.dt_s,
         "serial_s": t_serial,
+        "serial_blas_threads": blas_threads,
         "dask_s": t_dask,
         "dask_workers": args.workers,
         "cluster_start_s": t_start,
         "speedup_on_dask": t_serial / t_dask,
+        "speedup_on_dask_with_cluster_start": t_serial / (t_dask + t_start),
         "identical_to_serial": bool(np.array_equal(serial.metrics, dask_res.metrics)),
         "scheduler": dask_res.scheduler,
     }

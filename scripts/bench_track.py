@@ -52,12 +52,14 @@ def _best(fn, repeat: int) -> tuple[float, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--manoeuvre", type=Path, default=LAP, help="manoeuvre file (default: the lap)")
     args = parser.parse_args()
+    lap_path = args.manoeuvre.resolve()
     t0 = time.perf_counter()
     vehicle = load_vehicle(CAR)
     coupled = CoupledVehicle(vehicle, dt_s=1e-3)
     setup_s = time.perf_counter() - t0
-    manoeuvre = load_manoeuvre(LAP)
+    manoeuvre = load_manoeuvre(lap_path)
 
     def lap():
         return run_manoeuvre(manoeuvre, coupled)
@@ -143,7 +145,7 @@ def main() -> None:
     parts["rest_planar_wheels_loads_recording_us"] = cpu_per_step_us - sum(parts.values())
     out = {
         "benchmark": "track lap, double-track + 7-DoF coupled at 1 kHz (fsae, Magic Formula tyres, LSD)",
-        "lap": str(LAP.relative_to(ROOT)),
+        "lap": str(lap_path.relative_to(ROOT) if lap_path.is_relative_to(ROOT) else lap_path),
         "sim_s": sim_s,
         "steps": n,
         "wall_s": t_lap,
