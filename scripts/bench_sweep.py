@@ -9,7 +9,8 @@
    speed-up and identity of the results. The serial baseline runs in this process with one BLAS/OpenMP
    thread (threadpoolctl, as each Dask worker has): with the default thread pools a 14-state step on two
    processes' worth of BLAS threads is several times slower and the speed-up is overstated. The speed-up is
-   given without and with the cluster's start.
+   given without and with the cluster's start; the CPU seconds of the serial run and of each worker say
+   how much of the two cores the runs got on a shared machine (wall time above CPU time: waiting for a core).
 
 Small sizes (``--linear-side 10 --baseline-setups 10 --time-setups-side 2 --duration-s 0.2``) check that
 the script runs (tests/test_benches.py).
@@ -116,9 +117,9 @@ def main() -> None:
     run_sweep(nl, [parse_vary(nl, "front_damping=4000,5000")], topts)  # warm-up (imports, first calls)
     with one_thread_each():
         blas_threads = sorted({pool["num_threads"] for pool in threadpool_info()})
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         serial = run_sweep(nl, tparams, topts)
-        t_serial = time.perf_counter() - t0
+        t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
@@ -129,9 +130,11 @@ def main() -> None:
     with Client(cluster) as client:
         client.wait_for_workers(args.workers)
         t_start = time.perf_counter() - t0
+        cpu0 = client.run(time.process_time)
         t0 = time.perf_counter()
         dask_res = run_sweep(nl, tparams, topts, scheduler=cluster.scheduler_address)
         t_dask = time.perf_counter() - t0
+        cpu1 = client.run(time.process_time)
     cluster.close()
     timed = {
         "setups": len(serial.values),
@@ -140,7 +143,9 @@ def main() -> None:
         "dt_s": args.dt_s,
         "serial_s": t_serial,
         "serial_blas_threads": blas_threads,
+        "serial_cpu_s": cpu_serial,
         "dask_s": t_dask,
+        "dask_worker_cpu_s": [cpu1[w] - cpu0[w] for w in cpu0],
         "dask_workers": args.workers,
         "cluster_start_s": t_start,
         "speedup_on_dask": t_serial / t_dask,

@@ -66,6 +66,8 @@ BENCHES: dict[str, tuple[list[str], dict[str, tuple[str, ...]]]] = {
             "time_domain": (
                 "serial_s",
                 "serial_blas_threads",
+                "serial_cpu_s",
+                "dask_worker_cpu_s",
                 "dask_s",
                 "speedup_on_dask",
                 "speedup_on_dask_with_cluster_start",
