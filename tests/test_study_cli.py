@@ -107,6 +107,22 @@ def test_sweep_json_and_optimise_json(capsys):
     assert opt["best"]["change"].startswith("pitch ")
 
 
+def test_parallel_auto_keeps_a_small_time_domain_sweep_serial(tmp_path, capsys):
+    # 50 setups of 0.5 s: a Dask cluster's start alone costs more than the serial run; a big FRF sweep
+    # (200,000 setups) or time-domain sweep (4e6 steps) is what goes to Dask
+    tree = yaml.safe_load(Path(CHAMP).read_text())
+    tree["elements"] = [
+        {"type": "bilinear_damper", "corner": "all", "bump_n_s_per_m": 800.0, "rebound_n_s_per_m": 2400.0}
+    ]
+    path = tmp_path / "bilinear.yaml"
+    path.write_text(yaml.safe_dump(tree))
+    argv = ["sweep", str(path), "--vary", "front_damping=4000:12000:10", "--vary", "rear_damping=3000:9000:5"]
+    argv += ["--duration-s", "0.5", "--fmin", "2", "--parallel", "auto", "--json"]
+    assert main(argv) == 0
+    summ = json.loads(capsys.readouterr().out)
+    assert summ["n_setups"] == 50 and summ["method"] == "time" and summ["scheduler"] == "serial"
+
+
 def test_check_on_rig_writes_cars_and_compares(tmp_path, monkeypatch):
     car = load_car(CHAMP)
     paths = ["corners.front.damper_n_s_per_m", "corners.rear.damper_n_s_per_m"]

@@ -26,8 +26,11 @@ if TYPE_CHECKING:
     from rig.study.rigcheck import RigCheck
     from rig.study.sweep import SweepResult
 
-# a sweep this large (or any time-domain sweep of this many setups) goes to Dask with --parallel auto
-_AUTO_DASK_FRF, _AUTO_DASK_TIME = 200_000, 50
+# --parallel auto goes to a local Dask cluster for an FRF sweep of this many setups, or a time-domain sweep of
+# this many simulated steps in all (setups x duration / dt). On 2 cores Dask's gain over the one-BLAS-thread
+# serial run is at most 2x, less its start (0.8-1.9 s) and each worker's first-task imports (about 1 s):
+# 50 time-domain setups of 2 s took 8.6-11.3 s on Dask against 2.0-3.0 s serially (issue 18).
+_AUTO_DASK_FRF, _AUTO_DASK_TIME_STEPS = 200_000, 4_000_000
 
 
 def _common(p: argparse.ArgumentParser, *, bounds: bool) -> None:
@@ -160,8 +163,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if scheduler is None and args.parallel == "auto" and distributed.available():
         from rig.study.sweep import resolve_method
 
-        limit = _AUTO_DASK_FRF if resolve_method(car, opts) == "frf" else _AUTO_DASK_TIME
-        scheduler = "local" if n_setups >= limit else None
+        if resolve_method(car, opts) == "frf":
+            big = n_setups >= _AUTO_DASK_FRF
+        else:
+            big = n_setups * round(opts.duration_s / opts.dt_s) >= _AUTO_DASK_TIME_STEPS
+        scheduler = "local" if big else None
     result = run_sweep(
         car,
         params,
