@@ -1,5 +1,11 @@
-"""Benchmark of ``rig sweep`` (issue 8); prints one JSON object.
+"""Benchmark of ``rig sweep`` (issues 8 and 18); prints one JSON object.
 
+0. FRFs: 10,000 front x rear damping setups of the Champcar, 500 frequencies, the outputs of the 4 metrics
+   below, heave input, all given the same assembled matrices, in chunks of 500 setups: rig's
+   ``sweep_frfs`` (stability check, then the affine-family interpolation of a damper sweep) against a plain
+   eigendecomposition of each full state space plus chunked matrix products
+   (``H = (C V) diag(1 / (jw - lambda)) (V^-1 B u) + D u``), and rig's own modal path; ratios and the
+   largest difference.
 1. Linear: 10,000 front x rear damping setups of the Champcar (seed 002 Table 1), 500 frequencies, 4 metrics
    (peak heave, peak pitch, front and rear CPLV) under the heave swept sine, by the batched sweep; against a
    per-setup loop of ``np.linalg.solve`` on ``(-w^2 M + jw C + K) Q = B u`` (given the same matrices for
@@ -22,7 +28,8 @@ import numpy as np
 from rig.model import car_from_dict, car_to_dict, load_car
 from rig.study import SweepOptions, parse_vary, run_sweep
 from rig.study import metrics as mx
-from rig.study.sweep import _assemble
+from rig.study.params import grid
+from rig.study.sweep import _assemble, _state_spaces, sweep_frfs
 
 CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "champcar_street.yaml"
 METRICS = ("peak_heave", "peak_pitch", "cplv_front", "cplv_rear")
@@ -53,8 +60,73 @@ def baseline(car, paths, values, opts: SweepOptions) -> np.ndarray:
     return out
 
 
+def eig_matmul_frfs(x: dict[str, np.ndarray], w: np.ndarray) -> np.ndarray:
+    """The baseline: H (setups, outputs, inputs, freq) by eigendecomposition of each full state space and
+    batched matrix products over frequency."""
+    a, b, c, d = _state_spaces(x)  # B and D carry the input combinations [U0, U1]
+    k = b.shape[-1] // 2
+    s_count, p, n = c.shape
+    lam, v = np.linalg.eig(a)
+    vinv = np.linalg.inv(v)
+    cv, vb = c @ v, vinv @ b  # (s, p, N), (s, N, 2k)
+    res = cv[:, :, None, :, None] * np.moveaxis(vb, 2, 1)[:, None, :, :, None]  # (s, p, 2k, N, 1)
+    res = res.reshape(s_count, p * 2 * k, n)
+    pole = 1.0 / (1j * w[None, None, :] - lam[:, :, None])  # (s, N, F)
+    h = (res @ pole).reshape(s_count, p, 2, k, len(w))
+    jw = 1j * w
+    return h[:, :, 0] + h[:, :, 1] * jw + d[..., :k, None] + d[..., k:, None] * jw
+
+
+def bench_frf(car, params, opts: SweepOptions, chunk: int, repeat: int) -> dict:
+    outputs = mx.outputs_for(METRICS)
+    paths = [p.path for p in params]
+    values = grid(params)
+    x, assembly = _assemble(car, paths, values, outputs, ["heave"])
+    w = 2 * np.pi * opts.f_hz
+    parts = [(s0, min(s0 + chunk, len(values))) for s0 in range(0, len(values), chunk)]
+    pieces = [({k: v[s0:s1] for k, v in x.items()}, values[s0:s1], s0) for s0, s1 in parts]
+
+    def timed(fn) -> tuple[float, np.ndarray]:
+        best, out = float("inf"), None
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            out = np.concatenate([fn(*piece) for piece in pieces])
+            best = min(best, time.perf_counter() - t0)
+        return best, out
+
+    methods = set()
+
+    def rig(xs, vs, s0, method="auto"):
+        h, how = sweep_frfs(xs, vs, opts.f_hz, paths=paths, offset=s0, method=method)
+        if method == "auto":
+            methods.add(how)
+        return h
+
+    t_rig, h = timed(rig)
+    t_modal, h_modal = timed(lambda xs, vs, s0: rig(xs, vs, s0, "modal"))
+    t_base, h_base = timed(lambda xs, vs, s0: eig_matmul_frfs(xs, w))
+    peak = np.max(np.abs(h_base), axis=-1, keepdims=True)
+    return {
+        "setups": len(values),
+        "n_freq": len(w),
+        "outputs": list(outputs),
+        "chunk": chunk,
+        "assembly": assembly,
+        "rig_methods": sorted(methods),
+        "baseline_eig_matmul_s": t_base,
+        "rig_modal_s": t_modal,
+        "rig_s": t_rig,
+        "ratio_vs_eig_matmul": t_base / t_rig,
+        "ratio_modal_vs_eig_matmul": t_base / t_modal,
+        "max_rel_diff_vs_eig_matmul": float(np.max(np.abs(h - h_base) / peak)),
+        "max_rel_diff_modal_vs_eig_matmul": float(np.max(np.abs(h_modal - h_base) / peak)),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--side", type=int, default=100, help="linear setups = side^2 (default 10,000)")
+    ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--baseline-setups", type=int, default=1000)
     ap.add_argument("--time-setups-side", type=int, default=10, help="setups = side^3 (default 1000)")
     ap.add_argument("--duration-s", type=float, default=2.0)
@@ -62,14 +134,19 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     car = load_car(CAR)
-    params = [parse_vary(car, "front_damping=1000:20000:100"), parse_vary(car, "rear_damping=1000:20000:100")]
+    side = args.side
+    params = [
+        parse_vary(car, f"front_damping=1000:20000:{side}"),
+        parse_vary(car, f"rear_damping=1000:20000:{side}"),
+    ]
     opts = SweepOptions(metrics=METRICS, n_freq=500)
+    frf = bench_frf(car, params, opts, 500, args.repeat)
     times = []
-    for _ in range(2):
+    for _ in range(args.repeat):
         t0 = time.perf_counter()
         res = run_sweep(car, params, opts)
         times.append(time.perf_counter() - t0)
-    nb = args.baseline_setups
+    nb = min(args.baseline_setups, len(res.values))
     t0 = time.perf_counter()
     ref = baseline(car, res.paths, res.values[:nb], opts)
     t_base = (time.perf_counter() - t0) * len(res.values) / nb
@@ -136,6 +213,7 @@ def main() -> None:
             {
                 "cpu_count": os.cpu_count(),
                 "load_avg_1min": os.getloadavg()[0],
+                "frf": frf,
                 "linear": linear,
                 "time_domain": timed,
             }

@@ -13,7 +13,8 @@ import scipy.signal
 from rig.errors import ConfigError
 from rig.model import ConnectionElement, NonlinearElement, build_model, load_car
 from rig.model.library import BilinearDamper, BumpStop
-from rig.model.simulate import Stepper, make_inputs, simulate
+from rig.model.simulate import Stepper, foh_step_loop, make_inputs, simulate, simulate_linear
+from rig.model.statespace import StateSpace
 
 CARS = Path(__file__).resolve().parents[1] / "configs" / "cars"
 DT = 1e-3
@@ -214,3 +215,63 @@ def test_make_inputs_builds_the_input_array(champ):
     assert not u[8:].any()
     with pytest.raises(ConfigError, match="zr_m: expected 4 rows"):
         make_inputs(champ, zr[:2], DT)
+
+
+def _sdof(k_n_per_m: float, c_n_s_per_m: float, m_kg: float = 1.0) -> StateSpace:
+    """m x'' + c x' + k x = k u (base excitation through the spring); outputs x and x'."""
+    a = np.array([[0.0, 1.0], [-k_n_per_m / m_kg, -c_n_s_per_m / m_kg]])
+    return StateSpace(a, np.array([[0.0], [k_n_per_m / m_kg]]), np.eye(2), np.zeros((2, 1)))
+
+
+def test_modal_equals_the_expm_step_loop_from_a_non_zero_state(champ):
+    # Both are the same exact FOH recursion; they differ by rounding only, which the modal transform
+    # amplifies by cond(V) (about 1e2 here): 1e-9 of each output's peak leaves a wide margin above that
+    rng = np.random.default_rng(5)
+    _, u = _inputs(champ, 4000, rng)
+    x0 = 1e-3 * rng.standard_normal(2 * champ.n_dof)
+    ss = champ.state_space()
+    run = simulate_linear(ss, u, DT, x0=x0)
+    ref = foh_step_loop(ss, u, DT, x0=x0)
+    assert run.method == "modal" and run.reason == ""
+    assert np.max(np.abs(run.y - ref) / np.abs(ref).max(axis=1, keepdims=True)) < 1e-9
+    np.testing.assert_array_equal(simulate(champ, u, DT, x0=x0), run.y)
+
+
+def test_single_dof_step_and_free_response_closed_form():
+    # FOH is exact for a constant input, so samples equal the closed form to rounding
+    wn, zeta = 2 * np.pi * 3.0, 0.2
+    ss = _sdof(wn**2, 2 * zeta * wn)
+    t = np.arange(3000) * DT
+    wd = wn * np.sqrt(1 - zeta**2)
+    decay = np.exp(-zeta * wn * t)
+    shape = np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)
+    step = simulate_linear(ss, np.ones((1, len(t))), DT)
+    assert step.method == "modal"
+    np.testing.assert_allclose(step.y[0], 1 - decay * shape, rtol=0, atol=1e-12)
+    free = simulate_linear(ss, np.zeros((1, len(t))), DT, x0=np.array([0.01, 0.0]))
+    np.testing.assert_allclose(free.y[0], 0.01 * decay * shape, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(free.y[1], -0.01 * wn**2 / wd * decay * np.sin(wd * t), rtol=0, atol=1e-12)
+
+
+def test_defective_and_repeated_poles():
+    t = np.arange(2000) * DT
+    u = np.ones((1, len(t)))
+    # critically damped: a double pole with one eigenvector (defective): the step loop runs, with a reason
+    wn = 2 * np.pi * 2.0
+    crit = simulate_linear(_sdof(wn**2, 2 * wn), u, DT)
+    assert crit.method == "step" and "defective" in crit.reason
+    np.testing.assert_allclose(crit.y[0], 1 - (1 + wn * t) * np.exp(-wn * t), rtol=0, atol=1e-12)
+    # two identical uncoupled oscillators: repeated poles, but diagonalisable: the modal path, exact
+    one = _sdof(wn**2, 0.4 * wn)
+    two = StateSpace(
+        *(np.block([[x, np.zeros_like(x)], [np.zeros_like(x), x]]) for x in (one.A, one.B, one.C, one.D))
+    )
+    u2 = np.vstack([np.sin(2 * np.pi * 1.5 * t), np.ones(len(t))])
+    run = simulate_linear(two, u2, DT)
+    assert run.method == "modal"
+    ref = foh_step_loop(two, u2, DT)
+    assert np.max(np.abs(run.y - ref)) < 1e-12
+    # overdamped: real poles only
+    over = simulate_linear(_sdof(wn**2, 6 * wn), u, DT)
+    assert over.method == "modal"
+    assert np.max(np.abs(over.y - foh_step_loop(_sdof(wn**2, 6 * wn), u, DT))) < 1e-12

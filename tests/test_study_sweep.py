@@ -127,3 +127,28 @@ def test_nonlinear_car_runs_in_the_time_domain(car):
     lin = car.with_corner("front", damper_n_s_per_m=8581.0 + 1500.0)
     ref, _ = evaluate_frf(lin, ["corners.rear.damper_n_s_per_m"], np.array([[5150.0], [8150.0]]), opts)
     np.testing.assert_allclose(res.metrics, ref, rtol=0.02)
+
+
+@pytest.mark.parametrize(
+    ("varies", "method"),
+    [
+        (("front_damping=1000:20000:7", "rear_damping=1000:20000:6"), "affine"),
+        (("front_damping=2000:16000:4", "front_spring=150000:350000:3", "rear_damping=3e3:9e3:2"), "affine"),
+        (("front_damping=4000:12000:3", "front_motion_ratio=0.8:1.2:3"), "modal"),  # C ~ MR^2: not affine
+    ],
+)
+def test_sweep_frfs_equal_the_direct_solve_of_each_built_setup(car, varies, method):
+    from rig.study.params import grid
+    from rig.study.sweep import _assemble, sweep_frfs
+
+    params = [parse_vary(car, v) for v in varies]
+    paths, values = [p.path for p in params], grid(params)
+    outs = ["z_s", "theta_p", "f_cp_fl", "f_cp_fr", "f_cp_rl", "f_cp_rr"]
+    f = np.geomspace(0.5, 25.0, 400)
+    x, _ = _assemble(car, paths, values, outs, ["heave", "FL"])
+    h, how = sweep_frfs(x, values, f, paths=paths)
+    assert how == method and h.shape == (len(values), len(outs), 2, len(f))
+    for s in (1, len(values) // 3, len(values) - 2):
+        ref = frf(build_model(apply(car, paths, values[s])), f, inputs=["heave", "FL"], outputs=outs)
+        scale = np.abs(ref).max(axis=-1, keepdims=True)
+        assert np.max(np.abs(h[s] - ref) / scale) < 1e-9

@@ -22,12 +22,15 @@ One force evaluation per step; ``tests/test_model_simulate.py`` checks it agains
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 
 from rig.errors import ConfigError
 from rig.model.elements import ConnectionElement
 from rig.model.model import Model
+from rig.model.statespace import StateSpace
 
 
 def discretise_foh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -39,6 +42,22 @@ def discretise_foh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarra
     big[n : n + m, n + m :] = np.eye(m)
     e = scipy.linalg.expm(big)
     return e[:n, :n], e[:n, n : n + m], e[:n, n + m :]
+
+
+def _initial_state(nx: int, x0: np.ndarray | None) -> np.ndarray:
+    """``x0`` checked to have ``nx`` states (None: zeros)."""
+    if x0 is None:
+        return np.zeros(nx)
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (nx,):
+        raise ConfigError(f"x0: expected shape ({nx},), got {x0.shape}")
+    return x0
+
+
+def _check_dt(dt_s: float) -> float:
+    if not (dt_s > 0 and np.isfinite(dt_s)):
+        raise ConfigError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+    return float(dt_s)
 
 
 class _Nonlinear:
@@ -80,9 +99,7 @@ class Stepper:
     """
 
     def __init__(self, model: Model, dt_s: float):
-        if not (dt_s > 0 and np.isfinite(dt_s)):
-            raise ConfigError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
-        self.model, self.dt_s = model, float(dt_s)
+        self.model, self.dt_s = model, _check_dt(dt_s)
         ss = model.state_space()
         self.nx, self.m = ss.A.shape[0], ss.B.shape[1]
         self.nl = _Nonlinear(model)
@@ -141,11 +158,7 @@ class Stepper:
     def reset(self, x0: np.ndarray | None = None) -> None:
         """Back to the initial state ``x0`` (default: static equilibrium, zeros) at t = 0."""
         self._w[:] = 0.0
-        if x0 is not None:
-            x0 = np.asarray(x0, dtype=float)
-            if x0.shape != (self.nx,):
-                raise ConfigError(f"x0: expected shape ({self.nx},), got {x0.shape}")
-            self._w[: self.nx] = x0
+        self._w[: self.nx] = _initial_state(self.nx, x0)
         self._k[0] = 0
 
     def step(self, u: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -242,9 +255,8 @@ def make_inputs(
 def simulate(model: Model, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None = None) -> np.ndarray:
     """Outputs (outputs x time) for inputs ``u`` (inputs x time) sampled every ``dt_s``, from ``x0``.
 
-    Same discretisation as :class:`Stepper` (identical results). A linear model is run in modal
-    coordinates, one ``scipy.signal.lfilter`` recursion per mode; a model with non-linear elements is
-    stepped.
+    Same discretisation as :class:`Stepper`. A linear model goes through :func:`simulate_linear` (modal
+    recursions, or the FOH step loop when A is defective); a model with non-linear elements is stepped.
     """
     u = np.asarray(u, dtype=float)
     m = len(model.input_names)
@@ -253,9 +265,7 @@ def simulate(model: Model, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None 
             f"u: expected shape ({m}, n_samples) in order {', '.join(model.input_names)}, got {u.shape}"
         )
     if model.is_linear:
-        y = _simulate_modal(model, u, dt_s, x0)
-        if y is not None:
-            return y
+        return simulate_linear(model.state_space(), u, dt_s, x0=x0).y
     stepper = Stepper(model, dt_s)
     stepper.reset(x0)
     ut = np.ascontiguousarray(u.T)
@@ -266,31 +276,71 @@ def simulate(model: Model, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None 
     return stepper.output_matrix @ work.T
 
 
-def _simulate_modal(model: Model, u: np.ndarray, dt_s: float, x0: np.ndarray | None) -> np.ndarray | None:
-    """Diagonalised FOH recursion, one ``lfilter`` per mode; ``None`` if A is (nearly) defective.
+@dataclass(frozen=True)
+class LinearRun:
+    """Outputs ``y`` (outputs x time) of :func:`simulate_linear`, the ``method`` that computed them
+    (``modal`` | ``step``) and, for ``step``, the ``reason`` the modal form could not be used."""
 
-    With ``A = V diag(lambda) V^-1`` and ``xi = V^-1 x``: ``xi_k = e^{lambda dt} xi_{k-1} + r_k``,
-    ``r_k = V^-1 (Phi0 - Phi1) u_{k-1} + V^-1 Phi1 u_k``. Conjugate modes are conjugate, so only modes with
-    ``Im lambda >= 0`` are run and ``y = sum 2 Re(C v xi) (complex pairs) + C v xi (real modes) + D u``.
+    y: np.ndarray
+    method: str
+    reason: str = ""
+
+
+def foh_step_loop(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None = None) -> np.ndarray:
+    """Outputs (outputs x time) by the plain FOH recursion (module docstring): the exponential once, the
+    input drive ``(Phi0 - Phi1) u_k + Phi1 u_{k+1}`` in one product, then ``x_{k+1} = Ad x_k + r_k`` one
+    numpy step per sample and ``y = C x + D u``. The reference of :func:`simulate_linear` and its fallback."""
+    u = np.asarray(u, dtype=float)
+    ad, phi0, phi1 = discretise_foh(ss.A, ss.B, dt_s)
+    n_t = u.shape[1]
+    x = np.empty((n_t, ss.A.shape[0]))
+    x[0] = _initial_state(ss.A.shape[0], x0)
+    r = ((phi0 - phi1) @ u[:, :-1] + phi1 @ u[:, 1:]).T
+    adt = np.ascontiguousarray(ad.T)
+    dot = np.dot
+    for k in range(n_t - 1):
+        dot(x[k], adt, x[k + 1])
+        x[k + 1] += r[k]
+    return ss.C @ x.T + ss.D @ u
+
+
+def simulate_linear(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None = None) -> LinearRun:
+    """Outputs of the linear state space ``ss`` for inputs ``u`` (inputs x time, FOH between samples, as
+    ``scipy.signal.lsim``) from ``x0``: in modal coordinates, one first-order recursion per mode (pair).
+
+    With ``A = V diag(lambda) V^-1`` and ``xi = V^-1 x`` the FOH recursion decouples:
+    ``xi_{k+1} = e^{lambda dt} xi_k + r_k``, ``r_k = V^-1 (Phi0 - Phi1) u_k + V^-1 Phi1 u_{k+1}``, each run by
+    ``scipy.signal.lfilter`` (a compiled loop). Conjugate modes carry conjugate states, so only modes with
+    ``Im lambda > 0`` and the real ones are run and ``y = sum 2 Re(C v xi) (pairs) + C v xi (real) + D u``.
+    Rounding grows with ``cond(V)``: if ``cond(V) > 1e6`` (A defective or nearly, e.g. repeated poles of a
+    critically damped mode) or the poles are not in conjugate pairs, :func:`foh_step_loop` runs instead and
+    ``reason`` says why.
     """
     import scipy.signal  # here, not at the top: the car daemon steps and need not load it
 
-    ss = model.state_space()
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 2 or u.shape[0] != ss.B.shape[1] or u.shape[1] < 1:
+        raise ConfigError(f"u: expected shape ({ss.B.shape[1]}, n_samples), got {u.shape}")
+    dt_s = _check_dt(dt_s)
+    xs0 = _initial_state(ss.A.shape[0], x0)
     lam, v = np.linalg.eig(ss.A)
-    if np.linalg.cond(v) > 1e6:
-        return None
-    tol = 1e-12 * max(1.0, float(np.max(np.abs(lam))))
+    cond = float(np.linalg.cond(v))
+    tol = 1e-12 * max(1.0, float(np.max(np.abs(lam), initial=0.0)))
     upper = np.flatnonzero(lam.imag > tol)
     real = np.flatnonzero(np.abs(lam.imag) <= tol)
+    if not cond <= 1e6:
+        reason = f"eigenvector matrix of A has condition number {cond:.3g} > 1e6 (A defective or nearly)"
+        return LinearRun(foh_step_loop(ss, u, dt_s, x0=xs0), "step", reason)
     if 2 * len(upper) + len(real) != len(lam):
-        return None
+        reason = "poles of A are not in complex-conjugate pairs"
+        return LinearRun(foh_step_loop(ss, u, dt_s, x0=xs0), "step", reason)
     keep = np.concatenate([upper, real])
     k, m, n_t = len(keep), u.shape[0], u.shape[1]
     vinv = np.linalg.inv(v)[keep]
     _, phi0, phi1 = discretise_foh(ss.A, ss.B, dt_s)
     z = np.exp(lam[keep] * dt_s)
     w0, w1 = vinv @ (phi0 - phi1), vinv @ phi1
-    xi0 = vinv @ (np.zeros(len(lam)) if x0 is None else np.asarray(x0, dtype=float))
+    xi0 = vinv @ xs0
     # Stacked [Re xi; Im xi; u] so that the outputs are one real matrix product.
     stack = np.empty((2 * k + m, n_t))
     stack[2 * k :] = u
@@ -303,4 +353,4 @@ def _simulate_modal(model: Model, u: np.ndarray, dt_s: float, x0: np.ndarray | N
         seq, _ = scipy.signal.lfilter([1.0], [1.0, -z[i]], r[i], zi=[z[i] * xi0[i]])
         stack[i, 1:], stack[k + i, 1:] = seq.real, seq.imag
     cv = (ss.C @ v[:, keep]) * np.where(np.arange(k) < len(upper), 2.0, 1.0)
-    return np.hstack([cv.real, -cv.imag, ss.D]) @ stack
+    return LinearRun(np.hstack([cv.real, -cv.imag, ss.D]) @ stack, "modal")

@@ -9,8 +9,10 @@ rear dampers, springs, bars, masses) and is verified on sample setups against fu
 hold (motion ratio and damper of the same corner, say) every setup is built. Then the state spaces (seed
 000's form, ``rig.model.model``), restricted exactly to the states the input reaches (an invariant subspace
 of every setup's A, verified), output rows that are equal in every setup computed once (left and right
-contact loads of a symmetric car under heave), the FRFs by batched modal superposition
-(:func:`rig.model.frf.frf_batch_modal`) and the metrics (:mod:`rig.study.metrics`).
+contact loads of a symmetric car under heave), the FRFs and the metrics (:mod:`rig.study.metrics`). The
+FRFs of a family affine in the parameters (a damper sweep: a few rank-one changes of C) come from exact
+interpolation of Cramer's rational form (:func:`rig.model.frf.frf_affine_family`); otherwise by batched
+modal superposition (:func:`rig.model.frf.frf_batch_modal`).
 
 Stability: every setup's poles (eigenvalues of A) must have ``Re < -1e-9 |lambda|``; otherwise the sweep
 raises a one-line :class:`rig.errors.ConfigError` naming the first unstable setup.
@@ -34,7 +36,14 @@ import numpy as np
 from rig.core.procs import one_thread_each
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model
-from rig.model.frf import frf_batch_modal, input_vectors, invariant_basis, output_rows
+from rig.model.frf import (
+    SecondOrder,
+    frf_affine_family,
+    frf_batch_modal,
+    input_vectors,
+    invariant_basis,
+    output_rows,
+)
 from rig.model.simulate import make_inputs, simulate
 from rig.model.statespace import state_space
 from rig.study import metrics as mx
@@ -300,6 +309,37 @@ def _static_loads(x: dict[str, np.ndarray], outputs: Sequence[str]) -> dict[str,
     return {o[5:]: y0[:, i] for i, o in enumerate(outputs) if o.startswith("f_cp_")}
 
 
+def sweep_frfs(
+    x: dict[str, np.ndarray],
+    values: np.ndarray,
+    f_hz: np.ndarray,
+    *,
+    paths: Sequence[str],
+    offset: int = 0,
+    method: str = "auto",
+) -> tuple[np.ndarray, str]:
+    """FRFs (setups, outputs, inputs, freq) of the assembled setups ``x`` at ``values`` (setups, params),
+    after the stability check, and how: ``affine`` (:func:`rig.model.frf.frf_affine_family`, e.g. a damper
+    sweep) when it applies, else ``modal`` (batched modal superposition on the reachable states);
+    ``method="modal"`` forces the latter."""
+    a, b, c, d = _state_spaces(x)
+    split = _split(a, b)
+    _check_stable(_poles(a, split), paths, values, offset)
+    if split is not None:  # exact restriction to the reachable states (T is invariant under every A)
+        t = split[0]
+        a, b, c = t.T @ a @ t, t.T @ b, c @ t
+    rows, inverse = _distinct_rows(c, d)
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    second = SecondOrder(*(x[key][:, rows] if key.startswith("O") else x[key] for key in SecondOrder._fields))
+    h = frf_affine_family(second, values, w) if method == "auto" else None
+    if h is not None:
+        return h[:, inverse], "affine"
+    k = x["U0"].shape[-1]
+    e0 = np.vstack([np.eye(k), np.zeros((k, k))])
+    e1 = np.vstack([np.zeros((k, k)), np.eye(k)])
+    return frf_batch_modal(a, b, c[:, rows], d[:, rows], e0, e1, w)[:, inverse], "modal"
+
+
 def evaluate_frf(
     car: CarConfig, paths: Sequence[str], values: np.ndarray, options: SweepOptions, *, offset: int = 0
 ) -> tuple[np.ndarray, str]:
@@ -307,18 +347,8 @@ def evaluate_frf(
     outputs = mx.outputs_for(options.metrics)
     inp = options.input
     x, how = _assemble(car, paths, np.atleast_2d(values), outputs, inp.frf_inputs)
-    a, b, c, d = _state_spaces(x)
-    split = _split(a, b)
-    _check_stable(_poles(a, split), paths, np.atleast_2d(values), offset)
-    if split is not None:  # exact restriction to the reachable states (T is invariant under every A)
-        t = split[0]
-        a, b, c = t.T @ a @ t, t.T @ b, c @ t
-    rows, inverse = _distinct_rows(c, d)
-    k = len(inp.frf_inputs)
-    e0 = np.vstack([np.eye(k), np.zeros((k, k))])
-    e1 = np.vstack([np.zeros((k, k)), np.eye(k)])
     f = options.f_hz
-    h = frf_batch_modal(a, b, c[:, rows], d[:, rows], e0, e1, 2 * np.pi * f)[:, inverse]
+    h, _ = sweep_frfs(x, np.atleast_2d(values), f, paths=paths, offset=offset)
     geo = x["geo"]
     gain = np.array([mx.input_gain(inp, *g) for g in geo])
     out = mx.metrics_from_frf(
