@@ -55,9 +55,14 @@ def bench_simulation(repeat: int, duration: float = 60.0) -> dict:
     t = np.arange(n) * dt
     u = _road_inputs(model, n, dt, np.random.default_rng(0))
     ss = model.state_space()
-    t_step, y_step = _best(lambda: foh_step_loop(ss, u, dt), repeat)
-    t_lsim, (_, y_lsim, _) = _best(lambda: scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u.T, t), repeat)
-    t_ours, run = _best(lambda: simulate_linear(ss, u, dt), repeat)
+    t_step = t_lsim = t_ours = float("inf")
+    for _ in range(repeat):  # interleaved, so that a change of machine load hits all three alike
+        t_step = min(t_step, _best(lambda: foh_step_loop(ss, u, dt), 1)[0])
+        t_lsim = min(t_lsim, _best(lambda: scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u.T, t), 1)[0])
+        t_ours = min(t_ours, _best(lambda: simulate_linear(ss, u, dt), 1)[0])
+    y_step = foh_step_loop(ss, u, dt)
+    _, y_lsim, _ = scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u.T, t)
+    run = simulate_linear(ss, u, dt)
 
     def rel(y_ref: np.ndarray) -> float:
         return float(np.max(np.abs(run.y - y_ref).max(axis=1) / np.abs(y_ref).max(axis=1)))

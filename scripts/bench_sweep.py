@@ -86,14 +86,6 @@ def bench_frf(car, params, opts: SweepOptions, chunk: int, repeat: int) -> dict:
     parts = [(s0, min(s0 + chunk, len(values))) for s0 in range(0, len(values), chunk)]
     pieces = [({k: v[s0:s1] for k, v in x.items()}, values[s0:s1], s0) for s0, s1 in parts]
 
-    def timed(fn) -> tuple[float, np.ndarray]:
-        best, out = float("inf"), None
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            out = np.concatenate([fn(*piece) for piece in pieces])
-            best = min(best, time.perf_counter() - t0)
-        return best, out
-
     methods = set()
 
     def rig(xs, vs, s0, method="auto"):
@@ -102,9 +94,20 @@ def bench_frf(car, params, opts: SweepOptions, chunk: int, repeat: int) -> dict:
             methods.add(how)
         return h
 
-    t_rig, h = timed(rig)
-    t_modal, h_modal = timed(lambda xs, vs, s0: rig(xs, vs, s0, "modal"))
-    t_base, h_base = timed(lambda xs, vs, s0: eig_matmul_frfs(xs, w))
+    runs = {
+        "rig": rig,
+        "modal": lambda xs, vs, s0: rig(xs, vs, s0, "modal"),
+        "base": lambda xs, vs, s0: eig_matmul_frfs(xs, w),
+    }
+    best = dict.fromkeys(runs, float("inf"))
+    out = {}
+    for _ in range(repeat):  # interleaved, so that a change of machine load hits all three alike
+        for name, fn in runs.items():
+            t0 = time.perf_counter()
+            out[name] = np.concatenate([fn(*piece) for piece in pieces])
+            best[name] = min(best[name], time.perf_counter() - t0)
+    t_rig, t_modal, t_base = best["rig"], best["modal"], best["base"]
+    h, h_modal, h_base = out["rig"], out["modal"], out["base"]
     peak = np.max(np.abs(h_base), axis=-1, keepdims=True)
     return {
         "setups": len(values),

@@ -15,7 +15,6 @@ name. Output names are the model's; ``heave``, ``pitch``, ``roll`` alias ``z_s``
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import numpy as np
 
@@ -120,46 +119,13 @@ def frf(
 
 
 def _frf_direct(lin: Model, w: np.ndarray, u0: np.ndarray, u1: np.ndarray, rows: list[int]) -> np.ndarray:
-    o = (lin.Oq[rows], lin.Ov[rows], lin.Oa[rows], lin.Ou[rows])
-    return frf_second_order(SecondOrder(lin.M, lin.C, lin.K, lin.B, *o, u0, u1), w)
-
-
-class SecondOrder(NamedTuple):
-    """Second-order matrices ``M, C, K, B, Oq, Ov, Oa, Ou`` (:mod:`rig.model.statespace`) and the input
-    combinations ``U0 + jw U1`` (m, k); each may carry leading setup axes."""
-
-    M: np.ndarray
-    C: np.ndarray
-    K: np.ndarray
-    B: np.ndarray
-    Oq: np.ndarray
-    Ov: np.ndarray
-    Oa: np.ndarray
-    Ou: np.ndarray
-    U0: np.ndarray
-    U1: np.ndarray
-
-
-def _dynamic(x: SecondOrder, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per frequency (axis -3): dynamic stiffness ``Z = -w^2 M + jw C + K``, input ``u0 + jw u1``, output map
-    ``Oq + jw Ov - w^2 Oa``."""
-    w2 = (w * w)[:, None, None]
     jw = 1j * w[:, None, None]
-
-    def f(a: np.ndarray) -> np.ndarray:
-        return a[..., None, :, :]
-
-    z = -w2 * f(x.M) + jw * f(x.C) + f(x.K)
-    uw = f(x.U0) + jw * f(x.U1)
-    o = f(x.Oq) + jw * f(x.Ov) - w2 * f(x.Oa)
-    return z, uw, o
-
-
-def frf_second_order(x: SecondOrder, w: np.ndarray) -> np.ndarray:
-    """H (..., p, k, F) by the direct solve (module docstring) at ``w`` (F,) rad/s, for every setup."""
-    z, uw, o = _dynamic(x, w)
-    y = o @ np.linalg.solve(z, x.B[..., None, :, :] @ uw) + x.Ou[..., None, :, :] @ uw  # (..., F, p, k)
-    return np.moveaxis(y, -3, -1)
+    z = -(w[:, None, None] ** 2) * lin.M + jw * lin.C + lin.K  # (F, n, n)
+    uw = u0[None] + jw * u1[None]  # (F, m, k)
+    q = np.linalg.solve(z, lin.B[None] @ uw)  # (F, n, k)
+    o = lin.Oq[rows][None] + jw * lin.Ov[rows][None] - (w[:, None, None] ** 2) * lin.Oa[rows][None]
+    y = o @ q + lin.Ou[rows][None] @ uw  # (F, p, k)
+    return np.moveaxis(y, 0, -1)
 
 
 def _chebyshev_basis(t: np.ndarray, degrees: Sequence[int]) -> np.ndarray:
@@ -171,59 +137,76 @@ def _chebyshev_basis(t: np.ndarray, degrees: Sequence[int]) -> np.ndarray:
     return out
 
 
-def frf_affine_family(
-    x: SecondOrder, values: np.ndarray, w: np.ndarray, *, max_nodes: int = 64, rtol: float = 1e-9
-) -> np.ndarray | None:
-    """H (S, p, k, F) of setups whose matrices ``x`` (each (S, ...)) are affine in their parameter
-    ``values`` (S, P), e.g. a damper sweep; None when that does not hold or the check below fails.
+def _frf_state_space(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u0: np.ndarray, u1: np.ndarray, w: np.ndarray
+) -> np.ndarray:
+    """H (S, p, k, F) of state spaces (S, ...) by a direct solve per frequency:
+    ``C (jw I - A)^-1 B u + D u``, ``u = u0 + jw u1``."""
+    jw = 1j * w[:, None, None]
+    uw = u0[None] + jw * u1[None]  # (F, m, k)
+    z = jw * np.eye(a.shape[-1]) - a[:, None]  # (S, F, N, N)
+    y = c[:, None] @ np.linalg.solve(z, b[:, None] @ uw) + d[:, None] @ uw  # (S, F, p, k)
+    return np.moveaxis(y, 1, -1)
 
-    By Cramer's rule ``H = P / D`` with ``D = det Z`` and ``P = O adj(Z) B u + Ou u D`` (``Z`` the dynamic
-    stiffness). With ``t_i`` parameter i scaled to [-1, 1] and ``Z = Z_0 + sum_i t_i Z_i``: if ``Z_i`` has
-    rank ``r_i`` (the two dampers of an axle: 2), ``D`` and every minor of ``Z`` are polynomials of degree
-    ``<= r_i`` in ``t_i``; a parameter that also moves ``B, u`` or the output maps adds one degree each.
-    So ``D`` and ``P`` (per frequency) are fixed by their values on a tensor grid of ``d_i + 1`` Chebyshev
-    points: solve directly there (a few setups), fit the tensor Chebyshev coefficients and evaluate at
-    every setup with one real matrix product, ``H = P / D`` (a few rank-one changes of C: the
-    Sherman-Morrison-Woodbury update in closed form). Verified against :func:`frf_second_order` at three
-    setups to ``rtol`` relative (to each FRF's peak).
+
+def frf_affine_family(
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    u0: np.ndarray,
+    u1: np.ndarray,
+    values: np.ndarray,
+    w: np.ndarray,
+    *,
+    max_nodes: int = 64,
+    rtol: float = 1e-9,
+) -> np.ndarray | None:
+    """H (S, p, k, F) of state spaces ``a, b, c, d`` (as :func:`frf_batch_modal`) that are affine in their
+    parameter ``values`` (S, P), e.g. a damper sweep; None when that does not hold or the check fails.
+
+    By Cramer's rule ``H = P / D`` with ``D = det(jw I - A)`` and ``P = C adj(jw I - A) B u + D u det``.
+    With ``t_i`` parameter i scaled to [-1, 1] and ``A = A_0 + sum_i t_i A_i``: if ``A_i`` has rank ``r_i``
+    (a damper pair on an axle in the states a heave input reaches: 1), ``D`` and every minor are
+    polynomials of degree ``<= r_i`` in ``t_i``; a parameter that also moves B, or C and D, adds one degree
+    each. So ``D`` and ``P`` (per frequency) are fixed by their values on a tensor grid of ``d_i + 1``
+    Chebyshev points: there by eigendecomposition (``D = prod_r (jw - lambda_r)``, ``H`` by
+    :func:`frf_batch_modal`), then the tensor Chebyshev coefficients, evaluated at every setup with one
+    real matrix product, ``H = P / D`` (a few rank-one changes of C: the Sherman-Morrison-Woodbury update
+    in closed form). Verified by a direct solve at three setups to ``rtol`` relative to each FRF's peak.
     """
     s_count = values.shape[0]
     lo, hi = values.min(axis=0), values.max(axis=0)
     act = np.flatnonzero(hi > lo)
     t = (2 * values[:, act] - (lo + hi)[act]) / (hi - lo)[act]
     design = np.hstack([np.ones((s_count, 1)), t])
-    coefs = []
-    for arr in x:
+    fit = []
+    for arr in (a, b, c, d):
         flat = arr.reshape(s_count, -1)
-        c, *_ = np.linalg.lstsq(design, flat, rcond=None)
+        coef, *_ = np.linalg.lstsq(design, flat, rcond=None)
         scale = max(float(np.max(np.abs(flat), initial=0.0)), 1e-300)
-        if np.max(np.abs(design @ c - flat), initial=0.0) > 1e-12 * scale:
+        if np.max(np.abs(design @ coef - flat), initial=0.0) > 1e-12 * scale:
             return None
-        c[np.abs(c) <= 1e-14 * scale] = 0.0
-        coefs.append(c.reshape(len(act) + 1, *arr.shape[1:]))
-    fit = SecondOrder(*coefs)
+        coef[np.abs(coef) <= 1e-14 * scale] = 0.0
+        fit.append(coef.reshape(len(act) + 1, *arr.shape[1:]))
     degrees = []
     for i in range(1, len(act) + 1):
-        blocks = [b / np.max(np.abs(b)) for b in (fit.M[i], fit.C[i], fit.K[i]) if np.any(b)]
-        sv = np.linalg.svd(np.hstack(blocks), compute_uv=False) if blocks else np.zeros(1)
-        d = int(np.sum(sv > 1e-10 * sv[0])) if sv[0] > 0 else 0
-        d += any(np.any(a[i]) for a in (fit.B, fit.U0, fit.U1))
-        d += any(np.any(a[i]) for a in (fit.Oq, fit.Ov, fit.Oa, fit.Ou))
-        degrees.append(d)
-    if int(np.prod([d + 1 for d in degrees])) > max_nodes:
+        sv = np.linalg.svd(fit[0][i], compute_uv=False)
+        deg = int(np.sum(sv > 1e-10 * sv[0])) if sv[0] > 0 else 0
+        degrees.append(deg + bool(np.any(fit[1][i])) + bool(np.any(fit[2][i]) or np.any(fit[3][i])))
+    if int(np.prod([g + 1 for g in degrees])) > max_nodes:
         return None
-    pts = [np.cos(np.pi * np.arange(d + 1) / d) if d else np.zeros(1) for d in degrees]
+    pts = [np.cos(np.pi * np.arange(g + 1) / g) if g else np.zeros(1) for g in degrees]
     grid = np.zeros((1, 0))
     if len(act):
         grid = np.stack(np.meshgrid(*pts, indexing="ij"), axis=-1).reshape(-1, len(act))
     n_nodes = grid.shape[0]
-    g = np.hstack([np.ones((n_nodes, 1)), grid])
-    nodes = SecondOrder(*(np.tensordot(g, c, axes=1) for c in fit))
-    h = frf_second_order(nodes, w)  # (nodes, p, k, F)
+    g1 = np.hstack([np.ones((n_nodes, 1)), grid])
+    an, bn, cn, dn = (np.tensordot(g1, f, axes=1) for f in fit)
+    h = frf_batch_modal(an, bn, cn, dn, u0, u1, w)  # (nodes, p, k, F)
     p, k, nf = h.shape[1:]
-    z, _, _ = _dynamic(nodes, w)
-    sign, logdet = np.linalg.slogdet(z)  # (nodes, F)
-    det = sign * np.exp(logdet - logdet.max(axis=0))  # one scale per frequency: still a polynomial
+    lg = np.log(1j * w[None, None, :] - np.linalg.eigvals(an)[:, :, None]).sum(axis=1)  # log det, (nodes, F)
+    det = np.exp(lg - lg.real.max(axis=0))  # one scale per frequency: still a polynomial
     vals = np.concatenate([det[:, None], (h * det[:, None, None]).reshape(n_nodes, p * k, nf)], axis=1)
     cf = np.linalg.solve(_chebyshev_basis(grid, degrees), vals.reshape(n_nodes, -1))
     basis = _chebyshev_basis(t, degrees)
@@ -233,7 +216,7 @@ def frf_affine_family(
     ev = ev.reshape(s_count, 1 + p * k, nf)
     out = (ev[:, 1:] * (1.0 / ev[:, :1])).reshape(s_count, p, k, nf)
     picks = sorted({0, s_count // 2, s_count - 1})
-    ref = frf_second_order(SecondOrder(*(a[picks] for a in x)), w)
+    ref = _frf_state_space(a[picks], b[picks], c[picks], d[picks], u0, u1, w)
     peak = np.maximum(np.max(np.abs(ref), axis=-1, keepdims=True), 1e-300)
     if not np.max(np.abs(out[picks] - ref) / peak) <= rtol:
         return None

@@ -304,14 +304,28 @@ def foh_step_loop(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarray 
     return ss.C @ x.T + ss.D @ u
 
 
+def _foh_weights(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modal FOH weights of ``x = lambda dt``: ``Phi0 / dt = (e^x - 1) / x``,
+    ``Phi1 / dt = (e^x - 1 - x) / x^2`` (the module docstring's integrals for one mode); Taylor series for
+    ``|x| < 1e-3``."""
+    small = np.abs(x) < 1e-3
+    xs = np.where(small, 1.0, x)
+    e = np.expm1(xs)
+    phi0 = np.where(small, 1 + x / 2 + x * x / 6 + x**3 / 24, e / xs)
+    phi1 = np.where(small, 0.5 + x / 6 + x * x / 24 + x**3 / 120, (e - xs) / (xs * xs))
+    return phi0, phi1
+
+
 def simulate_linear(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarray | None = None) -> LinearRun:
     """Outputs of the linear state space ``ss`` for inputs ``u`` (inputs x time, FOH between samples, as
     ``scipy.signal.lsim``) from ``x0``: in modal coordinates, one first-order recursion per mode (pair).
 
-    With ``A = V diag(lambda) V^-1`` and ``xi = V^-1 x`` the FOH recursion decouples:
-    ``xi_{k+1} = e^{lambda dt} xi_k + r_k``, ``r_k = V^-1 (Phi0 - Phi1) u_k + V^-1 Phi1 u_{k+1}``, each run by
-    ``scipy.signal.lfilter`` (a compiled loop). Conjugate modes carry conjugate states, so only modes with
-    ``Im lambda > 0`` and the real ones are run and ``y = sum 2 Re(C v xi) (pairs) + C v xi (real) + D u``.
+    With ``A = V diag(lambda) V^-1``, ``xi = V^-1 x`` and ``beta = V^-1 B u`` the FOH recursion decouples:
+    ``xi_{k+1} = z xi_k + c0 beta_k + c1 beta_{k+1}``, ``z = e^{lambda dt}``, ``c1 = dt (z - 1 - lambda dt)
+    / (lambda dt)^2``, ``c0 = dt (z - 1) / (lambda dt) - c1`` (:func:`_foh_weights`; no matrix exponential),
+    each run by ``scipy.signal.lfilter`` with numerator ``[c1, c0]`` (a compiled loop). Conjugate modes carry
+    conjugate states, so only modes with ``Im lambda > 0`` and the real ones are run and
+    ``y = sum 2 Re(C v xi) (pairs) + C v xi (real) + D u``. Inputs that are zero throughout are left out.
     Rounding grows with ``cond(V)``: if ``cond(V) > 1e6`` (A defective or nearly, e.g. repeated poles of a
     critically damped mode) or the poles are not in conjugate pairs, :func:`foh_step_loop` runs instead and
     ``reason`` says why.
@@ -335,22 +349,24 @@ def simulate_linear(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarra
         reason = "poles of A are not in complex-conjugate pairs"
         return LinearRun(foh_step_loop(ss, u, dt_s, x0=xs0), "step", reason)
     keep = np.concatenate([upper, real])
-    k, m, n_t = len(keep), u.shape[0], u.shape[1]
+    used = np.flatnonzero(np.any(u, axis=1))
+    k, n_t = len(keep), u.shape[1]
     vinv = np.linalg.inv(v)[keep]
-    _, phi0, phi1 = discretise_foh(ss.A, ss.B, dt_s)
-    z = np.exp(lam[keep] * dt_s)
-    w0, w1 = vinv @ (phi0 - phi1), vinv @ phi1
+    lk = lam[keep]
+    lk = np.where(np.abs(lk.imag) <= tol, lk.real + 0j, lk)  # real modes exactly real
+    z = np.exp(lk * dt_s)
+    phi0, phi1 = _foh_weights(lk * dt_s)
+    c1, c0 = dt_s * phi1, dt_s * (phi0 - phi1)
+    vb = vinv @ ss.B[:, used]
     xi0 = vinv @ xs0
     # Stacked [Re xi; Im xi; u] so that the outputs are one real matrix product.
-    stack = np.empty((2 * k + m, n_t))
-    stack[2 * k :] = u
-    p = np.vstack([w0.real, w0.imag, w1.real, w1.imag]) @ u  # one product for all drives
-    r = np.empty((k, n_t - 1), dtype=complex)
-    r.real = p[:k, :-1] + p[2 * k : 3 * k, 1:]
-    r.imag = p[k : 2 * k, :-1] + p[3 * k :, 1:]
-    stack[:k, 0], stack[k : 2 * k, 0] = xi0.real, xi0.imag
+    stack = np.empty((2 * k + len(used), n_t))
+    np.take(u, used, axis=0, out=stack[2 * k :])
+    p = np.vstack([vb.real, vb.imag]) @ stack[2 * k :]  # beta: one real product for all modes
+    beta = np.empty(n_t, dtype=complex)
     for i in range(k):
-        seq, _ = scipy.signal.lfilter([1.0], [1.0, -z[i]], r[i], zi=[z[i] * xi0[i]])
-        stack[i, 1:], stack[k + i, 1:] = seq.real, seq.imag
+        beta.real, beta.imag = p[i], p[k + i]
+        seq, _ = scipy.signal.lfilter([c1[i], c0[i]], [1.0, -z[i]], beta, zi=[xi0[i] - c1[i] * beta[0]])
+        stack[i], stack[k + i] = seq.real, seq.imag
     cv = (ss.C @ v[:, keep]) * np.where(np.arange(k) < len(upper), 2.0, 1.0)
-    return LinearRun(np.hstack([cv.real, -cv.imag, ss.D]) @ stack, "modal")
+    return LinearRun(np.hstack([cv.real, -cv.imag, ss.D[:, used]]) @ stack, "modal")

@@ -37,7 +37,6 @@ from rig.core.procs import one_thread_each
 from rig.errors import ConfigError
 from rig.model import CarConfig, build_model
 from rig.model.frf import (
-    SecondOrder,
     frf_affine_family,
     frf_batch_modal,
     input_vectors,
@@ -330,14 +329,14 @@ def sweep_frfs(
         a, b, c = t.T @ a @ t, t.T @ b, c @ t
     rows, inverse = _distinct_rows(c, d)
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
-    second = SecondOrder(*(x[key][:, rows] if key.startswith("O") else x[key] for key in SecondOrder._fields))
-    h = frf_affine_family(second, values, w) if method == "auto" else None
-    if h is not None:
-        return h[:, inverse], "affine"
     k = x["U0"].shape[-1]
     e0 = np.vstack([np.eye(k), np.zeros((k, k))])
     e1 = np.vstack([np.zeros((k, k)), np.eye(k)])
-    return frf_batch_modal(a, b, c[:, rows], d[:, rows], e0, e1, w)[:, inverse], "modal"
+    c, d = c[:, rows], d[:, rows]
+    h = frf_affine_family(a, b, c, d, e0, e1, values, w) if method == "auto" else None
+    if h is not None:
+        return h[:, inverse], "affine"
+    return frf_batch_modal(a, b, c, d, e0, e1, w)[:, inverse], "modal"
 
 
 def evaluate_frf(
