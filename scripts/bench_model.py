@@ -1,9 +1,11 @@
 """Benchmark the ride model's time-domain simulation (issues 2 and 18); prints one JSON object.
 
-1. 60 s of 7-DoF simulation at 1 kHz with four wheel inputs, in one process: the plain first-order-hold step
-   loop (``rig.model.simulate.foh_step_loop``: the matrix exponential once, the input drive in one product,
-   then one numpy step per sample), ``scipy.signal.lsim`` (same first-order hold) and rig's
-   ``simulate_linear`` (modal recursions through ``lfilter``); ratios = baseline time / rig's time.
+1. 60 s of 7-DoF simulation at 1 kHz with four wheel inputs, in one process, timings interleaved: the plain
+   first-order-hold step loop (the matrix exponential once, then per sample ``x = Ad x + Phi0 u_k +
+   Phi1 (u_{k+1} - u_k)`` and ``y_k = C x + D u_k`` in numpy), the same loop with the input drive and the
+   outputs hoisted out as one product each (``rig.model.simulate.foh_step_loop``, rig's fallback),
+   ``scipy.signal.lsim`` (same first-order hold) and rig's ``simulate_linear`` (modal recursions through
+   ``sosfilt``); ratios = baseline time / rig's time.
 2. The same 60 s with non-linear elements (four bump stops, four bilinear dampers): real-time factor
    = simulated time / wall time (target >= 100).
 
@@ -22,7 +24,7 @@ import scipy.signal
 
 from rig.model import build_model, load_car
 from rig.model.library import BilinearDamper, BumpStop
-from rig.model.simulate import Stepper, foh_step_loop, simulate, simulate_linear
+from rig.model.simulate import Stepper, discretise_foh, foh_step_loop, simulate, simulate_linear
 
 CAR = Path(__file__).resolve().parents[1] / "configs" / "cars" / "fsae.yaml"
 
@@ -47,6 +49,20 @@ def _road_inputs(model, n: int, dt: float, rng: np.random.Generator) -> np.ndarr
     return u
 
 
+def plain_step_loop(ss, u: np.ndarray, dt: float) -> np.ndarray:
+    """The plain FOH step loop: expm once, then one state update and one output per sample."""
+    ad, phi0, phi1 = discretise_foh(ss.A, ss.B, dt)
+    n = u.shape[1]
+    x = np.zeros(ss.A.shape[0])
+    y = np.empty((ss.C.shape[0], n))
+    ut = np.ascontiguousarray(u.T)
+    for k in range(n):
+        y[:, k] = ss.C @ x + ss.D @ ut[k]
+        if k + 1 < n:
+            x = ad @ x + phi0 @ ut[k] + phi1 @ (ut[k + 1] - ut[k])
+    return y
+
+
 def bench_simulation(repeat: int, duration: float = 60.0) -> dict:
     car = load_car(CAR)
     model = build_model(car)
@@ -55,12 +71,13 @@ def bench_simulation(repeat: int, duration: float = 60.0) -> dict:
     t = np.arange(n) * dt
     u = _road_inputs(model, n, dt, np.random.default_rng(0))
     ss = model.state_space()
-    t_step = t_lsim = t_ours = float("inf")
-    for _ in range(repeat):  # interleaved, so that a change of machine load hits all three alike
+    t_plain = t_step = t_lsim = t_ours = float("inf")
+    for _ in range(repeat):  # interleaved, so that a change of machine load hits all alike
+        t_plain = min(t_plain, _best(lambda: plain_step_loop(ss, u, dt), 1)[0])
         t_step = min(t_step, _best(lambda: foh_step_loop(ss, u, dt), 1)[0])
         t_lsim = min(t_lsim, _best(lambda: scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u.T, t), 1)[0])
         t_ours = min(t_ours, _best(lambda: simulate_linear(ss, u, dt), 1)[0])
-    y_step = foh_step_loop(ss, u, dt)
+    y_plain, y_step = plain_step_loop(ss, u, dt), foh_step_loop(ss, u, dt)
     _, y_lsim, _ = scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u.T, t)
     run = simulate_linear(ss, u, dt)
 
@@ -89,12 +106,15 @@ def bench_simulation(repeat: int, duration: float = 60.0) -> dict:
             "duration_s": duration,
             "states": ss.A.shape[0],
             "outputs": len(model.output_names),
-            "expm_step_loop_s": t_step,
+            "expm_step_loop_s": t_plain,
+            "expm_step_loop_hoisted_s": t_step,
             "lsim_s": t_lsim,
             "rig_s": t_ours,
-            "ratio_vs_expm_step_loop": t_step / t_ours,
+            "ratio_vs_expm_step_loop": t_plain / t_ours,
+            "ratio_vs_expm_step_loop_hoisted": t_step / t_ours,
             "ratio_vs_lsim": t_lsim / t_ours,
-            "max_rel_diff_vs_expm_step_loop": rel(y_step),
+            "max_rel_diff_vs_expm_step_loop": rel(y_plain),
+            "max_rel_diff_vs_expm_step_loop_hoisted": rel(y_step),
             "max_rel_diff_vs_lsim": rel(y_lsim.T),
             "method": run.method,
             "fallback_reason": run.reason,

@@ -323,11 +323,12 @@ def simulate_linear(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarra
     With ``A = V diag(lambda) V^-1``, ``xi = V^-1 x`` and ``beta = V^-1 B u`` the FOH recursion decouples:
     ``xi_{k+1} = z xi_k + c0 beta_k + c1 beta_{k+1}``, ``z = e^{lambda dt}``, ``c1 = dt (z - 1 - lambda dt)
     / (lambda dt)^2``, ``c0 = dt (z - 1) / (lambda dt) - c1`` (:func:`_foh_weights`; no matrix exponential),
-    each run by ``scipy.signal.lfilter`` with numerator ``[c1, c0]`` (a compiled loop). Conjugate modes carry
-    conjugate states, so only modes with ``Im lambda > 0`` and the real ones are run and
-    ``y = sum 2 Re(C v xi) (pairs) + C v xi (real) + D u``. Inputs that are zero throughout are left out.
-    Rounding grows with ``cond(V)``: if ``cond(V) > 1e6`` (A defective or nearly, e.g. repeated poles of a
-    critically damped mode) or the poles are not in conjugate pairs, :func:`foh_step_loop` runs instead and
+    each run by ``scipy.signal.sosfilt`` as one section with numerator ``[c1, c0]`` (a compiled loop).
+    Conjugate modes carry conjugate states, so only modes with ``Im lambda > 0`` and the real ones are run
+    and ``y = sum 2 Re(C v xi) (pairs) + C v xi (real) + D u``. Inputs that are zero throughout are left
+    out. The result equals the FOH step loop up to rounding, which the modal transform amplifies by about
+    ``cond(V)``; if ``cond(V) > 1e6`` (A defective or nearly, e.g. the double pole of a critically damped
+    mode) or the poles are not in conjugate pairs, :func:`foh_step_loop` runs instead and
     ``reason`` says why.
     """
     import scipy.signal  # here, not at the top: the car daemon steps and need not load it
@@ -364,9 +365,14 @@ def simulate_linear(ss: StateSpace, u: np.ndarray, dt_s: float, *, x0: np.ndarra
     np.take(u, used, axis=0, out=stack[2 * k :])
     p = np.vstack([vb.real, vb.imag]) @ stack[2 * k :]  # beta: one real product for all modes
     beta = np.empty(n_t, dtype=complex)
+    sos = np.zeros((1, 6), dtype=complex)  # one first-order section: numerator [c1, c0], denominator [1, -z]
+    sos[0, 3] = 1.0
+    zi = np.zeros((1, 2), dtype=complex)
     for i in range(k):
         beta.real, beta.imag = p[i], p[k + i]
-        seq, _ = scipy.signal.lfilter([c1[i], c0[i]], [1.0, -z[i]], beta, zi=[xi0[i] - c1[i] * beta[0]])
+        sos[0, :2], sos[0, 4] = (c1[i], c0[i]), -z[i]
+        zi[0, 0] = xi0[i] - c1[i] * beta[0]
+        seq, _ = scipy.signal.sosfilt(sos, beta, zi=zi)
         stack[i], stack[k + i] = seq.real, seq.imag
     cv = (ss.C @ v[:, keep]) * np.where(np.arange(k) < len(upper), 2.0, 1.0)
     return LinearRun(np.hstack([cv.real, -cv.imag, ss.D[:, used]]) @ stack, "modal")
