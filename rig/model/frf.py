@@ -180,10 +180,13 @@ def frf_affine_family(
     act = np.flatnonzero(hi > lo)
     t = (2 * values[:, act] - (lo + hi)[act]) / (hi - lo)[act]
     design = np.hstack([np.ones((s_count, 1)), t])
+    q, r = np.linalg.qr(design)  # least squares by one thin QR of the design, shared by the four arrays
+    if len(act) and np.min(np.abs(np.diag(r))) <= 1e-10 * np.max(np.abs(np.diag(r))):
+        return None
     fit = []
     for arr in (a, b, c, d):
         flat = arr.reshape(s_count, -1)
-        coef, *_ = np.linalg.lstsq(design, flat, rcond=None)
+        coef = np.linalg.solve(r, q.T @ flat)
         scale = max(float(np.max(np.abs(flat), initial=0.0)), 1e-300)
         if np.max(np.abs(design @ coef - flat), initial=0.0) > 1e-12 * scale:
             return None
@@ -210,11 +213,8 @@ def frf_affine_family(
     vals = np.concatenate([det[:, None], (h * det[:, None, None]).reshape(n_nodes, p * k, nf)], axis=1)
     cf = np.linalg.solve(_chebyshev_basis(grid, degrees), vals.reshape(n_nodes, -1))
     basis = _chebyshev_basis(t, degrees)
-    ev = np.empty((s_count, (1 + p * k) * nf), dtype=complex)
-    ev.real = basis @ np.ascontiguousarray(cf.real)
-    ev.imag = basis @ np.ascontiguousarray(cf.imag)
-    ev = ev.reshape(s_count, 1 + p * k, nf)
-    out = (ev[:, 1:] * (1.0 / ev[:, :1])).reshape(s_count, p, k, nf)
+    ev = (basis.astype(complex) @ cf).reshape(s_count, 1 + p * k, nf)
+    out = (ev[:, 1:] / ev[:, :1]).reshape(s_count, p, k, nf)
     picks = sorted({0, s_count // 2, s_count - 1})
     ref = _frf_state_space(a[picks], b[picks], c[picks], d[picks], u0, u1, w)
     peak = np.maximum(np.max(np.abs(ref), axis=-1, keepdims=True), 1e-300)
