@@ -213,8 +213,12 @@ def frf_affine_family(
     vals = np.concatenate([det[:, None], (h * det[:, None, None]).reshape(n_nodes, p * k, nf)], axis=1)
     cf = np.linalg.solve(_chebyshev_basis(grid, degrees), vals.reshape(n_nodes, -1))
     basis = _chebyshev_basis(t, degrees)
-    ev = (basis.astype(complex) @ cf).reshape(s_count, 1 + p * k, nf)
-    out = (ev[:, 1:] / ev[:, :1]).reshape(s_count, p, k, nf)
+    ev = np.empty((s_count, (1 + p * k) * nf), dtype=complex)
+    ev.real = basis @ np.ascontiguousarray(cf.real)  # real products: numpy's complex one is slow here
+    ev.imag = basis @ np.ascontiguousarray(cf.imag)
+    out = ev[:, nf:].reshape(s_count, p * k, nf)
+    out /= ev[:, None, :nf]
+    out = out.reshape(s_count, p, k, nf)
     picks = sorted({0, s_count // 2, s_count - 1})
     ref = _frf_state_space(a[picks], b[picks], c[picks], d[picks], u0, u1, w)
     peak = np.maximum(np.max(np.abs(ref), axis=-1, keepdims=True), 1e-300)
