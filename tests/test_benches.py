@@ -1,6 +1,7 @@
 """Every scripts/bench_*.py runs at a tiny size and prints one JSON object holding the keys its readers quote
 (issue 18: no bench may rot). Each runs as its own process from the repository root; what the numbers are is
-the bench's to report, never a test's to assert. scripts/bench_import.py has its own test
+the bench's to report, never a test's to assert; only where a fast path has a baseline, that the two agree
+(AGREES). scripts/bench_import.py has its own test
 (tests/test_bench_import.py)."""
 
 from __future__ import annotations
@@ -46,8 +47,19 @@ BENCHES: dict[str, tuple[list[str], dict[str, tuple[str, ...]]]] = {
     "bench_flood.py": (["--frames", "3000"], {"random_pass": ()}),
     "bench_iterate.py": (["--seconds", "1"], {"realtime_factor": (), "ratio_to_stepper": ()}),
     "bench_model.py": (
-        ["--repeat", "1", "--setups", "100"],
-        {"linear_60s_1khz": ("ratio",), "frf_setups": ("ratio", "max_rel_diff")},
+        ["--repeat", "1", "--duration-s", "0.5"],
+        {
+            "linear_1khz": (
+                "expm_step_loop_s",
+                "lsim_s",
+                "rig_s",
+                "ratio_vs_expm_step_loop",
+                "ratio_vs_lsim",
+                "max_rel_diff_vs_expm_step_loop",
+                "max_rel_diff_vs_lsim",
+            ),
+            "nonlinear_1khz": ("real_time_factor",),
+        },
     ),
     "bench_session.py": (
         ["--duration", "3", "--probes", "3", "--baseline-s", "0.5"],
@@ -60,8 +72,29 @@ BENCHES: dict[str, tuple[list[str], dict[str, tuple[str, ...]]]] = {
         },
     ),
     "bench_sweep.py": (
-        ["--linear-side", "10", "--baseline-setups", "10", "--time-setups-side", "2", "--duration-s", "0.2"],
+        [
+            "--linear-side",
+            "4",
+            "--repeat",
+            "1",
+            "--baseline-setups",
+            "3",
+            "--time-setups-side",
+            "2",
+            "--duration-s",
+            "0.1",
+            "--workers",
+            "1",
+        ],
         {
+            "frf": (
+                "baseline_eig_matmul_s",
+                "rig_modal_s",
+                "rig_s",
+                "ratio_vs_eig_matmul",
+                "max_rel_diff_vs_eig_matmul",
+                "max_rel_diff_modal_vs_eig_matmul",
+            ),
             "linear": ("sweep_s", "speedup_vs_solve_loop", "max_rel_diff_vs_baseline"),
             "time_domain": (
                 "serial_s",
@@ -90,6 +123,20 @@ BENCHES: dict[str, tuple[list[str], dict[str, tuple[str, ...]]]] = {
 }
 
 
+# script: what its fast path must agree with its baseline on (correctness, never speed)
+AGREES: dict[str, tuple[tuple[str, str, float], ...]] = {
+    "bench_model.py": (
+        ("linear_1khz", "max_rel_diff_vs_expm_step_loop", 1e-9),
+        ("linear_1khz", "max_rel_diff_vs_lsim", 1e-8),
+    ),
+    "bench_sweep.py": (
+        ("frf", "max_rel_diff_vs_eig_matmul", 1e-9),
+        ("frf", "max_rel_diff_modal_vs_eig_matmul", 1e-9),
+        ("linear", "max_rel_diff_vs_baseline", 1e-8),
+    ),
+}
+
+
 def test_every_bench_script_is_run_by_a_test() -> None:
     scripts = {p.name for p in (ROOT / "scripts").glob("bench_*.py")}
     assert scripts == set(BENCHES) | OWN_TEST
@@ -106,3 +153,5 @@ def test_bench_runs_tiny_and_prints_its_json(script: str, tmp_path: Path) -> Non
         assert key in doc, (key, sorted(doc))
         for k in inner:
             assert k in doc[key], (key, k, sorted(doc[key]))
+    for key, k, bound in AGREES.get(script, ()):
+        assert doc[key][k] < bound, (key, k, doc[key][k])

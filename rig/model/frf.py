@@ -128,6 +128,105 @@ def _frf_direct(lin: Model, w: np.ndarray, u0: np.ndarray, u1: np.ndarray, rows:
     return np.moveaxis(y, 0, -1)
 
 
+def _chebyshev_basis(t: np.ndarray, degrees: Sequence[int]) -> np.ndarray:
+    """Tensor Chebyshev basis ``prod_i T_(a_i)(t_i)``, ``a_i <= degrees[i]``, at ``t`` (S, P): (S, nb)."""
+    out = np.ones((t.shape[0], 1))
+    for i, d in enumerate(degrees):
+        v = np.polynomial.chebyshev.chebvander(t[:, i], d)
+        out = (out[:, :, None] * v[:, None, :]).reshape(t.shape[0], -1)
+    return out
+
+
+def _frf_state_space(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u0: np.ndarray, u1: np.ndarray, w: np.ndarray
+) -> np.ndarray:
+    """H (S, p, k, F) of state spaces (S, ...) by a direct solve per frequency:
+    ``C (jw I - A)^-1 B u + D u``, ``u = u0 + jw u1``."""
+    jw = 1j * w[:, None, None]
+    uw = u0[None] + jw * u1[None]  # (F, m, k)
+    z = jw * np.eye(a.shape[-1]) - a[:, None]  # (S, F, N, N)
+    y = c[:, None] @ np.linalg.solve(z, b[:, None] @ uw) + d[:, None] @ uw  # (S, F, p, k)
+    return np.moveaxis(y, 1, -1)
+
+
+def frf_affine_family(
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    u0: np.ndarray,
+    u1: np.ndarray,
+    values: np.ndarray,
+    w: np.ndarray,
+    *,
+    max_nodes: int = 64,
+    rtol: float = 1e-9,
+) -> np.ndarray | None:
+    """H (S, p, k, F) of state spaces ``a, b, c, d`` (as :func:`frf_batch_modal`) that are affine in their
+    parameter ``values`` (S, P), e.g. a damper sweep; None when that does not hold or the check fails.
+
+    By Cramer's rule ``H = P / D`` with ``D = det(jw I - A)`` and ``P = C adj(jw I - A) B u + D u det``.
+    With ``t_i`` parameter i scaled to [-1, 1] and ``A = A_0 + sum_i t_i A_i``: if ``A_i`` has rank ``r_i``
+    (a damper pair on an axle in the states a heave input reaches: 1), ``D`` and every minor are
+    polynomials of degree ``<= r_i`` in ``t_i``; a parameter that also moves B, or C and D, adds one degree
+    each. So ``D`` and ``P`` (per frequency) are fixed by their values on a tensor grid of ``d_i + 1``
+    Chebyshev points: there by eigendecomposition (``D = prod_r (jw - lambda_r)``, ``H`` by
+    :func:`frf_batch_modal`), then the tensor Chebyshev coefficients, evaluated at every setup with one
+    real matrix product, ``H = P / D`` (a few rank-one changes of C: the Sherman-Morrison-Woodbury update
+    in closed form). Verified by a direct solve at three setups to ``rtol`` relative to each FRF's peak.
+    """
+    s_count = values.shape[0]
+    lo, hi = values.min(axis=0), values.max(axis=0)
+    act = np.flatnonzero(hi > lo)
+    t = (2 * values[:, act] - (lo + hi)[act]) / (hi - lo)[act]
+    design = np.hstack([np.ones((s_count, 1)), t])
+    q, r = np.linalg.qr(design)  # least squares by one thin QR of the design, shared by the four arrays
+    if len(act) and np.min(np.abs(np.diag(r))) <= 1e-10 * np.max(np.abs(np.diag(r))):
+        return None
+    fit = []
+    for arr in (a, b, c, d):
+        flat = arr.reshape(s_count, -1)
+        coef = np.linalg.solve(r, q.T @ flat)
+        scale = max(float(np.max(np.abs(flat), initial=0.0)), 1e-300)
+        if np.max(np.abs(design @ coef - flat), initial=0.0) > 1e-12 * scale:
+            return None
+        coef[np.abs(coef) <= 1e-14 * scale] = 0.0
+        fit.append(coef.reshape(len(act) + 1, *arr.shape[1:]))
+    degrees = []
+    for i in range(1, len(act) + 1):
+        sv = np.linalg.svd(fit[0][i], compute_uv=False)
+        deg = int(np.sum(sv > 1e-10 * sv[0])) if sv[0] > 0 else 0
+        degrees.append(deg + bool(np.any(fit[1][i])) + bool(np.any(fit[2][i]) or np.any(fit[3][i])))
+    if int(np.prod([g + 1 for g in degrees])) > max_nodes:
+        return None
+    pts = [np.cos(np.pi * np.arange(g + 1) / g) if g else np.zeros(1) for g in degrees]
+    grid = np.zeros((1, 0))
+    if len(act):
+        grid = np.stack(np.meshgrid(*pts, indexing="ij"), axis=-1).reshape(-1, len(act))
+    n_nodes = grid.shape[0]
+    g1 = np.hstack([np.ones((n_nodes, 1)), grid])
+    an, bn, cn, dn = (np.tensordot(g1, f, axes=1) for f in fit)
+    h = frf_batch_modal(an, bn, cn, dn, u0, u1, w)  # (nodes, p, k, F)
+    p, k, nf = h.shape[1:]
+    lg = np.log(1j * w[None, None, :] - np.linalg.eigvals(an)[:, :, None]).sum(axis=1)  # log det, (nodes, F)
+    det = np.exp(lg - lg.real.max(axis=0))  # one scale per frequency: still a polynomial
+    vals = np.concatenate([det[:, None], (h * det[:, None, None]).reshape(n_nodes, p * k, nf)], axis=1)
+    cf = np.linalg.solve(_chebyshev_basis(grid, degrees), vals.reshape(n_nodes, -1))
+    basis = _chebyshev_basis(t, degrees)
+    ev = np.empty((s_count, (1 + p * k) * nf), dtype=complex)
+    ev.real = basis @ np.ascontiguousarray(cf.real)  # real products: numpy's complex one is slow here
+    ev.imag = basis @ np.ascontiguousarray(cf.imag)
+    out = ev[:, nf:].reshape(s_count, p * k, nf)
+    out /= ev[:, None, :nf]
+    out = out.reshape(s_count, p, k, nf)
+    picks = sorted({0, s_count // 2, s_count - 1})
+    ref = _frf_state_space(a[picks], b[picks], c[picks], d[picks], u0, u1, w)
+    peak = np.maximum(np.max(np.abs(ref), axis=-1, keepdims=True), 1e-300)
+    if not np.max(np.abs(out[picks] - ref) / peak) <= rtol:
+        return None
+    return out
+
+
 def invariant_basis(mats: Sequence[np.ndarray], start: np.ndarray, *, tol: float = 1e-9) -> np.ndarray:
     """Orthonormal basis (N, r) of the smallest subspace that contains ``start``'s columns and is invariant
     under every matrix in ``mats`` (the joint reachable subspace of a family ``A_s`` from ``start``)."""
