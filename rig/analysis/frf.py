@@ -173,26 +173,117 @@ def differentiator_response(f_hz: np.ndarray, fs_hz: float, order: int) -> np.nd
     return np.exp(-2j * np.pi * np.outer(np.asarray(f_hz, dtype=float), k) / fs_hz) @ c
 
 
+def _channels(a: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Time signals as a list of 1-D float arrays (rows of a 2-D array are views, never copied; a 1-D
+    array is one channel)."""
+    if isinstance(a, np.ndarray):
+        return list(np.atleast_2d(a.astype(float, copy=False)))
+    rows = [np.asarray(v, dtype=float) for v in a]
+    if rows and rows[0].ndim == 0:
+        return [np.asarray(rows, dtype=float)]
+    return rows
+
+
 def _prepare(
-    x: np.ndarray, y: np.ndarray, fs_hz: float, opts: FrfOptions
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-    """Checked 2-D ``x``, ``y``; the input differentiated ``opts.differentiate_input`` times (``xq``,
-    ``x`` itself when not); the Welch keyword arguments. Shared by both FRF estimators."""
+    x: np.ndarray | Sequence[np.ndarray], y: np.ndarray | Sequence[np.ndarray], fs_hz: float, opts: FrfOptions
+) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict[str, Any]]:
+    """Checked inputs ``x`` (2-D), outputs ``y`` (a list of 1-D channels, never stacked: a long session
+    holds many); the input differentiated ``opts.differentiate_input`` times (``xq``, ``x`` itself when
+    not); the Welch keyword arguments. Shared by both FRF estimators."""
     x = np.atleast_2d(np.asarray(x, dtype=float))
-    y = np.atleast_2d(np.asarray(y, dtype=float))
-    if x.shape[-1] != y.shape[-1]:
-        raise ConfigError(f"FRF input and output lengths differ: {x.shape[-1]} vs {y.shape[-1]} samples")
+    ys = _channels(y)
     n = x.shape[-1]
+    bad = [v.shape[-1] for v in ys if v.shape != (n,)]
+    if bad:
+        raise ConfigError(f"FRF input and output lengths differ: {n} vs {bad[0]} samples")
     if n < 8:
         raise ConfigError(f"FRF needs at least 8 samples, got {n}")
     q = opts.differentiate_input
     xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
-    return x, y, xq, opts.welch_kwargs(fs_hz, n)
+    return x, ys, xq, opts.welch_kwargs(fs_hz, n)
+
+
+@dataclass(frozen=True)
+class Spectra:
+    """Welch averages of channels ``c_0 .. c_{C-1}``: ``auto`` ``(C, freq)`` one-sided PSDs (real),
+    ``cross`` ``(R, C, freq)`` one-sided cross-spectra of the first ``R`` channels against all,
+    ``cross[i, k] = csd(c_i, c_k) = E[conj(C_i) C_k]`` (scipy's convention), on ``f_hz``, from
+    ``n_segments`` blocks."""
+
+    f_hz: np.ndarray
+    auto: np.ndarray
+    cross: np.ndarray
+    n_segments: int
+
+
+class WelchAccumulator:
+    """Welch averages (scipy.signal.welch / csd: ``detrend`` per block by scipy.signal.detrend, window,
+    one-sided density scaling ``2 / (fs sum(w^2))``, mean over blocks ``k * (nperseg - noverlap)``,
+    blocks inside the record only) of ``n_channels`` time signals fed block by block (:meth:`add`, any
+    block lengths): per Welch block, the FFT of every channel, its power added to ``auto`` and its
+    cross-products with the first ``n_ref`` channels to ``cross``. Memory: the partial block carried
+    over plus one batch of blocks, whatever the record length; the result equals scipy's on the whole
+    record to rounding (tests/test_analysis_welch_stream.py)."""
+
+    def __init__(self, n_channels: int, n_ref: int, kw: Mapping[str, Any], *, batch_values: int = 1 << 21):
+        self.n_channels, self.n_ref = n_channels, n_ref
+        self.fs_hz = float(kw["fs"])
+        self.nperseg = int(kw["nperseg"])
+        self.step = self.nperseg - int(kw["noverlap"])
+        self.detrend = kw["detrend"]
+        self.window = signal.get_window(kw["window"], self.nperseg)
+        self.batch = max(1, batch_values // max(1, n_channels * self.nperseg))
+        n_f = self.nperseg // 2 + 1
+        self.auto = np.zeros((n_channels, n_f))
+        self.cross = np.zeros((n_ref, n_channels, n_f), dtype=complex)
+        self.n_segments = 0
+        self.tail = np.empty((n_channels, 0))
+
+    def add(self, block: np.ndarray) -> None:
+        """Feed the next ``(n_channels, m)`` samples."""
+        buf = np.concatenate([self.tail, np.asarray(block, dtype=float)], axis=1)
+        n_seg = (buf.shape[1] - self.nperseg) // self.step + 1 if buf.shape[1] >= self.nperseg else 0
+        if n_seg:
+            blocks = np.lib.stride_tricks.sliding_window_view(buf, self.nperseg, axis=1)[:, :: self.step]
+            for k in range(0, n_seg, self.batch):
+                seg = blocks[:, k : min(k + self.batch, n_seg)]  # (C, b, nperseg)
+                if self.detrend:
+                    seg = signal.detrend(seg, type=self.detrend, axis=-1)
+                spec = np.fft.rfft(seg * self.window, axis=-1)
+                self.auto += np.sum(spec.real**2 + spec.imag**2, axis=1)
+                for i in range(self.n_ref):
+                    self.cross[i] += np.sum(np.conj(spec[i])[None] * spec, axis=1)
+            self.n_segments += n_seg
+        self.tail = buf[:, n_seg * self.step :].copy()
+
+    def spectra(self) -> Spectra:
+        """The averages so far (ConfigError before the first full block)."""
+        if self.n_segments == 0:
+            raise ConfigError(f"Welch average of no blocks: fewer than nperseg = {self.nperseg} samples fed")
+        scale = np.full(self.nperseg // 2 + 1, 2.0 / (self.fs_hz * float(np.sum(self.window**2))))
+        scale[0] /= 2
+        if self.nperseg % 2 == 0:
+            scale[-1] /= 2
+        scale /= self.n_segments
+        f_hz = np.fft.rfftfreq(self.nperseg, 1.0 / self.fs_hz)
+        return Spectra(f_hz, self.auto * scale, self.cross * scale, self.n_segments)
+
+
+def welch_spectra(
+    channels: Sequence[np.ndarray], n_ref: int, kw: Mapping[str, Any], *, block_samples: int = 1 << 16
+) -> Spectra:
+    """:class:`WelchAccumulator` over equal-length 1-D ``channels`` held in memory, fed
+    ``block_samples`` at a time (no copy of the whole record)."""
+    n = channels[0].shape[-1]
+    acc = WelchAccumulator(len(channels), n_ref, kw)
+    for start in range(0, n, block_samples):
+        acc.add(np.stack([c[start : start + block_samples] for c in channels]))
+    return acc.spectra()
 
 
 def estimate_frf(
     x: np.ndarray,
-    y: np.ndarray,
+    y: np.ndarray | Sequence[np.ndarray],
     fs_hz: float,
     *,
     options: FrfOptions | None = None,
@@ -204,7 +295,9 @@ def estimate_frf(
 ) -> FrfSet:
     """H1/H2/coherence of each output against each input (SISO per pair, seed 002 eq 12).
 
-    ``x``: inputs ``(n_in, n)``; ``y``: outputs ``(n_out, n)``, sampled together at ``fs_hz``.
+    ``x``: inputs ``(n_in, n)``; ``y``: outputs ``(n_out, n)`` or a sequence of ``(n,)`` channels (not
+    stacked), sampled together at ``fs_hz``. Spectra by :func:`welch_spectra` (scipy's Welch, block by
+    block).
     Each pair is the ordinary single-input estimate; with several correlated inputs (a heave
     test drives four identical wheelpans) it is the FRF relative to that one input, which is what
     seed 002 eqs 17-18 use.
@@ -217,11 +310,11 @@ def estimate_frf(
     coherence is that of the differentiated pair. q = 0 gives the textbook estimate.
     """
     opts = options or FrfOptions()
-    x, y, xq, kw = _prepare(x, y, fs_hz, opts)
-    n, nperseg, noverlap, q = x.shape[-1], kw["nperseg"], kw["noverlap"], opts.differentiate_input
-    f_hz, g_xx = signal.welch(xq, **kw)
-    _, g_yy = signal.welch(y, **kw)
-    _, g_xy = signal.csd(xq[None, :, :], y[:, None, :], **kw)
+    x, ys, xq, kw = _prepare(x, y, fs_hz, opts)
+    n_in, q = x.shape[0], opts.differentiate_input
+    spec = welch_spectra([*xq, *ys], n_in, kw)
+    f_hz, g_xx, g_yy = spec.f_hz, spec.auto[:n_in], spec.auto[n_in:]
+    g_xy = np.swapaxes(spec.cross[:, n_in:], 0, 1)  # (out, in, F): [o, i] = csd(x_i, y_o)
     with np.errstate(divide="ignore", invalid="ignore"):
         h1 = g_xy / g_xx[None, :, :]
         h2 = g_yy[:, None, :] / np.conj(g_xy)
@@ -231,10 +324,8 @@ def estimate_frf(
             h1, h2 = h1 * d, h2 * d
             g_xx = g_xx / np.abs(d) ** 2
     coherence = np.nan_to_num(np.clip(coherence, 0.0, 1.0), nan=0.0)
-    step = nperseg - noverlap
-    n_avg = 1 + (n - nperseg) // step
-    names_in = tuple(input_names) if input_names is not None else tuple(f"x{i}" for i in range(x.shape[0]))
-    names_out = tuple(output_names) if output_names is not None else tuple(f"y{i}" for i in range(y.shape[0]))
+    names_in = tuple(input_names) if input_names is not None else tuple(f"x{i}" for i in range(n_in))
+    names_out = tuple(output_names) if output_names is not None else tuple(f"y{i}" for i in range(len(ys)))
     return FrfSet(
         f_hz=f_hz,
         h1=h1,
@@ -244,11 +335,11 @@ def estimate_frf(
         g_yy=g_yy,
         input_names=names_in,
         output_names=names_out,
-        input_orders=tuple(input_orders) if input_orders is not None else (0,) * x.shape[0],
-        output_orders=tuple(output_orders) if output_orders is not None else (0,) * y.shape[0],
+        input_orders=tuple(input_orders) if input_orders is not None else (0,) * n_in,
+        output_orders=tuple(output_orders) if output_orders is not None else (0,) * len(ys),
         fs_hz=float(fs_hz),
-        nperseg=nperseg,
-        n_averages=int(n_avg),
+        nperseg=kw["nperseg"],
+        n_averages=spec.n_segments,
         units=dict(units or {}),
     )
 
@@ -464,7 +555,7 @@ def inputs_fully_coherent(
 
 def estimate_mimo_frf(
     x: np.ndarray,
-    y: np.ndarray,
+    y: np.ndarray | Sequence[np.ndarray],
     fs_hz: float,
     *,
     options: FrfOptions | None = None,
@@ -475,7 +566,8 @@ def estimate_mimo_frf(
     combinations: Mapping[str, np.ndarray] | None = None,
     cond_max: float = INPUT_COND_MAX,
 ) -> MimoFrfSet:
-    """Multi-input H1 from the Welch cross-spectral matrix (same window/blocks as :func:`estimate_frf`).
+    """Multi-input H1 from the Welch cross-spectral matrix (same window/blocks as :func:`estimate_frf`;
+    ``y`` likewise an array or a sequence of channels).
 
     With scipy's convention ``G_xy[i, o] = csd(x_i, y_o) = E[conj(X_i) Y_o]`` and ``Y = H X``,
     ``G_xy = G_xx H^T``, so per line ``H^T = G_xx^-1 G_xy`` (Bendat & Piersol's ``H = G_yx G_xx^-1``);
@@ -487,16 +579,16 @@ def estimate_mimo_frf(
     :func:`estimate_frf` and the FRFs corrected by the differentiator's response.
     """
     opts = options or FrfOptions()
-    x, y, xq, kw = _prepare(x, y, fs_hz, opts)
-    n, n_in = x.shape[-1], x.shape[0]
+    x, ys, xq, kw = _prepare(x, y, fs_hz, opts)
+    n_in = x.shape[0]
     combos = {k: np.asarray(v, dtype=complex) for k, v in (combinations or {}).items()}
     for name, u in combos.items():
         if u.shape != (n_in,):
             raise ConfigError(f"MIMO combination {name!r}: expected {n_in} weights, got shape {u.shape}")
-    nperseg, noverlap, q = kw["nperseg"], kw["noverlap"], opts.differentiate_input
-    f_hz, g_xx = signal.csd(xq[:, None, :], xq[None, :, :], **kw)  # (in, in, F)
-    _, g_yy = signal.welch(y, **kw)
-    _, g_xy = signal.csd(xq[:, None, :], y[None, :, :], **kw)  # (in, out, F)
+    q = opts.differentiate_input
+    spec = welch_spectra([*xq, *ys], n_in, kw)
+    f_hz, g_yy = spec.f_hz, spec.auto[n_in:]
+    g_xx, g_xy = spec.cross[:, :n_in], spec.cross[:, n_in:]  # (in, in, F), (in, out, F)
     d = np.real(np.einsum("iif->if", g_xx))
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = 1.0 / np.sqrt(d)
@@ -507,7 +599,7 @@ def estimate_mimo_frf(
     with np.errstate(divide="ignore", invalid="ignore"):
         cond = np.where(eig[:, 0] > 0, eig[:, -1] / np.where(eig[:, 0] > 0, eig[:, 0], 1.0), np.inf)
     valid = np.isfinite(cond) & (cond <= cond_max) & (d > 0).all(axis=0)
-    n_out = y.shape[0]
+    n_out = len(ys)
     h = np.full((n_out, n_in, f_hz.size), np.nan, dtype=complex)
     gm = np.moveaxis(g_xx[:, :, valid], -1, 0)
     sol = np.linalg.solve(gm, np.moveaxis(g_xy[:, :, valid], -1, 0))  # (Fv, in, out) = H^T
@@ -530,7 +622,6 @@ def estimate_mimo_frf(
         (np.real(np.einsum("i,ikf,k->f", np.conj(u), g_xx, u)) * power)[None] for u in combos.values()
     ]
     h_all_arr = np.concatenate(h_all, axis=1)
-    step = nperseg - noverlap
     frfs = FrfSet(
         f_hz=f_hz,
         h1=h_all_arr,
@@ -543,8 +634,8 @@ def estimate_mimo_frf(
         input_orders=orders_in + (orders_in[0] if orders_in else 0,) * len(combos),
         output_orders=tuple(output_orders) if output_orders is not None else (0,) * n_out,
         fs_hz=float(fs_hz),
-        nperseg=nperseg,
-        n_averages=int(1 + (n - nperseg) // step),
+        nperseg=kw["nperseg"],
+        n_averages=spec.n_segments,
     )
     return MimoFrfSet(
         frfs=frfs,

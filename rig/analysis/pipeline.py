@@ -244,7 +244,7 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     inputs = moving or inputs
     outputs = [r for r in sorted(session.channels) if r.startswith(OUTPUT_PREFIXES)]
     roles = list(inputs) + outputs
-    t, values = session.aligned(roles)
+    t, values = session.on_grid(roles)
     fs_hz = 1.0 / float(t[1] - t[0])
     sig = dict(zip(roles, values, strict=True))
     spread = {r: float(np.std(sig[r])) for r in inputs}
@@ -280,7 +280,7 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         return _finish(ctx, _mimo_views(ctx, *mimo))
     frfs = estimate_frf(
         sig[reference][None],
-        np.stack([ctx.derived[n] for n in ctx.names]),
+        [ctx.derived[n] for n in ctx.names],
         fs_hz,
         options=fo,
         input_names=[reference],
@@ -342,7 +342,7 @@ def input_weights(
     roles = list(model_input_of)
     est = estimate_frf(
         signals[reference][None],
-        np.stack([signals[r] for r in roles]),
+        [signals[r] for r in roles],
         fs_hz,
         options=options,
         input_names=[reference],
@@ -403,7 +403,7 @@ def _mimo(
     transfer: dict[str, np.ndarray] = {}
     dep_info: dict[str, float] = {}
     if dependent:
-        dep = estimate_mimo_frf(x, np.stack([sig[r] for r in dependent]), fs_hz, options=fo)
+        dep = estimate_mimo_frf(x, [sig[r] for r in dependent], fs_hz, options=fo)
         in_band = (dep.frfs.f_hz >= band[0]) & (dep.frfs.f_hz <= band[1])
         for i, r in enumerate(dependent):
             transfer[r] = dep.frfs.h1[i, : len(selected)]  # (selected, freq)
@@ -435,7 +435,7 @@ def _mimo(
         combos["heave"] = np.ones(len(selected))
     est = estimate_mimo_frf(
         x,
-        np.stack([ctx.derived[n] for n in ctx.names]),
+        [ctx.derived[n] for n in ctx.names],
         fs_hz,
         options=fo,
         input_names=selected,

@@ -174,10 +174,19 @@ class Session:
         )
 
     def aligned(self, roles: Sequence[str], *, fs_hz: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Put roles on one time grid over their common span: ``(t (n,), values (roles, n))``.
+        """Put roles on one time grid over their common span: ``(t (n,), values (roles, n))``
+        (:meth:`on_grid`, stacked)."""
+        t, values = self.on_grid(roles, fs_hz=fs_hz)
+        return t, np.stack(values)
 
-        Roles on the same cycle time and phase are cut to their common index range (exact); others
-        are linearly interpolated onto the grid of the first role (or ``fs_hz`` if given).
+    def on_grid(
+        self, roles: Sequence[str], *, fs_hz: float | None = None
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Roles on one time grid over their common span: ``(t (n,), [values (n,) per role])``.
+
+        Roles on the same cycle time and phase are cut to their common index range (exact: views of
+        the channels, no copy); others are linearly interpolated onto the grid of the first role (or
+        ``fs_hz`` if given).
         """
         missing = [r for r in roles if r not in self.channels]
         if missing:
@@ -192,23 +201,78 @@ class Session:
         k0 = int(np.ceil((t_start - ref_t0) / dt - 1e-6))
         n = int(np.floor((t_end - ref_t0) / dt + 1e-6)) - k0 + 1
         t = ref_t0 + (k0 + np.arange(n)) * dt
-        out = np.empty((len(chans), n))
-        for i, c in enumerate(chans):
+        out = []
+        for c in chans:
             offset = (t[0] - c.t0_s) / c.dt_s
             if abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6:
                 j = round(offset)
-                out[i] = c.values[j : j + n]
+                out.append(c.values[j : j + n])
             else:
-                out[i] = np.interp(t, c.t0_s + np.arange(c.n) * c.dt_s, c.values)
+                out.append(np.interp(t, c.t0_s + np.arange(c.n) * c.dt_s, c.values))
         return t, out
+
+
+DECODE_BATCH = 4096
 
 
 @dataclass
 class _Raw:
+    """One decoded message channel as read so far: ``payloads`` and ``log_times`` not yet decoded
+    (at most about :data:`DECODE_BATCH`), the rest decoded into float ``tables`` (rows ``names``: the
+    role signals present in the first payload, then its ``SampleIdx`` or else ``Counter``; frames with
+    a value missing or not finite dropped, ``corrupt`` counts them), so a long session is held as
+    numbers, never as per-frame bytes. Log times are kept per frame (``times``) only for messages
+    without ``SampleIdx``: an indexed message needs only its first frame's (``first_good_time``)."""
+
     name: str
     cycle_time_s: float
+    signals: dict[str, str]
     payloads: list[bytes] = field(default_factory=list)
     log_times: list[int] = field(default_factory=list)
+    first: dict[str, Any] | None = None
+    first_log_time: int = 0
+    names: list[str] = field(default_factory=list)
+    tables: list[np.ndarray] = field(default_factory=list)
+    times: list[np.ndarray] = field(default_factory=list)
+    first_good_time: int | None = None
+    corrupt: int = 0
+
+    def decode(self, *, force: bool = False) -> None:
+        """Decode the pending payloads (:func:`_decode_rows`) when there are a batch of them (or any,
+        with ``force``). The first payload that parses as an object fixes ``names``; payloads before it
+        are counted corrupt."""
+        if not self.payloads or (len(self.payloads) < DECODE_BATCH and not force):
+            return
+        payloads, log_times = self.payloads, self.log_times
+        self.payloads, self.log_times = [], []
+        if self.first is None:
+            for k, payload in enumerate(payloads):
+                with contextlib.suppress(ValueError, UnicodeDecodeError):
+                    row = json.loads(payload)
+                    if isinstance(row, dict):
+                        self.first, self.first_log_time = row, log_times[k]
+                        break
+            else:
+                self.corrupt += len(payloads)
+                return
+            self.corrupt += k
+            payloads, log_times = payloads[k:], log_times[k:]
+            sigs = [sig for sig in self.signals if sig in row]
+            tag = [SAMPLE_IDX] if SAMPLE_IDX in row else [COUNTER] if COUNTER in row else []
+            self.names = [*sigs, *tag]
+        table, bad = _decode_rows(payloads, self.names)
+        times = np.asarray(log_times, dtype=np.int64)
+        good = np.all(np.isfinite(table), axis=0)
+        if not good.all():
+            table, times = table[:, good], times[good]
+        self.corrupt += bad
+        if not times.size:
+            return
+        self.tables.append(table)
+        if self.first_good_time is None:
+            self.first_good_time = int(times[0])
+        if self.names[-1:] != [SAMPLE_IDX]:
+            self.times.append(times)
 
 
 def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, str]:
@@ -255,9 +319,12 @@ def read_session(
     attachments, unused, complete, error = scan.attachments, scan.unused, scan.complete, scan.error
     channels: dict[str, Channel1D] = {}
     reports: dict[str, MessageReport] = {}
-    ref_start_ns = _reference_start(raws.values())
     for raw in raws.values():
-        chans, report = _build(raw, _signals_of(raw.name, role_map), ref_start_ns, stats)
+        raw.decode(force=True)
+    ref_start_ns = _reference_start(raws.values())
+    for cid in list(raws):
+        raw = raws.pop(cid)  # its tables freed as its channels are built
+        chans, report = _build(raw, ref_start_ns, stats)
         channels.update(chans)
         reports[raw.name] = report
     session = Session(
@@ -349,8 +416,9 @@ class _Scanner:
                 cycle_ms = float(rec.metadata.get("cycle_time_ms", "0") or 0)
             except ValueError:
                 cycle_ms = 0.0
-            if _signals_of(name, self.role_map) and cycle_ms > 0:
-                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0)
+            signals = _signals_of(name, self.role_map)
+            if signals and cycle_ms > 0:
+                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals)
                 return
         if rec.topic != TOPIC_RAW:
             self.unused.add(rec.topic)
@@ -380,6 +448,8 @@ class _Scanner:
     def flush(self, *, by_index: bool = True) -> None:
         """Extract the wanted messages of the pending chunk: by its indexes when they cover every
         channel id seen in it and all are known (and ``by_index``), else by scanning its records."""
+        for raw in self.raws.values():
+            raw.decode()
         if self.pending is None:
             return
         buf, indexes = self.pending
@@ -439,6 +509,7 @@ class _Scanner:
                 if raw is not None:
                     raw.payloads.append(rec.data)
                     raw.log_times.append(rec.log_time)
+                    raw.decode()
                 self.records += 1
                 continue
             # the record whole, then its fields: a damaged inner length reads short, never allocates
@@ -505,12 +576,7 @@ def _indexed(
 
 
 def _first_index(raw: _Raw) -> int | None:
-    if not raw.payloads:
-        return None
-    try:
-        value = json.loads(raw.payloads[0]).get(SAMPLE_IDX)
-    except (json.JSONDecodeError, AttributeError):
-        return None
+    value = raw.first.get(SAMPLE_IDX) if raw.first is not None else None
     return None if value is None else int(value)
 
 
@@ -522,27 +588,27 @@ def _reference_start(raws: Sequence[_Raw] | Any) -> int | None:
         if i0 is None:
             continue
         if best is None or raw.cycle_time_s > best[0]:
-            best = (raw.cycle_time_s, raw.log_times[0] - round(i0 * raw.cycle_time_s * 1e9))
+            best = (raw.cycle_time_s, raw.first_log_time - round(i0 * raw.cycle_time_s * 1e9))
     return None if best is None else best[1]
 
 
-def _decode_rows(raw: _Raw, names: Sequence[str]) -> tuple[np.ndarray, int]:
-    """Decode the JSON payloads; returns (values (len(names), n), corrupt count).
+def _decode_rows(payloads: Sequence[bytes], names: Sequence[str]) -> tuple[np.ndarray, int]:
+    """Decode JSON payloads; returns (values (len(names), n), corrupt count).
 
     All payloads are parsed as one JSON array of objects (orjson) and each signal is gathered by
     ``np.fromiter``; on any malformed payload, one payload at a time, counting the bad ones.
     (Measured: rewriting the objects as arrays before parsing is slower.)
     """
-    n = len(raw.payloads)
+    n = len(payloads)
     try:
-        rows = orjson.loads(b"[" + b",".join(raw.payloads) + b"]")
+        rows = orjson.loads(b"[" + b",".join(payloads) + b"]")
         table = np.empty((len(names), n))
         for i, key in enumerate(names):
             table[i] = np.fromiter(map(operator.itemgetter(key), rows), dtype=float, count=n)
         return table, 0
     except (ValueError, KeyError, TypeError):
         good, bad = [], 0
-        for payload in raw.payloads:
+        for payload in payloads:
             try:
                 row = json.loads(payload)
                 good.append([float(row[k]) for k in names])
@@ -568,20 +634,23 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
 
 
 def _build(
-    raw: _Raw, sig_roles: dict[str, str], ref_start_ns: int | None, stats: Mapping[str, Any]
+    raw: _Raw, ref_start_ns: int | None, stats: Mapping[str, Any]
 ) -> tuple[dict[str, Channel1D], MessageReport]:
     dt = raw.cycle_time_s
-    n_raw = len(raw.payloads)
-    first = json.loads(raw.payloads[0]) if n_raw else {}
+    first = raw.first or {}
+    sig_roles = raw.signals
     indexed = SAMPLE_IDX in first and ref_start_ns is not None
-    counted = not indexed and COUNTER in first
+    names = raw.names
+    counted = not indexed and names[-1:] == [COUNTER]
     sigs = [s for s in sig_roles if s in first]
-    names = [*sigs, SAMPLE_IDX] if indexed else [*sigs, COUNTER] if counted else sigs
-    table, corrupt = _decode_rows(raw, names) if n_raw else (np.empty((len(names), 0)), 0)
-    log_t = np.asarray(raw.log_times, dtype=np.int64)
-    good = np.all(np.isfinite(table), axis=0)
-    table, log_t = table[:, good], log_t[good]
-    if not indexed:
+    table = np.concatenate(raw.tables, axis=1) if raw.tables else np.empty((len(names), 0))
+    log_t = np.concatenate(raw.times) if raw.times else np.empty(0, dtype=np.int64)
+    raw.tables.clear()
+    raw.times.clear()
+    if names[-1:] == [SAMPLE_IDX] and not indexed:  # a null SampleIdx: no times kept, no timing
+        table = table[:, :0]
+    corrupt = raw.corrupt
+    if not indexed and np.any(log_t[1:] < log_t[:-1]):
         by_time = np.argsort(log_t, kind="stable")
         table, log_t = table[:, by_time], log_t[by_time]
     per_message = stats.get("messages", {}) if isinstance(stats, Mapping) else {}
@@ -595,9 +664,10 @@ def _build(
         }, report
     if indexed:
         idx = np.unwrap(table[-1], period=WRAP)
-        wraps = round(((log_t[0] - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
+        wraps = round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         idx = np.round(idx + wraps * WRAP).astype(np.int64)
-        values = table[:-1]
+        values = table[:-1].copy()  # the index row freed
+        del table
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
@@ -612,17 +682,18 @@ def _build(
             values = table
             timed_by = "receive time"
     behind = idx[1:] < np.maximum.accumulate(idx)[:-1]  # arrived after a later frame
-    order = np.argsort(idx, kind="stable")
-    idx, values = idx[order], values[:, order]
-    uniq, first_pos = np.unique(idx, return_index=True)
-    duplicates = int(idx.size - uniq.size)
     late = np.zeros(idx.size, dtype=bool)
     late[1:] = behind
-    late = late[order]
+    if behind.any():  # else already in order (the stable sort would keep it): no copy
+        order = np.argsort(idx, kind="stable")
+        idx, values, late = idx[order], values[:, order], late[order]
+    uniq, first_pos = np.unique(idx, return_index=True)
+    duplicates = int(idx.size - uniq.size)
     fresh = np.zeros(idx.size, dtype=bool)
     fresh[first_pos] = True
     reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
-    values = values[:, first_pos]
+    if duplicates:
+        values = values[:, first_pos]
     grid = np.arange(uniq[0], uniq[-1] + 1)
     lost = int(grid.size - uniq.size)
     filled = np.ones(grid.size, dtype=bool)
