@@ -42,6 +42,7 @@ import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, read_magic
 from zstandard import ZstdError
@@ -215,25 +216,54 @@ class Session:
 DECODE_BATCH = 4096
 
 
+class _Columns:
+    """A ``(rows, n)`` array appended to block by block, held in one buffer grown by half when full: a
+    long session's tables are a few large allocations (returned to the system when freed), not
+    thousands of batch-sized ones that leave the heap fragmented."""
+
+    def __init__(self, rows: int, dtype: Any = float, capacity: int = 0):
+        self.data = np.empty((rows, capacity), dtype=dtype)
+        self.n = 0
+
+    def append(self, block: np.ndarray) -> None:
+        m = block.shape[-1]
+        if self.n + m > self.data.shape[1]:
+            cap = max(self.n + m, self.data.shape[1] * 3 // 2)
+            grown = np.empty((self.data.shape[0], cap), self.data.dtype)
+            grown[:, : self.n] = self.data[:, : self.n]
+            self.data = grown
+        self.data[:, self.n : self.n + m] = block
+        self.n += m
+
+    def take(self) -> np.ndarray:
+        """The rows appended (the buffer itself when full, else a copy and the buffer released)."""
+        out = self.data if self.n == self.data.shape[1] else self.data[:, : self.n].copy()
+        self.data, self.n = self.data[:, :0], 0
+        return out
+
+
 @dataclass
 class _Raw:
     """One decoded message channel as read so far: ``payloads`` and ``log_times`` not yet decoded
-    (at most about :data:`DECODE_BATCH`), the rest decoded into float ``tables`` (rows ``names``: the
+    (at most about :data:`DECODE_BATCH`), the rest decoded into the float ``table`` (rows ``names``: the
     role signals present in the first payload, then its ``SampleIdx`` or else ``Counter``; frames with
     a value missing or not finite dropped, ``corrupt`` counts them), so a long session is held as
     numbers, never as per-frame bytes. Log times are kept per frame (``times``) only for messages
-    without ``SampleIdx``: an indexed message needs only its first frame's (``first_good_time``)."""
+    without ``SampleIdx``: an indexed message needs only its first frame's (``first_good_time``).
+    ``expected``: the channel's message count from the file's summary (0 when unknown), the capacity
+    the tables start with."""
 
     name: str
     cycle_time_s: float
     signals: dict[str, str]
+    expected: int = 0
     payloads: list[bytes] = field(default_factory=list)
     log_times: list[int] = field(default_factory=list)
     first: dict[str, Any] | None = None
     first_log_time: int = 0
     names: list[str] = field(default_factory=list)
-    tables: list[np.ndarray] = field(default_factory=list)
-    times: list[np.ndarray] = field(default_factory=list)
+    table: _Columns = field(default_factory=lambda: _Columns(0))
+    times: _Columns = field(default_factory=lambda: _Columns(1, np.int64))
     first_good_time: int | None = None
     corrupt: int = 0
 
@@ -260,6 +290,9 @@ class _Raw:
             sigs = [sig for sig in self.signals if sig in row]
             tag = [SAMPLE_IDX] if SAMPLE_IDX in row else [COUNTER] if COUNTER in row else []
             self.names = [*sigs, *tag]
+            self.table = _Columns(len(self.names), capacity=self.expected)
+            if not tag or tag[0] != SAMPLE_IDX:
+                self.times = _Columns(1, np.int64, capacity=self.expected)
         table, bad = _decode_rows(payloads, self.names)
         times = np.asarray(log_times, dtype=np.int64)
         good = np.all(np.isfinite(table), axis=0)
@@ -268,11 +301,11 @@ class _Raw:
         self.corrupt += bad
         if not times.size:
             return
-        self.tables.append(table)
+        self.table.append(table)
         if self.first_good_time is None:
             self.first_good_time = int(times[0])
         if self.names[-1:] != [SAMPLE_IDX]:
-            self.times.append(times)
+            self.times.append(times[None])
 
 
 def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, str]:
@@ -304,7 +337,7 @@ def read_session(
     if size == 0:
         raise SessionReadError(f"{path}: empty file (0 bytes), not an MCAP session")
     with path.open("rb") as fh:
-        scan = _Scanner(fh, size, role_map)
+        scan = _Scanner(fh, size, role_map, _message_counts(fh))
         try:
             scan.run()
             scan.flush()
@@ -372,6 +405,19 @@ def read_session(
     return session
 
 
+def _message_counts(fh: Any) -> dict[int, int]:
+    """Messages per channel id from the summary's Statistics record (mcap's seeking reader reads only the
+    footer and summary), to size the tables once; empty for a file without one (cut short, damaged).
+    Leaves ``fh`` at the start. Only a capacity: the scan counts what is really there."""
+    counts: dict[int, int] = {}
+    with contextlib.suppress(*_READ_ERRORS):
+        summary = make_reader(fh).get_summary()
+        if summary is not None and summary.statistics is not None:
+            counts = dict(summary.statistics.channel_message_counts)
+    fh.seek(0)
+    return counts
+
+
 class _Scanner:
     """One pass over the file's records (mcap's ReadDataStream and record classes).
 
@@ -389,10 +435,13 @@ class _Scanner:
     channel, log time, length); a chunk whose index disagrees is scanned record by record instead.
     """
 
-    def __init__(self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str]):
+    def __init__(
+        self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str], counts: Mapping[int, int]
+    ):
         self.stream = ReadDataStream(fh, calculate_crc=True)
         self.size = size
         self.role_map = role_map
+        self.counts = counts
         self.topics: dict[int, str] = {}
         self.raws: dict[int, _Raw] = {}
         self.metadata: dict[str, str] = {}
@@ -418,7 +467,7 @@ class _Scanner:
                 cycle_ms = 0.0
             signals = _signals_of(name, self.role_map)
             if signals and cycle_ms > 0:
-                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals)
+                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals, self.counts.get(rec.id, 0))
                 return
         if rec.topic != TOPIC_RAW:
             self.unused.add(rec.topic)
@@ -643,10 +692,8 @@ def _build(
     names = raw.names
     counted = not indexed and names[-1:] == [COUNTER]
     sigs = [s for s in sig_roles if s in first]
-    table = np.concatenate(raw.tables, axis=1) if raw.tables else np.empty((len(names), 0))
-    log_t = np.concatenate(raw.times) if raw.times else np.empty(0, dtype=np.int64)
-    raw.tables.clear()
-    raw.times.clear()
+    table = raw.table.take()
+    log_t = raw.times.take()[0]
     if names[-1:] == [SAMPLE_IDX] and not indexed:  # a null SampleIdx: no times kept, no timing
         table = table[:, :0]
     corrupt = raw.corrupt
@@ -667,7 +714,6 @@ def _build(
         wraps = round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         idx = np.round(idx + wraps * WRAP).astype(np.int64)
         values = table[:-1].copy()  # the index row freed
-        del table
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
