@@ -32,6 +32,12 @@ GROUPS = {
 }
 
 
+# Fixed margins (figure fractions) instead of tight_layout, which lays every tick label out once more
+# before the figure is drawn: it was about a third of the plotting time.
+GROUP_MARGINS = {"left": 0.09, "right": 0.98, "bottom": 0.07, "top": 0.95, "hspace": 0.12}
+NYQUIST_MARGINS = {"left": 0.14, "right": 0.97, "bottom": 0.1, "top": 0.9}
+
+
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=110)
@@ -48,6 +54,7 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
     lo, hi = a.summary.frf.band_hz
     band = (f >= lo) & (f <= hi)
     fig = Figure(figsize=(9, 8))
+    fig.subplots_adjust(**GROUP_MARGINS)
     ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
     for i, s in enumerate(present):
         color = f"C{i}"
@@ -75,7 +82,6 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
     ax_c.set_xlabel("frequency (Hz)")
     for ax in (ax_m, ax_p, ax_c):
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -91,6 +97,7 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
     h_fit, out_order, in_order = a.fit_frfs[name]
     hf = to_form(h_fit, f, output_order=out_order, input_order=in_order, damping_form=damping_form)
     fig = Figure(figsize=(6, 6))
+    fig.subplots_adjust(**NYQUIST_MARGINS)
     ax = fig.subplots()
     ax.plot(hf[band].real, hf[band].imag, ".-", ms=3, lw=0.5, label="measured")
     th = np.linspace(0, 2 * np.pi, 200)
@@ -112,7 +119,6 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
     return _save(fig, path)
 
 
