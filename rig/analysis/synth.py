@@ -38,7 +38,9 @@ class SynthOptions:
     only the decoded channels); ``chunk_size``: MCAP chunk bytes. Receive times are the sample times plus
     ``latency_s`` with +-50 % jitter, plus a uniform extra delay in ``[0, jitter_s)`` (bursty delivery,
     like the controller's command frames; a frame is never received before the previous frame of its
-    message, as on a CAN bus), seeded by ``seed``.
+    message, as on a CAN bus), seeded by ``seed``. ``batch``: records written in batches
+    (:meth:`rig.daq.writer.SessionWriter.write_records`: the same records, but each its own sequence
+    number; several times faster, for long benchmark sessions).
     """
 
     start_index: int = 0
@@ -50,6 +52,10 @@ class SynthOptions:
     latency_s: float = 0.0004
     jitter_s: float = 0.0
     seed: int = 0
+    batch: bool = False
+
+
+BATCH_RECORDS = 1 << 17
 
 
 def write_session(
@@ -101,7 +107,11 @@ def write_session(
         chunk_size=options.chunk_size,
     ) as writer:
         last_ns: dict[str, int] = {}
+        pending: tuple[list[int], list[str | None], list[bytes]] = ([], [], [])
         for k in range(n):
+            if len(pending[0]) >= BATCH_RECORDS:
+                writer.write_records(*pending)
+                pending = ([], [], [])
             for m, cycle_s, _arrays, _indexed in streams:
                 if k in drop.get(m.name, ()):
                     continue
@@ -115,7 +125,17 @@ def write_session(
                 )
                 last_ns[m.name] = t_ns
                 raw = raw_frame_json(m.frame_id, data[k]) if options.raw else None
-                writer.write(t_ns, raw=raw, message=m.name, values=decoded[k])
+                if not options.batch:
+                    writer.write(t_ns, raw=raw, message=m.name, values=decoded[k])
+                    continue
+                if raw is not None:
+                    pending[0].append(t_ns)
+                    pending[1].append(None)
+                    pending[2].append(raw)
+                pending[0].append(t_ns)
+                pending[1].append(m.name)
+                pending[2].append(decoded[k])
+        writer.write_records(*pending)
         per_message = {
             m.name: {"frames": n - len(drop.get(m.name, ())), "lost": len(drop.get(m.name, ())), "corrupt": 0}
             for m, *_ in streams
