@@ -11,6 +11,8 @@ import pytest
 
 from rig.analysis import reader
 from rig.analysis.reader import read_session
+from rig.analysis.synth import SynthOptions, write_session
+from rig.core.protocol import ROLES
 from rig.daq.writer import DecodedChannel, SessionWriter, session_metadata
 
 T0_NS = 1_800_000_000 * 10**9
@@ -68,3 +70,17 @@ def test_session_does_not_depend_on_the_decode_batch(batch: int, tmp_path: Path,
     assert ch.filled.sum() == len((CORRUPT | LOST) - {0, 1, N - 1})
     cmd = part.messages["RigWheelpanCmdFL"]
     assert (cmd.lost, cmd.duplicates, cmd.reordered) == (len(LOST), len(DUPLICATED), len(LATE))
+
+
+def test_batch_written_synthetic_session_reads_the_same(tmp_path: Path) -> None:
+    t = np.arange(1500) * 0.005
+    roles = {r: 0.01 * np.sin(2 * np.pi * (1 + i % 5) * t) for i, r in enumerate(sorted(set(ROLES.values())))}
+    roles.update({f"vr_{c}": np.zeros(t.size) for c in ("fl", "fr", "rl", "rr")})
+    opts = SynthOptions(raw=True, chunk_size=8192, jitter_s=0.01, drop={"CarLoadF": [3, 700]}, seed=2)
+    one = read_session(write_session(tmp_path / "one.mcap", roles, options=opts))
+    batched = dataclasses.replace(opts, batch=True)
+    batch = read_session(write_session(tmp_path / "b.mcap", roles, options=batched))
+    assert batch.messages == one.messages
+    assert set(batch.channels) == set(one.channels)
+    for role, ch in one.channels.items():
+        np.testing.assert_array_equal(batch.channels[role].values, ch.values)
