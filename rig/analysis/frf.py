@@ -186,21 +186,20 @@ def _channels(a: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
 
 def _prepare(
     x: np.ndarray | Sequence[np.ndarray], y: np.ndarray | Sequence[np.ndarray], fs_hz: float, opts: FrfOptions
-) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict[str, Any]]:
-    """Checked inputs ``x`` (2-D), outputs ``y`` (a list of 1-D channels, never stacked: a long session
-    holds many); the input differentiated ``opts.differentiate_input`` times (``xq``, ``x`` itself when
-    not); the Welch keyword arguments. Shared by both FRF estimators."""
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    ys = _channels(y)
-    n = x.shape[-1]
-    bad = [v.shape[-1] for v in ys if v.shape != (n,)]
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], dict[str, Any]]:
+    """Checked inputs ``x`` and outputs ``y`` as lists of 1-D channels (:func:`_channels`, never stacked:
+    a long session holds many); the inputs differentiated ``opts.differentiate_input`` times, each on its
+    own (``xq``, ``x`` itself when not); the Welch keyword arguments. Shared by both FRF estimators."""
+    xs, ys = _channels(x), _channels(y)
+    n = xs[0].shape[-1]
+    bad = [v.shape[-1] for v in [*xs, *ys] if v.shape != (n,)]
     if bad:
         raise ConfigError(f"FRF input and output lengths differ: {n} vs {bad[0]} samples")
     if n < 8:
         raise ConfigError(f"FRF needs at least 8 samples, got {n}")
     q = opts.differentiate_input
-    xq = differentiate(x, fs_hz, q) if q and n > SAVGOL_WINDOW else x
-    return x, ys, xq, opts.welch_kwargs(fs_hz, n)
+    xq = [differentiate(c, fs_hz, q) for c in xs] if q and n > SAVGOL_WINDOW else xs
+    return xs, ys, xq, opts.welch_kwargs(fs_hz, n)
 
 
 @dataclass(frozen=True)
@@ -225,7 +224,7 @@ class WelchAccumulator:
     over plus one batch of blocks, whatever the record length; the result equals scipy's on the whole
     record to rounding (tests/test_analysis_welch_stream.py)."""
 
-    def __init__(self, n_channels: int, n_ref: int, kw: Mapping[str, Any], *, batch_values: int = 1 << 21):
+    def __init__(self, n_channels: int, n_ref: int, kw: Mapping[str, Any], *, batch_values: int = 1 << 19):
         self.n_channels, self.n_ref = n_channels, n_ref
         self.fs_hz = float(kw["fs"])
         self.nperseg = int(kw["nperseg"])
@@ -270,7 +269,7 @@ class WelchAccumulator:
 
 
 def welch_spectra(
-    channels: Sequence[np.ndarray], n_ref: int, kw: Mapping[str, Any], *, block_samples: int = 1 << 16
+    channels: Sequence[np.ndarray], n_ref: int, kw: Mapping[str, Any], *, block_samples: int = 1 << 15
 ) -> Spectra:
     """:class:`WelchAccumulator` over equal-length 1-D ``channels`` held in memory, fed
     ``block_samples`` at a time (no copy of the whole record)."""
@@ -282,7 +281,7 @@ def welch_spectra(
 
 
 def estimate_frf(
-    x: np.ndarray,
+    x: np.ndarray | Sequence[np.ndarray],
     y: np.ndarray | Sequence[np.ndarray],
     fs_hz: float,
     *,
@@ -295,9 +294,9 @@ def estimate_frf(
 ) -> FrfSet:
     """H1/H2/coherence of each output against each input (SISO per pair, seed 002 eq 12).
 
-    ``x``: inputs ``(n_in, n)``; ``y``: outputs ``(n_out, n)`` or a sequence of ``(n,)`` channels (not
-    stacked), sampled together at ``fs_hz``. Spectra by :func:`welch_spectra` (scipy's Welch, block by
-    block).
+    ``x``: inputs ``(n_in, n)``; ``y``: outputs ``(n_out, n)`` (either also a sequence of ``(n,)``
+    channels, not stacked), sampled together at ``fs_hz``. Spectra by :func:`welch_spectra` (scipy's
+    Welch, block by block).
     Each pair is the ordinary single-input estimate; with several correlated inputs (a heave
     test drives four identical wheelpans) it is the FRF relative to that one input, which is what
     seed 002 eqs 17-18 use.
@@ -310,8 +309,8 @@ def estimate_frf(
     coherence is that of the differentiated pair. q = 0 gives the textbook estimate.
     """
     opts = options or FrfOptions()
-    x, ys, xq, kw = _prepare(x, y, fs_hz, opts)
-    n_in, q = x.shape[0], opts.differentiate_input
+    xs, ys, xq, kw = _prepare(x, y, fs_hz, opts)
+    n_in, q = len(xs), opts.differentiate_input
     spec = welch_spectra([*xq, *ys], n_in, kw)
     f_hz, g_xx, g_yy = spec.f_hz, spec.auto[:n_in], spec.auto[n_in:]
     g_xy = np.swapaxes(spec.cross[:, n_in:], 0, 1)  # (out, in, F): [o, i] = csd(x_i, y_o)
@@ -319,7 +318,7 @@ def estimate_frf(
         h1 = g_xy / g_xx[None, :, :]
         h2 = g_yy[:, None, :] / np.conj(g_xy)
         coherence = np.abs(g_xy) ** 2 / (g_xx[None, :, :] * g_yy[:, None, :])
-        if xq is not x:
+        if xq is not xs:
             d = differentiator_response(f_hz, fs_hz, q)
             h1, h2 = h1 * d, h2 * d
             g_xx = g_xx / np.abs(d) ** 2
@@ -554,7 +553,7 @@ def inputs_fully_coherent(
 
 
 def estimate_mimo_frf(
-    x: np.ndarray,
+    x: np.ndarray | Sequence[np.ndarray],
     y: np.ndarray | Sequence[np.ndarray],
     fs_hz: float,
     *,
@@ -579,8 +578,8 @@ def estimate_mimo_frf(
     :func:`estimate_frf` and the FRFs corrected by the differentiator's response.
     """
     opts = options or FrfOptions()
-    x, ys, xq, kw = _prepare(x, y, fs_hz, opts)
-    n_in = x.shape[0]
+    xs, ys, xq, kw = _prepare(x, y, fs_hz, opts)
+    n_in = len(xs)
     combos = {k: np.asarray(v, dtype=complex) for k, v in (combinations or {}).items()}
     for name, u in combos.items():
         if u.shape != (n_in,):
@@ -609,7 +608,7 @@ def estimate_mimo_frf(
         mult = np.where(valid[None], explained / g_yy, 0.0)
     mult = np.nan_to_num(np.clip(mult, 0.0, 1.0), nan=0.0)
     power = np.ones(f_hz.size)
-    if xq is not x:
+    if xq is not xs:
         resp = differentiator_response(f_hz, fs_hz, q)
         h = h * resp
         with np.errstate(divide="ignore"):  # the differentiator's response is 0 at DC: no input there
@@ -650,19 +649,25 @@ def estimate_mimo_frf(
 
 
 def independent_inputs(
-    x: np.ndarray, names: Sequence[str], fs_hz: float, options: FrfOptions, in_band: np.ndarray
+    x: np.ndarray | Sequence[np.ndarray],
+    names: Sequence[str],
+    fs_hz: float,
+    options: FrfOptions,
+    in_band: np.ndarray,
 ) -> tuple[list[str], list[str]]:
     """Reduced-rank input selection for :func:`estimate_mimo_frf`: a greedy well-conditioned subset of the
-    inputs ``x`` (inputs, time) named ``names``. An input joins when the band-median (``in_band``: mask of
-    the Welch lines) condition number of the subset's input coherence matrix stays within
-    ``INPUT_COND_MAX``. Inputs driven at least half as hard as the strongest come first in their given
-    order (a road keeps its front wheelpans), then the rest. Returns (selected, dependent) names."""
-    spread = np.std(x, axis=-1)
+    inputs ``x`` (inputs, time; or a sequence of channels) named ``names``. An input joins when the
+    band-median (``in_band``: mask of the Welch lines) condition number of the subset's input coherence
+    matrix stays within ``INPUT_COND_MAX``. Inputs driven at least half as hard as the strongest come
+    first in their given order (a road keeps its front wheelpans), then the rest. Returns (selected,
+    dependent) names."""
+    xs = _channels(x)
+    spread = np.array([np.std(c) for c in xs])
     order = sorted(range(len(names)), key=lambda i: (bool(spread[i] < 0.5 * spread.max()), i))
     keep = [order[0]]
     for i in order[1:]:
         trial = [*keep, i]
-        probe = estimate_mimo_frf(x[trial], x[trial[:1]], fs_hz, options=options)
+        probe = estimate_mimo_frf([xs[k] for k in trial], xs[trial[0]], fs_hz, options=options)
         if np.median(probe.condition[in_band]) <= probe.cond_max:
             keep = trial
     keep.sort()

@@ -366,8 +366,8 @@ def road_inputs(
     (NaN for fewer than two wheelpans)."""
     if len(wheels) < 2:
         return [], [], float("nan")
-    x = np.stack([np.asarray(signals[r], float) for r in wheels])
-    probe = estimate_mimo_frf(x, x[:1], fs_hz, options=options)
+    x = [np.asarray(signals[r], float) for r in wheels]
+    probe = estimate_mimo_frf(x, x[0], fs_hz, options=options)
     f = probe.frfs.f_hz
     band = (options.f_min_hz, options.f_max_hz)
     coherent, low = inputs_fully_coherent(probe.input_coherence, f, band_hz=band)
@@ -399,7 +399,7 @@ def _mimo(
     selected, dependent, low = road_inputs(sig, wheels, fs_hz, options=fo)
     if not selected:
         return None
-    x = np.stack([sig[r] for r in selected])
+    x = [sig[r] for r in selected]
     transfer: dict[str, np.ndarray] = {}
     dep_info: dict[str, float] = {}
     if dependent:
