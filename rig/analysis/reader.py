@@ -238,7 +238,7 @@ class _Columns:
     def take(self) -> np.ndarray:
         """The rows appended (the buffer itself when full, else a copy and the buffer released)."""
         out = self.data if self.n == self.data.shape[1] else self.data[:, : self.n].copy()
-        self.data, self.n = self.data[:, :0], 0
+        self.data, self.n = np.empty((out.shape[0], 0), dtype=out.dtype), 0
         return out
 
 
@@ -713,7 +713,8 @@ def _build(
         idx = np.unwrap(table[-1], period=WRAP)
         wraps = round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         idx = np.round(idx + wraps * WRAP).astype(np.int64)
-        values = table[:-1].copy()  # the index row freed
+        values = table[:-1].copy()
+        del table  # with its index row, before the sort and gap fill below
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
