@@ -24,6 +24,8 @@ load = wheelpan load cell minus its mean (the dynamic load); contact-patch load 
 
 from __future__ import annotations
 
+import functools
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,6 +33,8 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from rig.analysis import streams
+from rig.analysis.streams import Filtered, Signal
 from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 
@@ -159,11 +163,18 @@ SAVGOL_WINDOW = 11
 SAVGOL_ORDER = 8
 
 
-def differentiate(x: np.ndarray, fs_hz: float, order: int) -> np.ndarray:
+def differentiate(x: np.ndarray | Signal, fs_hz: float, order: int) -> Any:
     """Time derivative of ``order`` (1 or 2) along the last axis by a zero-phase Savitzky-Golay filter
     (11 points, polynomial order 8): magnitude error < 0.2 % below 0.125 fs; its exact response is
-    :func:`differentiator_response`."""
-    return signal.savgol_filter(x, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=1.0 / fs_hz, axis=-1)
+    :func:`differentiator_response`. Of a :class:`rig.analysis.streams.Signal`, a signal filtered
+    block by block (with the window's 5 samples either side; the record ends as scipy's ``interp``)."""
+
+    def savgol(v: np.ndarray) -> np.ndarray:
+        return signal.savgol_filter(v, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=1.0 / fs_hz, axis=-1)
+
+    if isinstance(x, Signal):
+        return Filtered(x, savgol, halo=SAVGOL_WINDOW // 2, min_length=SAVGOL_WINDOW)
+    return savgol(x)
 
 
 def differentiator_response(f_hz: np.ndarray, fs_hz: float, order: int) -> np.ndarray:
@@ -173,12 +184,14 @@ def differentiator_response(f_hz: np.ndarray, fs_hz: float, order: int) -> np.nd
     return np.exp(-2j * np.pi * np.outer(np.asarray(f_hz, dtype=float), k) / fs_hz) @ c
 
 
-def _channels(a: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Time signals as a list of 1-D float arrays (rows of a 2-D array are views, never copied; a 1-D
-    array is one channel)."""
+def as_channels(a: np.ndarray | Signal | Sequence[np.ndarray | Signal]) -> list[Any]:
+    """Time signals as a list of 1-D float arrays or :class:`rig.analysis.streams.Signal` (rows of a 2-D
+    array are views, never copied; a 1-D array or one Signal is one channel)."""
+    if isinstance(a, Signal):
+        return [a]
     if isinstance(a, np.ndarray):
         return list(np.atleast_2d(a.astype(float, copy=False)))
-    rows = [np.asarray(v, dtype=float) for v in a]
+    rows = [v if isinstance(v, Signal) else np.asarray(v, dtype=float) for v in a]
     if rows and rows[0].ndim == 0:
         return [np.asarray(rows, dtype=float)]
     return rows
@@ -187,10 +200,10 @@ def _channels(a: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
 def _prepare(
     x: np.ndarray | Sequence[np.ndarray], y: np.ndarray | Sequence[np.ndarray], fs_hz: float, opts: FrfOptions
 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], dict[str, Any]]:
-    """Checked inputs ``x`` and outputs ``y`` as lists of 1-D channels (:func:`_channels`, never stacked:
+    """Checked inputs ``x`` and outputs ``y`` as lists of 1-D channels (:func:`as_channels`, never stacked:
     a long session holds many); the inputs differentiated ``opts.differentiate_input`` times, each on its
     own (``xq``, ``x`` itself when not); the Welch keyword arguments. Shared by both FRF estimators."""
-    xs, ys = _channels(x), _channels(y)
+    xs, ys = as_channels(x), as_channels(y)
     n = xs[0].shape[-1]
     bad = [v.shape[-1] for v in [*xs, *ys] if v.shape != (n,)]
     if bad:
@@ -269,14 +282,16 @@ class WelchAccumulator:
 
 
 def welch_spectra(
-    channels: Sequence[np.ndarray], n_ref: int, kw: Mapping[str, Any], *, block_samples: int = 1 << 15
+    channels: Sequence[np.ndarray | Signal], n_ref: int, kw: Mapping[str, Any], *, block_samples: int = 0
 ) -> Spectra:
-    """:class:`WelchAccumulator` over equal-length 1-D ``channels`` held in memory, fed
-    ``block_samples`` at a time (no copy of the whole record)."""
+    """:class:`WelchAccumulator` over equal-length 1-D ``channels`` (arrays or
+    :class:`rig.analysis.streams.Signal`), fed ``block_samples`` (default
+    :data:`rig.analysis.streams.BLOCK`) at a time: no copy of the whole record, a Signal never whole."""
     n = channels[0].shape[-1]
+    step = block_samples or streams.BLOCK
     acc = WelchAccumulator(len(channels), n_ref, kw)
-    for start in range(0, n, block_samples):
-        acc.add(np.stack([c[start : start + block_samples] for c in channels]))
+    for start in range(0, n, step):
+        acc.add(np.stack([c[start : start + step] for c in channels]))
     return acc.spectra()
 
 
@@ -366,13 +381,12 @@ def heave_pitch(front: np.ndarray, rear: np.ndarray, geometry: BodyGeometry) -> 
 def roll(left: Sequence[np.ndarray], right: Sequence[np.ndarray], tracks_m: Sequence[float]) -> np.ndarray:
     """Roll (left side up positive) from left/right pairs: mean over pairs of (L - R)/track."""
     terms = [(lft - rgt) / t for lft, rgt, t in zip(left, right, tracks_m, strict=True)]
-    return np.mean(terms, axis=0)
+    return functools.reduce(operator.add, terms) / len(terms)  # np.mean(terms, axis=0), signals too
 
 
-def derived_signals(
-    signals: Mapping[str, np.ndarray], geometry: BodyGeometry | None
-) -> dict[str, np.ndarray]:
-    """Body and corner channels for the FRFs, from role-keyed signals (SI units).
+def derived_signals(signals: Mapping[str, Any], geometry: BodyGeometry | None) -> dict[str, Any]:
+    """Body and corner channels for the FRFs, from role-keyed signals (SI units): arrays, or
+    :class:`rig.analysis.streams.Signal` evaluated block by block.
 
     Without a geometry (no nominal car) the body channels are left out.
 
@@ -408,12 +422,12 @@ def derived_signals(
     for c in CORNERS:
         for role in (f"acc_sprung_{c}", f"acc_unsprung_{c}"):
             if role in signals:
-                out[role] = np.asarray(signals[role], dtype=float)
+                out[role] = as_channels(signals[role])[0]
         if f"load_{c}" in signals:
-            load = np.asarray(signals[f"load_{c}"], dtype=float)
+            load = as_channels(signals[f"load_{c}"])[0]
             out[f"cp_load_{c}"] = load - load.mean()
         if f"damper_{c}" in signals:
-            pos = np.asarray(signals[f"damper_{c}"], dtype=float)
+            pos = as_channels(signals[f"damper_{c}"])[0]
             out[f"damper_{c}"] = pos - pos.mean()
     return out
 
@@ -661,7 +675,7 @@ def independent_inputs(
     matrix stays within ``INPUT_COND_MAX``. Inputs driven at least half as hard as the strongest come
     first in their given order (a road keeps its front wheelpans), then the rest. Returns (selected,
     dependent) names."""
-    xs = _channels(x)
+    xs = as_channels(x)
     spread = np.array([np.std(c) for c in xs])
     order = sorted(range(len(names)), key=lambda i: (bool(spread[i] < 0.5 * spread.max()), i))
     keep = [order[0]]

@@ -27,6 +27,7 @@ from rig.analysis.frf import (
     FrfOptions,
     FrfSet,
     FrfSpec,
+    as_channels,
     derived_signals,
     estimate_frf,
     estimate_mimo_frf,
@@ -53,6 +54,7 @@ from rig.analysis.results import (
     ModalRow,
     TheoryMode,
 )
+from rig.analysis.streams import Signal
 from rig.daq.format import ATTACH_CAR
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
@@ -107,9 +109,11 @@ class AnalysisContext:
     """The session-wide state of one FRF analysis, handed from :func:`analyse_session` to the
     multi-input estimate (:func:`_mimo`, :func:`_mimo_views`) and to :func:`_finish`.
 
-    Every signal is on one grid ``t`` (s, ``(n,)``) sampled at ``fs_hz``: ``signals`` holds the input
-    and output roles, ``derived`` the seed 002 channels (rig.analysis.frf.derived_signals) the FRFs
-    are estimated for. ``inputs`` maps each moving input role to its model input (``FL`` .. ``RR``,
+    Every signal is on one grid of ``n`` samples from ``t0_s`` (s) at ``fs_hz``, a
+    rig.analysis.streams.Signal read block by block (never whole but one channel for a decay fit):
+    ``signals`` holds the input and output roles, ``derived`` the seed 002 channels
+    (rig.analysis.frf.derived_signals) the FRFs are estimated for.
+    ``inputs`` maps each moving input role to its model input (``FL`` .. ``RR``,
     ``f_<actuator>``); ``reference`` is the role every single-input FRF is relative to, ``quantity``
     what it is (``displacement`` or ``force``). ``notes`` collects what the analysis has to say as it
     goes (the one mutable part)."""
@@ -118,14 +122,15 @@ class AnalysisContext:
     options: ProcessOptions
     car: CarConfig | None
     model: Model | None
-    t: np.ndarray
+    t0_s: float
+    n: int
     fs_hz: float
-    signals: dict[str, np.ndarray]
+    signals: dict[str, Signal]
     inputs: dict[str, str]
     outputs: list[str]
     reference: str
     quantity: str
-    derived: dict[str, np.ndarray]
+    derived: dict[str, Signal]
     notes: list[str]
 
     @property
@@ -239,14 +244,15 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
             options=OutputOnlyOptions(event_times_s=opts.event_times_s),
         )
     moving = {
-        r: m for r, m in inputs.items() if np.ptp(session.channels[r].values) > 0 or r == opts.reference
+        r: m for r, m in inputs.items() if session.channels[r].signal().ptp() > 0 or r == opts.reference
     }
     inputs = moving or inputs
     outputs = [r for r in sorted(session.channels) if r.startswith(OUTPUT_PREFIXES)]
     roles = list(inputs) + outputs
-    t, values = session.on_grid(roles)
-    fs_hz = 1.0 / float(t[1] - t[0])
-    sig = dict(zip(roles, values, strict=True))
+    grid = session.grid(roles)
+    t01 = grid.t(0, 2)
+    fs_hz = 1.0 / float(t01[1] - t01[0])
+    sig = dict(zip(roles, grid.signals(), strict=True))
     spread = {r: float(np.std(sig[r])) for r in inputs}
     wheel = {r: s for r, s in spread.items() if not r.startswith("cmd_aero_")}
     if opts.reference != "auto":
@@ -264,7 +270,8 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
         options=opts,
         car=car,
         model=model,
-        t=t,
+        t0_s=float(t01[0]),
+        n=grid.n,
         fs_hz=fs_hz,
         signals=sig,
         inputs=inputs,
@@ -279,7 +286,7 @@ def analyse_session(session: Session, options: ProcessOptions | None = None) -> 
     if mimo is not None:
         return _finish(ctx, _mimo_views(ctx, *mimo))
     frfs = estimate_frf(
-        sig[reference][None],
+        [sig[reference]],
         [ctx.derived[n] for n in ctx.names],
         fs_hz,
         options=fo,
@@ -329,7 +336,7 @@ def _frf_summary(
 
 
 def input_weights(
-    signals: Mapping[str, np.ndarray],
+    signals: Mapping[str, np.ndarray | Signal],
     reference: str,
     model_input_of: Mapping[str, str],
     fs_hz: float,
@@ -341,7 +348,7 @@ def input_weights(
     ``sum_c H_yc w_c`` (rig.analysis.compare); shared with rig.diagnose.measure."""
     roles = list(model_input_of)
     est = estimate_frf(
-        signals[reference][None],
+        [signals[reference]],
         [signals[r] for r in roles],
         fs_hz,
         options=options,
@@ -352,7 +359,7 @@ def input_weights(
 
 
 def road_inputs(
-    signals: Mapping[str, np.ndarray],
+    signals: Mapping[str, np.ndarray | Signal],
     wheels: Sequence[str],
     fs_hz: float,
     *,
@@ -366,7 +373,7 @@ def road_inputs(
     (NaN for fewer than two wheelpans)."""
     if len(wheels) < 2:
         return [], [], float("nan")
-    x = [np.asarray(signals[r], float) for r in wheels]
+    x = as_channels([signals[r] for r in wheels])
     probe = estimate_mimo_frf(x, x[0], fs_hz, options=options)
     f = probe.frfs.f_hz
     band = (options.f_min_hz, options.f_max_hz)
@@ -623,7 +630,7 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     decays = {}
     for role in ctx.outputs:
         if role.startswith(("acc_unsprung_", "acc_sprung_")):
-            fits = fit_decays(ctx.signals[role], ctx.fs_hz, t0_s=float(ctx.t[0]))
+            fits = fit_decays(np.asarray(ctx.signals[role]), ctx.fs_hz, t0_s=ctx.t0_s)
             if fits:
                 decays[role] = fits
     theory = []
@@ -643,7 +650,7 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
         band_hz=band,
     )
     if frfs.n_averages < MIN_AVERAGES:
-        record_s = ctx.t.size / ctx.fs_hz
+        record_s = ctx.n / ctx.fs_hz
         block_s = frfs.nperseg / ctx.fs_hz
         nominal_s = fo.block_length(ctx.fs_hz, 2**62) / ctx.fs_hz
         need_s = nominal_s * (1 + (MIN_AVERAGES - 1) * (1 - fo.overlap))

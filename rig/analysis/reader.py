@@ -42,12 +42,12 @@ import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, read_magic
 from zstandard import ZstdError
 
 from rig.analysis.results import ReadSummary
+from rig.analysis.streams import ArraySignal, FloatFile, Shifted, Signal, Stored
 from rig.core.protocol import ROLES, reorder_window
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW, ChunkDamage, chunk_data
 from rig.errors import ConfigError, SessionReadError
@@ -107,7 +107,9 @@ class Damage:
 
 @dataclass(frozen=True)
 class Channel1D:
-    """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples."""
+    """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples.
+    ``values`` of a session read from a file are a read-only memory map of its file of values
+    (``stored``, a temporary file): :meth:`signal` reads them block by block without mapping them in."""
 
     role: str
     message: str
@@ -115,10 +117,18 @@ class Channel1D:
     dt_s: float
     values: np.ndarray
     filled: np.ndarray
+    stored: Stored | None = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
         return int(self.values.shape[-1])
+
+    def signal(self) -> Signal:
+        """The values as a :class:`rig.analysis.streams.Signal`: read from the session's file of values
+        block by block when ``values`` is its memory map (``stored``), else the array itself."""
+        if self.stored is not None and self.stored.view is self.values:
+            return self.stored
+        return ArraySignal(self.values)
 
 
 @dataclass
@@ -183,12 +193,21 @@ class Session:
     def on_grid(
         self, roles: Sequence[str], *, fs_hz: float | None = None
     ) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Roles on one time grid over their common span: ``(t (n,), [values (n,) per role])``.
+        """Roles on one time grid over their common span: ``(t (n,), [values (n,) per role])``
+        (:meth:`grid`, whole: views of the channels where exact, no copy)."""
+        grid = self.grid(roles, fs_hz=fs_hz)
+        out = []
+        for c, j in zip(grid.channels, grid.offsets, strict=True):
+            if j is not None:
+                out.append(c.values[j : j + grid.n])
+            else:
+                out.append(np.interp(grid.t(0, grid.n), c.t0_s + np.arange(c.n) * c.dt_s, c.values))
+        return grid.t(0, grid.n), out
 
-        Roles on the same cycle time and phase are cut to their common index range (exact: views of
-        the channels, no copy); others are linearly interpolated onto the grid of the first role (or
-        ``fs_hz`` if given).
-        """
+    def grid(self, roles: Sequence[str], *, fs_hz: float | None = None) -> Grid:
+        """One time grid for ``roles`` over their common span (:class:`Grid`): that of the first role
+        (or ``fs_hz`` if given). Roles on the same cycle time and phase are cut to their common index
+        range (exact); others are linearly interpolated onto the grid."""
         missing = [r for r in roles if r not in self.channels]
         if missing:
             raise ConfigError(f"{self.path}: roles {missing} not in session; have {sorted(self.channels)}")
@@ -201,45 +220,96 @@ class Session:
         ref_t0 = chans[0].t0_s
         k0 = int(np.ceil((t_start - ref_t0) / dt - 1e-6))
         n = int(np.floor((t_end - ref_t0) / dt + 1e-6)) - k0 + 1
-        t = ref_t0 + (k0 + np.arange(n)) * dt
-        out = []
+        t_first = ref_t0 + k0 * dt
+        offsets: list[int | None] = []
         for c in chans:
-            offset = (t[0] - c.t0_s) / c.dt_s
-            if abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6:
-                j = round(offset)
-                out.append(c.values[j : j + n])
-            else:
-                out.append(np.interp(t, c.t0_s + np.arange(c.n) * c.dt_s, c.values))
-        return t, out
+            offset = (t_first - c.t0_s) / c.dt_s
+            exact = abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6
+            offsets.append(round(offset) if exact else None)
+        return Grid(ref_t0, dt, k0, n, chans, offsets)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A time grid ``t_k = ref_t0_s + (k0 + k) dt_s``, ``k = 0 .. n - 1``, and the channels on it: each
+    at an exact index ``offset`` of its own samples, or (None) linearly interpolated."""
+
+    ref_t0_s: float
+    dt_s: float
+    k0: int
+    n: int
+    channels: list[Channel1D]
+    offsets: list[int | None]
+
+    def t(self, start: int, stop: int) -> np.ndarray:
+        """Times of grid samples ``start`` to ``stop`` (s)."""
+        return self.ref_t0_s + (self.k0 + np.arange(start, stop)) * self.dt_s
+
+    def signals(self) -> list[Signal]:
+        """Each channel on the grid as a :class:`rig.analysis.streams.Signal` (read block by block)."""
+        return [
+            Shifted(c.signal(), j, self.n) if j is not None else _OnGrid(c, self)
+            for c, j in zip(self.channels, self.offsets, strict=True)
+        ]
+
+
+class _OnGrid(Signal):
+    """A channel linearly interpolated onto a :class:`Grid`, block by block (np.interp over the
+    channel's samples around each block: the same values as over all of them)."""
+
+    def __init__(self, channel: Channel1D, grid: Grid):
+        super().__init__(grid.n)
+        self.channel, self.grid, self.source = channel, grid, channel.signal()
+
+    def block(self, start: int, stop: int) -> np.ndarray:
+        c, t = self.channel, self.grid.t(start, stop)
+        if t.size == 0:
+            return t
+        lo = min(c.n - 1, max(0, int(np.floor((t[0] - c.t0_s) / c.dt_s)) - 2))
+        hi = min(c.n, max(lo + 1, int(np.ceil((t[-1] - c.t0_s) / c.dt_s)) + 3))
+        return np.interp(t, c.t0_s + np.arange(lo, hi) * c.dt_s, self.source.block(lo, hi))
 
 
 DECODE_BATCH = 4096
 
 
-class _Columns:
-    """A ``(rows, n)`` array appended to block by block, held in one buffer grown by half when full: a
-    long session's tables are a few large allocations (returned to the system when freed), not
-    thousands of batch-sized ones that leave the heap fragmented."""
+class _Table:
+    """A message's decoded frames, each file (:class:`FloatFile`: the page cache holds them, not the
+    process) appended to batch by batch: ``values``, the ``width`` signal values frame by frame;
+    ``tag``, its ``SampleIdx`` or ``Counter`` (when ``tagged``); ``times``, the log times (ns, int64
+    bits; when ``timed``). :func:`_build` reads the tag and times whole, one message at a time, and the
+    values block by block."""
 
-    def __init__(self, rows: int, dtype: Any = float, capacity: int = 0):
-        self.data = np.empty((rows, capacity), dtype=dtype)
+    def __init__(self, width: int, *, tagged: bool, timed: bool):
+        self.width = width
+        self.values = FloatFile() if width else None
+        self.tag = FloatFile() if tagged else None
+        self.times = FloatFile() if timed else None
         self.n = 0
 
-    def append(self, block: np.ndarray) -> None:
-        m = block.shape[-1]
-        if self.n + m > self.data.shape[1]:
-            cap = max(self.n + m, self.data.shape[1] * 3 // 2)
-            grown = np.empty((self.data.shape[0], cap), self.data.dtype)
-            grown[:, : self.n] = self.data[:, : self.n]
-            self.data = grown
-        self.data[:, self.n : self.n + m] = block
-        self.n += m
+    def append(self, rows: np.ndarray, times: np.ndarray) -> None:
+        """Append ``(width + tagged, m)`` decoded rows received at ``times`` (ns)."""
+        if self.values is not None:
+            self.values.write(self.n * self.width, rows[: self.width].T)
+        if self.tag is not None:
+            self.tag.write(self.n, rows[self.width])
+        if self.times is not None:
+            self.times.write(self.n, np.ascontiguousarray(times, dtype=np.int64).view(np.float64))
+        self.n += rows.shape[1]
 
-    def take(self) -> np.ndarray:
-        """The rows appended (the buffer itself when full, else a copy and the buffer released)."""
-        out = self.data if self.n == self.data.shape[1] else self.data[:, : self.n].copy()
-        self.data, self.n = np.empty((out.shape[0], 0), dtype=out.dtype), 0
-        return out
+    def tags(self) -> np.ndarray:
+        """The tag of every frame (empty when not tagged)."""
+        return self.tag.read(0, self.n) if self.tag is not None else np.empty(0)
+
+    def log_times(self) -> np.ndarray:
+        """The log time of every frame (ns; empty when not timed)."""
+        return self.times.read(0, self.n).view(np.int64) if self.times is not None else np.empty(0, np.int64)
+
+    def frames(self, start: int, stop: int) -> np.ndarray:
+        """Signal values of frames ``start`` to ``stop``: ``(stop - start, width)``."""
+        if self.values is None:
+            return np.empty((stop - start, 0))
+        return self.values.read(start * self.width, (stop - start) * self.width).reshape(-1, self.width)
 
 
 @dataclass
@@ -247,23 +317,20 @@ class _Raw:
     """One decoded message channel as read so far: ``payloads`` and ``log_times`` not yet decoded
     (at most about :data:`DECODE_BATCH`), the rest decoded into the float ``table`` (rows ``names``: the
     role signals present in the first payload, then its ``SampleIdx`` or else ``Counter``; frames with
-    a value missing or not finite dropped, ``corrupt`` counts them), so a long session is held as
-    numbers, never as per-frame bytes. Log times are kept per frame (``times``) only for messages
-    without ``SampleIdx``: an indexed message needs only its first frame's (``first_good_time``).
-    ``expected``: the channel's message count from the file's summary (0 when unknown), the capacity
-    the tables start with."""
+    a value missing or not finite dropped, ``corrupt`` counts them; :class:`_Table`: the values in a
+    temporary file), so a long session is held as numbers on disk, never as per-frame bytes.
+    Log times are kept per frame only for messages without ``SampleIdx``: an indexed message needs
+    only its first frame's (``first_good_time``)."""
 
     name: str
     cycle_time_s: float
     signals: dict[str, str]
-    expected: int = 0
     payloads: list[bytes] = field(default_factory=list)
     log_times: list[int] = field(default_factory=list)
     first: dict[str, Any] | None = None
     first_log_time: int = 0
     names: list[str] = field(default_factory=list)
-    table: _Columns = field(default_factory=lambda: _Columns(0))
-    times: _Columns = field(default_factory=lambda: _Columns(1, np.int64))
+    table: _Table = field(default_factory=lambda: _Table(0, tagged=False, timed=False))
     first_good_time: int | None = None
     corrupt: int = 0
 
@@ -290,9 +357,7 @@ class _Raw:
             sigs = [sig for sig in self.signals if sig in row]
             tag = [SAMPLE_IDX] if SAMPLE_IDX in row else [COUNTER] if COUNTER in row else []
             self.names = [*sigs, *tag]
-            self.table = _Columns(len(self.names), capacity=self.expected)
-            if not tag or tag[0] != SAMPLE_IDX:
-                self.times = _Columns(1, np.int64, capacity=self.expected)
+            self.table = _Table(len(sigs), tagged=bool(tag), timed=tag != [SAMPLE_IDX])
         table, bad = _decode_rows(payloads, self.names)
         times = np.asarray(log_times, dtype=np.int64)
         good = np.all(np.isfinite(table), axis=0)
@@ -301,11 +366,9 @@ class _Raw:
         self.corrupt += bad
         if not times.size:
             return
-        self.table.append(table)
+        self.table.append(table, times)
         if self.first_good_time is None:
             self.first_good_time = int(times[0])
-        if self.names[-1:] != [SAMPLE_IDX]:
-            self.times.append(times[None])
 
 
 def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, str]:
@@ -337,7 +400,7 @@ def read_session(
     if size == 0:
         raise SessionReadError(f"{path}: empty file (0 bytes), not an MCAP session")
     with path.open("rb") as fh:
-        scan = _Scanner(fh, size, role_map, _message_counts(fh))
+        scan = _Scanner(fh, size, role_map)
         try:
             scan.run()
             scan.flush()
@@ -355,9 +418,10 @@ def read_session(
     for raw in raws.values():
         raw.decode(force=True)
     ref_start_ns = _reference_start(raws.values())
+    store = FloatFile()
     for cid in list(raws):
-        raw = raws.pop(cid)  # its tables freed as its channels are built
-        chans, report = _build(raw, ref_start_ns, stats)
+        raw = raws.pop(cid)  # its table (and its file) freed as its channels are built
+        chans, report = _build(raw, ref_start_ns, stats, store)
         channels.update(chans)
         reports[raw.name] = report
     session = Session(
@@ -405,19 +469,6 @@ def read_session(
     return session
 
 
-def _message_counts(fh: Any) -> dict[int, int]:
-    """Messages per channel id from the summary's Statistics record (mcap's seeking reader reads only the
-    footer and summary), to size the tables once; empty for a file without one (cut short, damaged).
-    Leaves ``fh`` at the start. Only a capacity: the scan counts what is really there."""
-    counts: dict[int, int] = {}
-    with contextlib.suppress(*_READ_ERRORS):
-        summary = make_reader(fh).get_summary()
-        if summary is not None and summary.statistics is not None:
-            counts = dict(summary.statistics.channel_message_counts)
-    fh.seek(0)
-    return counts
-
-
 class _Scanner:
     """One pass over the file's records (mcap's ReadDataStream and record classes).
 
@@ -435,13 +486,10 @@ class _Scanner:
     channel, log time, length); a chunk whose index disagrees is scanned record by record instead.
     """
 
-    def __init__(
-        self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str], counts: Mapping[int, int]
-    ):
+    def __init__(self, fh: Any, size: int, role_map: Mapping[tuple[str, str], str]):
         self.stream = ReadDataStream(fh, calculate_crc=True)
         self.size = size
         self.role_map = role_map
-        self.counts = counts
         self.topics: dict[int, str] = {}
         self.raws: dict[int, _Raw] = {}
         self.metadata: dict[str, str] = {}
@@ -467,7 +515,7 @@ class _Scanner:
                 cycle_ms = 0.0
             signals = _signals_of(name, self.role_map)
             if signals and cycle_ms > 0:
-                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals, self.counts.get(rec.id, 0))
+                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals)
                 return
         if rec.topic != TOPIC_RAW:
             self.unused.add(rec.topic)
@@ -682,9 +730,19 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
 
 
+BUILD_BLOCK = 1 << 16
+"""Grid samples per block when a message's channels are written out (:func:`_build`)."""
+
+
 def _build(
-    raw: _Raw, ref_start_ns: int | None, stats: Mapping[str, Any]
+    raw: _Raw, ref_start_ns: int | None, stats: Mapping[str, Any], store: FloatFile
 ) -> tuple[dict[str, Channel1D], MessageReport]:
+    """A message's channels on its cycle grid, written to ``store`` (their ``values`` map it).
+
+    The time base (indices, order, duplicates, losses) is worked out from the tag row and log times
+    whole; the values are then gathered from the message's table and written :data:`BUILD_BLOCK`
+    grid samples at a time, lost samples linearly interpolated between their known neighbours
+    (``np.interp`` over the known samples around each block: the same values as over all)."""
     dt = raw.cycle_time_s
     first = raw.first or {}
     sig_roles = raw.signals
@@ -692,65 +750,82 @@ def _build(
     names = raw.names
     counted = not indexed and names[-1:] == [COUNTER]
     sigs = [s for s in sig_roles if s in first]
-    table = raw.table.take()
-    log_t = raw.times.take()[0]
+    table = raw.table
+    tag = table.tags()
+    log_t = table.log_times()
+    n_frames = table.n
     if names[-1:] == [SAMPLE_IDX] and not indexed:  # a null SampleIdx: no times kept, no timing
-        table = table[:, :0]
+        n_frames = 0
     corrupt = raw.corrupt
+    rows = None  # table row of each frame, when not in table order
     if not indexed and np.any(log_t[1:] < log_t[:-1]):
-        by_time = np.argsort(log_t, kind="stable")
-        table, log_t = table[:, by_time], log_t[by_time]
+        rows = np.argsort(log_t, kind="stable")
+        log_t = log_t[rows]
+        tag = tag[rows] if tag.size else tag
     per_message = stats.get("messages", {}) if isinstance(stats, Mapping) else {}
     logged = per_message.get(raw.name, {}) if isinstance(per_message, Mapping) else {}
     corrupt += int(logged.get("corrupt", 0)) if isinstance(logged, Mapping) else 0
-    if table.shape[1] == 0:
+    if n_frames == 0:
         empty = np.empty(0)
         report = MessageReport(raw.name, dt, 0, 0, 0, corrupt, 0.0, 0.0, "none")
         return {
             sig_roles[s]: Channel1D(sig_roles[s], raw.name, 0.0, dt, empty, empty.astype(bool)) for s in sigs
         }, report
     if indexed:
-        idx = np.unwrap(table[-1], period=WRAP)
+        idx = np.unwrap(tag, period=WRAP)
         wraps = round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         idx = np.round(idx + wraps * WRAP).astype(np.int64)
-        values = table[:-1].copy()
-        del table  # with its index row, before the sort and gap fill below
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
         cycles = (log_t - ref) / 1e9 / dt
         if counted:
-            seq = counter_sequence(table[-1])
+            seq = counter_sequence(tag)
             idx = seq + round(float(np.min(cycles - seq)))
-            values = table[:-1]
             timed_by = "Counter"
         else:
             idx = np.round(cycles).astype(np.int64)
-            values = table
             timed_by = "receive time"
+    del tag, log_t
     behind = idx[1:] < np.maximum.accumulate(idx)[:-1]  # arrived after a later frame
     late = np.zeros(idx.size, dtype=bool)
     late[1:] = behind
     if behind.any():  # else already in order (the stable sort would keep it): no copy
         order = np.argsort(idx, kind="stable")
-        idx, values, late = idx[order], values[:, order], late[order]
+        idx, late = idx[order], late[order]
+        rows = order if rows is None else rows[order]
     uniq, first_pos = np.unique(idx, return_index=True)
-    duplicates = int(idx.size - uniq.size)
-    fresh = np.zeros(idx.size, dtype=bool)
+    del idx
+    duplicates = int(late.size - uniq.size)
+    fresh = np.zeros(late.size, dtype=bool)
     fresh[first_pos] = True
     reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
-    if duplicates:
-        values = values[:, first_pos]
-    grid = np.arange(uniq[0], uniq[-1] + 1)
-    lost = int(grid.size - uniq.size)
-    filled = np.ones(grid.size, dtype=bool)
-    filled[uniq - uniq[0]] = False
-    if lost:
-        values = np.vstack([np.interp(grid, uniq, v) for v in values]) if values.size else values
+    del late, fresh
+    source = first_pos if rows is None else rows[first_pos]  # table row of each known sample
+    del rows, first_pos
+    n_grid = int(uniq[-1] - uniq[0] + 1)
+    lost = int(n_grid - uniq.size)
+    known = uniq - uniq[0]
+    filled = np.ones(n_grid, dtype=bool)
+    filled[known] = False
+    pos = {s: store.size + i * n_grid for i, s in enumerate(sigs)}
+    for start in range(0, n_grid, BUILD_BLOCK):
+        stop = min(start + BUILD_BLOCK, n_grid)
+        j0 = int(np.searchsorted(known, start, "right")) - 1  # the known samples around the block
+        j1 = int(np.searchsorted(known, stop - 1, "left")) + 1
+        src = source[j0:j1]
+        lo = int(src.min())
+        values = table.frames(lo, int(src.max()) + 1)[src - lo].T  # (signals, known samples)
+        if lost:
+            grid = np.arange(start, stop) + uniq[0]
+            values = np.vstack([np.interp(grid, uniq[j0:j1], v) for v in values]) if values.size else values
+        for s in sigs:
+            store.write(pos[s] + start, values[sigs.index(s)])
     t0 = float(uniq[0] * dt)
-    chans = {
-        sig_roles[s]: Channel1D(sig_roles[s], raw.name, t0, dt, values[i], filled) for i, s in enumerate(sigs)
-    }
+    chans = {}
+    for s in sigs:
+        stored = Stored(store, pos[s], n_grid)
+        chans[sig_roles[s]] = Channel1D(sig_roles[s], raw.name, t0, dt, stored.view, filled, stored)
     report = MessageReport(
         raw.name,
         dt,
@@ -759,7 +834,7 @@ def _build(
         duplicates,
         corrupt,
         t0,
-        float((grid.size - 1) * dt),
+        float((n_grid - 1) * dt),
         timed_by,
         reordered,
     )

@@ -32,7 +32,8 @@ class SynthOptions:
 
     ``start_index``: SampleIdx of the first sample (16-bit, wraps like the car's); ``t0_ns``: the time of
     sample index 0 (ns since the Unix epoch); ``drop``: message -> frame numbers (0-based) left out (lost
-    frames); ``raw``: also ``/can/raw``; ``exact``: every frame through ``Codec.encode``/``decode`` (real
+    frames); ``late``: message -> frame numbers received just after the next frame of their message
+    (reordered); ``raw``: also ``/can/raw``; ``exact``: every frame through ``Codec.encode``/``decode`` (real
     counters and checksums, about 40 us a frame), else quantised by the DBC scaling with numpy and the raw
     frames carry the packed little-endian signals with Counter/Checksum left 0 (fast; the analysis reads
     only the decoded channels); ``chunk_size``: MCAP chunk bytes. Receive times are the sample times plus
@@ -46,6 +47,7 @@ class SynthOptions:
     start_index: int = 0
     t0_ns: int = 1_800_000_000 * 10**9
     drop: Mapping[str, Sequence[int]] = field(default_factory=dict)
+    late: Mapping[str, Sequence[int]] = field(default_factory=dict)
     raw: bool = False
     exact: bool = False
     chunk_size: int = 1 << 16
@@ -77,6 +79,7 @@ def write_session(
     codec = codec or Codec()
     rng = np.random.default_rng(options.seed)
     drop = {k: set(v) for k, v in options.drop.items()}
+    late = {k: set(v) for k, v in options.late.items()}
     streams = []
     for m in codec.db.messages:
         sig_roles = dict(message_roles(m, actuators=DEFAULT_ACTUATORS))
@@ -108,6 +111,20 @@ def write_session(
     ) as writer:
         last_ns: dict[str, int] = {}
         pending: tuple[list[int], list[str | None], list[bytes]] = ([], [], [])
+        held: dict[str, tuple[bytes | None, bytes]] = {}  # a late frame, until the next one is sent
+
+        def emit(t_ns: int, name: str, raw: bytes | None, decoded: bytes) -> None:
+            if not options.batch:
+                writer.write(t_ns, raw=raw, message=name, values=decoded)
+                return
+            if raw is not None:
+                pending[0].append(t_ns)
+                pending[1].append(None)
+                pending[2].append(raw)
+            pending[0].append(t_ns)
+            pending[1].append(name)
+            pending[2].append(decoded)
+
         for k in range(n):
             if len(pending[0]) >= BATCH_RECORDS:
                 writer.write_records(*pending)
@@ -125,16 +142,14 @@ def write_session(
                 )
                 last_ns[m.name] = t_ns
                 raw = raw_frame_json(m.frame_id, data[k]) if options.raw else None
-                if not options.batch:
-                    writer.write(t_ns, raw=raw, message=m.name, values=decoded[k])
+                if k in late.get(m.name, ()):
+                    held[m.name] = (raw, decoded[k])
                     continue
-                if raw is not None:
-                    pending[0].append(t_ns)
-                    pending[1].append(None)
-                    pending[2].append(raw)
-                pending[0].append(t_ns)
-                pending[1].append(m.name)
-                pending[2].append(decoded[k])
+                emit(t_ns, m.name, raw, decoded[k])
+                if m.name in held:
+                    emit(t_ns, m.name, *held.pop(m.name))
+        for name, frame in held.items():
+            emit(last_ns[name], name, *frame)
         writer.write_records(*pending)
         per_message = {
             m.name: {"frames": n - len(drop.get(m.name, ())), "lost": len(drop.get(m.name, ())), "corrupt": 0}
