@@ -1,6 +1,6 @@
-"""The reader decodes payloads batch by batch as it streams: the session read does not depend on where the
-batches fall (corrupt payloads, lost, duplicated and late frames straddling them), and what it counts is
-what was written."""
+"""The reader decodes payloads batch by batch as it streams and writes the channels block by block: the
+session read does not depend on where the batches or blocks fall (corrupt payloads, lost, duplicated and
+late frames straddling them), and what it counts is what was written."""
 
 import dataclasses
 import json
@@ -46,11 +46,17 @@ def _write(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("batch", [1, 7, 4096])
-def test_session_does_not_depend_on_the_decode_batch(batch: int, tmp_path: Path, monkeypatch) -> None:
+@pytest.mark.parametrize(
+    ("name", "size"), [("DECODE_BATCH", 1), ("DECODE_BATCH", 7), ("BUILD_BLOCK", 1), ("BUILD_BLOCK", 5)]
+)
+def test_session_does_not_depend_on_decode_batch_or_build_block(
+    name: str, size: int, tmp_path: Path, monkeypatch
+) -> None:
+    """Neither the payload batches decoded at once nor the grid blocks the channels are written in
+    (lost frames filled across block edges, late frames gathered from before them)."""
     path = _write(tmp_path / "s.mcap")
     whole = read_session(path)
-    monkeypatch.setattr(reader, "DECODE_BATCH", batch)
+    monkeypatch.setattr(reader, name, size)
     part = read_session(path)
     assert part.messages == whole.messages
     for role, ch in whole.channels.items():

@@ -5,6 +5,12 @@ collects the decoded ``/can/<Message>`` channels, the session metadata and the a
 ``/can/raw`` is skipped (the decoded channels carry the same frames). A file cut
 short (no footer, e.g. the logger was killed) is read up to the last complete record.
 
+Memory: flat in session length. Payloads are decoded in batches as the file streams into temporary
+files per message (:class:`_Table`); each message's time base is then worked out from its indices
+alone and its channels written block by block into one temporary file of values
+(rig.analysis.streams.FloatFile): ``Channel1D.values`` map it read-only, ``Channel1D.signal()``
+reads it block by block (what rig.analysis.pipeline does), so a long session sits in the page cache.
+
 Time base: sample ``i`` of a sensor message with cycle time ``T`` was taken at ``t = i T`` after
 the car daemon started (format.py). ``SampleIdx`` is 16-bit: each message's indices are unwrapped
 (``np.unwrap`` with period 65536); the number of wraps before the first logged frame is fixed

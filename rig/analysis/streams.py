@@ -13,7 +13,6 @@ Savitzky-Golay differentiator, evaluated per block with the samples its window n
 from __future__ import annotations
 
 import operator
-import os
 import tempfile
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -26,37 +25,32 @@ BLOCK = 1 << 15
 
 class FloatFile:
     """float64 values in an anonymous temporary file (deleted when closed), written and read at any
-    position (``os.pwrite`` / ``os.preadv``): the values live in the page cache, not in the process."""
+    position: the values live in the page cache, not in the process."""
 
     def __init__(self) -> None:
         self.fh = tempfile.TemporaryFile()  # noqa: SIM115 (open as long as the values are used)
-        self.fd = self.fh.fileno()
         self.size = 0
 
     def write(self, pos: int, values: np.ndarray) -> None:
         """Write ``values`` (any shape, C order) from value ``pos`` on."""
-        data = memoryview(np.ascontiguousarray(values, dtype=np.float64)).cast("B")
-        offset = pos * 8
-        while data.nbytes:
-            done = os.pwrite(self.fd, data, offset)
-            data, offset = data[done:], offset + done
-        self.size = max(self.size, offset // 8)
+        data = np.ascontiguousarray(values, dtype=np.float64)
+        self.fh.seek(pos * 8)
+        self.fh.write(memoryview(data).cast("B"))
+        self.size = max(self.size, pos + data.size)
 
     def read(self, pos: int, count: int) -> np.ndarray:
         """``count`` values from value ``pos`` on (a new array)."""
         out = np.empty(count)
-        view, offset = memoryview(out).cast("B"), pos * 8
-        while view.nbytes:
-            done = os.preadv(self.fd, [view], offset)
-            if done == 0:
-                raise EOFError(f"float file: {count} values at {pos}, only {self.size} written")
-            view, offset = view[done:], offset + done
+        self.fh.seek(pos * 8)
+        if self.fh.readinto(memoryview(out).cast("B")) != out.nbytes:
+            raise EOFError(f"float file: {count} values at {pos}, only {self.size} written")
         return out
 
     def view(self, pos: int, count: int) -> np.ndarray:
         """A read-only memory map of ``count`` values from ``pos`` (pages read when touched)."""
         if count == 0:
             return np.empty(0)
+        self.fh.flush()
         return np.memmap(self.fh, dtype=np.float64, mode="r", offset=pos * 8, shape=(count,))
 
 
