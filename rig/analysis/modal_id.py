@@ -34,6 +34,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import fft as sp_fft
 from scipy import optimize, signal
 
 from rig.analysis.frf import convert_order
@@ -450,7 +451,14 @@ def half_power(
 
 
 def _envelope(x: np.ndarray, fs_hz: float, smooth_s: float) -> np.ndarray:
-    env = np.abs(signal.hilbert(x))
+    """|analytic signal| of ``x`` (scipy.signal.hilbert's, its spectrum weighted and inverted in place:
+    the same values, a long record's spectrum held once), moving-averaged over ``smooth_s``."""
+    n = x.shape[-1]
+    spec = sp_fft.fft(x)
+    spec[1 : (n + 1) // 2] *= 2.0  # scipy's weights: 1 at DC (and Nyquist), 2 below, 0 above
+    spec[n // 2 + 1 :] = 0.0
+    env = np.abs(sp_fft.ifft(spec, overwrite_x=True))
+    del spec
     n = max(1, round(smooth_s * fs_hz))
     return np.convolve(env, np.ones(n) / n, mode="same") if n > 1 else env
 

@@ -740,6 +740,19 @@ BUILD_BLOCK = 1 << 16
 """Grid samples per block when a message's channels are written out (:func:`_build`)."""
 
 
+def _unwrap_index(tag: np.ndarray) -> np.ndarray:
+    """``np.round(np.unwrap(tag, period=WRAP)).astype(np.int64)`` of 16-bit sample indices (exact
+    integers), with a step held once: each step of more than half a wrap in size is a wrap."""
+    steps = np.diff(tag)
+    wrapped = np.abs(steps) > WRAP // 2
+    steps[wrapped] -= WRAP * np.sign(steps[wrapped])
+    idx = np.empty(tag.size, dtype=np.int64)
+    idx[0] = round(float(tag[0]))
+    np.cumsum(steps, out=idx[1:], dtype=np.int64)  # exact: integer steps
+    idx[1:] += idx[0]
+    return idx
+
+
 def _build(
     raw: _Raw, ref_start_ns: int | None, stats: Mapping[str, Any], store: FloatFile
 ) -> tuple[dict[str, Channel1D], MessageReport]:
@@ -778,9 +791,8 @@ def _build(
             sig_roles[s]: Channel1D(sig_roles[s], raw.name, 0.0, dt, empty, empty.astype(bool)) for s in sigs
         }, report
     if indexed:
-        idx = np.unwrap(tag, period=WRAP)
-        wraps = round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
-        idx = np.round(idx + wraps * WRAP).astype(np.int64)
+        idx = _unwrap_index(tag)
+        idx += WRAP * round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
@@ -794,36 +806,37 @@ def _build(
             timed_by = "receive time"
     del tag, log_t
     behind = idx[1:] < np.maximum.accumulate(idx)[:-1]  # arrived after a later frame
-    late = np.zeros(idx.size, dtype=bool)
-    late[1:] = behind
-    if behind.any():  # else already in order (the stable sort would keep it): no copy
+    if behind.any() or np.any(idx[1:] == idx[:-1]):
+        late = np.zeros(idx.size, dtype=bool)
+        late[1:] = behind
         order = np.argsort(idx, kind="stable")
         idx, late = idx[order], late[order]
         rows = order if rows is None else rows[order]
-    uniq, first_pos = np.unique(idx, return_index=True)
-    del idx
-    duplicates = int(late.size - uniq.size)
-    fresh = np.zeros(late.size, dtype=bool)
-    fresh[first_pos] = True
-    reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
-    del late, fresh
-    source = first_pos if rows is None else rows[first_pos]  # table row of each known sample
-    del rows, first_pos
+        uniq, first_pos = np.unique(idx, return_index=True)
+        fresh = np.zeros(late.size, dtype=bool)
+        fresh[first_pos] = True
+        reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
+        duplicates = int(late.size - uniq.size)
+        source = first_pos if rows is None else rows[first_pos]  # table row of each known sample
+        del idx, late, fresh, first_pos
+    else:  # in order, no repeats (the common case): every frame a known sample, no sort
+        uniq, source, reordered, duplicates = idx, rows, 0, 0
+    del behind, rows
     n_grid = int(uniq[-1] - uniq[0] + 1)
     lost = int(n_grid - uniq.size)
-    known = uniq - uniq[0]
     filled = np.ones(n_grid, dtype=bool)
-    filled[known] = False
+    filled[uniq - uniq[0]] = False
     pos = {s: store.size + i * n_grid for i, s in enumerate(sigs)}
     for start in range(0, n_grid, BUILD_BLOCK):
         stop = min(start + BUILD_BLOCK, n_grid)
-        j0 = int(np.searchsorted(known, start, "right")) - 1  # the known samples around the block
-        j1 = int(np.searchsorted(known, stop - 1, "left")) + 1
-        src = source[j0:j1]
+        first, last = uniq[0] + start, uniq[0] + stop - 1
+        j0 = int(np.searchsorted(uniq, first, "right")) - 1  # the known samples around the block
+        j1 = int(np.searchsorted(uniq, last, "left")) + 1
+        src = np.arange(j0, j1) if source is None else source[j0:j1]
         lo = int(src.min())
         values = table.frames(lo, int(src.max()) + 1)[src - lo].T  # (signals, known samples)
         if lost:
-            grid = np.arange(start, stop) + uniq[0]
+            grid = np.arange(first, last + 1)
             values = np.vstack([np.interp(grid, uniq[j0:j1], v) for v in values]) if values.size else values
         for s in sigs:
             store.write(pos[s] + start, values[sigs.index(s)])
