@@ -120,6 +120,9 @@ def memory_by_length(lengths: list[float], directory: Path) -> dict[str, object]
         f"peak_ratio_{lengths[-1]:g}_over_{lengths[0]:g}_min": round(
             last["peak_rss_mb"] / first["peak_rss_mb"], 2
         ),
+        "peak_ratio_60_over_10_min": (
+            round(runs["60"]["peak_rss_mb"] / ten["peak_rss_mb"], 2) if ten and "60" in runs else None
+        ),
         "target_60min_peak_mb": 500.0,
         "meets_60min_memory": runs["60"]["peak_rss_mb"] <= 500.0 if "60" in runs else None,
         "target_10min_s": 10.0,
