@@ -730,10 +730,12 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
     follows. Runs of 16 or more lost frames in a row are not visible in the counter (they alias to
     fewer); receive times are too jittery to resolve them (commands arrive in bursts tens of ms late).
     """
-    c = np.asarray(counter, dtype=np.int64)
-    steps = np.diff(c) % COUNTER_PERIOD
+    steps = np.diff(np.asarray(counter, dtype=np.int64))
+    steps %= COUNTER_PERIOD
     steps[steps > COUNTER_PERIOD - reorder_window(COUNTER_PERIOD)] -= COUNTER_PERIOD
-    return np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    seq = np.zeros(steps.size + 1, dtype=np.int64)
+    np.cumsum(steps, out=seq[1:])
+    return seq
 
 
 BUILD_BLOCK = 1 << 16
@@ -798,8 +800,9 @@ def _build(
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
         cycles = (log_t - ref) / 1e9 / dt
         if counted:
-            seq = counter_sequence(tag)
-            idx = seq + round(float(np.min(cycles - seq)))
+            idx = counter_sequence(tag)
+            cycles -= idx
+            idx += round(float(np.min(cycles)))
             timed_by = "Counter"
         else:
             idx = np.round(cycles).astype(np.int64)
