@@ -95,13 +95,13 @@ class Signal:
 
     def mean(self, *args: Any, **kwargs: Any) -> float:
         """Mean over the whole signal (block sums)."""
-        return float(sum(float(np.sum(b)) for b in self.blocks()) / self.n)
+        return float(np.float64(sum(float(np.sum(b)) for b in self.blocks())) / self.n)
 
     def std(self, *args: Any, ddof: int = 0, **kwargs: Any) -> float:
         """Standard deviation as ``np.std`` (mean first, then the squared deviations), block by block."""
         mean = self.mean()
         ssd = sum(float(np.sum((b - mean) ** 2)) for b in self.blocks())
-        return float(np.sqrt(ssd / (self.n - ddof)))
+        return float(np.sqrt(np.float64(ssd) / (self.n - ddof)))
 
     def ptp(self) -> float:
         """Range (max - min) over the whole signal."""
