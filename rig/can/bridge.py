@@ -1,15 +1,23 @@
-"""The loopback CAN bridge: python-can-remote's ``RemoteServer`` over a python-can ``virtual`` bus.
+"""The loopback CAN bridge: a hub that speaks python-can-remote's wire protocol.
 
-Each websocket client gets its own server-side virtual bus on one shared channel, so the server
-process is the hub: a frame one client sends reaches every other client (not the sender). The
-server is given ``interface=`` (not python-can-remote's CLI default ``bustype=``, deprecated in
-python-can 4 and removed in 5) and binds 127.0.0.1 unless another host is asked for.
+python-can-remote's own ``RemoteServer`` gives each websocket client a server-side python-can
+``virtual`` bus and two threads: every frame is unmasked byte by byte in Python, turned into a
+``can.Message``, copied into each other client's bus queue and serialised again per client (85 % of a
+core at a session's default rates). :class:`Hub` keeps python-can-remote's HTTP upgrade, its
+``bus_request``/``bus_response`` handshake and its messages (binary ``[1][>dIBB timestamp, id, dlc,
+flags][data]`` for ``can.binary+json.v1``, JSON text for ``can.json.v1``, ``periodic_start`` /
+``periodic_stop``), so every ``-i remote`` client is unchanged, but runs all connected clients on one
+thread (``selectors``): it reads whatever a socket holds, unmasks each websocket frame with one
+integer XOR, stamps the relay time (as the virtual bus did) and serialises the frame once; the same
+bytes go to every other client, all frames of one read in one ``send``. As before, a frame reaches
+every client but its sender, and its timestamp is the bridge's relay time.
 
 Who may connect (:class:`_Handler`): a websocket upgrade with a foreign ``Origin`` (a web page of
 another site, anything but none or a loopback origin) is refused 403, so no browser tab can reach the
 bus; with a token (:func:`make_server` ``token``) only upgrades carrying ``Authorization: Bearer
 <token>`` are accepted (401 without, 403 wrong, compared in constant time) and python-can-remote's
-web page is not served (403). Each refusal is one line on stderr.
+web page is not served (403). Each refusal is one line on stderr. The server binds 127.0.0.1 unless
+another host is asked for.
 """
 
 from __future__ import annotations
@@ -18,19 +26,49 @@ import contextlib
 import errno
 import hmac
 import ipaddress
+import json
+import selectors
 import signal
+import socket
+import struct
 import sys
 import threading
 import time
 from types import FrameType
 from urllib.parse import urlparse
 
+from can_remote.protocol import (
+    BINARY_MESSAGE_TYPE,
+    BINARY_MSG_STRUCT,
+    IS_BRS,
+    IS_ERROR_FRAME,
+    IS_ESI,
+    IS_EXTENDED_ID,
+    IS_FD,
+    IS_REMOTE_FRAME,
+)
 from can_remote.server import ClientRequestHandler, RemoteServer
+from can_remote.websocket import BINARY, CLOSE, PING, PONG, TEXT, get_accept_key
 
 from rig.can.options import DEFAULT_HOST, DEFAULT_PORT
 from rig.errors import BusError
 
 BRIDGE_CHANNEL = "rig-bridge"
+CHANNEL_INFO = f"rig bridge hub, channel {BRIDGE_CHANNEL}"
+MAX_BACKLOG_BYTES = 64 << 20
+"""A client this far behind (bytes queued for it) is dropped with a line on stderr; at a session's
+default rates (3.6 k frames/s, 35 bytes each) that is about 9 minutes of frames."""
+
+_HEADER = BINARY_MSG_STRUCT.size + 1  # type byte + timestamp, id, dlc, flags
+_STAMP = struct.Struct(">d")
+_FLAGS = (
+    ("is_extended_id", IS_EXTENDED_ID),
+    ("is_remote_frame", IS_REMOTE_FRAME),
+    ("is_error_frame", IS_ERROR_FRAME),
+    ("is_fd", IS_FD),
+    ("bitrate_switch", IS_BRS),
+    ("error_state_indicator", IS_ESI),
+)
 
 
 def is_loopback(host: str) -> bool:
@@ -43,8 +81,319 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def ws_frame(opcode: int, payload: bytes) -> bytes:
+    """One unmasked (server-to-client) websocket frame, FIN set (RFC 6455 5.2)."""
+    n = len(payload)
+    if n <= 125:
+        return bytes((0x80 | opcode, n)) + payload
+    if n <= 0xFFFF:
+        return struct.pack(">BBH", 0x80 | opcode, 126, n) + payload
+    return struct.pack(">BBQ", 0x80 | opcode, 127, n) + payload
+
+
+def _text_event(kind: str, payload: object) -> bytes:
+    return ws_frame(TEXT, json.dumps({"type": kind, "payload": payload}).encode())
+
+
+def frame_from_json(message: dict) -> bytes:
+    """The binary message (without its timestamp's meaning) of a ``can.json.v1`` ``message`` payload."""
+    data = bytes(message.get("data", ()))
+    flags = 0
+    for key, bit in _FLAGS:
+        if message.get(key):
+            flags |= bit
+    dlc = int(message.get("dlc", len(data)))
+    return bytes((BINARY_MESSAGE_TYPE,)) + BINARY_MSG_STRUCT.pack(0.0, int(message["arbitration_id"]), dlc,
+                                                                 flags) + data
+
+
+def json_from_frame(frame: bytes | bytearray) -> bytes:
+    """The ``can.json.v1`` text message of a binary message (python-can-remote's ``send_msg``)."""
+    timestamp, arb_id, dlc, flags = BINARY_MSG_STRUCT.unpack_from(frame, 1)
+    payload: dict[str, object] = {
+        "timestamp": timestamp,
+        "arbitration_id": arb_id,
+        "is_extended_id": bool(flags & IS_EXTENDED_ID),
+        "is_remote_frame": bool(flags & IS_REMOTE_FRAME),
+        "is_error_frame": bool(flags & IS_ERROR_FRAME),
+        "dlc": dlc,
+        "data": list(frame[_HEADER:]),
+    }
+    if flags & IS_FD:
+        payload.update(is_fd=True, bitrate_switch=bool(flags & IS_BRS),
+                       error_state_indicator=bool(flags & IS_ESI))
+    return _text_event("message", payload)
+
+
+class _Client:
+    """One websocket client of the hub: its socket, what it has sent that is not yet a whole
+    websocket frame, what is queued for it, and its periodic tasks."""
+
+    def __init__(self, sock: socket.socket, name: str, binary: bool) -> None:
+        self.sock = sock
+        self.name = name
+        self.binary = binary
+        self.inbuf = bytearray()
+        self.out = bytearray()
+        self.joined = False  # it has sent its bus_request
+        self.writing = False  # waiting for its socket to take more
+        self.closing = False
+        self.done = threading.Event()
+        self.tasks: dict[int, threading.Event] = {}
+
+    def stop_tasks(self) -> None:
+        for stop in self.tasks.values():
+            stop.set()
+        self.tasks.clear()
+
+
+class Hub:
+    """Every connected client on one thread: each frame a client sends is forwarded, serialised once,
+    to every other client (module docstring). :meth:`add` is called from the HTTP handler's thread
+    once the upgrade is answered; it returns when the client has gone."""
+
+    def __init__(self) -> None:
+        self._selector = selectors.DefaultSelector()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._selector.register(self._wake_r, selectors.EVENT_READ, None)
+        self._lock = threading.Lock()
+        self._new: list[_Client] = []
+        self._injected: list[tuple[_Client, bytes]] = []
+        self.clients: list[_Client] = []
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name="rig-bridge-hub", daemon=True)
+        self._thread.start()
+
+    def add(self, sock: socket.socket, name: str, binary: bool) -> None:
+        """Serve ``sock`` (upgraded, no frame read yet) until the client leaves or the hub closes."""
+        client = _Client(sock, name, binary)
+        sock.setblocking(False)
+        with self._lock:
+            self._new.append(client)
+        self._wake()
+        client.done.wait()
+
+    def close(self) -> None:
+        """Close every client (a websocket close frame, then the socket) and stop the hub thread."""
+        self._running = False
+        self._wake()
+        self._thread.join(5.0)
+        with self._lock:
+            pending = self._new + self.clients
+            self._new, self.clients = [], []
+        for client in pending:
+            self._drop(client, close=(1001, "bridge stopping"))
+        self._selector.close()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    def _wake(self) -> None:
+        with contextlib.suppress(BlockingIOError, OSError):
+            self._wake_w.send(b"\0")
+
+    def _inject(self, client: _Client, frame: bytes) -> None:
+        """A frame from ``client``'s periodic task (another thread)."""
+        with self._lock:
+            self._injected.append((client, frame))
+        self._wake()
+
+    def _loop(self) -> None:
+        selector = self._selector
+        while self._running:
+            for key, events in selector.select(0.5):
+                client = key.data
+                if client is None:
+                    with contextlib.suppress(BlockingIOError):
+                        self._wake_r.recv(4096)
+                    self._take_new()
+                elif events & selectors.EVENT_READ and not client.closing:
+                    self._read(client)
+            self._flush()
+
+    def _take_new(self) -> None:
+        with self._lock:
+            new, self._new = self._new, []
+            injected, self._injected = self._injected, []
+        for client in new:
+            self.clients.append(client)
+            self._selector.register(client.sock, selectors.EVENT_READ, client)
+        for client, frame in injected:
+            if client in self.clients:
+                self._fan_out(client, [frame])
+
+    def _read(self, client: _Client) -> None:
+        try:
+            data = client.sock.recv(65536)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop(client)
+            return
+        buf = client.inbuf
+        buf += data
+        frames: list[bytes] = []
+        pos, end = 0, len(buf)
+        while end - pos >= 2:
+            b1, b2 = buf[pos], buf[pos + 1]
+            length, head = b2 & 0x7F, pos + 2
+            if length == 126:
+                if end - head < 2:
+                    break
+                length, head = int.from_bytes(buf[head:head + 2], "big"), head + 2
+            elif length == 127:
+                if end - head < 8:
+                    break
+                length, head = int.from_bytes(buf[head:head + 8], "big"), head + 8
+            masked = b2 & 0x80
+            start = head + 4 if masked else head
+            if end - start < length:
+                break
+            payload = bytes(buf[start:start + length])
+            if masked and length:
+                mask = int.from_bytes((bytes(buf[head:head + 4]) * (length // 4 + 1))[:length], "big")
+                payload = (int.from_bytes(payload, "big") ^ mask).to_bytes(length, "big")
+            pos = start + length
+            if not b1 & 0x80:
+                self._drop(client, close=(1003, "fragmented messages are not supported"))
+                break
+            if not self._message(client, b1 & 0x0F, payload, frames):
+                break
+        del buf[:pos]
+        if frames:  # also those a client sent just before its close frame
+            self._fan_out(client, frames)
+
+    def _message(self, client: _Client, opcode: int, payload: bytes, frames: list[bytes]) -> bool:
+        """Handle one websocket message; append CAN frames (binary messages) to ``frames``. False
+        when the client has been dropped."""
+        if opcode == BINARY:
+            if not client.joined:
+                self._drop(client, close=(1011, "Client did not send a bus request"))
+                return False
+            if payload[:1] == bytes((BINARY_MESSAGE_TYPE,)) and len(payload) >= _HEADER:
+                frames.append(payload)
+            return True
+        if opcode == TEXT:
+            return self._event(client, payload, frames)
+        if opcode == PING:
+            self._queue(client, ws_frame(PONG, payload))
+        elif opcode == CLOSE:
+            status = int.from_bytes(payload[:2], "big") if len(payload) >= 2 else 1000
+            self._drop(client, close=(status, ""))
+            return False
+        return True
+
+    def _event(self, client: _Client, payload: bytes, frames: list[bytes]) -> bool:
+        try:
+            event = json.loads(payload)
+            kind, body = event["type"], event.get("payload")
+        except (ValueError, TypeError, KeyError, AttributeError) as err:
+            if not client.joined:
+                self._drop(client, close=(1011, "Client did not send a bus request"))
+                return False
+            self._queue(client, _text_event("error", f"not a python-can-remote event: {err}"))
+            return True
+        if not client.joined:
+            if kind != "bus_request":
+                self._drop(client, close=(1011, "Client did not send a bus request"))
+                return False
+            client.joined = True
+            self._queue(client, _text_event("bus_response", {"channel_info": CHANNEL_INFO}))
+            return True
+        try:
+            if kind == "message":
+                frames.append(frame_from_json(body))
+            elif kind == "periodic_start":
+                self._periodic(client, frame_from_json(body["msg"]), float(body["period"]),
+                               body.get("duration"))
+            elif kind == "periodic_stop":
+                client.tasks.pop(int(body), threading.Event()).set()
+        except (ValueError, TypeError, KeyError) as err:
+            self._queue(client, _text_event("error", f"bad {kind} event: {err}"))
+        return True
+
+    def _periodic(self, client: _Client, frame: bytes, period_s: float, duration_s: float | None) -> None:
+        """Send ``frame`` as from ``client`` every ``period_s`` (for ``duration_s``, or until stopped)."""
+        arb_id = BINARY_MSG_STRUCT.unpack_from(frame, 1)[1]
+        client.tasks.pop(arb_id, threading.Event()).set()
+        stop = client.tasks[arb_id] = threading.Event()
+        end = None if duration_s is None else time.monotonic() + float(duration_s)
+
+        def run() -> None:
+            while not stop.wait(period_s) and (end is None or time.monotonic() < end):
+                self._inject(client, frame)
+
+        threading.Thread(target=run, name="rig-bridge-periodic", daemon=True).start()
+
+    def _fan_out(self, sender: _Client, frames: list[bytes]) -> None:
+        """Stamp each frame with the relay time and queue it, serialised once, for every other client."""
+        stamped = [f[:1] + _STAMP.pack(time.time()) + f[9:] for f in frames]
+        binary = b"".join(ws_frame(BINARY, f) for f in stamped)
+        text = None
+        for client in self.clients:
+            if client is sender or not client.joined or client.closing:
+                continue
+            if client.binary:
+                client.out += binary
+            else:
+                if text is None:
+                    text = b"".join(json_from_frame(f) for f in stamped)
+                client.out += text
+
+    def _queue(self, client: _Client, data: bytes) -> None:
+        client.out += data
+
+    def _flush(self) -> None:
+        for client in list(self.clients):
+            if not client.out:
+                continue
+            try:
+                sent = client.sock.send(client.out)
+            except BlockingIOError:
+                sent = 0
+            except OSError:
+                self._drop(client)
+                continue
+            del client.out[:sent]
+            if len(client.out) > MAX_BACKLOG_BYTES:
+                print(f"rig bus: dropped {client.name}: {len(client.out) >> 20} MiB of frames not taken",
+                      file=sys.stderr, flush=True)
+                client.out.clear()
+                self._drop(client)
+                continue
+            if client.writing != bool(client.out):
+                client.writing = bool(client.out)
+                events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.writing else 0)
+                with contextlib.suppress(KeyError, ValueError):
+                    self._selector.modify(client.sock, events, client)
+
+    def _drop(self, client: _Client, close: tuple[int, str] | None = None) -> None:
+        """Forget ``client``: stop its tasks, send what is queued and a close frame (best effort), shut
+        the socket's write side and release its handler thread (which closes the socket)."""
+        client.closing = True
+        client.stop_tasks()
+        with contextlib.suppress(ValueError):
+            self.clients.remove(client)
+        with contextlib.suppress(KeyError, ValueError):
+            self._selector.unregister(client.sock)
+        with contextlib.suppress(OSError):
+            if close is not None:
+                client.out += ws_frame(CLOSE, struct.pack(">H", close[0]) + close[1].encode())
+            client.sock.setblocking(True)
+            client.sock.settimeout(1.0)
+            if client.out:
+                client.sock.sendall(client.out)
+            client.sock.shutdown(socket.SHUT_WR)
+        client.out.clear()
+        client.done.set()
+
+
 class _Handler(ClientRequestHandler):
-    """python-can-remote's request handler behind the Origin and token checks (module docstring)."""
+    """python-can-remote's request handler behind the Origin and token checks (module docstring),
+    whose websocket clients join the server's :class:`Hub`."""
 
     server: BridgeServer
 
@@ -56,6 +405,21 @@ class _Handler(ClientRequestHandler):
         status, reason = refusal
         print(f"rig bus: refused {self.address_string()}: {status} {reason}", file=sys.stderr, flush=True)
         self.send_error(status, reason)
+
+    def start_websocket(self) -> None:
+        """Answer the upgrade as python-can-remote does (binary protocol when offered), then hand the
+        socket to the hub until the client leaves."""
+        offered = [p.strip() for p in self.headers.get("Sec-WebSocket-Protocol", "can.json.v1").split(",")]
+        binary = "can.binary+json.v1" in offered
+        self.send_response(101)
+        self.send_header("Upgrade", "WebSocket")
+        self.send_header("Connection", "Upgrade")
+        self.send_header("Sec-WebSocket-Accept", get_accept_key(self.headers["Sec-WebSocket-Key"]))
+        self.send_header("Sec-WebSocket-Protocol", "can.binary+json.v1" if binary else "can.json.v1")
+        self.end_headers()
+        self.wfile.flush()
+        self.server.hub.add(self.request, self.address_string(), binary)
+        self.close_connection = True
 
     def _refusal(self) -> tuple[int, str] | None:
         origin = self.headers.get("Origin")
@@ -75,13 +439,19 @@ class _Handler(ClientRequestHandler):
 
 
 class BridgeServer(RemoteServer):
-    """``RemoteServer`` whose requests go through :class:`_Handler`; ``token`` None accepts any local
-    client (still not a foreign Origin)."""
+    """python-can-remote's HTTP server whose requests go through :class:`_Handler` and whose websocket
+    clients share one :class:`Hub`; ``token`` None accepts any local client (still not a foreign
+    Origin)."""
 
-    def __init__(self, host: str, port: int, *, token: str | None = None, **config: object) -> None:
-        super().__init__(host, port, **config)
+    def __init__(self, host: str, port: int, *, token: str | None = None) -> None:
+        self.hub = Hub()  # first: a failed bind calls server_close
+        super().__init__(host, port)
         self.RequestHandlerClass = _Handler
         self.token = token
+
+    def server_close(self) -> None:
+        super().server_close()
+        self.hub.close()
 
 
 def make_server(
@@ -90,7 +460,7 @@ def make_server(
     """Bind the bridge server (not yet serving); with ``token``, only clients presenting it may connect.
     BusError if the port is in use or cannot be bound."""
     try:
-        return BridgeServer(host, port, token=token, interface="virtual", channel=BRIDGE_CHANNEL)
+        return BridgeServer(host, port, token=token)
     except OSError as err:
         if err.errno == errno.EADDRINUSE:
             raise BusError(
@@ -100,7 +470,7 @@ def make_server(
         raise BusError(f"cannot bind the CAN bridge to {host}:{port}: {err.strerror or err}") from err
 
 
-def serve(server: RemoteServer, *, stop: threading.Event | None = None, linger_s: float = 2.0) -> None:
+def serve(server: BridgeServer, *, stop: threading.Event | None = None, linger_s: float = 2.0) -> None:
     """Serve until SIGINT/SIGTERM (or ``stop`` is set), then take no new client, give the connected ones
     up to ``linger_s`` to leave, and close those left and the socket. The linger matters when every
     process of a session is told to stop at once (the session died: :func:`rig.core.procs.die_with_parent`):
@@ -127,12 +497,9 @@ def serve(server: RemoteServer, *, stop: threading.Event | None = None, linger_s
         server.shutdown()
         thread.join(5.0)
         deadline = time.monotonic() + linger_s
-        while server.clients and time.monotonic() < deadline:
+        while server.hub.clients and time.monotonic() < deadline:
             time.sleep(0.05)
-        for client in list(server.clients):
-            client.running = False
-            with contextlib.suppress(OSError):
-                client.close()
         server.server_close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
