@@ -13,7 +13,12 @@ processes, as ``rig session`` starts them, then a latency probe; prints one JSON
   time (CPU time the hypervisor gave to other guests) and load over the same phase: on a shared
   2-core VM these, not the code, often decide the tail latencies.
 
-Usage: ``python scripts/bench_session.py [--duration 60] [--probes 50]``.
+* the total CPU of the four against the target (100 % of one core), and with ``--baseline`` the same
+  session run first on python-can-remote's own ``RemoteServer`` as the bridge (what ``rig bus serve``
+  was before its hub), back to back on the same machine: each process's CPU and the total as a ratio
+  (hub run / baseline run).
+
+Usage: ``python scripts/bench_session.py [--duration 60] [--probes 50] [--baseline]``.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -42,6 +48,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CAR = ROOT / "configs" / "cars" / "champcar_street.yaml"
 RIG = [sys.executable, "-m", "rig"]
 SENSORS = set(SENSOR_MESSAGES)
+CPU_TARGET_PERCENT = 100.0
+# python-can-remote's own server over a virtual bus: one server-side bus and two threads per client
+BASELINE_BRIDGE = (
+    "import sys; from can_remote.server import RemoteServer; "
+    "RemoteServer('127.0.0.1', int(sys.argv[1]), interface='virtual', channel='rig-bridge').serve_forever()"
+)
 
 
 def cpu_ticks() -> tuple[int, int]:
@@ -153,33 +165,26 @@ def probe_latency(channel: str, probes: int) -> list[float]:
     return latencies
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="plan duration in seconds (default 60)")
-    parser.add_argument("--probes", type=int, default=50, help="latency probes after the plan")
-    parser.add_argument(
-        "--baseline-s", type=float, default=5.0, help="seconds of the no-work pacing baseline"
-    )
-    args = parser.parse_args()
-
-    from rig.cli.procs import set_scheduling
-
-    bench_sched = set_scheduling("auto")  # baseline and probe get what the car gets
-    baseline = baseline_pacing(args.baseline_s)
+def run_session(duration_s: float, probes: int, *, baseline_bridge: bool) -> dict[str, Any]:
+    """One session through every process (the bridge ``rig bus serve``, or python-can-remote's
+    ``RemoteServer`` with ``baseline_bridge``); its car summary, logger statistics, probe latencies,
+    CPU % per process and machine load."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         plan = out / "plan.yaml"
-        sweep_plan(plan, args.duration)
+        sweep_plan(plan, duration_s)
         port = free_port()
         channel = remote_channel(port)
         bus = ["-i", "remote", "-c", channel]
         procs: dict[str, subprocess.Popen] = {}
         try:
+            bridge = (
+                [sys.executable, "-c", BASELINE_BRIDGE, str(port)]
+                if baseline_bridge
+                else [*RIG, "bus", "serve", "--host", "127.0.0.1", "--port", str(port)]
+            )
             procs["bridge"] = subprocess.Popen(
-                [*RIG, "bus", "serve", "--host", "127.0.0.1", "--port", str(port)],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                start_new_session=True,
+                bridge, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
             )
             from rig.session import _raise_priority
 
@@ -234,7 +239,7 @@ def main() -> int:
             steal_percent = 100.0 * (ticks1[1] - ticks0[1]) / max(ticks1[0] - ticks0[0], 1)
             procs["controller"].wait()
             cpu = {name: 100.0 * (cpu1[name] - cpu0[name]) / wall for name in procs}
-            latencies = probe_latency(channel, args.probes)
+            latencies = probe_latency(channel, probes)
         finally:
             for name in ("controller", "car", "logger", "bridge"):
                 if name in procs and procs[name].poll() is None:
@@ -251,6 +256,56 @@ def main() -> int:
         with (out / "s.mcap").open("rb") as f:
             st = make_reader(f).get_summary().statistics
             span_s = (st.message_end_time - st.message_start_time) / 1e9
+    return {
+        "car": car,
+        "stats": stats,
+        "span_s": span_s,
+        "controller": controller,
+        "latencies": latencies,
+        "cpu": cpu,
+        "steal_percent": steal_percent,
+        "load_average_1min": os.getloadavg()[0],
+        "bridge_scheduling": bridge_sched,
+    }
+
+
+def summary(run: dict[str, Any]) -> dict[str, Any]:
+    """The baseline run in brief: CPU per process and in total, car lateness, load."""
+    pacing = run["car"]["pacing"]
+    return {
+        "cpu_percent": run["cpu"],
+        "cpu_total_percent": sum(run["cpu"].values()),
+        "car_lateness_max_s": pacing["lateness_max_s"],
+        "car_lateness_p99_s": pacing["lateness_p99_s"],
+        "car_skipped_steps": pacing["skipped_steps"],
+        "plan_completed": run["controller"].get("completed"),
+        "load_average_1min": run["load_average_1min"],
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="plan duration in seconds (default 60)")
+    parser.add_argument("--probes", type=int, default=50, help="latency probes after the plan")
+    parser.add_argument(
+        "--baseline-s", type=float, default=5.0, help="seconds of the no-work pacing baseline"
+    )
+    parser.add_argument(
+        "--baseline", action="store_true",
+        help="first run the same session on python-can-remote's RemoteServer as the bridge; print ratios",
+    )
+    args = parser.parse_args()
+
+    from rig.cli.procs import set_scheduling
+
+    bench_sched = set_scheduling("auto")  # baseline and probe get what the car gets
+    baseline = baseline_pacing(args.baseline_s)
+    before = run_session(args.duration, args.probes, baseline_bridge=True) if args.baseline else None
+    run = run_session(args.duration, args.probes, baseline_bridge=False)
+    car, stats, span_s, controller, latencies, cpu = (
+        run[k] for k in ("car", "stats", "span_s", "controller", "latencies", "cpu")
+    )
+    cpu_total = sum(cpu.values())
     pacing = car["pacing"]
     sensor_lost = sum(m["lost"] for n, m in stats["messages"].items() if n in SENSORS)
     lat = np.array(latencies) if latencies else np.array([np.nan])
@@ -268,7 +323,7 @@ def main() -> int:
             k: pacing[k] / baseline[k] if baseline[k] else None
             for k in ("lateness_p50_s", "lateness_p99_s", "lateness_max_s")
         },
-        "bridge_scheduling": bridge_sched,
+        "bridge_scheduling": run["bridge_scheduling"],
         "baseline_scheduling": bench_sched,
         "frames": {
             **stats["totals"],
@@ -285,9 +340,11 @@ def main() -> int:
             "probes": len(latencies),
         },
         "cpu_percent": cpu,
+        "cpu_total_percent": cpu_total,
+        "cpu_total_over_target": cpu_total / CPU_TARGET_PERCENT,
         "machine": {
-            "steal_percent": steal_percent,
-            "load_average_1min": os.getloadavg()[0],
+            "steal_percent": run["steal_percent"],
+            "load_average_1min": run["load_average_1min"],
             "cpus": os.cpu_count(),
         },
         "targets": {
@@ -295,8 +352,20 @@ def main() -> int:
             "no_step_late_beyond_5ms": pacing["lateness_max_s"] <= 5e-3,
             "zero_sensor_frames_lost": sensor_lost == 0,
             "command_to_sensor_p99_le_5ms": float(np.percentile(lat, 99)) <= 5e-3,
+            "cpu_total_le_one_core": cpu_total <= CPU_TARGET_PERCENT,
         },
     }
+    if before is not None:
+        base = summary(before)
+        result["baseline_python_can_remote_bridge"] = base
+        result["cpu_ratio_to_baseline"] = {
+            **{name: cpu[name] / base["cpu_percent"][name] if base["cpu_percent"][name] else None
+               for name in cpu},
+            "total": cpu_total / base["cpu_total_percent"] if base["cpu_total_percent"] else None,
+        }
+        result["car_lateness_max_ratio_to_baseline"] = (
+            pacing["lateness_max_s"] / base["car_lateness_max_s"] if base["car_lateness_max_s"] else None
+        )
     print(json.dumps(result, default=float))
     return 0
 
