@@ -51,6 +51,7 @@ from can_remote.server import ClientRequestHandler, RemoteServer
 from can_remote.websocket import BINARY, CLOSE, PING, PONG, TEXT, get_accept_key
 
 from rig.can.options import DEFAULT_HOST, DEFAULT_PORT
+from rig.core.batch import xor_mask
 from rig.errors import BusError
 
 BRIDGE_CHANNEL = "rig-bridge"
@@ -253,9 +254,8 @@ class Hub:
             if end - start < length:
                 break
             payload = bytes(buf[start:start + length])
-            if masked and length:
-                mask = int.from_bytes((bytes(buf[head:head + 4]) * (length // 4 + 1))[:length], "big")
-                payload = (int.from_bytes(payload, "big") ^ mask).to_bytes(length, "big")
+            if masked:
+                payload = xor_mask(payload, bytes(buf[head:head + 4]))
             pos = start + length
             if not b1 & 0x80:
                 self._drop(client, close=(1003, "fragmented messages are not supported"))

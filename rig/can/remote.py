@@ -12,7 +12,9 @@ from __future__ import annotations
 import base64
 import os
 import secrets
+import select
 import stat
+import struct
 import sys
 from http.client import HTTPConnection, HTTPSConnection
 from pathlib import Path
@@ -23,9 +25,12 @@ import can
 from can_remote.client import DEFAULT_SSL_CONTEXT, RemoteBus, RemoteClientProtocol
 from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key
 
+from rig.core.batch import xor_mask
 from rig.errors import BusError, BusLostError
 
 PROTOCOLS = ["can.binary+json.v1", "can.json.v1"]
+RECV_BYTES = 65536
+"""The most a client reads from its socket at once."""
 
 
 def write_token(path: Path) -> str:
@@ -64,11 +69,14 @@ def bridge_address(channel: str) -> str:
 
 class _WebSocket(WebSocket):
     """python-can-remote's client websocket whose upgrade sends our headers and turns a refusal into a
-    :class:`BusError` with the bridge's status and reason (the original asserts)."""
+    :class:`BusError` with the bridge's status and reason (the original asserts), which reads the socket
+    into a buffer (one ``recv`` for all the frames that have arrived, where the original makes two or
+    three per frame) and masks what it sends with one integer XOR (the original loops over the bytes)."""
 
     def connect(
         self, protocols: list[str], headers: dict[str, str] | None = None, ssl_context: Any = None
     ) -> None:
+        self._received = bytearray()
         url = urlparse(self.url, scheme="ws")
         self._ssl = url.scheme == "wss"
         conn = HTTPSConnection(url.netloc, context=ssl_context) if self._ssl else HTTPConnection(url.netloc)
@@ -98,6 +106,42 @@ class _WebSocket(WebSocket):
             conn.close()
             raise BusError(f"{url.netloc} is not a python-can-remote bridge (bad websocket upgrade)")
         self.socket = conn.sock
+
+    def _pull(self) -> None:
+        data = self.socket.recv(RECV_BYTES)
+        if not data:
+            raise WebsocketClosed(1006, "Socket closed unexpectedly")
+        self._received += data
+
+    def _read_exactly(self, n: int) -> bytearray:
+        while len(self._received) < n:
+            self._pull()
+        out = self._received[:n]
+        del self._received[:n]
+        return out
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Data to read: already buffered, or on the socket within ``timeout``."""
+        if self._received:
+            return True
+        if select.select([self.socket], [], [], timeout)[0]:
+            self._pull()
+            return True
+        return False
+
+    def send_frame(self, opcode: int, data: bytes | bytearray = b"") -> None:
+        n = len(data)
+        if n <= 125:
+            header = bytes((0x80 | opcode, 0x80 | n))
+        elif n <= 0xFFFF:
+            header = struct.pack(">BBH", 0x80 | opcode, 0x80 | 126, n)
+        else:
+            header = struct.pack(">BBQ", 0x80 | opcode, 0x80 | 127, n)
+        mask = os.urandom(4)
+        frame = header + mask + xor_mask(data, mask)
+        with self._send_lock:
+            if not self.closed:
+                self.socket.sendall(frame)
 
 
 class RigRemoteBus(RemoteBus):

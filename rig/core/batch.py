@@ -36,6 +36,16 @@ from can_remote.protocol import (
 _WS_BINARY_FIN = 0x82
 
 
+def xor_mask(data: bytes | bytearray, mask: bytes) -> bytes:
+    """``data`` XOR the 4-byte websocket ``mask`` repeated (RFC 6455 5.3): masks and unmasks, in one
+    integer operation instead of a Python loop over the bytes."""
+    n = len(data)
+    if not n:
+        return b""
+    key = int.from_bytes((mask * (n // 4 + 1))[:n], "big")
+    return (int.from_bytes(data, "big") ^ key).to_bytes(n, "big")
+
+
 class FrameBatcher:
     """``send(msg)`` queues, ``flush()`` writes the queue (one syscall on the remote bridge)."""
 
@@ -115,8 +125,7 @@ class FrameBatcher:
             else struct.pack(">BBH", _WS_BINARY_FIN, 0x80 | 126, n)
         )
         mask = os.urandom(4)
-        key = int.from_bytes((mask * (n // 4 + 1))[:n], "big")
-        self._buffer += header + mask + (int.from_bytes(payload, "big") ^ key).to_bytes(n, "big")
+        self._buffer += header + mask + xor_mask(payload, mask)
 
     def flush(self) -> None:
         if self._error is not None:
