@@ -182,6 +182,7 @@ def test_batch_messages_are_byte_for_byte_what_add_message_writes(chunk_size: in
     )
     payloads = [bytes(rng.integers(0, 256, int(k), dtype=np.uint8)) for k in rng.integers(0, 90, n)]
     sequences = np.arange(1, n + 1, dtype=np.uint32)
+    publish = (times + rng.integers(0, 5_000_000, n)).astype(np.uint64)
 
     def writer(stream: io.BytesIO) -> _BatchWriter:
         w = _BatchWriter(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
@@ -193,16 +194,48 @@ def test_batch_messages_are_byte_for_byte_what_add_message_writes(chunk_size: in
 
     one, many = io.BytesIO(), io.BytesIO()
     w1 = writer(one)
-    for c, t, p, s in zip(channels.tolist(), times.tolist(), payloads, sequences.tolist(), strict=True):
-        w1.add_message(c, t, p, t, s)
+    rows = zip(channels.tolist(), times.tolist(), payloads, publish.tolist(), sequences.tolist(), strict=True)
+    for c, t, p, pub, s in rows:
+        w1.add_message(c, t, p, pub, s)
     w1.finish()
     w2 = writer(many)
     for lo, hi in ((0, 1), (1, 1), (1, 1700), (1700, n)):
-        w2.add_messages(channels[lo:hi], times[lo:hi], payloads[lo:hi], sequences[lo:hi])
+        w2.add_messages(channels[lo:hi], times[lo:hi], payloads[lo:hi], sequences[lo:hi], publish[lo:hi])
     w2.finish()
     assert many.getvalue() == one.getvalue()
     many.seek(0)
     reader = make_reader(many)
-    got = [(c.id, m.log_time, m.sequence, m.data) for _s, c, m in reader.iter_messages(log_time_order=False)]
-    assert got == list(zip(channels.tolist(), times.tolist(), sequences.tolist(), payloads, strict=True))
+    got = [(c.id, m.log_time, m.publish_time, m.sequence, m.data)
+           for _s, c, m in reader.iter_messages(log_time_order=False)]
+    assert got == list(zip(channels.tolist(), times.tolist(), publish.tolist(), sequences.tolist(), payloads,
+                           strict=True))
     assert reader.get_summary().statistics.message_count == n
+
+
+@pytest.mark.parametrize("chunk_size", [300, 256 * 1024])
+def test_collected_writes_make_the_file_one_add_message_each_makes(tmp_path: Path, monkeypatch,
+                                                                   chunk_size: int) -> None:
+    """``SessionWriter.write`` collects records and adds them in batches; the reference file is written
+    with mcap's own ``add_message`` for each record (publish times apart from the log times, chunk
+    boundaries inside the batches): the two files are identical."""
+    from rig.daq.writer import _BatchWriter
+
+    def frames(path: Path) -> bytes:
+        with SessionWriter(path, channels=[LOAD], metadata={}, attach_time_ns=T0_NS, chunk_size=chunk_size,
+                           flush_interval_s=None) as writer:
+            for i in range(1500):
+                writer.write(T0_NS + i * 1000, raw=raw_frame_json(0x207, bytes([i % 256]) * 8),
+                             message="CarLoadF" if i % 3 else None,
+                             values=b'{"LoadFL": %d.0, "SampleIdx": %d}' % (i, i), publish_time_ns=T0_NS + i)
+        return path.read_bytes()
+
+    batched = frames(tmp_path / "batched.mcap")
+
+    def one_each(self, channel_ids, log_times_ns, payloads, sequences, publish_times_ns=None):
+        publish = log_times_ns if publish_times_ns is None else publish_times_ns
+        for c, t, p, pub, s in zip(channel_ids.tolist(), log_times_ns.tolist(), payloads, publish.tolist(),
+                                   sequences.tolist(), strict=True):
+            self.add_message(c, t, p, pub, s)
+
+    monkeypatch.setattr(_BatchWriter, "add_messages", one_each)
+    assert frames(tmp_path / "reference.mcap") == batched

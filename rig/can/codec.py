@@ -173,6 +173,66 @@ def record_names(messages: Sequence[DbcMessage]) -> list[str]:
     return [m.name if count[m.name] == 1 else f"0x{m.frame_id:03X}" for m in messages]
 
 
+class _Packer:
+    """A message's signals packed and unpacked with integer shifts on the frame's bytes read as one
+    little-endian integer: the same bytes and values as cantools' ``encode(..., scaling=True,
+    padding=False, strict=False)`` and ``decode_simple(..., decode_choices=False, scaling=True)``
+    (its conversions, called the same way), without its per-frame dict merges and two bitstruct
+    passes. Only for a message whose signals are all Intel byte order, integer and not multiplexed
+    (every message of the rig's DBCs; :func:`packer` says None for any other, which stays on cantools).
+    """
+
+    __slots__ = ("_fields", "_length")
+
+    def __init__(self, message: DbcMessage) -> None:
+        self._length = message.length
+        self._fields = []
+        for signal in message._codecs["signals"]:
+            conversion = signal.conversion
+            base = getattr(conversion, "_conversion", conversion)
+            self._fields.append((
+                signal.name,
+                signal.start,
+                (1 << signal.length) - 1,
+                1 << signal.length if signal.is_signed else 0,
+                1 << (signal.length - 1),
+                conversion.numeric_scaled_to_raw,
+                base.scale,
+                base.offset,
+            ))
+
+    def pack(self, values: Mapping[str, float]) -> bytearray:
+        """The frame's data for ``values`` (every signal, SI)."""
+        word = 0
+        for name, start, mask, _span, _sign, to_raw, _scale, _offset in self._fields:
+            word |= (to_raw(values[name]) & mask) << start
+        return bytearray(word.to_bytes(self._length, "little"))
+
+    def unpack(self, data: bytes | bytearray) -> dict[str, float]:
+        """The SI values of a frame's data (its length already checked)."""
+        word = int.from_bytes(data, "little")
+        values = {}
+        for name, start, mask, span, sign, _to_raw, scale, offset in self._fields:
+            raw = (word >> start) & mask
+            if span and raw & sign:
+                raw -= span
+            values[name] = raw * scale + offset
+        return values
+
+
+def packer(message: DbcMessage) -> _Packer | None:
+    """The fast packer of ``message``, or None when cantools must do it (Motorola, float or multiplexed
+    signals, containers)."""
+    if message.is_container or message.is_multiplexed() or message._codecs is None:
+        return None
+    signals = message._codecs["signals"]
+    if message._codecs["multiplexers"] or len(signals) != len(message.signals):
+        return None
+    if any(s.byte_order != "little_endian" or s.conversion.is_float for s in signals):
+        return None
+    return _Packer(message)
+
+
 @dataclass(slots=True)
 class _Spec:
     """Everything about one message the hot paths need, looked up once."""
@@ -192,6 +252,7 @@ class _Spec:
     keyed: bool
     limits: dict[str, tuple[float, float]]
     choices: dict[str, dict[str, int]]
+    packer: _Packer | None
 
 
 def _signal_limits(signal: Any) -> tuple[float, float]:
@@ -247,6 +308,7 @@ def _spec(message: DbcMessage, name: str) -> _Spec:
             for s in message.signals
             if s.choices
         },
+        packer=packer(message),
     )
 
 
@@ -345,7 +407,10 @@ class Codec:
             self._tx_sample[name] = (int(data[SAMPLE_IDX]) + 1) % spec.sample_mod
         if spec.checksum_byte is not None:
             data[CHECKSUM] = 0
-        payload = bytearray(spec.message.encode(data, scaling=True, padding=False, strict=False))
+        if spec.packer is not None:
+            payload = spec.packer.pack(data)
+        else:
+            payload = bytearray(spec.message.encode(data, scaling=True, padding=False, strict=False))
         if spec.checksum_byte is not None:
             key = self.key if spec.keyed else None
             payload[spec.checksum_byte] = frame_checksum(spec.frame_id, payload, spec.checksum_byte, key=key)
@@ -403,7 +468,10 @@ class Codec:
             frame_id, data, spec.checksum_byte
         ):
             return Decoded(Status.BAD_CHECKSUM, frame_id, name, {}, msg.timestamp)
-        values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
+        if spec.packer is not None:
+            values = spec.packer.unpack(data)
+        else:
+            values = spec.message.decode_simple(data, decode_choices=False, scaling=True)
         if name == CONTROL and KEY in values and self.learn_keys:
             self.learn_key(int(values[KEY]))
         status, gap = Status.OK, 0

@@ -120,6 +120,8 @@ _MESSAGE_HEADER = np.dtype(
     ]
 )
 _MESSAGE_OPCODE = 0x05
+PENDING_RECORDS = 512
+"""Records :meth:`SessionWriter.write` collects before adding them to the chunk in one batch."""
 
 
 class _PackedIndex(MessageIndex):
@@ -148,10 +150,15 @@ class _BatchWriter(Writer):
     """
 
     def add_messages(
-        self, channel_ids: np.ndarray, log_times_ns: np.ndarray, payloads: list[bytes], sequences: np.ndarray
+        self,
+        channel_ids: np.ndarray,
+        log_times_ns: np.ndarray,
+        payloads: list[bytes],
+        sequences: np.ndarray,
+        publish_times_ns: np.ndarray | None = None,
     ) -> None:
-        """``add_message(channel_ids[i], log_times_ns[i], payloads[i], log_times_ns[i], sequences[i])``
-        for every i, in order (publish time = log time)."""
+        """``add_message(channel_ids[i], log_times_ns[i], payloads[i], publish_times_ns[i], sequences[i])``
+        for every i, in order (publish time default: the log time)."""
         n = len(payloads)
         if n == 0:
             return
@@ -162,7 +169,7 @@ class _BatchWriter(Writer):
         head["channel"] = channel_ids
         head["sequence"] = sequences
         head["log"] = log_times_ns
-        head["publish"] = log_times_ns
+        head["publish"] = log_times_ns if publish_times_ns is None else publish_times_ns
         stats = self._Writer__statistics  # type: ignore[attr-defined]
         builder = self._Writer__chunk_builder  # type: ignore[attr-defined]
         limit = self._Writer__chunk_size  # type: ignore[attr-defined]
@@ -216,6 +223,10 @@ class SessionWriter:
     bytes) are stamped ``attach_time_ns`` (default: now, ns since the Unix epoch). :meth:`write` adds one
     frame's records under one sequence number; :meth:`close` adds the stats record and the footer.
     A file that cannot be created is a one-line :class:`~rig.errors.SessionReadError`.
+
+    :meth:`write` collects up to :data:`PENDING_RECORDS` records and adds them in one
+    :meth:`_BatchWriter.add_messages` call (the same file as one ``add_message`` each); they go in before
+    every flush, so a crash still loses at most ``flush_interval_s``.
     """
 
     def __init__(
@@ -265,6 +276,7 @@ class SessionWriter:
         self._writer.flush()
         self._last_flush = clock()
         self._sequence = 0
+        self._pending: tuple[list[int], list[int], list[bytes], list[int], list[int]] = ([], [], [], [], [])
         self.closed = False
 
     def __enter__(self) -> SessionWriter:
@@ -287,14 +299,38 @@ class SessionWriter:
         ``publish_time_ns`` defaults to the log time. Flushes when ``flush_interval_s`` has passed."""
         self._sequence += 1
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
+        channels, times, payloads, publishes, sequences = self._pending
         if raw is not None:
             if self._raw is None:
                 raise ValueError(f"{self.path}: no {fmt.TOPIC_RAW} channel (opened with raw=False)")
-            self._writer.add_message(self._raw, log_time_ns, raw, publish, self._sequence)
+            channels.append(self._raw)
+            payloads.append(raw)
         if message is not None and values is not None:
-            self._writer.add_message(self._channels[message], log_time_ns, values, publish, self._sequence)
+            channels.append(self._channels[message])
+            payloads.append(values)
+        grown = len(channels) - len(times)
+        times.extend((log_time_ns,) * grown)
+        publishes.extend((publish,) * grown)
+        sequences.extend((self._sequence,) * grown)
+        if len(channels) >= PENDING_RECORDS:
+            self._add_pending()
         if self.flush_interval_s is not None:
             self.maybe_flush()
+
+    def _add_pending(self) -> None:
+        """Add the records :meth:`write` has collected to the file's chunk."""
+        channels, times, payloads, publishes, sequences = self._pending
+        if not channels:
+            return
+        self._writer.add_messages(
+            np.array(channels, dtype=np.uint16),
+            np.array(times, dtype=np.uint64),
+            payloads,
+            np.array(sequences, dtype=np.uint32),
+            np.array(publishes, dtype=np.uint64),
+        )
+        for part in self._pending:
+            part.clear()
 
     def write_records(
         self,
@@ -318,6 +354,7 @@ class SessionWriter:
             channels = np.fromiter((ids[m] for m in messages), dtype=np.uint16, count=n)
         except KeyError as err:
             raise ValueError(f"{self.path}: no channel for {err.args[0]!r}") from None
+        self._add_pending()
         sequences = np.arange(self._sequence + 1, self._sequence + 1 + n, dtype=np.uint32)
         self._writer.add_messages(
             channels, np.asarray(log_times_ns, dtype=np.uint64), list(payloads), sequences
@@ -331,6 +368,7 @@ class SessionWriter:
         """Close the chunk and flush the stream if ``flush_interval_s`` has passed since the last flush."""
         now = self._clock()
         if self.flush_interval_s is not None and now - self._last_flush >= self.flush_interval_s:
+            self._add_pending()
             self._writer.flush()
             self._last_flush = now
 
@@ -340,6 +378,7 @@ class SessionWriter:
         if self.closed:
             return
         self.closed = True
+        self._add_pending()
         if stats is not None:
             self._writer.add_metadata(fmt.META_STATS, {"stats": json.dumps(stats)})
         self._writer.finish()
