@@ -9,12 +9,14 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.exceptions import EndOfFile
 from mcap.reader import NonSeekingReader, make_reader
 
 from rig.analysis.reader import read_session
 from rig.daq import format as fmt
-from rig.daq.writer import DecodedChannel, SessionWriter, raw_frame_json, session_metadata
+from rig.daq.writer import DecodedChannel, SessionWriter, raw_frame_json, session_metadata, values_json
 from rig.errors import SessionReadError
 
 LOAD = DecodedChannel("CarLoadF", {"LoadFL": "N", "SampleIdx": ""}, frame_id=0x207, cycle_time_ms=5.0)
@@ -93,6 +95,17 @@ def test_raw_frame_json_is_what_json_dumps_writes(extended: bool, fd: bool) -> N
     text = base64.b64encode(data).decode()
     record = {"id": 0x1ABCDE, "extended": extended, "fd": fd, "dlc": 12, "data": text}
     assert raw_frame_json(0x1ABCDE, data, extended=extended, fd=fd) == json.dumps(record).encode()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(
+    st.text(min_size=1, max_size=12),
+    st.one_of(st.integers(-(1 << 40), 1 << 40), st.floats(allow_nan=False, allow_infinity=False)),
+    max_size=10,
+))
+def test_values_json_is_what_json_dumps_writes(values: dict) -> None:
+    """Names with quotes, backslashes, ``%`` and non-ASCII; ints and floats of every size."""
+    assert values_json(values) == json.dumps(values).encode()
 
 
 def test_a_file_that_cannot_be_created_is_a_one_line_error(tmp_path: Path) -> None:

@@ -11,7 +11,6 @@ daemon's sensors sample them (the one sensor chain, :class:`rig.core.sensors.Sen
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +22,7 @@ from rig.can.codec import Codec
 from rig.core.corners import CORNERS
 from rig.core.protocol import DEFAULT_ACTUATORS
 from rig.core.sensors import Imperfection, SensorChain, message_roles, sensor_layout, true_roles
-from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json, session_metadata
+from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json, session_metadata, values_json
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -136,7 +135,7 @@ def _frames(
             if start_index is not None:
                 values["SampleIdx"] = (start_index + k) % 65536
             frame = codec.encode(msg, values, timestamp=0.0)
-            payloads.append(json.dumps(codec.decode(frame).values).encode())
+            payloads.append(values_json(codec.decode(frame).values))
             datas.append(bytes(frame.data))
         return payloads, datas
     ints: dict[str, np.ndarray] = {}

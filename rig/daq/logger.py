@@ -22,7 +22,7 @@ import can
 from rig.can import Codec, FrameStats
 from rig.core.protocol import State
 from rig.daq import format as fmt
-from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json
+from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json, values_json
 
 _MAX_DRAIN = 2000
 HEARTBEAT = "LoggerHeartbeat"
@@ -73,7 +73,7 @@ class SessionRecorder:
             rx_time_ns,
             raw=raw,
             message=result.name if result.valid else None,
-            values=json.dumps(result.values).encode() if result.valid else None,
+            values=values_json(result.values) if result.valid else None,
             publish_time_ns=int(msg.timestamp * 1e9) if msg.timestamp else None,
         )
 

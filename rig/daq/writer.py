@@ -109,6 +109,21 @@ def raw_frame_json(frame_id: int, data: bytes, *, extended: bool = False, fd: bo
     )
 
 
+_VALUES_TEMPLATES: dict[tuple[str, ...], str] = {}
+
+
+def values_json(values: Mapping[str, float]) -> bytes:
+    """A decoded record: the JSON object of a frame's SI values as ``json.dumps(values).encode()`` writes
+    it, for the finite int and float values a decode gives (both print as ``repr``), from a template made
+    once per set of signal names."""
+    names = tuple(values)
+    template = _VALUES_TEMPLATES.get(names)
+    if template is None:
+        fields = ", ".join(json.dumps(name).replace("%", "%%") + ": %r" for name in names)
+        template = _VALUES_TEMPLATES[names] = "{" + fields + "}"
+    return (template % tuple(values.values())).encode()
+
+
 _MESSAGE_HEADER = np.dtype(
     [
         ("opcode", "u1"),
