@@ -17,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = bus.add_subparsers(dest="bus_command", metavar="SUBCOMMAND")
     sub.required = True
 
-    p = sub.add_parser("serve", help="run the python-can-remote bridge over a virtual bus")
+    p = sub.add_parser("serve", help="run the loopback CAN bridge (python-can-remote's protocol, -i remote)")
     p.add_argument("--host", default=DEFAULT_HOST,
                    help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT})")
@@ -69,8 +69,8 @@ def _serve(args: argparse.Namespace) -> int:
               f"(unencrypted{'' if token else ', and no --token-file'})", file=sys.stderr, flush=True)
     server = make_server(args.host, args.port, token=token)
     access = f"token in {args.token_file}" if token else "any local client"
-    print(f"rig bus: CAN bridge on {remote_channel(args.port, args.host)} (virtual bus, {access}; "
-          "Ctrl-C to stop)", file=sys.stderr, flush=True)
+    print(f"rig bus: CAN bridge on {remote_channel(args.port, args.host)} (python-can-remote protocol, "
+          f"{access}; Ctrl-C to stop)", file=sys.stderr, flush=True)
     serve(server)
     print("rig bus: bridge stopped", file=sys.stderr, flush=True)
     return 0
