@@ -134,6 +134,7 @@ def _closed_by_bridge(sock: socket.socket) -> bool:
     b"\x82\x85" + b"\0" * 4 + b"\x01\0\0\0\0",  # a CAN frame before the bus_request
     b"\x81\x84" + b"\0" * 4 + b"[1]\n",  # JSON that is no bus_request
     b"\x02\x82" + b"\0" * 4 + b"ab",  # a fragment
+    b"\x82\xff" + (1 << 40).to_bytes(8, "big") + b"\0" * 4,  # announces a terabyte
 ])
 def test_a_misbehaving_client_is_dropped_and_others_carry_on(bridge, hostile):
     with open_bus({"channel": bridge}) as a, open_bus({"channel": bridge}) as b:

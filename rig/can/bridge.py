@@ -56,11 +56,14 @@ from rig.errors import BusError
 
 BRIDGE_CHANNEL = "rig-bridge"
 CHANNEL_INFO = f"rig bridge hub, channel {BRIDGE_CHANNEL}"
+MAX_MESSAGE_BYTES = 1 << 20
+"""A websocket message longer than this (a CAN FD frame is 79 bytes) ends its client's connection."""
 MAX_BACKLOG_BYTES = 64 << 20
 """A client this far behind (bytes queued for it) is dropped with a line on stderr; at a session's
 default rates (3.6 k frames/s, 35 bytes each) that is about 9 minutes of frames."""
 
 _HEADER = BINARY_MSG_STRUCT.size + 1  # type byte + timestamp, id, dlc, flags
+_CAN_MESSAGE = bytes((BINARY_MESSAGE_TYPE,))
 _STAMP = struct.Struct(">d")
 _FLAGS = (
     ("is_extended_id", IS_EXTENDED_ID),
@@ -210,7 +213,12 @@ class Hub:
                         self._wake_r.recv(4096)
                     self._take_new()
                 elif events & selectors.EVENT_READ and not client.closing:
-                    self._read(client)
+                    try:
+                        self._read(client)
+                    except Exception as err:  # one client's fault must not stop the hub for all
+                        print(f"rig bus: dropped {client.name}: {type(err).__name__}: {err}",
+                              file=sys.stderr, flush=True)
+                        self._drop(client, close=(1011, "internal error"))
             self._flush()
 
     def _take_new(self) -> None:
@@ -249,6 +257,9 @@ class Hub:
                 if end - head < 8:
                     break
                 length, head = int.from_bytes(buf[head:head + 8], "big"), head + 8
+            if length > MAX_MESSAGE_BYTES:
+                self._drop(client, close=(1009, f"messages over {MAX_MESSAGE_BYTES} bytes are refused"))
+                break
             masked = b2 & 0x80
             start = head + 4 if masked else head
             if end - start < length:
@@ -273,7 +284,7 @@ class Hub:
             if not client.joined:
                 self._drop(client, close=(1011, "Client did not send a bus request"))
                 return False
-            if payload[:1] == bytes((BINARY_MESSAGE_TYPE,)) and len(payload) >= _HEADER:
+            if payload[:1] == _CAN_MESSAGE and len(payload) >= _HEADER:
                 frames.append(payload)
             return True
         if opcode == TEXT:
