@@ -147,6 +147,8 @@ class Streamer:
         self._pos = traj.position_m.T.tolist()
         self._vel = traj.velocity_m_per_s.T.tolist()
         self._force = traj.force_n.T.tolist()
+        listened = [codec.message(n) for n in (CONTROL, CAR_SAFETY, "CarHeartbeat") if n in codec.names]
+        self._listened = {(m.frame_id, m.is_extended_frame) for m in listened}
         self.hydraulics: Hydraulics | None = None
         self.car_fault = Fault.NONE
         self.t_start: float | None = None  # wall time of the START (None before)
@@ -156,11 +158,16 @@ class Streamer:
 
     def _listen(self) -> str | None:
         """Drain received frames (at most 1024); the reason to abort, if any. Car heartbeats and
-        ``CarSafety`` faults are checked only in frames stamped :data:`START_GRACE_S` after the start."""
+        ``CarSafety`` faults are checked only in frames stamped :data:`START_GRACE_S` after the start.
+        Only RigControl, CarSafety and CarHeartbeat frames are decoded (the sensor frames, most of the
+        bus, are not the controller's to read)."""
+        listened = self._listened
         for _ in range(1024):
             msg = self.bus.recv(timeout=0)
             if msg is None:
                 return None
+            if (msg.arbitration_id, msg.is_extended_id) not in listened:
+                continue
             result = self.codec.decode(msg)
             if not result.valid:
                 continue
