@@ -2,15 +2,16 @@
 
 python-can-remote's own ``RemoteServer`` gives each websocket client a server-side python-can
 ``virtual`` bus and two threads: every frame is unmasked byte by byte in Python, turned into a
-``can.Message``, copied into each other client's bus queue and serialised again per client (85 % of a
-core at a session's default rates). :class:`Hub` keeps python-can-remote's HTTP upgrade, its
-``bus_request``/``bus_response`` handshake and its messages (binary ``[1][>dIBB timestamp, id, dlc,
-flags][data]`` for ``can.binary+json.v1``, JSON text for ``can.json.v1``, ``periodic_start`` /
-``periodic_stop``), so every ``-i remote`` client is unchanged, but runs all connected clients on one
-thread (``selectors``): it reads whatever a socket holds, unmasks each websocket frame with one
-integer XOR, stamps the relay time (as the virtual bus did) and serialises the frame once; the same
-bytes go to every other client, all frames of one read in one ``send``. As before, a frame reaches
-every client but its sender, and its timestamp is the bridge's relay time.
+``can.Message``, copied into each other client's bus queue and serialised again per client (47-78 %
+of a core at a session's default rates in ``scripts/bench_session.py`` here; this hub 6-11 %).
+:class:`Hub` keeps python-can-remote's HTTP upgrade, its ``bus_request``/``bus_response`` handshake
+and its messages (binary ``[1][>dIBB timestamp, id, dlc, flags][data]`` for ``can.binary+json.v1``,
+JSON text for ``can.json.v1``, ``periodic_start`` / ``periodic_stop``), so every ``-i remote`` client
+is unchanged, but runs all connected clients on one thread (``selectors``): it reads whatever a socket
+holds, unmasks each websocket frame with one integer XOR, stamps the relay time (as the virtual bus
+did) and serialises the frame once; the same bytes go to every other client, all frames of one read
+in one ``send``. As before, a frame reaches every client but its sender, and its timestamp is the
+bridge's relay time.
 
 Who may connect (:class:`_Handler`): a websocket upgrade with a foreign ``Origin`` (a web page of
 another site, anything but none or a loopback origin) is refused 403, so no browser tab can reach the
