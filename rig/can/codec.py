@@ -249,6 +249,7 @@ class _Spec:
     sample_mod: int | None
     required: frozenset[str]
     optional: frozenset[str]
+    allowed: frozenset[str]
     keyed: bool
     limits: dict[str, tuple[float, float]]
     choices: dict[str, dict[str, int]]
@@ -301,6 +302,7 @@ def _spec(message: DbcMessage, name: str) -> _Spec:
         sample_mod=sample_mod,
         required=frozenset(names - set(_AUTO) - {SAMPLE_IDX, KEY, ACK}),
         optional=frozenset(names & {SAMPLE_IDX, KEY, ACK}),
+        allowed=frozenset(names - set(_AUTO)),
         keyed=message.name in KEYED_MESSAGES,
         limits={s.name: _signal_limits(s) for s in message.signals},
         choices={
@@ -376,7 +378,8 @@ class Codec:
         Out-of-range values are saturated and flagged (module docstring).
         """
         spec = self._lookup(name)
-        if values.keys() != spec.required:
+        keys = values.keys()
+        if keys != spec.required and not spec.required <= keys <= spec.allowed:
             self._check_keys(spec, values)
         data: dict[str, float] = {}
         saturated: list[str] = []
