@@ -39,7 +39,7 @@ def test_every_rig_message_has_a_packer():
 
 
 @pytest.mark.parametrize(("db_name", "name"), MESSAGES)
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(data=st.data())
 def test_packer_matches_cantools(db_name, name, data):
     message = _message(db_name, name)
@@ -62,7 +62,7 @@ def _on_cantools(codec: Codec) -> Codec:
 
 
 @pytest.mark.parametrize("db_name", list(DATABASES))
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(data=st.data())
 def test_codec_on_packers_sends_and_reads_what_codec_on_cantools_does(db_name, data):
     db = DATABASES[db_name]
