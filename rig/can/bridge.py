@@ -176,13 +176,16 @@ class Hub:
         client = _Client(sock, name, binary)
         sock.setblocking(False)
         with self._lock:
+            if not self._running:  # the bridge is stopping: the handler closes the socket
+                return
             self._new.append(client)
         self._wake()
         client.done.wait()
 
     def close(self) -> None:
         """Close every client (a websocket close frame, then the socket) and stop the hub thread."""
-        self._running = False
+        with self._lock:
+            self._running = False
         self._wake()
         self._thread.join(5.0)
         with self._lock:
