@@ -5,6 +5,12 @@ collects the decoded ``/can/<Message>`` channels, the session metadata and the a
 ``/can/raw`` is skipped (the decoded channels carry the same frames). A file cut
 short (no footer, e.g. the logger was killed) is read up to the last complete record.
 
+Memory: flat in session length. Payloads are decoded in batches as the file streams into temporary
+files per message (:class:`_Table`); each message's time base is then worked out from its indices
+alone and its channels written block by block into one temporary file of values
+(rig.analysis.streams.FloatFile): ``Channel1D.values`` map it read-only, ``Channel1D.signal()``
+reads it block by block (what rig.analysis.pipeline does), so a long session sits in the page cache.
+
 Time base: sample ``i`` of a sensor message with cycle time ``T`` was taken at ``t = i T`` after
 the car daemon started (format.py). ``SampleIdx`` is 16-bit: each message's indices are unwrapped
 (``np.unwrap`` with period 65536); the number of wraps before the first logged frame is fixed
@@ -47,6 +53,7 @@ from mcap.stream_reader import CRCValidationError, read_magic
 from zstandard import ZstdError
 
 from rig.analysis.results import ReadSummary
+from rig.analysis.streams import ArraySignal, FloatFile, Shifted, Signal, Stored
 from rig.core.protocol import ROLES, reorder_window
 from rig.daq.format import META_SESSION, META_STATS, TOPIC_PREFIX, TOPIC_RAW, ChunkDamage, chunk_data
 from rig.errors import ConfigError, SessionReadError
@@ -106,7 +113,9 @@ class Damage:
 
 @dataclass(frozen=True)
 class Channel1D:
-    """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples."""
+    """One role's samples on a uniform grid: ``t = t0_s + k * dt_s``; ``filled``: interpolated samples.
+    ``values`` of a session read from a file are a read-only memory map of its file of values
+    (``stored``, a temporary file): :meth:`signal` reads them block by block without mapping them in."""
 
     role: str
     message: str
@@ -114,10 +123,18 @@ class Channel1D:
     dt_s: float
     values: np.ndarray
     filled: np.ndarray
+    stored: Stored | None = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
         return int(self.values.shape[-1])
+
+    def signal(self) -> Signal:
+        """The values as a :class:`rig.analysis.streams.Signal`: read from the session's file of values
+        block by block when ``values`` is its memory map (``stored``), else the array itself."""
+        if self.stored is not None and self.stored.view is self.values:
+            return self.stored
+        return ArraySignal(self.values)
 
 
 @dataclass
@@ -174,11 +191,29 @@ class Session:
         )
 
     def aligned(self, roles: Sequence[str], *, fs_hz: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Put roles on one time grid over their common span: ``(t (n,), values (roles, n))``.
+        """Put roles on one time grid over their common span: ``(t (n,), values (roles, n))``
+        (:meth:`on_grid`, stacked)."""
+        t, values = self.on_grid(roles, fs_hz=fs_hz)
+        return t, np.stack(values)
 
-        Roles on the same cycle time and phase are cut to their common index range (exact); others
-        are linearly interpolated onto the grid of the first role (or ``fs_hz`` if given).
-        """
+    def on_grid(
+        self, roles: Sequence[str], *, fs_hz: float | None = None
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Roles on one time grid over their common span: ``(t (n,), [values (n,) per role])``
+        (:meth:`grid`, whole: views of the channels where exact, no copy)."""
+        grid = self.grid(roles, fs_hz=fs_hz)
+        out = []
+        for c, j in zip(grid.channels, grid.offsets, strict=True):
+            if j is not None:
+                out.append(c.values[j : j + grid.n])
+            else:
+                out.append(np.interp(grid.t(0, grid.n), c.t0_s + np.arange(c.n) * c.dt_s, c.values))
+        return grid.t(0, grid.n), out
+
+    def grid(self, roles: Sequence[str], *, fs_hz: float | None = None) -> Grid:
+        """One time grid for ``roles`` over their common span (:class:`Grid`): that of the first role
+        (or ``fs_hz`` if given). Roles on the same cycle time and phase are cut to their common index
+        range (exact); others are linearly interpolated onto the grid."""
         missing = [r for r in roles if r not in self.channels]
         if missing:
             raise ConfigError(f"{self.path}: roles {missing} not in session; have {sorted(self.channels)}")
@@ -191,24 +226,155 @@ class Session:
         ref_t0 = chans[0].t0_s
         k0 = int(np.ceil((t_start - ref_t0) / dt - 1e-6))
         n = int(np.floor((t_end - ref_t0) / dt + 1e-6)) - k0 + 1
-        t = ref_t0 + (k0 + np.arange(n)) * dt
-        out = np.empty((len(chans), n))
-        for i, c in enumerate(chans):
-            offset = (t[0] - c.t0_s) / c.dt_s
-            if abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6:
-                j = round(offset)
-                out[i] = c.values[j : j + n]
-            else:
-                out[i] = np.interp(t, c.t0_s + np.arange(c.n) * c.dt_s, c.values)
-        return t, out
+        t_first = ref_t0 + k0 * dt
+        offsets: list[int | None] = []
+        for c in chans:
+            offset = (t_first - c.t0_s) / c.dt_s
+            exact = abs(c.dt_s - dt) < 1e-12 * dt and abs(offset - round(offset)) < 1e-6
+            offsets.append(round(offset) if exact else None)
+        return Grid(ref_t0, dt, k0, n, chans, offsets)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A time grid ``t_k = ref_t0_s + (k0 + k) dt_s``, ``k = 0 .. n - 1``, and the channels on it: each
+    at an exact index ``offset`` of its own samples, or (None) linearly interpolated."""
+
+    ref_t0_s: float
+    dt_s: float
+    k0: int
+    n: int
+    channels: list[Channel1D]
+    offsets: list[int | None]
+
+    def t(self, start: int, stop: int) -> np.ndarray:
+        """Times of grid samples ``start`` to ``stop`` (s)."""
+        return self.ref_t0_s + (self.k0 + np.arange(start, stop)) * self.dt_s
+
+    def signals(self) -> list[Signal]:
+        """Each channel on the grid as a :class:`rig.analysis.streams.Signal` (read block by block)."""
+        return [
+            Shifted(c.signal(), j, self.n) if j is not None else _OnGrid(c, self)
+            for c, j in zip(self.channels, self.offsets, strict=True)
+        ]
+
+
+class _OnGrid(Signal):
+    """A channel linearly interpolated onto a :class:`Grid`, block by block (np.interp over the
+    channel's samples around each block: the same values as over all of them)."""
+
+    def __init__(self, channel: Channel1D, grid: Grid):
+        super().__init__(grid.n)
+        self.channel, self.grid, self.source = channel, grid, channel.signal()
+
+    def block(self, start: int, stop: int) -> np.ndarray:
+        c, t = self.channel, self.grid.t(start, stop)
+        if t.size == 0:
+            return t
+        lo = min(c.n - 1, max(0, int(np.floor((t[0] - c.t0_s) / c.dt_s)) - 2))
+        hi = min(c.n, max(lo + 1, int(np.ceil((t[-1] - c.t0_s) / c.dt_s)) + 3))
+        return np.interp(t, c.t0_s + np.arange(lo, hi) * c.dt_s, self.source.block(lo, hi))
+
+
+DECODE_BATCH = 4096
+
+
+class _Table:
+    """A message's decoded frames, each file (:class:`FloatFile`: the page cache holds them, not the
+    process) appended to batch by batch: ``values``, the ``width`` signal values frame by frame;
+    ``tag``, its ``SampleIdx`` or ``Counter`` (when ``tagged``); ``times``, the log times (ns, int64
+    bits; when ``timed``). :func:`_build` reads the tag and times whole, one message at a time, and the
+    values block by block."""
+
+    def __init__(self, width: int, *, tagged: bool, timed: bool):
+        self.width = width
+        self.values = FloatFile() if width else None
+        self.tag = FloatFile() if tagged else None
+        self.times = FloatFile() if timed else None
+        self.n = 0
+
+    def append(self, rows: np.ndarray, times: np.ndarray) -> None:
+        """Append ``(width + tagged, m)`` decoded rows received at ``times`` (ns)."""
+        if self.values is not None:
+            self.values.write(self.n * self.width, rows[: self.width].T)
+        if self.tag is not None:
+            self.tag.write(self.n, rows[self.width])
+        if self.times is not None:
+            self.times.write(self.n, np.ascontiguousarray(times, dtype=np.int64).view(np.float64))
+        self.n += rows.shape[1]
+
+    def tags(self) -> np.ndarray:
+        """The tag of every frame (empty when not tagged)."""
+        return self.tag.read(0, self.n) if self.tag is not None else np.empty(0)
+
+    def log_times(self) -> np.ndarray:
+        """The log time of every frame (ns; empty when not timed)."""
+        return self.times.read(0, self.n).view(np.int64) if self.times is not None else np.empty(0, np.int64)
+
+    def frames(self, start: int, stop: int) -> np.ndarray:
+        """Signal values of frames ``start`` to ``stop``: ``(stop - start, width)``."""
+        if self.values is None:
+            return np.empty((stop - start, 0))
+        return self.values.read(start * self.width, (stop - start) * self.width).reshape(-1, self.width)
 
 
 @dataclass
 class _Raw:
+    """One decoded message channel as read so far: ``payloads`` and ``log_times`` not yet decoded
+    (at most about :data:`DECODE_BATCH`), the rest decoded into the float ``table`` (rows ``names``: the
+    role signals present in the first payload, then its ``SampleIdx`` or else ``Counter``; frames with
+    a value missing or not finite dropped, ``corrupt`` counts them; :class:`_Table`: the values in a
+    temporary file), so a long session is held as numbers on disk, never as per-frame bytes.
+    Log times are kept per frame only for messages without ``SampleIdx``: an indexed message needs
+    only its first frame's (``first_good_time``)."""
+
     name: str
     cycle_time_s: float
+    signals: dict[str, str]
     payloads: list[bytes] = field(default_factory=list)
     log_times: list[int] = field(default_factory=list)
+    first: dict[str, Any] | None = None
+    first_log_time: int = 0
+    names: list[str] = field(default_factory=list)
+    table: _Table = field(default_factory=lambda: _Table(0, tagged=False, timed=False))
+    first_good_time: int | None = None
+    corrupt: int = 0
+
+    def decode(self, *, force: bool = False) -> None:
+        """Decode the pending payloads (:func:`_decode_rows`) when there are a batch of them (or any,
+        with ``force``). The first payload that parses as an object fixes ``names``; payloads before it
+        are counted corrupt."""
+        if not self.payloads or (len(self.payloads) < DECODE_BATCH and not force):
+            return
+        payloads, log_times = self.payloads, self.log_times
+        self.payloads, self.log_times = [], []
+        if self.first is None:
+            for k, payload in enumerate(payloads):
+                with contextlib.suppress(ValueError, UnicodeDecodeError):
+                    row = json.loads(payload)
+                    if isinstance(row, dict):
+                        self.first, self.first_log_time = row, log_times[k]
+                        break
+            else:
+                self.corrupt += len(payloads)
+                return
+            self.corrupt += k
+            payloads, log_times = payloads[k:], log_times[k:]
+            sigs = [sig for sig in self.signals if sig in row]
+            tag = [SAMPLE_IDX] if SAMPLE_IDX in row else [COUNTER] if COUNTER in row else []
+            self.names = [*sigs, *tag]
+            self.table = _Table(len(sigs), tagged=bool(tag), timed=tag != [SAMPLE_IDX])
+        table, bad = _decode_rows(payloads, self.names)
+        times = np.asarray(log_times, dtype=np.int64)
+        good = np.all(np.isfinite(table), axis=0)
+        if not good.all():
+            table, times = table[:, good], times[good]
+        self.corrupt += bad
+        if not times.size:
+            return
+        self.table.append(table, times)
+        if self.first_good_time is None:
+            self.first_good_time = int(times[0])
 
 
 def _signals_of(name: str, roles: Mapping[tuple[str, str], str]) -> dict[str, str]:
@@ -255,9 +421,13 @@ def read_session(
     attachments, unused, complete, error = scan.attachments, scan.unused, scan.complete, scan.error
     channels: dict[str, Channel1D] = {}
     reports: dict[str, MessageReport] = {}
-    ref_start_ns = _reference_start(raws.values())
     for raw in raws.values():
-        chans, report = _build(raw, _signals_of(raw.name, role_map), ref_start_ns, stats)
+        raw.decode(force=True)
+    ref_start_ns = _reference_start(raws.values())
+    store = FloatFile()
+    for cid in list(raws):
+        raw = raws.pop(cid)  # its table (and its file) freed as its channels are built
+        chans, report = _build(raw, ref_start_ns, stats, store)
         channels.update(chans)
         reports[raw.name] = report
     session = Session(
@@ -349,8 +519,9 @@ class _Scanner:
                 cycle_ms = float(rec.metadata.get("cycle_time_ms", "0") or 0)
             except ValueError:
                 cycle_ms = 0.0
-            if _signals_of(name, self.role_map) and cycle_ms > 0:
-                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0)
+            signals = _signals_of(name, self.role_map)
+            if signals and cycle_ms > 0:
+                self.raws[rec.id] = _Raw(name, cycle_ms / 1000.0, signals)
                 return
         if rec.topic != TOPIC_RAW:
             self.unused.add(rec.topic)
@@ -380,6 +551,8 @@ class _Scanner:
     def flush(self, *, by_index: bool = True) -> None:
         """Extract the wanted messages of the pending chunk: by its indexes when they cover every
         channel id seen in it and all are known (and ``by_index``), else by scanning its records."""
+        for raw in self.raws.values():
+            raw.decode()
         if self.pending is None:
             return
         buf, indexes = self.pending
@@ -439,6 +612,7 @@ class _Scanner:
                 if raw is not None:
                     raw.payloads.append(rec.data)
                     raw.log_times.append(rec.log_time)
+                    raw.decode()
                 self.records += 1
                 continue
             # the record whole, then its fields: a damaged inner length reads short, never allocates
@@ -505,12 +679,7 @@ def _indexed(
 
 
 def _first_index(raw: _Raw) -> int | None:
-    if not raw.payloads:
-        return None
-    try:
-        value = json.loads(raw.payloads[0]).get(SAMPLE_IDX)
-    except (json.JSONDecodeError, AttributeError):
-        return None
+    value = raw.first.get(SAMPLE_IDX) if raw.first is not None else None
     return None if value is None else int(value)
 
 
@@ -522,27 +691,27 @@ def _reference_start(raws: Sequence[_Raw] | Any) -> int | None:
         if i0 is None:
             continue
         if best is None or raw.cycle_time_s > best[0]:
-            best = (raw.cycle_time_s, raw.log_times[0] - round(i0 * raw.cycle_time_s * 1e9))
+            best = (raw.cycle_time_s, raw.first_log_time - round(i0 * raw.cycle_time_s * 1e9))
     return None if best is None else best[1]
 
 
-def _decode_rows(raw: _Raw, names: Sequence[str]) -> tuple[np.ndarray, int]:
-    """Decode the JSON payloads; returns (values (len(names), n), corrupt count).
+def _decode_rows(payloads: Sequence[bytes], names: Sequence[str]) -> tuple[np.ndarray, int]:
+    """Decode JSON payloads; returns (values (len(names), n), corrupt count).
 
     All payloads are parsed as one JSON array of objects (orjson) and each signal is gathered by
     ``np.fromiter``; on any malformed payload, one payload at a time, counting the bad ones.
     (Measured: rewriting the objects as arrays before parsing is slower.)
     """
-    n = len(raw.payloads)
+    n = len(payloads)
     try:
-        rows = orjson.loads(b"[" + b",".join(raw.payloads) + b"]")
+        rows = orjson.loads(b"[" + b",".join(payloads) + b"]")
         table = np.empty((len(names), n))
         for i, key in enumerate(names):
             table[i] = np.fromiter(map(operator.itemgetter(key), rows), dtype=float, count=n)
         return table, 0
     except (ValueError, KeyError, TypeError):
         good, bad = [], 0
-        for payload in raw.payloads:
+        for payload in payloads:
             try:
                 row = json.loads(payload)
                 good.append([float(row[k]) for k in names])
@@ -561,78 +730,124 @@ def counter_sequence(counter: np.ndarray) -> np.ndarray:
     follows. Runs of 16 or more lost frames in a row are not visible in the counter (they alias to
     fewer); receive times are too jittery to resolve them (commands arrive in bursts tens of ms late).
     """
-    c = np.asarray(counter, dtype=np.int64)
-    steps = np.diff(c) % COUNTER_PERIOD
+    steps = np.diff(np.asarray(counter, dtype=np.int64))
+    steps %= COUNTER_PERIOD
     steps[steps > COUNTER_PERIOD - reorder_window(COUNTER_PERIOD)] -= COUNTER_PERIOD
-    return np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    seq = np.zeros(steps.size + 1, dtype=np.int64)
+    np.cumsum(steps, out=seq[1:])
+    return seq
+
+
+BUILD_BLOCK = 1 << 16
+"""Grid samples per block when a message's channels are written out (:func:`_build`)."""
+
+
+def _unwrap_index(tag: np.ndarray) -> np.ndarray:
+    """``np.round(np.unwrap(tag, period=WRAP)).astype(np.int64)`` of 16-bit sample indices (exact
+    integers), with a step held once: each step of more than half a wrap in size is a wrap."""
+    steps = np.diff(tag)
+    wrapped = np.abs(steps) > WRAP // 2
+    steps[wrapped] -= WRAP * np.sign(steps[wrapped])
+    idx = np.empty(tag.size, dtype=np.int64)
+    idx[0] = round(float(tag[0]))
+    np.cumsum(steps, out=idx[1:], dtype=np.int64)  # exact: integer steps
+    idx[1:] += idx[0]
+    return idx
 
 
 def _build(
-    raw: _Raw, sig_roles: dict[str, str], ref_start_ns: int | None, stats: Mapping[str, Any]
+    raw: _Raw, ref_start_ns: int | None, stats: Mapping[str, Any], store: FloatFile
 ) -> tuple[dict[str, Channel1D], MessageReport]:
+    """A message's channels on its cycle grid, written to ``store`` (their ``values`` map it).
+
+    The time base (indices, order, duplicates, losses) is worked out from the tag row and log times
+    whole; the values are then gathered from the message's table and written :data:`BUILD_BLOCK`
+    grid samples at a time, lost samples linearly interpolated between their known neighbours
+    (``np.interp`` over the known samples around each block: the same values as over all)."""
     dt = raw.cycle_time_s
-    n_raw = len(raw.payloads)
-    first = json.loads(raw.payloads[0]) if n_raw else {}
+    first = raw.first or {}
+    sig_roles = raw.signals
     indexed = SAMPLE_IDX in first and ref_start_ns is not None
-    counted = not indexed and COUNTER in first
+    names = raw.names
+    counted = not indexed and names[-1:] == [COUNTER]
     sigs = [s for s in sig_roles if s in first]
-    names = [*sigs, SAMPLE_IDX] if indexed else [*sigs, COUNTER] if counted else sigs
-    table, corrupt = _decode_rows(raw, names) if n_raw else (np.empty((len(names), 0)), 0)
-    log_t = np.asarray(raw.log_times, dtype=np.int64)
-    good = np.all(np.isfinite(table), axis=0)
-    table, log_t = table[:, good], log_t[good]
-    if not indexed:
-        by_time = np.argsort(log_t, kind="stable")
-        table, log_t = table[:, by_time], log_t[by_time]
+    table = raw.table
+    tag = table.tags()
+    log_t = table.log_times()
+    n_frames = table.n
+    if names[-1:] == [SAMPLE_IDX] and not indexed:  # a null SampleIdx: no times kept, no timing
+        n_frames = 0
+    corrupt = raw.corrupt
+    rows = None  # table row of each frame, when not in table order
+    if not indexed and np.any(log_t[1:] < log_t[:-1]):
+        rows = np.argsort(log_t, kind="stable")
+        log_t = log_t[rows]
+        tag = tag[rows] if tag.size else tag
     per_message = stats.get("messages", {}) if isinstance(stats, Mapping) else {}
     logged = per_message.get(raw.name, {}) if isinstance(per_message, Mapping) else {}
     corrupt += int(logged.get("corrupt", 0)) if isinstance(logged, Mapping) else 0
-    if table.shape[1] == 0:
+    if n_frames == 0:
         empty = np.empty(0)
         report = MessageReport(raw.name, dt, 0, 0, 0, corrupt, 0.0, 0.0, "none")
         return {
             sig_roles[s]: Channel1D(sig_roles[s], raw.name, 0.0, dt, empty, empty.astype(bool)) for s in sigs
         }, report
     if indexed:
-        idx = np.unwrap(table[-1], period=WRAP)
-        wraps = round(((log_t[0] - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
-        idx = np.round(idx + wraps * WRAP).astype(np.int64)
-        values = table[:-1]
+        idx = _unwrap_index(tag)
+        idx += WRAP * round(((raw.first_good_time - ref_start_ns) / 1e9 / dt - idx[0]) / WRAP)
         timed_by = "SampleIdx"
     else:
         ref = ref_start_ns if ref_start_ns is not None else int(log_t[0])
         cycles = (log_t - ref) / 1e9 / dt
         if counted:
-            seq = counter_sequence(table[-1])
-            idx = seq + round(float(np.min(cycles - seq)))
-            values = table[:-1]
+            idx = counter_sequence(tag)
+            cycles -= idx
+            idx += round(float(np.min(cycles)))
             timed_by = "Counter"
         else:
             idx = np.round(cycles).astype(np.int64)
-            values = table
             timed_by = "receive time"
+    del tag, log_t
     behind = idx[1:] < np.maximum.accumulate(idx)[:-1]  # arrived after a later frame
-    order = np.argsort(idx, kind="stable")
-    idx, values = idx[order], values[:, order]
-    uniq, first_pos = np.unique(idx, return_index=True)
-    duplicates = int(idx.size - uniq.size)
-    late = np.zeros(idx.size, dtype=bool)
-    late[1:] = behind
-    late = late[order]
-    fresh = np.zeros(idx.size, dtype=bool)
-    fresh[first_pos] = True
-    reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
-    values = values[:, first_pos]
-    grid = np.arange(uniq[0], uniq[-1] + 1)
-    lost = int(grid.size - uniq.size)
-    filled = np.ones(grid.size, dtype=bool)
+    if behind.any() or np.any(idx[1:] == idx[:-1]):
+        late = np.zeros(idx.size, dtype=bool)
+        late[1:] = behind
+        order = np.argsort(idx, kind="stable")
+        idx, late = idx[order], late[order]
+        rows = order if rows is None else rows[order]
+        uniq, first_pos = np.unique(idx, return_index=True)
+        fresh = np.zeros(late.size, dtype=bool)
+        fresh[first_pos] = True
+        reordered = int(np.count_nonzero(late & fresh))  # late, and not a repeat of a count seen earlier
+        duplicates = int(late.size - uniq.size)
+        source = first_pos if rows is None else rows[first_pos]  # table row of each known sample
+        del idx, late, fresh, first_pos
+    else:  # in order, no repeats (the common case): every frame a known sample, no sort
+        uniq, source, reordered, duplicates = idx, rows, 0, 0
+    del behind, rows
+    n_grid = int(uniq[-1] - uniq[0] + 1)
+    lost = int(n_grid - uniq.size)
+    filled = np.ones(n_grid, dtype=bool)
     filled[uniq - uniq[0]] = False
-    if lost:
-        values = np.vstack([np.interp(grid, uniq, v) for v in values]) if values.size else values
+    pos = {s: store.size + i * n_grid for i, s in enumerate(sigs)}
+    for start in range(0, n_grid, BUILD_BLOCK):
+        stop = min(start + BUILD_BLOCK, n_grid)
+        first, last = uniq[0] + start, uniq[0] + stop - 1
+        j0 = int(np.searchsorted(uniq, first, "right")) - 1  # the known samples around the block
+        j1 = int(np.searchsorted(uniq, last, "left")) + 1
+        src = np.arange(j0, j1) if source is None else source[j0:j1]
+        lo = int(src.min())
+        values = table.frames(lo, int(src.max()) + 1)[src - lo].T  # (signals, known samples)
+        if lost:
+            grid = np.arange(first, last + 1)
+            values = np.vstack([np.interp(grid, uniq[j0:j1], v) for v in values]) if values.size else values
+        for s in sigs:
+            store.write(pos[s] + start, values[sigs.index(s)])
     t0 = float(uniq[0] * dt)
-    chans = {
-        sig_roles[s]: Channel1D(sig_roles[s], raw.name, t0, dt, values[i], filled) for i, s in enumerate(sigs)
-    }
+    chans = {}
+    for s in sigs:
+        stored = Stored(store, pos[s], n_grid)
+        chans[sig_roles[s]] = Channel1D(sig_roles[s], raw.name, t0, dt, stored.view, filled, stored)
     report = MessageReport(
         raw.name,
         dt,
@@ -641,7 +856,7 @@ def _build(
         duplicates,
         corrupt,
         t0,
-        float((grid.size - 1) * dt),
+        float((n_grid - 1) * dt),
         timed_by,
         reordered,
     )

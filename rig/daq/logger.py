@@ -22,7 +22,7 @@ import can
 from rig.can import Codec, FrameStats
 from rig.core.protocol import State, label
 from rig.daq import format as fmt
-from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json
+from rig.daq.writer import SessionWriter, dbc_channels, raw_frame_json, values_json
 
 if TYPE_CHECKING:
     from rig.can.codec import Decoded
@@ -76,7 +76,7 @@ class SessionRecorder:
         raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id, fd=msg.is_fd)
         result = self.codec.decode(msg)
         self.stats.add(result)
-        values = json.dumps(result.values).encode() if result.valid else None
+        values = values_json(result.values) if result.valid else None
         self._writer.write(
             rx_time_ns,
             raw=raw,
