@@ -216,6 +216,7 @@ SESSION_KEYS = [
 ]  # fmt: skip
 FRF_KEYS = [
     "label", "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",
+    "lines_driven", "lines_trusted_driven", "coherent",
 ]  # fmt: skip
 FRF_ROW_KEYS = [
     "mode", "fn_theory_hz", "fn_undamped_hz", "zeta_theory", "method", "source", "match_band_hz",
@@ -234,7 +235,8 @@ def test_summary_json_has_the_documented_keys_and_no_nan(analysis) -> None:
     assert list(data) == SUMMARY_KEYS
     assert list(data["session"]) == SESSION_KEYS and data["session"]["path"] == s.session.path
     assert list(data["frf"]) == [
-        "nperseg", "n_averages", "df_hz", "overlap", "window", "band_hz", "coherence_min",
+        "nperseg", "n_averages", "df_hz", "overlap", "window", "band_hz", "coherence_min", "driven_band_hz",
+        "driven_band_source",
     ]  # fmt: skip
     assert data["frf"]["nperseg"] == 4096 and data["frf"]["band_hz"] == [0.5, 20.0]
     assert data["estimator"] == "h1" and data["reference_input"].startswith("wheelpan_")

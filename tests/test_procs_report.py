@@ -36,7 +36,8 @@ CONTROLLER = StreamResult(
 def _frf(peak: float, unit: str, f_hz: float, gap: float) -> FrfSummary:
     return FrfSummary(
         label=None, unit=unit, peak_f_hz=f_hz, peak_magnitude=peak, gap_db=gap, coherence_mean_in_band=0.99,
-        lines_trusted=400,
+        lines_trusted=400, lines_driven=390, lines_trusted_driven=390 if peak == peak else 0,
+        coherent=peak == peak,
     )  # fmt: skip
 
 
@@ -91,7 +92,7 @@ def test_session_report_lists_frf_peaks_and_marks_missing_values() -> None:
     heave = next(line for line in lines if line.startswith("heave"))
     assert heave.split() == ["heave", "2.03", "m/m", "3.93", "0.02"]
     roll = next(line for line in lines if line.startswith("roll"))
-    assert roll.split() == ["roll", "-", "rad/m", "-", "-"]
+    assert roll.split() == ["roll", "-", "rad/m", "-", "-", "no", "coherent", "content"]
     assert lines[-2] == f"report: {Path('out') / 'analysis' / 'report.md'}"
 
 
@@ -132,7 +133,8 @@ def test_session_summary_json_has_the_summary_file_keys_and_no_nan() -> None:
     assert data["logger"] == {"frames": 1000, "lost": 0, "corrupt": 0, "unknown": 0}
     assert data["analysis"]["frfs"]["roll"] == {
         "unit": "rad/m", "peak_f_hz": None, "peak_magnitude": None, "gap_db": None,
-        "coherence_mean_in_band": 0.99, "lines_trusted": 400,
+        "coherence_mean_in_band": 0.99, "lines_trusted": 400, "lines_driven": 390, "lines_trusted_driven": 0,
+        "coherent": False,
     }  # fmt: skip
     frf = data["analysis"]["frf"]
     assert "coherence_min" not in frf and frf["band_hz"] == [0.5, 20.0]

@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from rig.analysis import compare
+from rig.analysis.band import COHERENT_FRACTION, DrivenBand, driven_band, is_coherent
 from rig.analysis.frf import (
     CORNERS,
     INPUT_COHERENT_MIN,
@@ -55,7 +56,7 @@ from rig.analysis.results import (
     TheoryMode,
 )
 from rig.analysis.streams import Signal
-from rig.daq.format import ATTACH_CAR
+from rig.daq.format import ATTACH_CAR, ATTACH_PLAN
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
 from rig.model.frf import input_vectors
@@ -310,15 +311,19 @@ def _frf_summary(
     h_model: np.ndarray | None,
     coherence: np.ndarray,
     fo: FrfOptions,
+    driven: DrivenBand,
     *,
     label: str | None,
     unit: str,
 ) -> FrfSummary:
-    """Peak, gap to the model and coherence statistics of one shown FRF over the analysis band."""
+    """Peak (trusted lines of the driven band, none without coherent content: rig.analysis.band),
+    gap to the model and coherence statistics of one shown FRF over the analysis band."""
     band = (fo.f_min_hz, fo.f_max_hz)
     in_band = (f_hz >= band[0]) & (f_hz <= band[1])
     ok = in_band & (coherence >= fo.coherence_min) & np.isfinite(h)
-    pf, pm = _peak(f_hz, h, ok)
+    in_driven = in_band & driven.mask(f_hz)
+    coherent = is_coherent(coherence, in_driven, fo.coherence_min)
+    pf, pm = _peak(f_hz, h, ok & in_driven) if coherent else (float("nan"), float("nan"))
     gap = (
         compare.gap_db(f_hz, h, h_model, coherence, band_hz=band, coherence_min=fo.coherence_min)
         if h_model is not None
@@ -332,6 +337,9 @@ def _frf_summary(
         gap_db=gap,
         coherence_mean_in_band=float(np.mean(coherence[in_band])) if in_band.any() else float("nan"),
         lines_trusted=int(ok.sum()),
+        lines_driven=int(in_driven.sum()),
+        lines_trusted_driven=int((ok & in_driven).sum()),
+        coherent=coherent,
     )
 
 
@@ -590,6 +598,14 @@ def _mimo_views(
     return FrfViews(frfs, specs, shown, coh, model_shown, spec_weights, mimo_info, partials)
 
 
+def _reference_psd(ctx: AnalysisContext, frfs: FrfSet) -> np.ndarray:
+    """PSD of the reference input on the FRF lines: its own auto-spectrum when it is an FRF input,
+    else (multi-input estimate on equivalent inputs) the sum over the estimate's inputs."""
+    if ctx.reference in frfs.input_names:
+        return frfs.g_xx[frfs.input_names.index(ctx.reference)]
+    return np.sum(frfs.g_xx, axis=0)
+
+
 def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     """Peaks, gaps, modal fits, modal table and summary shared by the single- and multi-input paths."""
     frfs, specs, shown, coh = views.frfs, views.specs, views.shown, views.coherence
@@ -597,15 +613,29 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     f_hz = frfs.f_hz
     band = ctx.band_hz
     notes = ctx.notes
+    driven = driven_band(
+        f_hz,
+        _reference_psd(ctx, frfs),
+        band,
+        plan_yaml=ctx.session.attachments.get(ATTACH_PLAN),
+        reference=ctx.reference,
+        displacement=ctx.quantity == "displacement",
+    )
     frf_summary = {
         s.name: _frf_summary(
-            f_hz, shown[s.name], views.model.get(s.name), coh[s.name], fo, label=s.label, unit=s.unit
+            f_hz, shown[s.name], views.model.get(s.name), coh[s.name], fo, driven, label=s.label, unit=s.unit
         )
         for s in specs
     }
+    incoherent = [n for n, v in frf_summary.items() if not v.coherent]
+    if incoherent:
+        notes.append(
+            f"no coherent content (coherence >= {fo.coherence_min} on fewer than "
+            f"{COHERENT_FRACTION:.0%} of the driven band's lines), no peak reported: {', '.join(incoherent)}"
+        )
     partial_summary = {
         name: {
-            r: _frf_summary(f_hz, h, hm, c, fo, label=None, unit=unit)
+            r: _frf_summary(f_hz, h, hm, c, fo, driven, label=None, unit=unit)
             for r, (unit, h, hm, c) in per_input.items()
         }
         for name, per_input in (views.partials or {}).items()
@@ -677,6 +707,8 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
             window=fo.window,
             band_hz=band,
             coherence_min=fo.coherence_min,
+            driven_band_hz=(driven.lo_hz, driven.hi_hz),
+            driven_band_source=driven.source,
         ),
         estimator="mimo_h1" if mimo is not None else "h1",
         frfs=frf_summary,

@@ -20,7 +20,7 @@ from rig.analysis.export import ExportFrf, write_csv, write_uff58
 from rig.analysis.modal_id import to_form
 from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
 from rig.analysis.reader import read_session
-from rig.analysis.results import AnalysisSummary, OutputFiles
+from rig.analysis.results import AnalysisSummary, FrfSummary, OutputFiles
 from rig.core.results import dumps
 
 GROUPS = {
@@ -130,6 +130,13 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
 
 
+def _peak_cells(v: FrfSummary) -> str:
+    """The peak f and peak cells of an FRF table row: "no coherent content" when it has none."""
+    if not v.coherent:
+        return "no coherent content | -"
+    return f"{_fmt(v.peak_f_hz, 2)} | {_fmt(v.peak_magnitude, 4)}"
+
+
 def markdown(a: Analysis, images: list[str]) -> str:
     """The Markdown report: read summary, FRF table (peaks, gaps), modal table, plots."""
     s = a.summary
@@ -149,6 +156,15 @@ def markdown(a: Analysis, images: list[str]) -> str:
         *(f"- damaged (left out): {d}" for d in ses.damage),
         f"- FRF: {estimator}, Hann, nperseg {s.frf.nperseg}, overlap {s.frf.overlap}, "
         f"{s.frf.n_averages} averages, df {s.frf.df_hz:.4f} Hz, band {list(s.frf.band_hz)} Hz",
+        *(
+            [
+                f"- driven band {_fmt(list(s.frf.driven_band_hz), 2)} Hz "
+                f"(from the {s.frf.driven_band_source}): peaks only there, "
+                f"on lines with coherence >= {s.frf.coherence_min}"
+            ]
+            if s.frf.driven_band_hz
+            else []
+        ),
         *(f"- note: {n}" for n in s.notes),
         "",
         "## FRFs",
@@ -159,10 +175,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
     n_avg = s.frf.n_averages
     for name, v in s.frfs.items():
         coh = f"n/a ({n_avg} avg)" if n_avg < 2 else _fmt(v.coherence_mean_in_band, 3)
-        lines.append(
-            f"| {name} | {v.unit} | {_fmt(v.peak_f_hz, 2)} | {_fmt(v.peak_magnitude, 4)} | "
-            f"{_fmt(v.gap_db, 2)} | {coh} |"
-        )
+        lines.append(f"| {name} | {v.unit} | {_peak_cells(v)} | {_fmt(v.gap_db, 2)} | {coh} |")
     if s.mimo is not None:
         lines += [
             "",
@@ -174,8 +187,8 @@ def markdown(a: Analysis, images: list[str]) -> str:
         for name, per_input in s.mimo.partial_frfs.items():
             for role, v in per_input.items():
                 lines.append(
-                    f"| {name} | {role} | {v.unit} | {_fmt(v.peak_f_hz, 2)} | "
-                    f"{_fmt(v.peak_magnitude, 4)} | {_fmt(v.gap_db, 2)} | {v.lines_trusted} |"
+                    f"| {name} | {role} | {v.unit} | {_peak_cells(v)} | {_fmt(v.gap_db, 2)} "
+                    f"| {v.lines_trusted} |"
                 )
     lines += [
         "",

@@ -73,11 +73,12 @@ class ReadSummary(JsonFields):
 class FrfSettings(JsonFields):
     """How the FRFs were estimated: Welch block length ``nperseg`` (samples), ``n_averages`` blocks,
     line spacing ``df_hz``, block ``overlap`` fraction, ``window`` name, analysis ``band_hz`` and the
-    ``coherence_min`` a line needs to be trusted. An output-only analysis has no FRF: ``nperseg`` and
-    ``n_averages`` 0, ``df_hz`` NaN, ``overlap`` and ``window`` None, and no ``coherence_min`` (None,
-    left out of the JSON)."""
+    ``coherence_min`` a line needs to be trusted, the ``driven_band_hz`` the input drove and its
+    ``driven_band_source`` (``plan``, ``input_psd`` or ``analysis_band``: rig.analysis.band). An
+    output-only analysis has no FRF: ``nperseg`` and ``n_averages`` 0, ``df_hz`` NaN, ``overlap`` and
+    ``window`` None, and no ``coherence_min`` or driven band (None, left out of the JSON)."""
 
-    OPTIONAL = ("coherence_min",)
+    OPTIONAL = ("coherence_min", "driven_band_hz", "driven_band_source")
 
     nperseg: int
     n_averages: int
@@ -86,15 +87,19 @@ class FrfSettings(JsonFields):
     window: str | None
     band_hz: tuple[float, float]
     coherence_min: float | None = None
+    driven_band_hz: tuple[float, float] | None = None
+    driven_band_source: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
 class FrfSummary(JsonFields):
-    """One shown FRF over the analysis band: the largest interior peak ``peak_f_hz`` (Hz) and
-    ``peak_magnitude`` (in ``unit``), the gap to the nominal model ``gap_db`` (rig.analysis.compare,
-    NaN without a model), the mean coherence in band and the number of trusted lines (in band,
-    coherence >= ``coherence_min``, finite). ``label`` is None for a partial FRF of a multi-input
-    estimate (its JSON then has no ``label``)."""
+    """One shown FRF: the largest interior peak ``peak_f_hz`` (Hz) and ``peak_magnitude`` (in ``unit``)
+    on the trusted lines of the driven band (FrfSettings.driven_band_hz), NaN when it has none or when
+    the FRF is not ``coherent`` (fewer than rig.analysis.band.COHERENT_FRACTION of its
+    ``lines_driven`` trusted: ``lines_trusted_driven``); the gap to the nominal model ``gap_db``
+    (rig.analysis.compare, NaN without a model), the mean coherence in the analysis band and the number
+    of trusted lines there (coherence >= ``coherence_min``, finite). ``label`` is None for a partial FRF
+    of a multi-input estimate (its JSON then has no ``label``)."""
 
     OPTIONAL = ("label",)
 
@@ -105,6 +110,9 @@ class FrfSummary(JsonFields):
     gap_db: float
     coherence_mean_in_band: float
     lines_trusted: int
+    lines_driven: int
+    lines_trusted_driven: int
+    coherent: bool
 
 
 @dataclass(frozen=True, kw_only=True)

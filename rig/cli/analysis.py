@@ -104,10 +104,12 @@ def cmd_process(args: argparse.Namespace) -> int:
     exported = ", frf.csv, frf.uff" if opts.exports else " (no FRFs: output-only)"
     print(f"wrote {args.outdir}/report.md, summary.json, {n_plots} plots{exported}")
     for name, v in summary.frfs.items():
-        print(
-            f"  {name:16s} peak {v.peak_f_hz:6.2f} Hz  |H| {v.peak_magnitude:.4g} {v.unit:12s} "
-            f"gap {v.gap_db:5.2f} dB"
+        peak = (
+            f"peak {v.peak_f_hz:6.2f} Hz  |H| {v.peak_magnitude:.4g} {v.unit:12s}"
+            if v.coherent
+            else f"no coherent content in the driven band ({v.unit})"
         )
+        print(f"  {name:16s} {peak} gap {v.gap_db:5.2f} dB")
     return 0
 
 

@@ -363,6 +363,7 @@ def session_report(summary: SessionSummary, outdir: Path) -> str:
                 lines.append(
                     f"{name:<16}{_fmt(frf.peak_magnitude, 10, '.3g')}  {frf.unit:<12}"
                     f"{_fmt(frf.peak_f_hz, 7, '.2f')}{_fmt(frf.gap_db, 8, '.2f')}"
+                    + ("" if frf.coherent else "  no coherent content")
                 )
     if isinstance(summary.analysis, Failure):
         lines.append(f"analysis failed: {summary.analysis.error}")
