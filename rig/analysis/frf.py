@@ -39,6 +39,8 @@ from rig.core.corners import CORNERS
 from rig.errors import ConfigError
 
 KIND_ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
+COHERENCE_MIN = 0.8
+"""Coherence a line needs to be trusted (peaks, modal fits, gap metric; grey below it in the plots)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,7 +63,7 @@ class FrfOptions:
     detrend: str = "constant"
     f_min_hz: float = 0.5
     f_max_hz: float = 20.0
-    coherence_min: float = 0.8
+    coherence_min: float = COHERENCE_MIN
     differentiate_input: int = 2
 
     def __post_init__(self) -> None:

@@ -22,6 +22,7 @@ import yaml
 from rig.analysis import compare
 from rig.analysis.band import COHERENT_FRACTION, DrivenBand, driven_band, is_coherent
 from rig.analysis.frf import (
+    COHERENCE_MIN,
     CORNERS,
     INPUT_COHERENT_MIN,
     BodyGeometry,
@@ -735,6 +736,41 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     )
 
 
+def relative_motion_fit(spec: FrfSpec, quantity: str) -> bool:
+    """True when :func:`modal_form` fits ``spec`` as relative motion per input acceleration: a heave or
+    corner transmissibility (shown m/m) under wheelpan displacement."""
+    corner = spec.name.rsplit("_", 1)[-1]
+    return (
+        quantity == "displacement"
+        and spec.shown_output_order == 0
+        and spec.shown_input_order == 0
+        and (
+            spec.name == "heave"
+            or (spec.name.startswith(("sprung_", "unsprung_")) and corner in compare.CORNER_INPUTS)
+        )
+    )
+
+
+def _per_second(unit: str, k: int) -> str:
+    """``unit`` differentiated ``k`` times (integrated for k < 0) in time."""
+    if k == 0:
+        return unit
+    return f"({unit}/s{'' if k == 1 else f'^{k}'})" if k > 0 else f"({unit} s{'' if k == -1 else f'^{-k}'})"
+
+
+def modal_form_unit(spec: FrfSpec, quantity: str, damping_form: str) -> str:
+    """Unit of the FRF a mode of ``spec`` is fitted from (:func:`modal_form`), in mobility (``viscous``)
+    or receptance form (rig.analysis.modal_id.to_form), e.g. ``(m/s)/(m/s^2)`` for a heave
+    transmissibility fitted as relative motion per input acceleration."""
+    out, _, inp = spec.unit.partition("/")
+    if relative_motion_fit(spec, quantity):
+        out_order, in_order, inp = 0, 0, _per_second(inp, 2)
+    else:
+        out_order, in_order = spec.shown_output_order, spec.shown_input_order
+    target = 1 if damping_form == "viscous" else 0
+    return f"{_per_second(out, target - (out_order - in_order))}/{inp}"
+
+
 def modal_form(
     spec: FrfSpec, h: np.ndarray, f_hz: np.ndarray, weights: dict[str, np.ndarray], quantity: str
 ) -> tuple[np.ndarray, int, int]:
@@ -748,15 +784,12 @@ def modal_form(
     reference (1 for a heave test; the mean of the four for heave). Other FRFs (pitch and roll per
     input, force inputs) are fitted as shown.
     """
-    corner = spec.name.rsplit("_", 1)[-1]
-    if quantity != "displacement" or spec.shown_output_order != 0 or spec.shown_input_order != 0:
+    if not relative_motion_fit(spec, quantity):
         return h, spec.shown_output_order, spec.shown_input_order
     if spec.name == "heave":
         base = np.mean([weights.get(k, 0.0) for k in compare.CORNER_INPUTS.values()], axis=0)
-    elif spec.name.startswith(("sprung_", "unsprung_")) and corner in compare.CORNER_INPUTS:
-        base = weights.get(compare.CORNER_INPUTS[corner], 0.0)
     else:
-        return h, spec.shown_output_order, spec.shown_input_order
+        base = weights.get(compare.CORNER_INPUTS[spec.name.rsplit("_", 1)[-1]], 0.0)
     jw = 2j * np.pi * np.asarray(f_hz, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(jw == 0, np.nan, (h - base) / np.where(jw == 0, 1.0, jw) ** 2)
@@ -774,7 +807,7 @@ def fit_reliability(
     n_averages: int | None = None,
     f_hz: np.ndarray | None = None,
     coherence: np.ndarray | None = None,
-    coherence_min: float = 0.8,
+    coherence_min: float = COHERENCE_MIN,
     min_arc_points: int = MIN_ARC_POINTS,
     min_averages: int = MIN_AVERAGES,
     max_residual_rel: float = MAX_RESIDUAL_REL,
@@ -811,7 +844,7 @@ def modal_table(
     n_averages: int | None = None,
     f_hz: np.ndarray | None = None,
     coherence: dict[str, np.ndarray] | None = None,
-    coherence_min: float = 0.8,
+    coherence_min: float = COHERENCE_MIN,
     band_hz: tuple[float, float] | None = None,
 ) -> list[ModalRow]:
     """Seed 000's table (rig.analysis.results.ModalRow): mode, theoretical fn, measured fn, damping ratio.

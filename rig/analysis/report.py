@@ -1,8 +1,10 @@
 """Outputs of ``rig process``: PNG plots, a Markdown report, ``summary.json``, FRF CSV and UFF58.
 
-Plots (matplotlib, Agg backend, no global state changed): per FRF group magnitude / phase /
-coherence with the nominal model's overlay; Nyquist plots of the modal FRFs (mobility or
-receptance form, as fitted) with the fitted circles and their natural frequencies.
+Plots (matplotlib, Agg backend, no global state changed): per FRF group magnitude / unwrapped phase /
+coherence over the analysis band with the nominal model's overlay, lines below the coherence threshold
+grey and the band the input did not drive shaded (rig.analysis.band); Nyquist plots of the modal FRFs
+(mobility or receptance form, as fitted, axes in its unit) with the fitted circles and their natural
+frequencies.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rig.analysis.export import ExportFrf, write_csv, write_uff58
+from rig.analysis.frf import COHERENCE_MIN
 from rig.analysis.modal_id import to_form
-from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session
+from rig.analysis.pipeline import MIN_AVERAGES, Analysis, ProcessOptions, analyse_session, modal_form_unit
 from rig.analysis.reader import read_session
 from rig.analysis.results import AnalysisSummary, FrfSummary, OutputFiles
 from rig.core.results import dumps
@@ -44,37 +47,89 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> Path | None:
-    """Magnitude, phase and coherence of the group's FRFs, with the model overlay (dashed)."""
-    trusted = {n for n, v in a.summary.frfs.items() if v.lines_trusted}
-    present = [s for s in a.specs if s.name in names and s.name in trusted]
+UNTRUSTED_GREY = "0.6"
+"""Colour of the lines below the coherence threshold in the FRF plots."""
+
+
+def unwrapped_phase_deg(h: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """Phase of ``h`` (deg), unwrapped over the ``trusted`` lines (np.unwrap along them); every other
+    line on the branch (+-360 k) nearest the trusted phase interpolated there. Wrapped when no line is
+    trusted."""
+    wrapped = np.angle(h)
+    idx = np.flatnonzero(trusted & np.isfinite(wrapped))
+    if idx.size == 0:
+        return np.degrees(wrapped)
+    ref = np.interp(np.arange(h.size), idx, np.unwrap(wrapped[idx]))
+    return np.degrees(wrapped + 2 * np.pi * np.round((ref - wrapped) / (2 * np.pi)))
+
+
+def _split(y: np.ndarray, trusted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``y`` on the trusted lines and on the others, NaN elsewhere (two lines, gaps where the other is)."""
+    return np.where(trusted, y, np.nan), np.where(trusted, np.nan, y)
+
+
+def _shade_undriven(axes: list[Any], band: tuple[float, float], driven: tuple[float, float] | None) -> None:
+    """Grey spans over the parts of the analysis band the input did not drive."""
+    if driven is None:
+        return
+    for ax in axes:
+        for lo, hi in ((band[0], driven[0]), (driven[1], band[1])):
+            if hi > lo:
+                ax.axvspan(lo, hi, color="0.92", zorder=0, gid="undriven")
+
+
+def group_figure(a: Analysis, group: str, names: tuple[str, ...]) -> Figure | None:
+    """Magnitude, phase (unwrapped over the trusted lines) and coherence of the group's FRFs over the
+    analysis band, with the model overlay (dashed); lines below the coherence threshold drawn grey
+    (gid ``<name>:untrusted``), the band the input did not drive shaded (rig.analysis.band); None when
+    no FRF of the group has a trusted line."""
+    trusted_frfs = {n for n, v in a.summary.frfs.items() if v.lines_trusted}
+    present = [s for s in a.specs if s.name in names and s.name in trusted_frfs]
     if not present:
         return None
     f = a.frfs.f_hz
-    lo, hi = a.summary.frf.band_hz
+    settings = a.summary.frf
+    lo, hi = settings.band_hz
+    c_min = settings.coherence_min if settings.coherence_min is not None else COHERENCE_MIN
     band = (f >= lo) & (f <= hi)
+    fb = f[band]
     fig = Figure(figsize=(9, 8))
     fig.subplots_adjust(**GROUP_MARGINS)
     ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
     for i, s in enumerate(present):
         color = f"C{i}"
-        h = a.shown[s.name]
-        ax_m.semilogy(f[band], np.abs(h[band]), color=color, label=f"{s.name} [{s.unit}]")
-        ax_p.plot(f[band], np.degrees(np.angle(h[band])), color=color)
-        ax_c.plot(f[band], a.coherence[s.name][band], color=color)
+        h = a.shown[s.name][band]
+        coh = a.coherence[s.name][band]
+        trusted = coh >= c_min
+        phase = unwrapped_phase_deg(h, trusted)
+        for ax, y in ((ax_m, np.abs(h)), (ax_p, phase)):
+            good, bad = _split(y, trusted)
+            ax.plot(fb, good, color=color, label=f"{s.name} [{s.unit}]" if ax is ax_m else None, gid=s.name)
+            ax.plot(fb, bad, color=UNTRUSTED_GREY, lw=0.8, gid=f"{s.name}:untrusted")
+        ax_c.plot(fb, coh, color=color)
         if s.name in a.model_shown:
-            hm = a.model_shown[s.name]
-            ax_m.semilogy(f[band], np.abs(hm[band]), color=color, ls="--", lw=1)
-            ax_p.plot(f[band], np.degrees(np.angle(hm[band])), color=color, ls="--", lw=1)
+            hm = a.model_shown[s.name][band]
+            pm = np.degrees(np.unwrap(np.angle(hm)))
+            first = np.flatnonzero(trusted & np.isfinite(phase))
+            if first.size:
+                pm += 360.0 * np.round((phase[first[0]] - pm[first[0]]) / 360.0)
+            ax_m.plot(fb, np.abs(hm), color=color, ls="--", lw=1)
+            ax_p.plot(fb, pm, color=color, ls="--", lw=1)
+    ax_m.set_yscale("log")
+    ax_c.axhline(c_min, color="k", ls=":", lw=0.8)
+    _shade_undriven([ax_m, ax_p, ax_c], (lo, hi), settings.driven_band_hz)
     ax_m.set_ylabel("|H|")
-    ax_m.legend(fontsize=8, title="solid: H1 measured, dashed: nominal model", title_fontsize=8)
+    ax_m.legend(
+        fontsize=8,
+        title=f"solid: H1 measured (grey: coherence < {c_min:g}), dashed: nominal model; shaded: not driven",
+        title_fontsize=8,
+    )
     ax_m.set_title(
         f"{group}: multi-input H1 (body: equivalent inputs, corners: own wheelpan)"
         if a.summary.estimator == "mimo_h1"
         else f"{group}: FRF vs {a.summary.reference_input}"
     )
-    ax_p.set_ylabel("phase (deg)")
-    ax_p.set_ylim(-190, 190)
+    ax_p.set_ylabel("phase (deg, unwrapped)")
     ax_c.set_ylabel("coherence")
     ax_c.set_ylim(0, 1.05)
     if a.frfs.n_averages < MIN_AVERAGES:
@@ -82,12 +137,19 @@ def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> P
     ax_c.set_xlabel("frequency (Hz)")
     for ax in (ax_m, ax_p, ax_c):
         ax.grid(True, which="both", alpha=0.3)
-    return _save(fig, path)
+    return fig
 
 
-def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path | None:
+def plot_group(a: Analysis, group: str, names: tuple[str, ...], path: Path) -> Path | None:
+    """:func:`group_figure` written to ``path`` (None when there is nothing to plot)."""
+    fig = group_figure(a, group, names)
+    return _save(fig, path) if fig is not None else None
+
+
+def nyquist_figure(a: Analysis, name: str, damping_form: str) -> Figure | None:
     """Nyquist plot of one modal FRF as fitted (pipeline.modal_form, then mobility or receptance),
-    with each fitted circle and its resonance point."""
+    trusted lines of the analysis band only, with each fitted circle and its resonance point; axes
+    Re/Im in the fitted FRF's unit (pipeline.modal_form_unit). None when ``name`` is not shown."""
     spec = next((s for s in a.specs if s.name == name), None)
     if spec is None:
         return None
@@ -96,6 +158,7 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
     band = (f >= lo) & (f <= hi) & (a.coherence[name] >= a.summary.frf.coherence_min)
     h_fit, out_order, in_order = a.fit_frfs[name]
     hf = to_form(h_fit, f, output_order=out_order, input_order=in_order, damping_form=damping_form)
+    unit = modal_form_unit(spec, a.summary.input_quantity, damping_form)
     fig = Figure(figsize=(6, 6))
     fig.subplots_adjust(**NYQUIST_MARGINS)
     ax = fig.subplots()
@@ -111,15 +174,21 @@ def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path 
         res = c.center + 0.5 * c.diameter
         ax.plot([res.real], [res.imag], "o", color=f"C{i + 1}")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("Re")
-    ax.set_ylabel("Im")
+    ax.set_xlabel(f"Re H ({unit})")
+    ax.set_ylabel(f"Im H ({unit})")
     title = f"{name} ({'mobility' if damping_form == 'viscous' else 'receptance'} form), circle fit"
     if a.frfs.n_averages < MIN_AVERAGES:
         title += f"\n{a.frfs.n_averages} average(s): fits unreliable"
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    return _save(fig, path)
+    return fig
+
+
+def plot_nyquist(a: Analysis, name: str, path: Path, damping_form: str) -> Path | None:
+    """:func:`nyquist_figure` written to ``path`` (None when ``name`` is not shown)."""
+    fig = nyquist_figure(a, name, damping_form)
+    return _save(fig, path) if fig is not None else None
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
@@ -158,7 +227,7 @@ def markdown(a: Analysis, images: list[str]) -> str:
         f"{s.frf.n_averages} averages, df {s.frf.df_hz:.4f} Hz, band {list(s.frf.band_hz)} Hz",
         *(
             [
-                f"- driven band {_fmt(list(s.frf.driven_band_hz), 2)} Hz "
+                f"- driven band {s.frf.driven_band_hz[0]:.2f}-{s.frf.driven_band_hz[1]:.2f} Hz "
                 f"(from the {s.frf.driven_band_source}): peaks only there, "
                 f"on lines with coherence >= {s.frf.coherence_min}"
             ]
