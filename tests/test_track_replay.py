@@ -16,9 +16,9 @@ from rig.core.corners import CORNERS
 from rig.core.rigspec import AeroSpec, RigSpec
 from rig.model import load_car
 from rig.session import SessionOptions, run_session
-from rig.track.drive import check_drive_plan, read_drive_csv, write_drive_files
+from rig.track.drive import check_drive_plan, drive_signals, read_drive_csv, write_drive_files
 from rig.track.manoeuvre import manoeuvre_from_mapping, run_manoeuvre
-from rig.track.vehicle import load_vehicle
+from rig.track.vehicle import TrackResult, load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 FSAE = ROOT / "configs" / "cars" / "fsae.yaml"
@@ -120,3 +120,31 @@ def test_shipped_track_replay_plan_is_valid():
     doc = yaml.safe_load(plan_path.read_text())
     assert doc["aero"][0]["type"] == "aero_replay"
     assert plan.duration_s > 5.0
+
+
+def _tone(y: np.ndarray, t: np.ndarray, f_hz: float) -> float:
+    """Amplitude of the ``f_hz`` component of ``y`` by least squares on sin and cos."""
+    basis = np.stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t)], axis=1)
+    coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
+    return float(np.hypot(*coef))
+
+
+def test_drive_resampled_from_1_khz_to_200_hz_does_not_alias() -> None:
+    """A 150 Hz tone in the 1 kHz run folds to 50 Hz when the 200 Hz drive picks samples; through the
+    anti-aliasing filter it is gone (< 1 % of its amplitude), and a 5 Hz tone passes within 1 %."""
+    t = np.arange(10_001) * 1e-3
+    road = 0.01 * np.sin(2 * np.pi * 5.0 * t) + 0.004 * np.sin(2 * np.pi * 150.0 * t)
+    result = TrackResult(
+        t_s=t,
+        channels={"zr_m": np.tile(road, (4, 1)), "actuator_force_n": np.tile(100.0 * road, (3, 1))},
+        actuator_names=("front", "rear_left", "rear_right"),
+        static_loads_n={},
+        mass_kg=300.0,
+        dt_s=1e-3,
+    )
+    t_d, zr, forces = drive_signals(result, rate_hz=200.0, pad_in_s=0.0, pad_out_s=0.0)
+    assert t_d.size == 2001 and np.allclose(np.diff(t_d), 5e-3)
+    inner = slice(200, -200)  # away from the filter's end padding
+    for y, scale in ((zr[0], 1.0), (forces[2], 100.0)):
+        assert _tone(y[inner], t_d[inner], 50.0) < 0.01 * 0.004 * scale
+        assert _tone(y[inner], t_d[inner], 5.0) == pytest.approx(0.01 * scale, rel=0.01)

@@ -32,7 +32,6 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,6 +41,7 @@ import yaml
 from tqdm import tqdm
 
 from rig.core.protocol import ROLES
+from rig.core.resample import POLYPHASE_WINDOW, polyphase
 from rig.core.results import jsonable
 from rig.daq import format as fmt
 from rig.daq.writer import DecodedChannel, SessionWriter, nominal_car_yaml, raw_frame_json, session_metadata
@@ -235,17 +235,14 @@ def to_uniform(
             j0 = int(np.round(t[0] / own_dt))
             own_t = (j0 + np.arange(int(np.round(t[-1] / own_dt)) - j0 + 1)) * own_dt
             own_v = np.interp(own_t, t, v)
-            from scipy import signal  # imported here: scipy.signal takes about a second to import
-
-            ratio = Fraction(rate / own_rate).limit_denominator(1000)
-            dec = signal.resample_poly(own_v, ratio.numerator, ratio.denominator, padtype="line")
+            dec, up, down = polyphase(own_v, own_rate, rate)
             dec_t = own_t[0] + np.arange(dec.size) / rate
             values[role] = np.interp(grid_t, dec_t, dec)
             info.update(
                 method="polyphase",
-                up=ratio.numerator,
-                down=ratio.denominator,
-                window="kaiser(5.0)",
+                up=up,
+                down=down,
+                window=POLYPHASE_WINDOW,
                 filled=max(0, int(own_t.size - t.size)),
             )
         methods[role] = info

@@ -8,9 +8,10 @@ downforce and inertial loads):
 - ``drive_aero.csv``: ``t_s,<actuator names>`` (N, downforce positive), read by the ``aero_replay`` signal.
 - ``track_replay.yaml``: a ready plan for ``rig controller`` / ``rig session`` referencing both files.
 
-Both files are resampled to ``rate_hz`` and padded: the manoeuvre's first sample is held for ``pad_in_s``
-and its last for ``pad_out_s``, and the plan's cosine ramps have exactly those lengths, so the ramps fade
-the held values in and out and the manoeuvre itself is replayed unfaded from ``t = pad_in_s``.
+Both files are resampled to ``rate_hz`` (through an anti-aliasing filter: :func:`drive_signals`) and
+padded: the manoeuvre's first sample is held for ``pad_in_s`` and its last for ``pad_out_s``, and the
+plan's cosine ramps have exactly those lengths, so the ramps fade the held values in and out and the
+manoeuvre itself is replayed unfaded from ``t = pad_in_s``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import yaml
 
 from rig.controller.plans import check_limits, geometry_from_car, load_plan, peaks
 from rig.core.corners import CORNERS
+from rig.core.resample import polyphase
 from rig.core.results import dumps, jsonable
 from rig.core.rigspec import RigSpec
 from rig.errors import ConfigError, PlanError
@@ -70,7 +72,11 @@ class LimitCheck:
 def drive_signals(
     result: TrackResult, *, rate_hz: float, pad_in_s: float, pad_out_s: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(t (n,), wheelpan (4, n), forces (3, n))`` on the drive grid, padded by holds (module docstring)."""
+    """``(t (n,), wheelpan (4, n), forces (3, n))`` on the drive grid, padded by holds (module docstring).
+
+    A run faster than ``rate_hz`` (the 1 kHz simulation for a 200 Hz drive) passes the anti-aliasing
+    polyphase filter of rig.core.resample first: content above the drive's Nyquist frequency is removed,
+    not folded into the drive band (150 Hz would replay as 50 Hz); a slower one is interpolated linearly."""
     t_src = result.t_s
     n_core = int(np.floor((t_src[-1] - t_src[0]) * rate_hz + 1e-9)) + 1
     t_core = t_src[0] + np.arange(n_core) / rate_hz
@@ -79,7 +85,11 @@ def drive_signals(
     t = np.arange(idx.size) / rate_hz
 
     def resample(x: np.ndarray) -> np.ndarray:
-        return np.stack([np.interp(t_core, t_src, row) for row in x])[:, idx]
+        t_from, rows = t_src, x
+        if 1.0 / result.dt_s > rate_hz * (1 + 1e-9):
+            rows, _, _ = polyphase(x, 1.0 / result.dt_s, rate_hz)
+            t_from = t_src[0] + np.arange(rows.shape[-1]) / rate_hz
+        return np.stack([np.interp(t_core, t_from, row) for row in rows])[:, idx]
 
     return t, resample(result["zr_m"]), resample(result["actuator_force_n"])
 
