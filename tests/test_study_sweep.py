@@ -152,3 +152,22 @@ def test_sweep_frfs_equal_the_direct_solve_of_each_built_setup(car, varies, meth
         ref = frf(build_model(apply(car, paths, values[s])), f, inputs=["heave", "FL"], outputs=outs)
         scale = np.abs(ref).max(axis=-1, keepdims=True)
         assert np.max(np.abs(h[s] - ref) / scale) < 1e-9
+
+
+def test_contour_plots_carry_units_on_axes_colour_bar_and_legend(car):
+    from rig.study.report import contour_figure, overlay_figure
+
+    params = [parse_vary(car, "front_damping=4000:12000:3"), parse_vary(car, "rear_motion_ratio=0.8:1.2:3")]
+    res = run_sweep(car, params, SweepOptions(metrics=("peak_heave", "peak_pitch"), n_freq=50))
+    fig = contour_figure(res, "peak_pitch", "imperial")
+    ax, bar = fig.axes
+    # seed 002 layout: the second parameter on x, the first on y
+    assert ax.get_xlabel() == "rear_motion_ratio (1)" and ax.get_ylabel() == "front_damping (lb/in/s)"
+    assert bar.get_ylabel() == "peak_pitch (rad/m)"
+    overlay = overlay_figure(res, "si").axes[0]
+    assert overlay.get_ylabel() == "front_damping (N s/m)"
+    labels = [t.get_text() for t in overlay.get_legend().get_texts()]
+    assert labels[:2] == [
+        "peak_heave (m/m; arrow: steepest improvement)",
+        "peak_pitch (rad/m; arrow: steepest improvement)",
+    ]

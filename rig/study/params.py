@@ -57,6 +57,7 @@ _UNITS = (
     ("_m_per_s", "m/s", "in/s", IN_M),
     ("_m", "m", "in", IN_M),
     ("_n", "N", "lbf", LBF_N),
+    ("_ratio", "1", "1", 1.0),
 )
 IMPERIAL = {suffix: (imp, factor) for suffix, _, imp, factor in _UNITS}
 UNIT_SYSTEMS = ("si", "imperial")

@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.interpolate
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from rig.core.results import JsonFields, dumps
 from rig.study.metrics import SHORT, metric_unit
@@ -364,40 +366,18 @@ def plot_all(
 ) -> list[str]:
     """The contour plots and (two or more metrics) pareto.png of the ``front`` (:func:`pareto_front`,
     computed when None); returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     files = []
     if _slice2d(result, result.metric_names[0], (0, 1)) is not None:
         for m in result.metric_names:
-            fig, ax = plt.subplots(figsize=(6.5, 5.2))
-            _contour(ax, result, m, units, filled=True)
-            fig.tight_layout()
             name = f"contour_{m}.png"
-            fig.savefig(outdir / name, dpi=110)
-            plt.close(fig)
+            _save(contour_figure(result, m, units), outdir / name)
             files.append(name)
         if len(result.metric_names) > 1:
-            fig, ax = plt.subplots(figsize=(6.5, 5.2))
-            from matplotlib.lines import Line2D
-
-            handles = []
-            for i, (m, colour) in enumerate(
-                zip(result.metric_names[:2], ("tab:blue", "tab:red"), strict=False)
-            ):
-                _contour(ax, result, m, units, filled=False, colour=colour, mark=i == 0)
-                handles.append(Line2D([], [], color=colour, label=f"{m} (arrow: steepest improvement)"))
-            handles.append(Line2D([], [], color="k", marker="*", ls="", ms=12, label="current setup"))
-            ax.legend(handles=handles, loc="upper right", fontsize=8)
-            ax.set_title(f"{' and '.join(result.metric_names[:2])} ({result.options.input.label})")
-            fig.tight_layout()
-            fig.savefig(outdir / "contour_overlay.png", dpi=110)
-            plt.close(fig)
+            _save(overlay_figure(result, units), outdir / "contour_overlay.png")
             files.append("contour_overlay.png")
     if len(result.metric_names) > 1:
-        fig, ax = plt.subplots(figsize=(6.5, 5.2))
+        fig = Figure(figsize=(6.5, 5.2))
+        ax = fig.subplots()
         m0, m1 = result.metrics[:, 0], result.metrics[:, 1]
         if front is None:
             front = pareto_mask(result.metrics)
@@ -413,11 +393,41 @@ def plot_all(
         )
         ax.grid(True, alpha=0.3)
         ax.legend()
-        fig.tight_layout()
-        fig.savefig(outdir / "pareto.png", dpi=110)
-        plt.close(fig)
+        _save(fig, outdir / "pareto.png")
         files.append("pareto.png")
     return files
+
+
+def _save(fig: Figure, path: Path) -> None:
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def contour_figure(result: SweepResult, metric: str, units: str) -> Figure:
+    """Filled contours of ``metric`` over the first two parameters, its unit on the colour bar and the
+    parameters' on the axes (seed 002 Fig 5 layout: :func:`_contour`)."""
+    fig = Figure(figsize=(6.5, 5.2))
+    _contour(fig.subplots(), result, metric, units, filled=True)
+    return fig
+
+
+def overlay_figure(result: SweepResult, units: str) -> Figure:
+    """Contour lines of the first two metrics over the first two parameters, each metric's unit in the
+    legend (seed 002 Fig 8)."""
+    from matplotlib.lines import Line2D
+
+    fig = Figure(figsize=(6.5, 5.2))
+    ax = fig.subplots()
+    handles = []
+    for i, (m, colour) in enumerate(zip(result.metric_names[:2], ("tab:blue", "tab:red"), strict=False)):
+        _contour(ax, result, m, units, filled=False, colour=colour, mark=i == 0)
+        unit = metric_unit(m, result.options.input)
+        handles.append(Line2D([], [], color=colour, label=f"{m} ({unit}; arrow: steepest improvement)"))
+    handles.append(Line2D([], [], color="k", marker="*", ls="", ms=12, label="current setup"))
+    ax.legend(handles=handles, loc="upper right", fontsize=8)
+    ax.set_title(f"{' and '.join(result.metric_names[:2])} ({result.options.input.label})")
+    return fig
 
 
 def _contour(
