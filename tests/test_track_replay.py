@@ -148,3 +148,33 @@ def test_drive_resampled_from_1_khz_to_200_hz_does_not_alias() -> None:
     for y, scale in ((zr[0], 1.0), (forces[2], 100.0)):
         assert _tone(y[inner], t_d[inner], 50.0) < 0.01 * 0.004 * scale
         assert _tone(y[inner], t_d[inner], 5.0) == pytest.approx(0.01 * scale, rel=0.01)
+
+
+def test_a_1_khz_drive_file_replayed_at_200_hz_does_not_alias(tmp_path: Path) -> None:
+    """The controller's ``replay`` of a 1 kHz drive file on a 200 Hz plan: the 150 Hz tone does not fold
+    to 50 Hz (< 1 % of its amplitude), the 5 Hz tone keeps its amplitude within 1 %; played at the file's
+    own rate, both tones are there as written."""
+    t = np.arange(10_001) * 1e-3
+    road = 0.01 * np.sin(2 * np.pi * 5.0 * t) + 0.004 * np.sin(2 * np.pi * 150.0 * t)
+    with (tmp_path / "drive.csv").open("w") as f:
+        f.write("t_s,fl,fr,rl,rr\n")
+        f.writelines(f"{tk:.6f},{z:.9g},{z:.9g},{z:.9g},{z:.9g}\n" for tk, z in zip(t, road, strict=True))
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(
+        yaml.safe_dump(
+            {
+                "name": "r",
+                "ramp_in_s": 0.0,
+                "ramp_out_s": 0.0,
+                "wheelpan": [{"type": "replay", "file": "drive.csv"}],
+            }
+        )
+    )
+    p = load_plan(plan)
+    inner = slice(200, -200)
+    slow = p.render(200.0)
+    for y in (slow.position_m[0], slow.position_m[3]):
+        assert _tone(y[inner], slow.t_s[inner], 50.0) < 0.01 * 0.004
+        assert _tone(y[inner], slow.t_s[inner], 5.0) == pytest.approx(0.01, rel=0.01)
+    fast = p.render(1000.0)
+    assert _tone(fast.position_m[0], fast.t_s, 150.0) == pytest.approx(0.004, rel=1e-3)

@@ -29,6 +29,7 @@ from rig.controller.profile import DISTANCE_UNITS_M, ELEVATION_UNITS_M, read_pro
 from rig.core.corners import CORNERS
 from rig.core.iso8608 import ISO8608_GD_N0_M3, ISO8608_N0_PER_M, ISO8608_WAVINESS
 from rig.core.registry import Registry
+from rig.core.resample import polyphase
 from rig.core.schema import Param, check_mapping
 from rig.errors import ConfigError, PlanError
 
@@ -568,7 +569,12 @@ class MeasuredRoad(Signal):
 class _DriveFile:
     """Shared reader of the drive-file signals (:class:`Replay`, :class:`AeroReplay`): a CSV with a
     header naming ``t_s`` and the channels (``#`` lines and blank rows skipped), played by PCHIP
-    interpolation (value and rate between samples) from its first time stamp."""
+    interpolation (value and rate between samples) from its first time stamp.
+
+    Played on a uniform grid coarser than a uniformly sampled file (a 1 kHz drive on the 200 Hz
+    controller), the file first passes the anti-aliasing polyphase filter of rig.core.resample down to
+    the grid's rate, so its content above the grid's Nyquist frequency is removed instead of folded into
+    the band (150 Hz would play as 50 Hz)."""
 
     def _load_drive(self: Any, wanted: tuple[str, ...], *, gain: float, what: str) -> None:
         path = self._file()
@@ -591,15 +597,36 @@ class _DriveFile:
         if data.shape[0] < 2 or not np.all(np.diff(data[:, 0]) > 0) or not np.isfinite(data).all():
             raise self._fail("file", f"{path}: need >= 2 rows of finite values with increasing t_s")
         self.t0_s = float(data[0, 0])
-        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, data[:, 1:] * gain, axis=0)
+        self.values = data[:, 1:] * gain
+        self.spline = PchipInterpolator(data[:, 0] - self.t0_s, self.values, axis=0)
         self._duration_s = float(data[-1, 0] - self.t0_s)
+        step = np.diff(data[:, 0])
+        uniform = np.allclose(step, np.median(step), rtol=1e-3, atol=1e-7)
+        self.file_rate_hz = 1.0 / float(np.median(step)) if uniform else None
+        self._filtered: dict[float, PchipInterpolator] = {}
 
     @property
     def duration_s(self) -> float:
         return self._duration_s
 
+    def _spline_for(self, tau: np.ndarray) -> PchipInterpolator:
+        """The file's spline, or on a uniform grid coarser than the file that of the file filtered and
+        resampled to the grid's rate (class docstring)."""
+        if self.file_rate_hz is None or tau.size < 3:
+            return self.spline
+        step = np.diff(tau)
+        rate_hz = 1.0 / float(step[0])
+        if not np.allclose(step, step[0], rtol=1e-6) or rate_hz >= self.file_rate_hz * (1 - 1e-6):
+            return self.spline
+        key = round(rate_hz, 6)
+        if key not in self._filtered:
+            y, _, _ = polyphase(self.values.T, self.file_rate_hz, rate_hz)
+            self._filtered[key] = PchipInterpolator(np.arange(y.shape[-1]) / rate_hz, y.T, axis=0)
+        return self._filtered[key]
+
     def _evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.spline(tau).T, self.spline(tau, 1).T
+        spline = self._spline_for(tau)
+        return spline(tau).T, spline(tau, 1).T
 
 
 @SIGNALS.register
