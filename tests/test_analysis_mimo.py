@@ -107,6 +107,7 @@ def test_mimo_block_of_the_summary_json(analysis) -> None:
     assert list(partial) == [f"wheelpan_{c}" for c in CORNERS]
     assert list(partial["wheelpan_fl"]) == [
         "unit", "peak_f_hz", "peak_magnitude", "gap_db", "coherence_mean_in_band", "lines_trusted",
+        "lines_driven", "lines_trusted_driven", "coherent",
     ]  # fmt: skip
     assert "label" in data["frfs"]["heave"] and data["frfs"]["heave"]["label"].endswith("(multi-input H1)")
 
