@@ -20,7 +20,9 @@ import numpy as np
 import yaml
 
 from rig.analysis import compare
+from rig.analysis.band import COHERENT_FRACTION, DrivenBand, driven_band, is_coherent
 from rig.analysis.frf import (
+    COHERENCE_MIN,
     CORNERS,
     INPUT_COHERENT_MIN,
     BodyGeometry,
@@ -55,7 +57,7 @@ from rig.analysis.results import (
     TheoryMode,
 )
 from rig.analysis.streams import Signal
-from rig.daq.format import ATTACH_CAR
+from rig.daq.format import ATTACH_CAR, ATTACH_PLAN
 from rig.errors import ConfigError, RigError
 from rig.model import CarConfig, Model, build_model, car_from_dict, load_car
 from rig.model.frf import input_vectors
@@ -310,15 +312,19 @@ def _frf_summary(
     h_model: np.ndarray | None,
     coherence: np.ndarray,
     fo: FrfOptions,
+    driven: DrivenBand,
     *,
     label: str | None,
     unit: str,
 ) -> FrfSummary:
-    """Peak, gap to the model and coherence statistics of one shown FRF over the analysis band."""
+    """Peak (trusted lines of the driven band, none without coherent content: rig.analysis.band),
+    gap to the model and coherence statistics of one shown FRF over the analysis band."""
     band = (fo.f_min_hz, fo.f_max_hz)
     in_band = (f_hz >= band[0]) & (f_hz <= band[1])
     ok = in_band & (coherence >= fo.coherence_min) & np.isfinite(h)
-    pf, pm = _peak(f_hz, h, ok)
+    in_driven = in_band & driven.mask(f_hz)
+    coherent = is_coherent(coherence, in_driven, fo.coherence_min)
+    pf, pm = _peak(f_hz, h, ok & in_driven) if coherent else (float("nan"), float("nan"))
     gap = (
         compare.gap_db(f_hz, h, h_model, coherence, band_hz=band, coherence_min=fo.coherence_min)
         if h_model is not None
@@ -332,6 +338,9 @@ def _frf_summary(
         gap_db=gap,
         coherence_mean_in_band=float(np.mean(coherence[in_band])) if in_band.any() else float("nan"),
         lines_trusted=int(ok.sum()),
+        lines_driven=int(in_driven.sum()),
+        lines_trusted_driven=int((ok & in_driven).sum()),
+        coherent=coherent,
     )
 
 
@@ -590,6 +599,14 @@ def _mimo_views(
     return FrfViews(frfs, specs, shown, coh, model_shown, spec_weights, mimo_info, partials)
 
 
+def _reference_psd(ctx: AnalysisContext, frfs: FrfSet) -> np.ndarray:
+    """PSD of the reference input on the FRF lines: its own auto-spectrum when it is an FRF input,
+    else (multi-input estimate on equivalent inputs) the sum over the estimate's inputs."""
+    if ctx.reference in frfs.input_names:
+        return frfs.g_xx[frfs.input_names.index(ctx.reference)]
+    return np.sum(frfs.g_xx, axis=0)
+
+
 def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     """Peaks, gaps, modal fits, modal table and summary shared by the single- and multi-input paths."""
     frfs, specs, shown, coh = views.frfs, views.specs, views.shown, views.coherence
@@ -597,15 +614,29 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     f_hz = frfs.f_hz
     band = ctx.band_hz
     notes = ctx.notes
+    driven = driven_band(
+        f_hz,
+        _reference_psd(ctx, frfs),
+        band,
+        plan_yaml=ctx.session.attachments.get(ATTACH_PLAN),
+        reference=ctx.reference,
+        displacement=ctx.quantity == "displacement",
+    )
     frf_summary = {
         s.name: _frf_summary(
-            f_hz, shown[s.name], views.model.get(s.name), coh[s.name], fo, label=s.label, unit=s.unit
+            f_hz, shown[s.name], views.model.get(s.name), coh[s.name], fo, driven, label=s.label, unit=s.unit
         )
         for s in specs
     }
+    incoherent = [n for n, v in frf_summary.items() if not v.coherent]
+    if incoherent:
+        notes.append(
+            f"no coherent content (coherence >= {fo.coherence_min} on fewer than "
+            f"{COHERENT_FRACTION:.0%} of the driven band's lines), no peak reported: {', '.join(incoherent)}"
+        )
     partial_summary = {
         name: {
-            r: _frf_summary(f_hz, h, hm, c, fo, label=None, unit=unit)
+            r: _frf_summary(f_hz, h, hm, c, fo, driven, label=None, unit=unit)
             for r, (unit, h, hm, c) in per_input.items()
         }
         for name, per_input in (views.partials or {}).items()
@@ -677,6 +708,8 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
             window=fo.window,
             band_hz=band,
             coherence_min=fo.coherence_min,
+            driven_band_hz=(driven.lo_hz, driven.hi_hz),
+            driven_band_source=driven.source,
         ),
         estimator="mimo_h1" if mimo is not None else "h1",
         frfs=frf_summary,
@@ -703,6 +736,41 @@ def _finish(ctx: AnalysisContext, views: FrfViews) -> Analysis:
     )
 
 
+def relative_motion_fit(spec: FrfSpec, quantity: str) -> bool:
+    """True when :func:`modal_form` fits ``spec`` as relative motion per input acceleration: a heave or
+    corner transmissibility (shown m/m) under wheelpan displacement."""
+    corner = spec.name.rsplit("_", 1)[-1]
+    return (
+        quantity == "displacement"
+        and spec.shown_output_order == 0
+        and spec.shown_input_order == 0
+        and (
+            spec.name == "heave"
+            or (spec.name.startswith(("sprung_", "unsprung_")) and corner in compare.CORNER_INPUTS)
+        )
+    )
+
+
+def _per_second(unit: str, k: int) -> str:
+    """``unit`` differentiated ``k`` times (integrated for k < 0) in time."""
+    if k == 0:
+        return unit
+    return f"({unit}/s{'' if k == 1 else f'^{k}'})" if k > 0 else f"({unit} s{'' if k == -1 else f'^{-k}'})"
+
+
+def modal_form_unit(spec: FrfSpec, quantity: str, damping_form: str) -> str:
+    """Unit of the FRF a mode of ``spec`` is fitted from (:func:`modal_form`), in mobility (``viscous``)
+    or receptance form (rig.analysis.modal_id.to_form), e.g. ``(m/s)/(m/s^2)`` for a heave
+    transmissibility fitted as relative motion per input acceleration."""
+    out, _, inp = spec.unit.partition("/")
+    if relative_motion_fit(spec, quantity):
+        out_order, in_order, inp = 0, 0, _per_second(inp, 2)
+    else:
+        out_order, in_order = spec.shown_output_order, spec.shown_input_order
+    target = 1 if damping_form == "viscous" else 0
+    return f"{_per_second(out, target - (out_order - in_order))}/{inp}"
+
+
 def modal_form(
     spec: FrfSpec, h: np.ndarray, f_hz: np.ndarray, weights: dict[str, np.ndarray], quantity: str
 ) -> tuple[np.ndarray, int, int]:
@@ -716,15 +784,12 @@ def modal_form(
     reference (1 for a heave test; the mean of the four for heave). Other FRFs (pitch and roll per
     input, force inputs) are fitted as shown.
     """
-    corner = spec.name.rsplit("_", 1)[-1]
-    if quantity != "displacement" or spec.shown_output_order != 0 or spec.shown_input_order != 0:
+    if not relative_motion_fit(spec, quantity):
         return h, spec.shown_output_order, spec.shown_input_order
     if spec.name == "heave":
         base = np.mean([weights.get(k, 0.0) for k in compare.CORNER_INPUTS.values()], axis=0)
-    elif spec.name.startswith(("sprung_", "unsprung_")) and corner in compare.CORNER_INPUTS:
-        base = weights.get(compare.CORNER_INPUTS[corner], 0.0)
     else:
-        return h, spec.shown_output_order, spec.shown_input_order
+        base = weights.get(compare.CORNER_INPUTS[spec.name.rsplit("_", 1)[-1]], 0.0)
     jw = 2j * np.pi * np.asarray(f_hz, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(jw == 0, np.nan, (h - base) / np.where(jw == 0, 1.0, jw) ** 2)
@@ -742,7 +807,7 @@ def fit_reliability(
     n_averages: int | None = None,
     f_hz: np.ndarray | None = None,
     coherence: np.ndarray | None = None,
-    coherence_min: float = 0.8,
+    coherence_min: float = COHERENCE_MIN,
     min_arc_points: int = MIN_ARC_POINTS,
     min_averages: int = MIN_AVERAGES,
     max_residual_rel: float = MAX_RESIDUAL_REL,
@@ -779,7 +844,7 @@ def modal_table(
     n_averages: int | None = None,
     f_hz: np.ndarray | None = None,
     coherence: dict[str, np.ndarray] | None = None,
-    coherence_min: float = 0.8,
+    coherence_min: float = COHERENCE_MIN,
     band_hz: tuple[float, float] | None = None,
 ) -> list[ModalRow]:
     """Seed 000's table (rig.analysis.results.ModalRow): mode, theoretical fn, measured fn, damping ratio.
