@@ -149,9 +149,9 @@ def check_car_yaml(drawn: tuple[int, list[tuple[tuple, object]]], work: Path) ->
 
         data = json.loads(out.getvalue(), parse_constant=_refuse_constant)
         if argv[0] == "modes":
-            wn = [m.get("wn_hz") for m in data["modes"]]
-            if not wn or not all(isinstance(f, float) and np.isfinite(f) and f > 0 for f in wn):
-                raise FuzzFailure(f"modes: undamped natural frequencies {wn}")
+            fn = [m.get("fn_hz") for m in data["modes"]]
+            if not fn or not all(isinstance(f, float) and np.isfinite(f) and f > 0 for f in fn):
+                raise FuzzFailure(f"modes: natural frequencies (fn_hz, the poles' |lambda|/2pi) {fn}")
         outcome = "ok"
     return outcome
 

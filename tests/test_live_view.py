@@ -241,7 +241,8 @@ def test_session_live_view_serves_the_files_channels_state_and_progress(tmp_path
     states = capture.decoded("/rig/state")
     assert "running" in {s["car"] for s in states}
     assert "high" in {s["hydraulics"] for s in states}
-    assert {s["fault"] for s in states} == {"", "none"}  # '' until the first CarSafety
+    faults = {s["fault"] for s in states}  # '' until the first CarSafety, if a state came before it
+    assert "none" in faults and faults <= {"", "none"}
     assert all(s["faults"] == [] for s in states)
 
 

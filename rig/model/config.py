@@ -167,6 +167,9 @@ _BOUNDS: tuple[tuple[str, float, float, str], ...] = (
     ("_m_per_s", 1e-9, 1e3, "m/s"),
     ("_per_m", 1e-9, 1e6, "1/m"),
     ("_n", 1e-6, 1e8, "N"),
+    ("_axle_m", 1e-3, 1e2, "m"),
+    ("track_front_m", 1e-3, 1e2, "m"),
+    ("track_rear_m", 1e-3, 1e2, "m"),
     ("_m", 1e-9, 1e3, "m"),
     ("motion_ratio", 1e-3, 1e3, ""),
     ("", 1e-12, 1e12, ""),
@@ -174,7 +177,8 @@ _BOUNDS: tuple[tuple[str, float, float, str], ...] = (
 """Sane physical magnitudes by key suffix (the key names carry the unit): a non-zero value outside
 [low, high] is refused with its key, so no car reaches the model whose matrices overflow, underflow to
 singular or lose every digit (a 1 g mass, a 1000 t car, a 1e10 N/m spring, a 1 km wheelbase are the
-limits). The first suffix that matches applies; ``""`` is every other number."""
+limits; the car's geometry, CG to axle and track, 1 mm to 100 m: a nanometre track leaves the roll
+mode's matrices singular). The first suffix that matches applies; ``""`` is every other number."""
 
 
 def number_bounds(key: str) -> tuple[float, float, str]:

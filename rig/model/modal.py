@@ -214,13 +214,13 @@ class RootLocus:
 
     def to_json(self) -> dict[str, Any]:
         names = sorted({mo.name for ms in self.modes for mo in ms})
-        tracks = {name: {"zeta": [], "wn_hz": [], "fd_hz": []} for name in names}
+        tracks = {name: {"zeta": [], "fn_hz": [], "fd_hz": []} for name in names}
         for ms in self.modes:
             by = {mo.name: mo for mo in ms}
             for name in names:
                 mo = by.get(name)
-                for key in ("zeta", "wn_hz", "fd_hz"):
-                    tracks[name][key].append(getattr(mo, key) if mo else None)
+                for key, attr in (("zeta", "zeta"), ("fn_hz", "wn_hz"), ("fd_hz", "fd_hz")):
+                    tracks[name][key].append(getattr(mo, attr) if mo else None)
         return {
             "corner": self.axle,
             "c_n_s_per_m": self.c_n_s_per_m.tolist(),
