@@ -76,8 +76,8 @@ PROGRESS_SCHEMA: dict[str, Any] = {
     "type": "object",
     "properties": {
         "progress": {"type": "number", "description": "fraction of the plan's samples sent, 0..1"},
-        "t_s": {"type": "number", "description": "s, plan time of the last sample sent"},
-        "duration_s": {"type": "number", "description": "s, the plan's duration"},
+        "t_s": {"type": "number", "unit": "s", "description": "s, plan time of the last sample sent"},
+        "duration_s": {"type": "number", "unit": "s", "description": "s, the plan's duration"},
     },
     "required": ["progress", "t_s", "duration_s"],
 }
