@@ -1,10 +1,15 @@
 """Test-run settings: under pytest-xdist each worker (and every process it starts) keeps one BLAS thread,
 so two workers on two cores do not oversubscribe them (rig.core.procs.one_thread_each, field notes).
 ``load_script``: a module of scripts/ (the sample-data generators) loaded by file name; ``bridge``: a
-private loopback bridge process for one test."""
+private loopback bridge process for one test.
+
+A suite started in the background of a non-interactive shell inherits SIGINT ignored, and so would every
+process a test starts (Python then installs no KeyboardInterrupt handler, and a SIGINT'd session runs to
+the end): the tests that stop processes with SIGINT, as Ctrl-C does, get it delivered as from a terminal."""
 
 import importlib.util
 import os
+import signal
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -12,6 +17,9 @@ from types import ModuleType
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _load_script(name: str) -> ModuleType:
