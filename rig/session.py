@@ -248,7 +248,8 @@ def run_session(
         dbc_args.append("--no-strict")
     rig_args = ["--rig", options.rig] if options.rig else []
     ready_timeout_s = options.ready_timeout_s or default_ready_timeout()
-    key_args = ["--session-key", str(new_session_key())]  # the car obeys this session's controller only
+    key = new_session_key()
+    key_args = ["--session-key", str(key)]  # the car obeys this session's controller only
     children: dict[str, _Child] = {}
     problems: list[str] = []
     controller_out: list[dict[str, Any]] = []
@@ -286,9 +287,10 @@ def run_session(
             bus_args = ["-i", "remote", "-c", remote_channel(port), "--bus-token-file", str(token_file)]
             bus_args += options.bus_timing
             log(f"bridge on {remote_channel(port)} (its token: --bus-token-file {token_file})")
-            log(f"e-stop: rig estop {' '.join(bus_args)}")
         else:
             bus_args = [*options.bus_args, *options.bus_timing]
+        log(f"e-stop: rig estop {' '.join(bus_args)}")
+        log(f"reset after an e-stop: rig estop --reset --ack --key 0x{key:04X} {' '.join(bus_args)}")
         car_args = [
             "car",
             options.car,

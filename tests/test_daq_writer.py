@@ -101,11 +101,12 @@ def test_raw_frame_json_is_what_json_dumps_writes(extended: bool, fd: bool) -> N
 @settings(max_examples=300, deadline=None)
 @given(st.dictionaries(
     st.text(min_size=1, max_size=12),
-    st.one_of(st.integers(-(1 << 40), 1 << 40), st.floats(allow_nan=False, allow_infinity=False)),
+    st.one_of(st.integers(-(1 << 40), 1 << 40), st.floats()),
     max_size=10,
 ))
 def test_values_json_is_what_json_dumps_writes(values: dict) -> None:
-    """Names with quotes, backslashes, ``%`` and non-ASCII; ints and floats of every size."""
+    """Names with quotes, backslashes, ``%`` and non-ASCII; ints and floats of every size, NaN and
+    infinities (an IEEE float signal's decode) included."""
     assert values_json(values) == json.dumps(values).encode()
 
 

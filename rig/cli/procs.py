@@ -488,11 +488,12 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
         while not stop():
             msg = bus.recv(timeout=0.05)
             if msg is not None:
-                result = monitor.add(msg, time.time())
+                rx_ns = time.time_ns()
+                result = monitor.add(msg, rx_ns / 1e9)
                 if live is not None:
                     raw = raw_frame_json(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id,
                                          fd=msg.is_fd)
-                    live.publish(time.time_ns(), raw=raw, result=result)
+                    live.publish(rx_ns, raw=raw, result=result)
             now = time.monotonic()
             if args.duration is not None and now - start >= args.duration:
                 break

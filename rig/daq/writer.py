@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import json
+import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -130,14 +131,18 @@ _VALUES_TEMPLATES: dict[tuple[str, ...], str] = {}
 
 def values_json(values: Mapping[str, float]) -> bytes:
     """A decoded record: the JSON object of a frame's SI values as ``json.dumps(values).encode()`` writes
-    it, for the finite int and float values a decode gives (both print as ``repr``), from a template made
-    once per set of signal names."""
+    it: for finite int and float values (both print as ``repr``) from a template made once per set of
+    signal names; a NaN or infinity (an IEEE float signal of a car's DBC) through ``json.dumps`` itself,
+    whose ``NaN``/``Infinity`` the readers take (``repr`` would write ``nan``, which no JSON reader does)."""
+    vals = tuple(values.values())
+    if not math.isfinite(sum(vals)):  # a NaN or inf among them (or a sum past the float range)
+        return json.dumps(values).encode()
     names = tuple(values)
     template = _VALUES_TEMPLATES.get(names)
     if template is None:
         fields = ", ".join(json.dumps(name).replace("%", "%%") + ": %r" for name in names)
         template = _VALUES_TEMPLATES[names] = "{" + fields + "}"
-    return (template % tuple(values.values())).encode()
+    return (template % vals).encode()
 
 
 _MESSAGE_HEADER = np.dtype(
