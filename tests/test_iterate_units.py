@@ -103,6 +103,25 @@ def test_target_is_read_by_role_with_mean_removed(short_log):
     assert target.wheelpan_m is None
 
 
+def test_a_target_at_another_rate_is_resampled_through_the_anti_alias_filter(tmp_path):
+    """A 1 kHz log read at the 200 Hz drive rate: a 5 Hz tone comes through (amplitude within 1 %, phase
+    kept); a 150 Hz tone, which picking every fifth sample would fold onto 50 Hz at full amplitude, does
+    not (the error is measured against the 5 Hz tone alone)."""
+    fs = 1000.0
+    t = np.arange(round(4 * fs)) / fs
+    tone = 1e-3 * np.sin(2 * np.pi * 5.0 * t)
+    values = {"damper_fl": tone + 1e-3 * np.sin(2 * np.pi * 150.0 * t)}
+    path = tmp_path / "fast.mcap"
+    write_uniform(path, Uniform(1 / fs, 0, values, {}), t_zero_ns=time.time_ns(), metadata={}, attachments={})
+    target = load_target(path, "damper_fl", fs_hz=FS, window_s=(0.0, 4.0))
+    assert target.fs_hz == FS and target.values.shape == (1, round(4 * FS))
+    tt = target.t0_s + np.arange(target.values.shape[-1]) / FS
+    inner = (tt > 0.5) & (tt < 3.5)  # away from the filter's ends
+    ref = 1e-3 * np.sin(2 * np.pi * 5.0 * tt[inner])
+    err = target.values[0, inner] - ref
+    assert np.sqrt(np.mean(err**2)) < 0.01 * np.sqrt(np.mean(ref**2))
+
+
 def test_cli_user_errors_exit_2_with_one_line(short_log, tmp_path, capsys):
     code = main(
         [

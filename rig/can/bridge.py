@@ -386,8 +386,9 @@ class Hub:
                     self._selector.modify(client.sock, events, client)
 
     def _drop(self, client: _Client, close: tuple[int, str] | None = None) -> None:
-        """Forget ``client``: stop its tasks, send what is queued and a close frame (best effort), shut
-        the socket's write side and release its handler thread (which closes the socket)."""
+        """Forget ``client``: stop its tasks, try once, without blocking, to send what is queued and a
+        close frame (the hub thread never waits on one client: what the socket does not take is dropped
+        with it), shut the socket's write side and release its handler thread (which closes the socket)."""
         client.closing = True
         client.stop_tasks()
         with contextlib.suppress(ValueError):
@@ -397,10 +398,9 @@ class Hub:
         with contextlib.suppress(OSError):
             if close is not None:
                 client.out += ws_frame(CLOSE, struct.pack(">H", close[0]) + close[1].encode())
-            client.sock.setblocking(True)
-            client.sock.settimeout(1.0)
             if client.out:
-                client.sock.sendall(client.out)
+                client.sock.send(client.out)
+        with contextlib.suppress(OSError):
             client.sock.shutdown(socket.SHUT_WR)
         client.out.clear()
         client.done.set()

@@ -1,5 +1,6 @@
 """Rate change of a uniformly sampled signal through an anti-aliasing filter: the one place for it (the
-import of channels faster than the session grid, rig.io.session; the track drive files, rig.track.drive)."""
+import of channels faster than the session grid, rig.io.session; the track drive files, rig.track.drive;
+an iteration target at another rate than the drive, rig.iterate.target)."""
 
 from __future__ import annotations
 

@@ -18,11 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from rig.analysis.reader import read_session
 from rig.core.corners import CORNERS
 from rig.core.protocol import SIGNAL_ROLES
+from rig.core.resample import polyphase
 from rig.errors import RigError
 
 DEFAULT_CHANNELS = tuple(f"damper_{c}" for c in CORNERS)
@@ -107,7 +107,7 @@ def load_target(
     if t.size < 2:
         raise RigError(f"{path}: target too short: {t.size} common samples of {', '.join(roles)}")
     if fs_hz is not None and abs(src_fs - fs_hz) > 1e-6 * fs_hz:
-        values = _resample(values, src_fs, fs_hz)
+        values = polyphase(values, src_fs, fs_hz)[0]
         t = t[0] + np.arange(values.shape[-1]) / fs_hz
         src_fs = fs_hz
     k0, k1 = _window(values[: len(roles)], src_fs, window_s=window_s, margin_s=margin_s, path=path)
@@ -126,14 +126,6 @@ def load_target(
         values=values[: len(roles)],
         wheelpan_m=values[len(roles) :] if with_wheelpan else None,
     )
-
-
-def _resample(values: np.ndarray, fs_from: float, fs_to: float) -> np.ndarray:
-    """Polyphase resampling (scipy ``resample_poly``, anti-aliasing FIR) by a rational ratio."""
-    from fractions import Fraction
-
-    ratio = Fraction(fs_to / fs_from).limit_denominator(1000)
-    return signal.resample_poly(values, ratio.numerator, ratio.denominator, axis=-1)
 
 
 def _window(
