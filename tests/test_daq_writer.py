@@ -264,3 +264,21 @@ def test_collected_writes_make_the_file_one_add_message_each_makes(tmp_path: Pat
 
     monkeypatch.setattr(_BatchWriter, "add_messages", one_each)
     assert frames(tmp_path / "reference.mcap") == batched
+    # both files share the collecting code: the batched one read back by mcap's own reader holds each
+    # write() as given (channel, log and publish time, payload; a frame's two records one sequence)
+    with (tmp_path / "batched.mcap").open("rb") as fh:
+        got = [(ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
+               for _, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
+    want, seq = [], {}
+    for i in range(1500):
+        raw = raw_frame_json(0x207, bytes([i % 256]) * 8)
+        want.append((fmt.TOPIC_RAW, T0_NS + i * 1000, T0_NS + i, raw))
+        if i % 3:
+            values = b'{"LoadFL": %d.0, "SampleIdx": %d}' % (i, i)
+            want.append(("/can/CarLoadF", T0_NS + i * 1000, T0_NS + i, values))
+    assert [(t, lt, pt, d) for t, lt, pt, _, d in got] == want
+    for _, log_time, _, sequence, _ in got:
+        seq.setdefault(log_time, set()).add(sequence)
+    assert all(len(s) == 1 for s in seq.values())
+    in_order = [min(seq[T0_NS + i * 1000]) for i in range(1500)]
+    assert in_order == sorted(set(in_order))
